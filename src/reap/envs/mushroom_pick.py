@@ -1,0 +1,446 @@
+"""MushroomPick: the chapter-4 PyBullet task with the Gymnasium API.
+
+A floating Panda hand, held by a fixed constraint that the action drives in task space,
+picks one mushroom rooted by a 4-DOF spring (see `mushroom_model`).  The fingers close
+under a force limit (1 N by default), so pulling alone makes the cap slip out of the
+fingers while twisting first raises the stem's von Mises stress past the yield stress
+and outroots it.  The observation is one eye-in-hand image per step, 61x89, both as
+grayscale and as a normalised depth map with edge-located noise; `proprio` carries what
+a robot would measure about itself (not used by the image policies).
+
+Action (8-D): linear velocity (3, m/s), angular velocity (3, rad/s, world frame),
+close trigger (closed when > threshold) and desired finger force (N).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field, replace
+
+import cv2
+import gymnasium as gym
+import numpy as np
+import pybullet as pb
+from pybullet_utils import bullet_client
+
+from reap.envs import panda_hand
+from reap.envs.mushroom_model import MushroomParams, loads_from_deflection, mushroom_urdf
+
+IMAGE_HEIGHT, IMAGE_WIDTH = 61, 89
+ACTION_DIM = 8
+DOWN = pb.getQuaternionFromEuler([math.pi, 0.0, 0.0])  # hand z-axis pointing at the soil
+
+
+@dataclass(frozen=True)
+class CameraParams:
+    """Eye-in-hand camera, expressed in the hand frame (z along the fingers)."""
+
+    offset_x: float = 0.055  # beside the fingers, off their closing (y) axis
+    offset_z: float = 0.035
+    pitch: float = math.radians(25.0)  # tilt towards the grasp point
+    yaw: float = 0.0
+    distance_scale: float = 1.0  # scales the offset: "distance to gripper"
+    fov_deg: float = 75.0
+    principal_dx: float = 0.0  # principal-point shift, fraction of the image size
+    principal_dy: float = 0.0
+    near: float = 0.01
+    far: float = 0.6
+    depth_range: float = 0.30  # metres mapped to [0, 1] in the depth image
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    randomisation: str = "partial"  # "partial" | "full"
+    sim_hz: int = 960
+    control_hz: int = 20
+    max_steps: int = 200
+    finger_force_limit: float = 1.0  # N, the thesis's squeezing-force threshold
+    close_threshold: float = 0.1  # the thesis thresholds the close trigger at 0.1
+    max_linear_speed: float = 0.12  # m/s
+    max_angular_speed: float = 1.5  # rad/s
+    finger_friction: float = 1.0
+    lift_height: float = 0.05  # success: outrooted cap lifted this far and still held
+    start_xy_range: float = 0.035  # gripper start, around the mushroom (m)
+    start_height_range: tuple[float, float] = (0.05, 0.09)  # fingertip clearance above the cap (m)
+    start_yaw_range: float = 0.6  # rad
+    camera_jitter: float = 0.05  # full randomisation: +-5 % on yaw, pitch, distance, principal point
+    size_jitter: float = 0.10  # full randomisation: +-10 % mushroom size
+    sample_material: bool = True  # full randomisation also draws E, nu from Table 4.1 ranges
+    youngs_range: tuple[float, float] = (0.05e6, 0.15e6)
+    poisson_range: tuple[float, float] = (0.3, 0.5)
+    depth_noise_std: float = 0.08
+    depth_dropout: float = 0.25
+    mushroom: MushroomParams = field(default_factory=MushroomParams)
+    camera: CameraParams = field(default_factory=CameraParams)
+
+    def __post_init__(self) -> None:
+        if self.randomisation not in ("partial", "full"):
+            raise ValueError(f"randomisation must be 'partial' or 'full', got {self.randomisation!r}")
+        if self.sim_hz % self.control_hz:
+            raise ValueError("sim_hz must be a multiple of control_hz")
+
+
+@dataclass
+class EpisodeLayout:
+    """Everything drawn at reset: a pure function of the episode's generator."""
+
+    mushroom: MushroomParams
+    camera: CameraParams
+    mushroom_xy: np.ndarray
+    start_pos: np.ndarray
+    start_yaw: float
+
+
+def quat_yaw(quat) -> float:
+    """Yaw of a hand pointing down (rotation about world z)."""
+    rot = np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
+    # The hand's x-axis lies in the horizontal plane when it points straight down.
+    return math.atan2(rot[1, 0], rot[0, 0])
+
+
+def _quat_to_rotvec(quat) -> np.ndarray:
+    x, y, z, w = quat
+    if w < 0:
+        x, y, z, w = -x, -y, -z, -w
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-12:
+        return np.zeros(3)
+    angle = 2.0 * math.atan2(s, w)
+    return np.array([x, y, z]) / s * angle
+
+
+def _rotvec_to_quat(rotvec) -> tuple:
+    angle = float(np.linalg.norm(rotvec))
+    if angle < 1e-12:
+        return (0.0, 0.0, 0.0, 1.0)
+    axis = np.asarray(rotvec) / angle
+    s = math.sin(angle / 2)
+    return (axis[0] * s, axis[1] * s, axis[2] * s, math.cos(angle / 2))
+
+
+def sample_layout(config: EnvConfig, rng: np.random.Generator) -> EpisodeLayout:
+    """Draw one episode: gripper start always; camera, size and material under 'full'."""
+    mushroom, camera = config.mushroom, config.camera
+    mushroom_xy = np.zeros(2)
+    # Draws happen in a fixed order whatever the randomisation, so 'partial' and 'full'
+    # episodes with the same seed share their gripper start.
+    offset = rng.uniform(-config.start_xy_range, config.start_xy_range, size=2)
+    clearance = rng.uniform(*config.start_height_range)
+    yaw = rng.uniform(-config.start_yaw_range, config.start_yaw_range)
+    cam_jitter = rng.uniform(-config.camera_jitter, config.camera_jitter, size=5)
+    size_factor = 1.0 + rng.uniform(-config.size_jitter, config.size_jitter)
+    youngs = rng.uniform(*config.youngs_range)
+    poisson = rng.uniform(*config.poisson_range)
+    if config.randomisation == "full":
+        mushroom = mushroom.scaled(size_factor)
+        if config.sample_material:
+            mushroom = replace(mushroom, youngs_modulus=youngs, poisson_ratio=poisson)
+        camera = replace(
+            camera,
+            yaw=camera.yaw + cam_jitter[0] * math.pi,  # +-5 % of a half turn
+            pitch=camera.pitch * (1.0 + cam_jitter[1]),
+            distance_scale=camera.distance_scale * (1.0 + cam_jitter[2]),
+            principal_dx=cam_jitter[3],
+            principal_dy=cam_jitter[4],
+        )
+    hand_z = mushroom.top_height + clearance + panda_hand.FINGER_ORIGIN_Z + 0.054
+    start = np.array([mushroom_xy[0] + offset[0], mushroom_xy[1] + offset[1], hand_z])
+    return EpisodeLayout(mushroom, camera, mushroom_xy, start, yaw)
+
+
+def projection_matrix(camera: CameraParams, width: int, height: int) -> list[float]:
+    """OpenGL projection with a shifted principal point (column-major, as pybullet wants)."""
+    f = 1.0 / math.tan(math.radians(camera.fov_deg) / 2.0)
+    aspect = width / height
+    n, fa = camera.near, camera.far
+    cx, cy = 2.0 * camera.principal_dx, 2.0 * camera.principal_dy
+    return [
+        f / aspect, 0, 0, 0,
+        0, f, 0, 0,
+        cx, cy, -(fa + n) / (fa - n), -1,
+        0, 0, -2 * fa * n / (fa - n), 0,
+    ]
+
+
+def noisy_depth(depth_m: np.ndarray, depth_range: float, rng: np.random.Generator, std: float, dropout: float) -> np.ndarray:
+    """Normalise depth to [0, 1] and corrupt it near edges, as a structured-light camera does.
+
+    Edges are found with Canny on the clean normalised depth, widened by one pixel; there
+    each pixel gets Gaussian noise and, with probability `dropout`, becomes a hole (0).
+    """
+    depth = np.clip(depth_m / depth_range, 0.0, 1.0).astype(np.float32)
+    edges = cv2.Canny((depth * 255).astype(np.uint8), 20, 60)
+    band = cv2.dilate(edges, np.ones((3, 3), np.uint8)) > 0
+    noise = rng.normal(0.0, std, size=depth.shape).astype(np.float32)
+    holes = rng.random(size=depth.shape) < dropout
+    noisy = depth.copy()
+    noisy[band] += noise[band]
+    noisy[band & holes] = 0.0
+    return np.clip(noisy, 0.0, 1.0)
+
+
+@functools.lru_cache(maxsize=1)
+def soil_texture_path() -> str:
+    """A fixed casing-soil texture (smoothed noise), so that motion and twist are visible.
+
+    A uniform floor would make a twisting gripper's view constant; the real casing soil
+    is lumpy.  The texture is the same in every episode (seeded once).
+    """
+    rng = np.random.default_rng(2023)
+    size = 256
+    noise = sum(cv2.resize(rng.random((n, n)).astype(np.float32), (size, size), interpolation=cv2.INTER_CUBIC) / k
+                for n, k in ((8, 1.0), (32, 2.0), (128, 4.0)))
+    noise = (noise - noise.min()) / (noise.max() - noise.min())
+    shade = 0.12 + 0.50 * noise
+    rgb = np.stack([shade * 1.0, shade * 0.78, shade * 0.55], axis=-1)
+    fd, path = tempfile.mkstemp(prefix="reap_soil_", suffix=".png")
+    os.close(fd)
+    cv2.imwrite(path, (rgb[:, :, ::-1] * 255).astype(np.uint8))
+    return path
+
+
+class MushroomPickEnv(gym.Env):
+    """Gymnasium environment of the chapter-4 picking task (one mushroom, floating hand)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(self, config: EnvConfig | None = None, render_images: bool = True):
+        self.config = config or EnvConfig()
+        self.render_images = render_images
+        self.observation_space = gym.spaces.Dict(
+            {
+                "gray": gym.spaces.Box(0, 255, (IMAGE_HEIGHT, IMAGE_WIDTH), np.uint8),
+                "depth": gym.spaces.Box(0, 255, (IMAGE_HEIGHT, IMAGE_WIDTH), np.uint8),
+                "proprio": gym.spaces.Box(-np.inf, np.inf, (5,), np.float32),
+            }
+        )
+        high = np.array([self.config.max_linear_speed] * 3 + [self.config.max_angular_speed] * 3
+                        + [1.0, self.config.finger_force_limit], np.float32)
+        low = -high
+        low[6:] = 0.0
+        self.action_space = gym.spaces.Box(low, high, dtype=np.float32)
+        self._client = bullet_client.BulletClient(connection_mode=pb.DIRECT)
+        self._substeps = self.config.sim_hz // self.config.control_hz
+        self._rng = np.random.default_rng(0)
+        self.layout: EpisodeLayout | None = None
+
+    # ------------------------------------------------------------------ set-up
+    def _build_scene(self, layout: EpisodeLayout) -> None:
+        c = self._client
+        c.resetSimulation()
+        c.setGravity(0, 0, -9.81)
+        c.setPhysicsEngineParameter(fixedTimeStep=1.0 / self.config.sim_hz, numSolverIterations=80)
+        soil_shape = c.createCollisionShape(pb.GEOM_BOX, halfExtents=[0.5, 0.5, 0.01])
+        soil_visual = c.createVisualShape(pb.GEOM_BOX, halfExtents=[0.5, 0.5, 0.01], rgbaColor=[0.30, 0.22, 0.15, 1])
+        self.soil = c.createMultiBody(0, soil_shape, soil_visual, basePosition=[0, 0, -0.01])
+        c.changeVisualShape(self.soil, -1, textureUniqueId=c.loadTexture(soil_texture_path()), rgbaColor=[1, 1, 1, 1])
+        self.mushroom_params = layout.mushroom
+        self.mushroom = self._load_mushroom(rooted=True, position=[*layout.mushroom_xy, 0.0])
+        self.rooted = True
+        self.hand = c.loadURDF(panda_hand.hand_urdf_path(self.config.finger_friction),
+                               basePosition=layout.start_pos.tolist(),
+                               baseOrientation=self._hand_quat(layout.start_yaw))
+        self.hand_constraint = c.createConstraint(
+            self.hand, -1, -1, -1, pb.JOINT_FIXED, jointAxis=[0, 0, 0], parentFramePosition=[0, 0, 0],
+            childFramePosition=layout.start_pos.tolist(), childFrameOrientation=self._hand_quat(layout.start_yaw))
+        c.changeConstraint(self.hand_constraint, maxForce=200)
+        for joint in (0, 1):
+            c.resetJointState(self.hand, joint, panda_hand.FINGER_TRAVEL)
+        self.target_pos = layout.start_pos.astype(float).copy()
+        self.target_quat = np.array(self._hand_quat(layout.start_yaw))
+        self.peak_stress = 0.0
+        self.detach_step: int | None = None
+
+    def _hand_quat(self, yaw: float):
+        return self._client.multiplyTransforms([0, 0, 0], pb.getQuaternionFromEuler([0, 0, yaw]), [0, 0, 0], DOWN)[1]
+
+    def _load_mushroom(self, rooted: bool, position, orientation=(0, 0, 0, 1)) -> int:
+        c = self._client
+        with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=True) as handle:
+            handle.write(mushroom_urdf(self.mushroom_params, rooted=rooted))
+            handle.flush()
+            body = c.loadURDF(handle.name, basePosition=list(position), baseOrientation=list(orientation),
+                              useFixedBase=rooted)
+        if rooted:
+            for link in (-1, 0, 1):
+                c.setCollisionFilterPair(body, self.soil, link, -1, 0)
+            # Free the joints from pybullet's default velocity motors; the spring acts instead.
+            c.setJointMotorControl2(body, 1, pb.VELOCITY_CONTROL, force=0)
+            c.setJointMotorControlMultiDof(body, 0, pb.POSITION_CONTROL, targetPosition=[0, 0, 0, 1],
+                                           targetVelocity=[0, 0, 0], positionGain=0, velocityGain=0,
+                                           force=[0, 0, 0])
+        return body
+
+    # ------------------------------------------------------------------ physics
+    def _apply_root_spring(self) -> None:
+        """Spring-damper torques and force on the four root DOFs; check for failure."""
+        c, prm = self._client, self.mushroom_params
+        quat, omega = c.getJointStateMultiDof(self.mushroom, 0)[:2]
+        stretch, stretch_rate = c.getJointState(self.mushroom, 1)[:2]
+        rotvec = _quat_to_rotvec(quat)
+        omega = np.asarray(omega)
+        bend = rotvec[:2]
+        twist = rotvec[2]
+        m = prm.mass
+        i_twist = 0.5 * prm.cap_mass * prm.cap_radius**2 + 0.5 * prm.stem_mass * prm.stem_radius**2
+        i_bend = m * prm.cap_centre_height**2
+        # Critical damping c = 2 sqrt(k m) on each degree of freedom.
+        torque = np.empty(3)
+        torque[:2] = -prm.k_bend * bend - 2 * math.sqrt(prm.k_bend * i_bend) * omega[:2]
+        torque[2] = -prm.k_twist * twist - 2 * math.sqrt(prm.k_twist * i_twist) * omega[2]
+        force = -prm.k_axial * stretch - 2 * math.sqrt(prm.k_axial * m) * stretch_rate
+        c.setJointMotorControlMultiDof(self.mushroom, 0, pb.TORQUE_CONTROL, force=torque.tolist())
+        c.setJointMotorControl2(self.mushroom, 1, pb.TORQUE_CONTROL, force=float(force))
+        loads = loads_from_deflection(prm, stretch, float(np.linalg.norm(bend)), float(twist))
+        self.last_loads = loads
+        self.peak_stress = max(self.peak_stress, loads.sigma_vm)
+        if loads.sigma_vm > prm.yield_stress:
+            self._outroot()
+
+    def _outroot(self) -> None:
+        """Replace the rooted mushroom by a free body with the same pose and velocity."""
+        c = self._client
+        state = c.getLinkState(self.mushroom, 1, computeLinkVelocity=1)
+        com_pos, com_orn, lin, ang = state[0], state[1], state[6], state[7]
+        c.removeBody(self.mushroom)
+        self.mushroom = self._load_mushroom(rooted=False, position=com_pos, orientation=com_orn)
+        # The base pose of a free body is its centre-of-mass frame, as getLinkState's [0:2].
+        c.resetBasePositionAndOrientation(self.mushroom, com_pos, com_orn)
+        c.resetBaseVelocity(self.mushroom, lin, ang)
+        self.rooted = False
+        self.detach_step = self.steps
+
+    def _drive_hand(self, action: np.ndarray) -> None:
+        cfg, c, dt = self.config, self._client, 1.0 / self.config.control_hz
+        lin = np.clip(action[:3], -cfg.max_linear_speed, cfg.max_linear_speed)
+        ang = np.clip(action[3:6], -cfg.max_angular_speed, cfg.max_angular_speed)
+        self.target_pos = self.target_pos + lin * dt
+        self.target_pos[2] = max(self.target_pos[2], panda_hand.GRASP_POINT_Z - 0.01)  # fingers stop at the soil
+        spin = _rotvec_to_quat(ang * dt)
+        self.target_quat = np.array(c.multiplyTransforms([0, 0, 0], spin, [0, 0, 0], self.target_quat.tolist())[1])
+        c.changeConstraint(self.hand_constraint, self.target_pos.tolist(), self.target_quat.tolist(), maxForce=200)
+        closing = action[6] > cfg.close_threshold
+        force = float(np.clip(action[7], 0.0, cfg.finger_force_limit))
+        for joint in (0, 1):
+            if closing:
+                # A stalled velocity motor pushes with exactly its force limit: the squeeze.
+                c.setJointMotorControl2(self.hand, joint, pb.VELOCITY_CONTROL, targetVelocity=-0.1, force=force)
+            else:
+                c.setJointMotorControl2(self.hand, joint, pb.POSITION_CONTROL, targetPosition=panda_hand.FINGER_TRAVEL,
+                                        force=10.0, maxVelocity=0.2)
+
+    # ------------------------------------------------------------------ sensing
+    def finger_force(self) -> float:
+        """Mean normal force (N) of the two fingers on the mushroom."""
+        total = [0.0, 0.0]
+        for finger in (0, 1):
+            for contact in self._client.getContactPoints(self.hand, self.mushroom, linkIndexA=finger):
+                total[finger] += contact[9]
+        return 0.5 * (total[0] + total[1])
+
+    def hand_pose(self) -> tuple[np.ndarray, float]:
+        pos, quat = self._client.getBasePositionAndOrientation(self.hand)
+        return np.asarray(pos), quat_yaw(quat)
+
+    def mushroom_pose(self) -> tuple[np.ndarray, float]:
+        """Position (centre of mass) and yaw of the mushroom body."""
+        if self.rooted:
+            pos, quat = self._client.getLinkState(self.mushroom, 1)[0:2]
+        else:
+            pos, quat = self._client.getBasePositionAndOrientation(self.mushroom)
+        rot = np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        return np.asarray(pos), math.atan2(rot[1, 0], rot[0, 0])
+
+    def held(self) -> bool:
+        return any(self._client.getContactPoints(self.hand, self.mushroom, linkIndexA=f) for f in (0, 1))
+
+    def _camera_view(self) -> list[float]:
+        cam, c = self.layout.camera, self._client
+        pos, quat = c.getBasePositionAndOrientation(self.hand)
+        eye_local = [cam.offset_x * cam.distance_scale, 0.0, cam.offset_z * cam.distance_scale]
+        # Look direction in the hand frame: along +z (the fingers), tilted towards -x, turned by yaw.
+        look_local = [-math.sin(cam.pitch) * math.cos(cam.yaw), -math.sin(cam.pitch) * math.sin(cam.yaw), math.cos(cam.pitch)]
+        eye = np.asarray(c.multiplyTransforms(pos, quat, eye_local, [0, 0, 0, 1])[0])
+        rot = np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        look = rot @ np.asarray(look_local)
+        up = rot @ np.array([1.0, 0.0, 0.0])  # image "up" points away from the fingers' side
+        return c.computeViewMatrix(eye.tolist(), (eye + look).tolist(), up.tolist())
+
+    def _render(self) -> tuple[np.ndarray, np.ndarray]:
+        cam = self.layout.camera
+        if not self.render_images:
+            blank = np.zeros((IMAGE_HEIGHT, IMAGE_WIDTH), np.uint8)
+            return blank, blank
+        _, _, rgb, zbuf, _ = self._client.getCameraImage(
+            IMAGE_WIDTH, IMAGE_HEIGHT, self._camera_view(), projection_matrix(cam, IMAGE_WIDTH, IMAGE_HEIGHT),
+            renderer=pb.ER_TINY_RENDERER, flags=pb.ER_NO_SEGMENTATION_MASK,
+        )
+        rgb = np.asarray(rgb, np.uint8).reshape(IMAGE_HEIGHT, IMAGE_WIDTH, 4)[:, :, :3]
+        gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        zbuf = np.asarray(zbuf, np.float32).reshape(IMAGE_HEIGHT, IMAGE_WIDTH)
+        depth_m = cam.far * cam.near / (cam.far - (cam.far - cam.near) * zbuf)
+        depth = noisy_depth(depth_m, cam.depth_range, self._rng, self.config.depth_noise_std, self.config.depth_dropout)
+        return gray, (depth * 255.0 + 0.5).astype(np.uint8)
+
+    def _observation(self) -> dict:
+        gray, depth = self._render()
+        pos, yaw = self.hand_pose()
+        proprio = np.array([*pos, yaw, self.finger_force()], np.float32)
+        return {"gray": gray, "depth": depth, "proprio": proprio}
+
+    def state(self) -> dict:
+        """Privileged state: what the scripted expert and the figures use."""
+        pos, yaw = self.hand_pose()
+        mpos, myaw = self.mushroom_pose()
+        fingers = [self._client.getJointState(self.hand, j)[0] for j in (0, 1)]
+        return {
+            "ee_pos": pos, "ee_yaw": yaw, "finger_force": self.finger_force(), "finger_opening": float(sum(fingers)),
+            "mushroom_pos": mpos, "mushroom_yaw": myaw, "rooted": self.rooted,
+            "stress": float(self.last_loads.sigma_vm), "peak_stress": self.peak_stress,
+            "params": self.mushroom_params,
+        }
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._rng = np.random.default_rng(seed) if seed is not None else self.np_random
+        if options and "rng" in options:
+            self._rng = options["rng"]
+        self.layout = sample_layout(self.config, self._rng)
+        self._build_scene(self.layout)
+        self.steps = 0
+        # Let the hand settle into its constraint and the spring into equilibrium.
+        for _ in range(self._substeps):
+            self._apply_root_spring()
+            self._client.stepSimulation()
+        self.start_height = self.mushroom_pose()[0][2]
+        return self._observation(), {"state": self.state()}
+
+    def step(self, action):
+        action = np.asarray(action, np.float64).reshape(ACTION_DIM)
+        self._drive_hand(action)
+        for _ in range(self._substeps):
+            if self.rooted:
+                self._apply_root_spring()
+            self._client.stepSimulation()
+        self.steps += 1
+        success = self.is_success()
+        terminated = success
+        truncated = self.steps >= self.config.max_steps
+        obs = self._observation()
+        return obs, float(success), terminated, truncated, {"state": self.state(), "success": success}
+
+    def is_success(self) -> bool:
+        """Outrooted, lifted `lift_height` above where it stood, and still in the fingers."""
+        if self.rooted:
+            return False
+        return self.mushroom_pose()[0][2] - self.start_height >= self.config.lift_height and self.held()
+
+    def close(self) -> None:
+        try:
+            self._client.disconnect()
+        except pb.error:
+            pass
