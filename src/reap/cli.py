@@ -17,8 +17,19 @@ def _ch4_generate(args) -> None:
 def _ch4_train(args) -> None:
     from reap.train.ch4 import train_variant
 
-    spec = json.loads(args.spec)
+    from reap.tune.ch4 import load_tuned
+    from reap.tune.space import apply_params
+
+    spec = apply_params(json.loads(args.spec), load_tuned(args.tuned))
     train_variant(args.variant, spec, args.random_data or [], args.expert_data, args.seed, args.out_dir)
+
+
+def _ch4_tune(args) -> None:
+    from reap.tune.ch4 import tune_variant
+
+    tune_variant(variant=args.variant, spec=json.loads(args.spec), space=json.loads(args.space),
+                 tune_cfg=json.loads(args.tune), random_paths=args.random_data or [], expert_paths=args.expert_data,
+                 out_yaml=args.out, summary_dir=args.summary_dir)
 
 
 def _ch4_evaluate(args) -> None:
@@ -81,7 +92,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--expert-data", nargs="+", required=True)
     p.add_argument("--seed", type=int, required=True)
     p.add_argument("--out-dir", required=True)
+    p.add_argument("--tuned", default=None, help="tuned.yaml whose best parameters override the spec")
     p.set_defaults(func=_ch4_train)
+
+    p = sub.add_parser("ch4-tune", help="Optuna study of one variant; writes tuned.yaml")
+    p.add_argument("--variant", required=True)
+    p.add_argument("--spec", required=True, help="the variant's resolved spec, as JSON")
+    p.add_argument("--space", required=True, help="search space, as JSON")
+    p.add_argument("--tune", required=True, help="tune settings (n_trials, seed, pruner, objective, storage), JSON")
+    p.add_argument("--random-data", nargs="*", default=[])
+    p.add_argument("--expert-data", nargs="+", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--summary-dir", required=True)
+    p.set_defaults(func=_ch4_tune)
 
     p = sub.add_parser("ch4-evaluate", help="success rate on the shared evaluation episodes")
     p.add_argument("--variant", required=True)

@@ -1,0 +1,1 @@
+"""Networks: the chapter-4 convolutional VAE with its behavioural-cloning head."""

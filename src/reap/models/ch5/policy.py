@@ -1,0 +1,216 @@
+"""The composed chapter-5 policy: encoder -> bottleneck -> action head, one interface for all.
+
+Whatever the variant, training calls ``loss(batch)`` and evaluation calls
+``act(obs_history)``; Fig 5.9 calls ``embed(images)``.  The head decides how many frames
+it reads and how many actions it returns (``obs_horizon``, ``action_horizon``,
+``exec_horizon``); the data loader cuts windows of exactly those lengths.
+
+Actions are learnt in normalised units (per-dimension mean/std of the training actions,
+kept as buffers so a checkpoint carries them); ``act`` returns environment units with the
+close trigger left continuous, for the evaluator to threshold.
+"""
+
+from __future__ import annotations
+
+import collections
+import statistics
+import time
+
+import numpy as np
+import torch
+from torch import nn
+
+
+class Ch5Policy(nn.Module):
+    def __init__(self, spec: dict, encoder: nn.Module, bottleneck: nn.Module, head: nn.Module):
+        super().__init__()
+        self.spec = spec
+        self.name = spec.get("name") or "custom"
+        self.image_shape = tuple(int(v) for v in spec["image_shape"])
+        self.action_dim = int(spec["action_dim"])
+        self.encoder, self.bottleneck, self.head = encoder, bottleneck, head
+        self.register_buffer("action_mean", torch.zeros(self.action_dim))
+        self.register_buffer("action_std", torch.ones(self.action_dim))
+        self.inference_seed = int(spec.get("seed", 0))
+        self._generator = torch.Generator().manual_seed(self.inference_seed)
+
+    # ------------------------------------------------------------------ horizons
+    @property
+    def obs_horizon(self) -> int:
+        return self.head.obs_horizon
+
+    @property
+    def action_horizon(self) -> int:
+        return self.head.action_horizon
+
+    @property
+    def exec_horizon(self) -> int:
+        return self.head.exec_horizon
+
+    # ------------------------------------------------------------------ set-up
+    def set_action_stats(self, mean, std) -> None:
+        """Per-dimension statistics used to normalise actions (act() undoes them)."""
+        self.action_mean.copy_(torch.as_tensor(np.asarray(mean, dtype=np.float32)))
+        self.action_std.copy_(torch.as_tensor(np.asarray(std, dtype=np.float32)))
+
+    def fit_action_bins(self, normalised_actions) -> None:
+        """BeT only: k-means bins on the normalised training actions, (N, A)."""
+        if not hasattr(self.head, "fit_bins"):
+            raise TypeError(f"{type(self.head).__name__} has no action bins")
+        self.head.fit_bins(normalised_actions)
+
+    @property
+    def needs_action_bins(self) -> bool:
+        return hasattr(self.head, "fit_bins")
+
+    def reset_rng(self, seed: int | None = None) -> None:
+        """Restart the sampling generator act() uses when none is passed in."""
+        self._generator = torch.Generator().manual_seed(self.inference_seed if seed is None else int(seed))
+
+    def trainable_parameters(self) -> list[nn.Parameter]:
+        return [p for p in self.parameters() if p.requires_grad]
+
+    def tags(self) -> dict[str, str]:
+        """Run tags for MLflow and table footnotes (which encoder weights were used)."""
+        pre = getattr(self.encoder, "pretrained", None)
+        return {"ch5_variant": self.name,
+                "ch5_encoder": self.spec["encoder"]["type"],
+                "ch5_bottleneck": self.spec["bottleneck"]["type"],
+                "ch5_head": self.spec["head"]["type"],
+                "encoder_pretrained": "n/a" if pre is None else str(bool(pre)).lower(),
+                "encoder_weights": str(getattr(self.encoder, "weights_source", ""))}
+
+    # ------------------------------------------------------------------ forward parts
+    def encode(self, images: torch.Tensor):
+        """(N, 3, H, W) -> (flat embedding (N, D), bottleneck loss, bottleneck parts)."""
+        z, aux, parts = self.bottleneck(self.encoder(images))
+        return z.flatten(1), aux, parts
+
+    def _encode_seq(self, obs: torch.Tensor):
+        b, t = obs.shape[:2]
+        emb, aux, parts = self.encode(obs.reshape(b * t, *obs.shape[2:]))
+        return emb.view(b, t, -1), aux, parts
+
+    def loss(self, batch: dict):
+        """batch: obs (B, T_obs, 3, H, W) in [0, 1], actions (B, T_act, A) normalised.
+
+        Returns (total loss, {part: float}); total = head loss + bottleneck loss.
+        """
+        obs, actions = batch["obs"], batch["actions"]
+        want_obs, want_act = (self.obs_horizon, *self.image_shape), (self.action_horizon, self.action_dim)
+        if tuple(obs.shape[1:]) != want_obs or tuple(actions.shape[1:]) != want_act:
+            raise ValueError(f"{self.name}: expected obs (B, {want_obs}) and actions (B, {want_act}),"
+                             f" got {tuple(obs.shape)} and {tuple(actions.shape)}")
+        emb, aux, parts = self._encode_seq(obs)
+        head_loss, head_parts = self.head.loss(emb, actions)
+        total = head_loss + aux
+        out = {k: float(v) for k, v in {**head_parts, **parts}.items()}
+        out["head"] = float(head_loss.detach())
+        out["bottleneck"] = float(aux.detach())
+        out["total"] = float(total.detach())
+        return total, out
+
+    @torch.no_grad()
+    def embed(self, images) -> torch.Tensor:
+        """(N, 3, H, W) images -> (N, D) embeddings as the action decoder sees them (eval mode)."""
+        was = self.training
+        self.eval()
+        try:
+            x = torch.as_tensor(images, dtype=torch.float32)
+            return self.encode(x)[0]
+        finally:
+            self.train(was)
+
+    # ------------------------------------------------------------------ acting
+    def _frames(self, obs_history) -> torch.Tensor:
+        """Frames (T, 3, H, W) float in [0, 1] from a frame, a list of frames or an array.
+
+        uint8 frames are scaled by 1/255; HWC frames (H, W, 3) are transposed.
+        """
+        if isinstance(obs_history, (list, tuple)):
+            obs_history = np.stack([np.asarray(f) for f in obs_history])
+        x = torch.as_tensor(np.asarray(obs_history))
+        if x.ndim == 3:
+            x = x[None]
+        c, h, w = self.image_shape
+        if x.ndim == 4 and tuple(x.shape[1:]) == (h, w, c):
+            x = x.permute(0, 3, 1, 2)
+        if x.ndim != 4 or tuple(x.shape[1:]) != self.image_shape:
+            raise ValueError(f"expected frames of shape {self.image_shape}, got {tuple(x.shape)}")
+        x = x.float().div(255.0) if x.dtype == torch.uint8 else x.float()
+        return x.contiguous()
+
+    def act(self, obs_history, generator: torch.Generator | None = None) -> np.ndarray:
+        """Most recent frames (oldest first) -> (exec_horizon, A) actions in env units.
+
+        Only the last ``obs_horizon`` frames are read; a shorter history (episode start) is
+        padded by repeating its first frame for heads that need a fixed number of frames.
+        Sampling heads draw from ``generator``, else from the policy's own seeded one.
+        """
+        frames = self._frames(obs_history)[-self.obs_horizon:]
+        if frames.shape[0] < self.obs_horizon and self.head.fixed_history:
+            pad = frames[:1].expand(self.obs_horizon - frames.shape[0], *frames.shape[1:])
+            frames = torch.cat([pad, frames])
+        was = self.training
+        self.eval()
+        try:
+            with torch.inference_mode():
+                emb = self.encode(frames)[0][None]  # (1, T, D)
+                a = self.head.predict(emb, generator or self._generator)[0]
+                a = a * self.action_std + self.action_mean
+        finally:
+            self.train(was)
+        return a.numpy().astype(np.float32)
+
+
+class RolloutAgent:
+    """Step-by-step wrapper for rollouts: keeps the frame history and the action queue.
+
+    ``step(frame)`` returns one action; for Diffusion Policy a new chunk is planned only
+    when the previous ``exec_horizon`` actions have been executed (16 predicted, 8 run).
+    """
+
+    def __init__(self, policy: Ch5Policy, seed: int | None = None):
+        self.policy = policy.eval()
+        self.seed = seed
+        self.reset()
+
+    def reset(self, seed: int | None = None) -> None:
+        self.frames = collections.deque(maxlen=self.policy.obs_horizon)
+        self.queue: collections.deque = collections.deque()
+        s = seed if seed is not None else self.seed
+        self.generator = torch.Generator().manual_seed(self.policy.inference_seed if s is None else int(s))
+
+    def step(self, frame) -> np.ndarray:
+        self.frames.append(np.asarray(frame))
+        if not self.queue:
+            self.queue.extend(self.policy.act(list(self.frames), self.generator))
+        return self.queue.popleft()
+
+
+def count_parameters(policy: Ch5Policy) -> dict[str, int]:
+    """Parameters per part; ``codebook`` counts the VQ codes (buffers, updated by EMA)."""
+    n = {part: sum(p.numel() for p in getattr(policy, part).parameters())
+         for part in ("encoder", "bottleneck", "head")}
+    n["codebook"] = int(policy.bottleneck.codebook.numel()) if hasattr(policy.bottleneck, "codebook") else 0
+    n["total"] = n["encoder"] + n["bottleneck"] + n["head"]
+    n["trainable"] = sum(p.numel() for p in policy.trainable_parameters())
+    return n
+
+
+def inference_latency_ms(policy: Ch5Policy, repeats: int = 20, warmup: int = 3, seed: int = 0) -> float:
+    """Median wall time of one act() call at batch 1 (one planning step), in ms.
+
+    Thread count is the caller's business (torch.set_num_threads), so that the figure
+    is reported for a stated setting.
+    """
+    g = torch.Generator().manual_seed(seed)
+    frames = torch.rand((policy.obs_horizon, *policy.image_shape), generator=g).numpy()
+    for _ in range(warmup):
+        policy.act(frames, g)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        policy.act(frames, g)
+        times.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(times)

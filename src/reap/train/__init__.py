@@ -1,0 +1,1 @@
+"""Training procedures, one module per chapter."""
