@@ -1,9 +1,9 @@
 """Demonstration shards in the robomimic HDF5 layout.
 
-    data/                      attrs: total, env_args (JSON), kind
-      demo_0/                  attrs: num_samples, success, episode_seed
+    data/                      attrs: total, env_args (JSON), kind (+ a chapter's own)
+      demo_0/                  attrs: num_samples, success, episode_seed (+ a chapter's own)
         obs/<key>              (T, ...) one array per observation key
-        actions (T, 8)  rewards (T,)  dones (T,)
+        actions (T, A)  rewards (T,)  dones (T,)      A = 8 in chapter 4, 5 in chapter 5
 
 Shards are written to a temporary file beside the target and renamed into place, so an
 interrupted job never leaves a file that looks complete.  Readers validate every shard
@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import Iterable
 
 import h5py
 import numpy as np
@@ -31,8 +32,15 @@ class DatasetError(RuntimeError):
         self.reason = reason
 
 
-def write_shard(path: str | os.PathLike, episodes: list[dict], env_args: dict, kind: str) -> None:
-    """Write episodes (dicts of obs/actions/rewards/dones/success/episode_seed) atomically."""
+def write_shard(path: str | os.PathLike, episodes: Iterable[dict], env_args: dict, kind: str,
+                attrs: dict | None = None) -> None:
+    """Write episodes (dicts of obs/actions/rewards/dones/success/episode_seed) atomically.
+
+    `episodes` may be any iterable: a generator keeps one episode in memory at a time.
+    An episode's optional "attrs" dict and the shard-level `attrs` become HDF5 attributes
+    of its demo group and of `data` (numbers, strings or bools); `attrs` is read after
+    the last episode, so a generator may still fill it in.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -51,15 +59,22 @@ def write_shard(path: str | os.PathLike, episodes: list[dict], env_args: dict, k
             demo.attrs["num_samples"] = n
             demo.attrs["success"] = bool(episode["success"])
             demo.attrs["episode_seed"] = json.dumps(episode["episode_seed"])
+            for key, value in episode.get("attrs", {}).items():
+                demo.attrs[key] = value
             total += n
         data.attrs["total"] = total
         data.attrs["env_args"] = json.dumps(env_args, sort_keys=True)
         data.attrs["kind"] = kind
+        for key, value in (attrs or {}).items():
+            data.attrs[key] = value
     os.replace(tmp, path)
 
 
-def check_shard(path: str | os.PathLike) -> None:
-    """Raise DatasetError naming `path` unless it is a complete, consistent shard."""
+def check_shard(path: str | os.PathLike, required_obs: tuple[str, ...] = REQUIRED_OBS, action_dim: int = 8) -> None:
+    """Raise DatasetError naming `path` unless it is a complete, consistent shard.
+
+    The defaults check chapter 4's layout; other chapters name their own keys and width.
+    """
     path = Path(path)
     if not path.is_file():
         raise DatasetError(path, "file does not exist")
@@ -74,13 +89,14 @@ def check_shard(path: str | os.PathLike) -> None:
             total = 0
             for name, demo in data.items():
                 n = len(demo["actions"])
-                for key in REQUIRED_OBS:
+                for key in required_obs:
                     if f"obs/{key}" not in demo:
                         raise DatasetError(path, f"{name} has no obs/{key}")
                     if len(demo[f"obs/{key}"]) != n:
                         raise DatasetError(path, f"{name}: obs/{key} has {len(demo[f'obs/{key}'])} rows, actions {n}")
-                if demo["actions"].shape[1:] != (8,):
-                    raise DatasetError(path, f"{name}: actions have shape {demo['actions'].shape}, expected (T, 8)")
+                if demo["actions"].shape[1:] != (action_dim,):
+                    raise DatasetError(path, f"{name}: actions have shape {demo['actions'].shape}, "
+                                             f"expected (T, {action_dim})")
                 total += n
             if total != int(data.attrs["total"]):
                 raise DatasetError(path, f"samples add up to {total}, 'total' says {int(data.attrs['total'])}")
@@ -90,9 +106,13 @@ def check_shard(path: str | os.PathLike) -> None:
         raise DatasetError(path, f"unreadable HDF5 ({error})") from error
 
 
-def read_episodes(path: str | os.PathLike, keys: tuple[str, ...] = ("gray", "depth")) -> list[dict]:
-    """All episodes of one shard: obs arrays for `keys`, actions and attributes."""
-    check_shard(path)
+def read_episodes(path: str | os.PathLike, keys: tuple[str, ...] = ("gray", "depth"),
+                  required_obs: tuple[str, ...] = REQUIRED_OBS, action_dim: int = 8) -> list[dict]:
+    """All episodes of one shard: obs arrays for `keys`, actions and attributes.
+
+    "attrs" holds every attribute of the demo group (those named above included).
+    """
+    check_shard(path, required_obs=required_obs, action_dim=action_dim)
     episodes = []
     with h5py.File(path, "r") as handle:
         data = handle["data"]
@@ -103,8 +123,14 @@ def read_episodes(path: str | os.PathLike, keys: tuple[str, ...] = ("gray", "dep
                 "actions": demo["actions"][()],
                 "success": bool(demo.attrs["success"]),
                 "episode_seed": json.loads(demo.attrs["episode_seed"]),
+                "attrs": {k: _plain(v) for k, v in demo.attrs.items()},
             })
     return episodes
+
+
+def _plain(value):
+    """An HDF5 attribute as a plain Python value."""
+    return value.item() if isinstance(value, np.generic) else value
 
 
 def load_images_actions(paths: list[str], obs_key: str) -> dict:

@@ -10,24 +10,40 @@ import numpy as np
 from reap.envs.mushroom_pick import EnvConfig, MushroomPickEnv
 from reap.seeding import episode_rng
 
-# A controller maps (observation, privileged state) to an 8-D action.
+# A controller maps (observation, privileged state) to an action (8-D in chapter 4).
 Controller = Callable[[dict, dict], np.ndarray]
 
+# What run_episode records by default: chapter 4's images (from the observation) and
+# low-dimensional trace (from the privileged state).
+CH4_OBS_KEYS = ("gray", "depth")
+CH4_STATE_KEYS = ("ee_pos", "ee_yaw", "finger_force", "mushroom_pos")
 
-def run_episode(env: MushroomPickEnv, controller: Controller, rng: np.random.Generator, record_images: bool = True) -> dict:
+
+def _ch4_outcome(env) -> dict:
+    return {"detached": not env.rooted, "peak_stress": float(env.peak_stress)}
+
+
+def run_episode(env, controller: Controller, rng: np.random.Generator, record_images: bool = True, *,
+                reset_options: dict | None = None, obs_keys: tuple[str, ...] = CH4_OBS_KEYS,
+                state_keys: tuple[str, ...] = CH4_STATE_KEYS,
+                outcome: Callable[[object], dict] = _ch4_outcome) -> dict:
     """Roll one episode; return per-step observations, actions, the trace and the outcome.
 
     Observation t is paired with the action taken at t (the robomimic convention).
+    `obs_keys` are recorded from the observation (kept in their dtype; skipped when
+    `record_images` is false), `state_keys` from the privileged state (as float32);
+    `reset_options` are passed to env.reset beside the generator, and `outcome(env)`
+    adds the environment's own end-of-episode facts.  The defaults are chapter 4's.
     """
-    obs, info = env.reset(options={"rng": rng})
-    images = {"gray": [], "depth": []}
-    lowdim = {"ee_pos": [], "ee_yaw": [], "finger_force": [], "mushroom_pos": []}
+    obs, info = env.reset(options={**(reset_options or {}), "rng": rng})
+    images = {key: [] for key in obs_keys}
+    lowdim = {key: [] for key in state_keys}
     actions, rewards, dones, act_seconds = [], [], [], []
     state, success = info["state"], False
     while True:
         if record_images:
-            images["gray"].append(obs["gray"])
-            images["depth"].append(obs["depth"])
+            for key in obs_keys:
+                images[key].append(obs[key])
         for key in lowdim:
             lowdim[key].append(state[key])
         started = time.perf_counter()
@@ -42,7 +58,7 @@ def run_episode(env: MushroomPickEnv, controller: Controller, rng: np.random.Gen
             break
     episode_obs = {k: np.asarray(v, np.float32) for k, v in lowdim.items()}
     if record_images:
-        episode_obs.update({k: np.asarray(v, np.uint8) for k, v in images.items()})
+        episode_obs.update({k: np.asarray(v) for k, v in images.items()})
     return {
         "obs": episode_obs,
         "actions": np.asarray(actions, np.float32),
@@ -51,8 +67,8 @@ def run_episode(env: MushroomPickEnv, controller: Controller, rng: np.random.Gen
         "success": bool(success),
         "steps": len(actions),
         "act_seconds": np.asarray(act_seconds),
-        "detached": not env.rooted,
-        "peak_stress": float(env.peak_stress),
+        "final_state": state,
+        **outcome(env),
     }
 
 
