@@ -54,7 +54,8 @@ class VectorQuantizerEMA(nn.Module):
     Initialisation ``init="data"`` copies randomly chosen encoder vectors of the first
     training batch into the codebook (seeded by ``seed``), so no code starts far from the
     data and dies; ``init="normal"`` keeps the N(0, 1) draw.  Counts start at one, so a
-    code that is never assigned stays where it is instead of drifting to zero.
+    code that goes unassigned keeps its place (b_k = m_k / N_k, both decaying alike) rather
+    than being pulled toward zero at once; it only shrinks once its count nears eps.
     """
 
     def __init__(self, in_channels: int, codebook_size: int = 128, code_dim: int = 10,

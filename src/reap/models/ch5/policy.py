@@ -65,7 +65,8 @@ class Ch5Policy(nn.Module):
 
     def reset_rng(self, seed: int | None = None) -> None:
         """Restart the sampling generator act() uses when none is passed in."""
-        self._generator = torch.Generator().manual_seed(self.inference_seed if seed is None else int(seed))
+        seed = self.inference_seed if seed is None else int(seed)
+        self._generator = torch.Generator().manual_seed(seed)
 
     def trainable_parameters(self) -> list[nn.Parameter]:
         return [p for p in self.parameters() if p.requires_grad]
@@ -86,22 +87,45 @@ class Ch5Policy(nn.Module):
         z, aux, parts = self.bottleneck(self.encoder(images))
         return z.flatten(1), aux, parts
 
-    def _encode_seq(self, obs: torch.Tensor):
+    @torch.no_grad()
+    def precompute_features(self, images, batch_size: int = 256) -> torch.Tensor:
+        """Frozen encoders only: (N, 3, H, W) -> encoder feature maps, computed once.
+
+        A frozen encoder's output never changes, so training can read cached features
+        (batch key ``features``) instead of running ResNet18 on every frame of every epoch.
+        """
+        if not getattr(self.encoder, "frozen", False):
+            raise TypeError("features can only be cached for a frozen encoder")
+        x = torch.as_tensor(images, dtype=torch.float32)
+        return torch.cat([self.encoder(x[i:i + batch_size]) for i in range(0, len(x), batch_size)])
+
+    def _encode_seq(self, obs: torch.Tensor, features: bool = False):
         b, t = obs.shape[:2]
-        emb, aux, parts = self.encode(obs.reshape(b * t, *obs.shape[2:]))
+        flat = obs.reshape(b * t, *obs.shape[2:])
+        if features:
+            z, aux, parts = self.bottleneck(flat)
+            emb = z.flatten(1)
+        else:
+            emb, aux, parts = self.encode(flat)
         return emb.view(b, t, -1), aux, parts
 
     def loss(self, batch: dict):
         """batch: obs (B, T_obs, 3, H, W) in [0, 1], actions (B, T_act, A) normalised.
 
-        Returns (total loss, {part: float}); total = head loss + bottleneck loss.
+        For a frozen encoder, ``features`` (B, T_obs, C, h, w) from precompute_features
+        may replace ``obs``.  Returns (total loss, {part: float}), total = head + bottleneck.
         """
-        obs, actions = batch["obs"], batch["actions"]
-        want_obs, want_act = (self.obs_horizon, *self.image_shape), (self.action_horizon, self.action_dim)
+        actions = batch["actions"]
+        use_features = "features" in batch
+        if use_features and not getattr(self.encoder, "frozen", False):
+            raise ValueError(f"{self.name}: cached features need a frozen encoder")
+        obs = batch["features"] if use_features else batch["obs"]
+        want_act = (self.action_horizon, self.action_dim)
+        want_obs = (self.obs_horizon, *(obs.shape[2:] if use_features else self.image_shape))
         if tuple(obs.shape[1:]) != want_obs or tuple(actions.shape[1:]) != want_act:
             raise ValueError(f"{self.name}: expected obs (B, {want_obs}) and actions (B, {want_act}),"
                              f" got {tuple(obs.shape)} and {tuple(actions.shape)}")
-        emb, aux, parts = self._encode_seq(obs)
+        emb, aux, parts = self._encode_seq(obs, use_features)
         head_loss, head_parts = self.head.loss(emb, actions)
         total = head_loss + aux
         out = {k: float(v) for k, v in {**head_parts, **parts}.items()}
@@ -111,13 +135,19 @@ class Ch5Policy(nn.Module):
         return total, out
 
     @torch.no_grad()
-    def embed(self, images) -> torch.Tensor:
-        """(N, 3, H, W) images -> (N, D) embeddings as the action decoder sees them (eval mode)."""
+    def embed(self, images, batch_size: int = 512) -> torch.Tensor:
+        """(N, 3, H, W) images -> (N, D) embeddings as the action decoder sees them.
+
+        Run in eval mode (VQ codes without EMA updates, the VE mean), in batches; images
+        are taken as act() takes frames (float in [0, 1] or uint8, CHW or HWC).
+        """
+        x = self._frames(images)
         was = self.training
         self.eval()
         try:
-            x = torch.as_tensor(images, dtype=torch.float32)
-            return self.encode(x)[0]
+            dev = self.action_mean.device
+            return torch.cat([self.encode(x[i:i + batch_size].to(dev))[0].cpu()
+                              for i in range(0, len(x), batch_size)])
         finally:
             self.train(was)
 
@@ -147,7 +177,7 @@ class Ch5Policy(nn.Module):
         padded by repeating its first frame for heads that need a fixed number of frames.
         Sampling heads draw from ``generator``, else from the policy's own seeded one.
         """
-        frames = self._frames(obs_history)[-self.obs_horizon:]
+        frames = self._frames(obs_history)[-self.obs_horizon:].to(self.action_mean.device)
         if frames.shape[0] < self.obs_horizon and self.head.fixed_history:
             pad = frames[:1].expand(self.obs_horizon - frames.shape[0], *frames.shape[1:])
             frames = torch.cat([pad, frames])
@@ -160,7 +190,7 @@ class Ch5Policy(nn.Module):
                 a = a * self.action_std + self.action_mean
         finally:
             self.train(was)
-        return a.numpy().astype(np.float32)
+        return a.cpu().numpy().astype(np.float32)
 
 
 class RolloutAgent:
@@ -179,7 +209,8 @@ class RolloutAgent:
         self.frames = collections.deque(maxlen=self.policy.obs_horizon)
         self.queue: collections.deque = collections.deque()
         s = seed if seed is not None else self.seed
-        self.generator = torch.Generator().manual_seed(self.policy.inference_seed if s is None else int(s))
+        s = self.policy.inference_seed if s is None else int(s)
+        self.generator = torch.Generator().manual_seed(s)
 
     def step(self, frame) -> np.ndarray:
         self.frames.append(np.asarray(frame))
@@ -192,7 +223,8 @@ def count_parameters(policy: Ch5Policy) -> dict[str, int]:
     """Parameters per part; ``codebook`` counts the VQ codes (buffers, updated by EMA)."""
     n = {part: sum(p.numel() for p in getattr(policy, part).parameters())
          for part in ("encoder", "bottleneck", "head")}
-    n["codebook"] = int(policy.bottleneck.codebook.numel()) if hasattr(policy.bottleneck, "codebook") else 0
+    codebook = getattr(policy.bottleneck, "codebook", None)
+    n["codebook"] = 0 if codebook is None else int(codebook.numel())
     n["total"] = n["encoder"] + n["bottleneck"] + n["head"]
     n["trainable"] = sum(p.numel() for p in policy.trainable_parameters())
     return n

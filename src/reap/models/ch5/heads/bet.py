@@ -167,7 +167,8 @@ class BeTHead(ActionHead):
         idx, offset = self.encode_actions(actions)
         logits, offsets = self._logits_offsets(emb)
         cls = focal_loss(logits, idx, self.focal_gamma)
-        chosen = offsets.gather(-2, idx[..., None, None].expand(*idx.shape, 1, self.action_dim)).squeeze(-2)
+        pick = idx[..., None, None].expand(*idx.shape, 1, self.action_dim)
+        chosen = offsets.gather(-2, pick).squeeze(-2)
         off = F.mse_loss(chosen, offset)
         total = cls + self.offset_loss_scale * off
         return total, {"bet_class": cls.detach(), "bet_offset": off.detach()}
@@ -178,8 +179,9 @@ class BeTHead(ActionHead):
         logits, offsets = logits[:, -1], offsets[:, -1]  # (B, K), (B, K, A)
         if self.sample:
             probs = F.softmax(logits / self.temperature, dim=-1)
-            idx = torch.multinomial(probs, 1, generator=generator).squeeze(1)
+            # sampled on the CPU, where the generator lives, whatever device the model is on
+            idx = torch.multinomial(probs.cpu(), 1, generator=generator).squeeze(1).to(logits.device)
         else:
             idx = logits.argmax(-1)
-        a = self.bin_centres[idx] + offsets[torch.arange(idx.shape[0]), idx]
+        a = self.bin_centres[idx] + offsets[torch.arange(idx.shape[0], device=idx.device), idx]
         return a.unsqueeze(1)
