@@ -1,0 +1,1 @@
+"""Subcommands of `reap`, one module per chapter."""
