@@ -211,7 +211,7 @@ def test_diffusion_head_overfits_a_tiny_problem():
     actions = (torch.randn(4, 1, 5) + ramp * torch.randn(4, 1, 5)).clamp(-2, 2)
     opt = torch.optim.Adam(head.parameters(), lr=3e-3)
     before = _fixed_draw_loss(head, emb, actions)
-    for _ in range(60):
+    for _ in range(100):
         opt.zero_grad()
         loss, parts = head.loss(emb, actions)
         loss.backward()

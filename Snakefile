@@ -1,0 +1,26 @@
+# reap: reproduce the thesis's tables and figures.  See README.md.
+#   snakemake --cores all                              default profile
+#   snakemake --configfile config/smoke.yaml           tiny sizes, minutes
+#   snakemake --configfile config/paper.yaml           thesis scale
+
+from snakemake.utils import min_version
+
+min_version("9.0")
+
+
+configfile: "config/config.yaml"
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/data.smk"
+include: "workflow/rules/train.smk"
+include: "workflow/rules/evaluate.smk"
+include: "workflow/rules/report.smk"
+
+
+rule all:
+    input:
+        CH4_TABLES,
+        CH4_FIGURES,
+        REPORT,
+    default_target: True

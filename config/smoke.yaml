@@ -1,0 +1,69 @@
+# Smoke profile: the whole DAG (every rule, every variant, three seeds) with tiny sizes,
+# for tests and CI. Meant to finish in minutes on 2 CPU cores; its numbers mean nothing.
+#   snakemake --configfile config/smoke.yaml
+
+mlflow:
+  # null: sqlite:///results/mlflow.db (MLFLOW_TRACKING_URI, when set, wins).
+  tracking_uri: null
+
+# Training seeds: every variant is trained and evaluated once per seed.
+seeds: [0, 1, 2]
+
+ch4:
+  data:
+    seed: 1000            # base seed of data generation; shard seeds derive from it
+    expert_episodes: 6    # per randomisation (partial, full), split over the shards
+    random_episodes: 6    # Ornstein-Uhlenbeck trajectories, per randomisation
+    shards: 2             # HDF5 files (parallel jobs) per randomisation and kind
+    max_steps: 200
+  train:
+    batch_size: 64
+    lr: 1.0e-3
+    latent_dim: 32
+    kl_weight: 1.0
+    hidden: [256, 256]
+    epochs:
+      random_vae: 1       # stage 1 (random_expert variants only)
+      expert_vae: 1       # stage 2
+      joint: 2            # stage 3: encoder + BC head on L_BC
+    threads: 1
+  eval:
+    episodes: 4           # rollouts per trained model (thesis: 50)
+    episode_seed: 12345   # the same evaluation episodes for every variant
+    max_steps: 200
+  figure:                 # Fig 4.5: this agent beside the expert, first evaluation episode
+    variant: random_expert-partial-gray
+    seed: 0
+  variants:
+    expert_only-partial-gray:
+      approach: expert_only
+      randomisation: partial
+      observation: gray
+    expert_only-full-gray:
+      approach: expert_only
+      randomisation: full
+      observation: gray
+    random_expert-partial-gray:
+      approach: random_expert
+      randomisation: partial
+      observation: gray
+    random_expert-full-gray:
+      approach: random_expert
+      randomisation: full
+      observation: gray
+    expert_only-partial-depth:
+      approach: expert_only
+      randomisation: partial
+      observation: depth
+    expert_only-full-depth:
+      approach: expert_only
+      randomisation: full
+      observation: depth
+    random_expert-partial-depth:
+      approach: random_expert
+      randomisation: partial
+      observation: depth
+    random_expert-full-depth:
+      approach: random_expert
+      randomisation: full
+      observation: depth

@@ -1,0 +1,56 @@
+"""Shared test helpers: where the repository is, and how to run Snakemake on it."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SCHEMA = REPO / "workflow" / "schemas" / "config.schema.yaml"
+PROFILES = {
+    "smoke": REPO / "config" / "smoke.yaml",
+    "default": REPO / "config" / "config.yaml",
+    "paper": REPO / "config" / "paper.yaml",
+}
+
+
+def tool_env(path_prefix: str | os.PathLike | None = None) -> dict[str, str]:
+    """Environment in which `snakemake` and `reap` resolve to this interpreter's install
+    (or first to ``path_prefix``, e.g. a stand-in `reap`)."""
+    env = dict(os.environ)
+    dirs = [str(Path(sys.executable).parent)]
+    if path_prefix is not None:
+        dirs.insert(0, str(path_prefix))
+    env["PATH"] = os.pathsep.join(dirs + [env.get("PATH", "")])
+    env.pop("MLFLOW_TRACKING_URI", None)
+    return env
+
+
+def run_snakemake(
+    *args: str, cwd: Path = REPO, timeout: float = 600, path_prefix: str | os.PathLike | None = None
+) -> subprocess.CompletedProcess:
+    """Run snakemake; the result's .stdout holds stdout and stderr together."""
+    return subprocess.run(
+        [sys.executable, "-m", "snakemake", *args],
+        cwd=cwd,
+        env=tool_env(path_prefix),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        stdin=subprocess.DEVNULL,
+        text=True,
+        timeout=timeout,
+    )
+
+
+@pytest.fixture(scope="session")
+def repo() -> Path:
+    return REPO
+
+
+@pytest.fixture
+def snakemake():
+    return run_snakemake

@@ -1,0 +1,214 @@
+"""Config profiles and their validation: unknown or ill-typed keys fail with the key's path."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+import yaml
+
+from conftest import PROFILES, SCHEMA
+from reap.config import (
+    ConfigError,
+    ch4_datasets,
+    ch4_shard_episodes,
+    ch4_shard_seed,
+    ch4_variant_spec,
+    load_and_validate,
+    split_evenly,
+)
+
+# The only leaves allowed to differ between profiles: sizes (and the threads to run them).
+SIZE_KEYS = {
+    "ch4.data.expert_episodes",
+    "ch4.data.random_episodes",
+    "ch4.data.shards",
+    "ch4.train.epochs.random_vae",
+    "ch4.train.epochs.expert_vae",
+    "ch4.train.epochs.joint",
+    "ch4.train.threads",
+    "ch4.eval.episodes",
+}
+
+
+def load(name: str) -> dict:
+    return yaml.safe_load(PROFILES[name].read_text())
+
+
+def leaves(tree, prefix=""):
+    if isinstance(tree, dict):
+        for key, value in tree.items():
+            yield from leaves(value, f"{prefix}.{key}" if prefix else str(key))
+    else:
+        yield prefix, tree
+
+
+def errors_of(config) -> list[str]:
+    with pytest.raises(ConfigError) as info:
+        load_and_validate(config, SCHEMA)
+    return info.value.errors
+
+
+@pytest.mark.parametrize("name", sorted(PROFILES))
+def test_profiles_are_valid(name):
+    config = load_and_validate(load(name), SCHEMA)
+    assert len(config["ch4"]["variants"]) == 8
+    assert config["seeds"] == [0, 1, 2]
+
+
+def test_profiles_differ_only_in_sizes():
+    default = dict(leaves(load("default")))
+    for name in ("smoke", "paper"):
+        other = dict(leaves(load(name)))
+        assert other.keys() == default.keys(), name
+        differing = {k for k in default if default[k] != other[k]}
+        assert differing <= SIZE_KEYS, (name, differing - SIZE_KEYS)
+
+
+def test_profile_sizes_grow():
+    smoke, default, paper = (load(n)["ch4"] for n in ("smoke", "default", "paper"))
+    for key in ("expert_episodes", "random_episodes"):
+        assert smoke["data"][key] < default["data"][key] < paper["data"][key]
+    assert smoke["eval"]["episodes"] < default["eval"]["episodes"] < paper["eval"]["episodes"] == 50
+
+
+def test_every_variant_combination_present():
+    combos = {
+        (v["approach"], v["randomisation"], v["observation"]) for v in load("default")["ch4"]["variants"].values()
+    }
+    assert len(combos) == 8
+
+
+def test_unknown_key_names_its_path():
+    config = load("smoke")
+    config["ch4"]["trian"] = {"lr": 0.1}
+    config["ch4"]["train"]["epochs"]["jiont"] = 3
+    errors = errors_of(config)
+    assert "ch4.trian: unknown key" in errors
+    assert "ch4.train.epochs.jiont: unknown key" in errors
+
+
+def test_wrong_type_names_its_path():
+    config = load("smoke")
+    config["ch4"]["train"]["lr"] = "abc"
+    config["seeds"] = [0, "one"]
+    errors = errors_of(config)
+    assert "ch4.train.lr: 'abc' is not of type 'number'" in errors
+    assert "seeds[1]: 'one' is not of type 'integer'" in errors
+
+
+def test_missing_key_and_bad_enum():
+    config = load("smoke")
+    del config["ch4"]["eval"]["episodes"]
+    config["ch4"]["variants"]["expert_only-full-gray"]["approach"] = "random_only"
+    errors = errors_of(config)
+    assert "ch4.eval.episodes: required key is missing" in errors
+    assert any(e.startswith("ch4.variants.expert_only-full-gray.approach: 'random_only' is not one of") for e in errors)
+
+
+def test_minimums():
+    config = load("smoke")
+    config["ch4"]["eval"]["episodes"] = 0
+    config["ch4"]["train"]["lr"] = 0
+    errors = errors_of(config)
+    assert any(e.startswith("ch4.eval.episodes: 0 is less than the minimum") for e in errors)
+    assert any(e.startswith("ch4.train.lr:") for e in errors)
+
+
+def test_variant_override_is_checked_too():
+    config = load("smoke")
+    config["ch4"]["variants"]["expert_only-full-gray"]["train"] = {"latent_dim": "big", "dropout": 0.1}
+    errors = errors_of(config)
+    assert "ch4.variants.expert_only-full-gray.train.latent_dim: 'big' is not of type 'integer'" in errors
+    assert "ch4.variants.expert_only-full-gray.train.dropout: unknown key" in errors
+
+
+def test_cross_key_checks():
+    config = load("smoke")
+    config["ch4"]["figure"]["variant"] = "nope"
+    config["ch4"]["data"]["shards"] = 10
+    config["ch4"]["variants"]["expert_only-full-gray"]["randomisation"] = "partial"
+    errors = errors_of(config)
+    assert "ch4.figure.variant: 'nope' is not a key of ch4.variants" in errors
+    assert any(e.startswith("ch4.data.shards: 10 shards but only 6 expert episodes") for e in errors)
+    assert "ch4.variants.expert_only-full-gray.randomisation: 'partial' contradicts the variant name" in errors
+
+
+def test_error_message_lists_every_problem():
+    config = load("smoke")
+    config["ch4"]["trian"] = 1
+    config["ch4"]["train"]["lr"] = "abc"
+    with pytest.raises(ConfigError, match=r"(?s)ch4\.train\.lr: .*ch4\.trian: unknown key"):
+        load_and_validate(config, SCHEMA)
+
+
+def test_validation_does_not_mutate_input():
+    config = load("smoke")
+    before = copy.deepcopy(config)
+    load_and_validate(config, SCHEMA)
+    assert config == before
+
+
+def test_variant_spec():
+    config = load_and_validate(load("smoke"), SCHEMA)
+    spec = ch4_variant_spec(config, "expert_only-full-depth")
+    assert spec == {
+        "observation": "depth",
+        "pretrain_random": False,
+        "randomisation": "full",
+        "train": config["ch4"]["train"],
+    }
+    assert ch4_variant_spec(config, "random_expert-partial-gray")["pretrain_random"] is True
+
+
+def test_variant_override_changes_only_that_variant():
+    config = load("smoke")
+    before = {v: ch4_variant_spec(config, v) for v in config["ch4"]["variants"]}
+    config["ch4"]["variants"]["random_expert-full-gray"]["train"] = {"epochs": {"joint": 7}}
+    config = load_and_validate(config, SCHEMA)
+    after = {v: ch4_variant_spec(config, v) for v in config["ch4"]["variants"]}
+    changed = {v for v in before if before[v] != after[v]}
+    assert changed == {"random_expert-full-gray"}
+    epochs = after["random_expert-full-gray"]["train"]["epochs"]
+    assert epochs["joint"] == 7 and epochs["expert_vae"] == before["random_expert-full-gray"]["train"]["epochs"]["expert_vae"]
+
+
+def test_shards():
+    assert split_evenly(10, 4) == [3, 3, 2, 2]
+    assert sum(split_evenly(500, 20)) == 500
+    config = load("default")
+    n = config["ch4"]["data"]["shards"]
+    assert sum(ch4_shard_episodes(config, "expert", i) for i in range(n)) == config["ch4"]["data"]["expert_episodes"]
+    seeds = {
+        ch4_shard_seed(config, r, k, i) for r in ("partial", "full") for k in ("expert", "random") for i in range(n)
+    }
+    assert len(seeds) == 4 * n  # independent streams
+    assert ch4_shard_seed(config, "full", "random", 1) == ch4_shard_seed(load("default"), "full", "random", 1)
+    assert all(0 <= s < 2**31 for s in seeds)
+
+
+def test_command_line_strings_are_coerced_where_they_parse():
+    config = load("smoke")
+    config["ch4"]["eval"]["episodes"] = "2"
+    config["ch4"]["train"]["lr"] = "1e-3"
+    config["ch4"]["train"]["hidden"] = ["64", "32"]
+    config["seeds"] = ["0", "1", "2"]
+    config["ch4"]["variants"]["expert_only-full-gray"]["train"] = {"epochs": {"joint": "3"}}
+    out = load_and_validate(config, SCHEMA)
+    assert out["ch4"]["eval"]["episodes"] == 2 and out["ch4"]["train"]["lr"] == 1e-3
+    assert out["ch4"]["train"]["hidden"] == [64, 32] and out["seeds"] == [0, 1, 2]
+    assert out["ch4"]["variants"]["expert_only-full-gray"]["train"]["epochs"]["joint"] == 3
+    assert out["mlflow"]["tracking_uri"] is None
+    config["ch4"]["eval"]["episodes"] = "2.5"
+    assert "ch4.eval.episodes: '2.5' is not of type 'integer'" in errors_of(config)
+
+
+def test_datasets_needed():
+    config = load("smoke")
+    assert ch4_datasets(config) == [
+        ("partial", "expert"), ("partial", "random"), ("full", "expert"), ("full", "random")
+    ]
+    config["ch4"]["variants"] = {
+        k: v for k, v in config["ch4"]["variants"].items() if not k.startswith("random_expert-full")
+    }
+    assert ("full", "random") not in ch4_datasets(config) and ("full", "expert") in ch4_datasets(config)

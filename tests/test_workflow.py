@@ -1,0 +1,324 @@
+"""The Snakemake workflow: lint, dry-runs of every profile, parse-time config validation,
+and the full DAG wired against a stand-in `reap` CLI (fast; no simulation or training)."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+import yaml
+
+from conftest import PROFILES, REPO, run_snakemake
+
+N_VARIANTS, N_SEEDS = 8, 3
+
+
+def job_counts(output: str) -> dict[str, int]:
+    """The 'Job stats' table of a Snakemake run as {rule: count}."""
+    counts: dict[str, int] = {}
+    block = output.split("Job stats:", 1)[1]
+    for line in block.splitlines()[3:]:
+        m = re.match(r"^(\S+)\s+(\d+)$", line.strip())
+        if not m:
+            break
+        counts[m.group(1)] = int(m.group(2))
+    return counts
+
+
+def copy_workflow(dst: Path) -> Path:
+    """A copy of everything the workflow needs, so runs do not touch the checkout's results/."""
+    ignore = shutil.ignore_patterns("__pycache__", "*.egg-info", ".snakemake", "results")
+    for name in ("Snakefile", "workflow", "config", "src", "environment.lock", "pyproject.toml"):
+        src = REPO / name
+        if src.is_dir():
+            shutil.copytree(src, dst / name, ignore=ignore)
+        else:
+            shutil.copy2(src, dst / name)
+    return dst
+
+
+def test_lint():
+    result = run_snakemake("--lint")
+    assert result.returncode == 0, result.stdout
+    assert "good condition" in result.stdout, result.stdout
+
+
+@pytest.mark.parametrize("profile", sorted(PROFILES))
+def test_dry_run(profile):
+    args = ["-n"] if profile == "default" else ["-n", "--configfile", str(PROFILES[profile])]
+    result = run_snakemake(*args)
+    assert result.returncode == 0, result.stdout
+    counts = job_counts(result.stdout)
+    shards = yaml.safe_load(PROFILES[profile].read_text())["ch4"]["data"]["shards"]
+    assert counts["ch4_generate"] == 2 * 2 * shards  # {partial, full} x {expert, random}
+    assert counts["ch4_train"] == counts["ch4_evaluate"] == N_VARIANTS * N_SEEDS
+    for rule in ("ch4_expert_trace", "ch4_table", "ch4_figure", "report", "all"):
+        assert counts[rule] == 1, (rule, counts)
+
+
+@pytest.mark.parametrize(
+    "bad, expected",
+    [
+        ({"ch4": {"trian": {"lr": 0.1}}}, ["ch4.trian: unknown key"]),
+        ({"ch4": {"train": {"lr": "abc"}}}, ["ch4.train.lr: 'abc' is not of type 'number'"]),
+        (
+            {"seeds": [0, 1, 2], "ch4": {"eval": {"episodes": "many"}, "data": {"shard": 2}}},
+            ["ch4.eval.episodes: 'many' is not of type 'integer'", "ch4.data.shard: unknown key"],
+        ),
+    ],
+)
+def test_invalid_config_fails_at_parse_time(tmp_path, bad, expected):
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    result = run_snakemake("-n", "--configfile", str(path))
+    assert result.returncode != 0
+    for message in expected:
+        assert message in result.stdout, result.stdout
+    assert "Job stats" not in result.stdout  # nothing was scheduled
+
+
+def test_invalid_config_from_command_line():
+    result = run_snakemake("-n", "--config", "ch4={train: {threads: 0, lr: abc}}")
+    assert result.returncode != 0
+    assert "ch4.train.threads: 0 is less than the minimum of 1" in result.stdout, result.stdout
+    assert "ch4.train.lr: 'abc' is not of type 'number'" in result.stdout, result.stdout
+
+
+def test_sizes_from_command_line():
+    result = run_snakemake("-n", "-p", "--configfile", str(PROFILES["smoke"]), "--config", TINY)
+    assert result.returncode == 0, result.stdout
+    assert job_counts(result.stdout)["ch4_generate"] == 2 * 2 * 2
+    assert "--episodes 1 " in result.stdout and "--episodes 2 " in result.stdout
+    assert "--episodes 3 " not in result.stdout
+
+
+def test_workflow_profile():
+    result = run_snakemake("-n", "--workflow-profile", "workflow/profiles/default")
+    assert result.returncode == 0, result.stdout
+    assert "Using workflow specific profile" in result.stdout, result.stdout
+    assert "reap ch4-train --variant" in result.stdout  # printshellcmds
+
+
+# ----------------------------------------------------------------------------------------
+# The whole DAG against a stand-in CLI that honours the argument contract of `reap`.
+# ----------------------------------------------------------------------------------------
+
+STUB = textwrap.dedent(
+    '''
+    import argparse, json, sys
+    from pathlib import Path
+    import numpy as np
+
+    p = argparse.ArgumentParser(prog="reap")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    g = sub.add_parser("ch4-generate")
+    g.add_argument("--kind", choices=["expert", "random"], required=True)
+    g.add_argument("--randomisation", choices=["partial", "full"], required=True)
+    g.add_argument("--episodes", type=int, required=True)
+    g.add_argument("--seed", type=int, required=True)
+    g.add_argument("--max-steps", type=int, required=True)
+    g.add_argument("--out", required=True)
+    t = sub.add_parser("ch4-train")
+    t.add_argument("--variant", required=True)
+    t.add_argument("--spec", required=True)
+    t.add_argument("--random-data", nargs="*", default=[])
+    t.add_argument("--expert-data", nargs="+", required=True)
+    t.add_argument("--seed", type=int, required=True)
+    t.add_argument("--out-dir", required=True)
+    t.add_argument("--tuned", default=None)
+    e = sub.add_parser("ch4-evaluate")
+    for a in ("--variant", "--model", "--out", "--trace"):
+        e.add_argument(a, required=True)
+    e.add_argument("--randomisation", choices=["partial", "full"], required=True)
+    e.add_argument("--episodes", type=int, required=True)
+    e.add_argument("--episode-seed", type=int, required=True)
+    e.add_argument("--max-steps", type=int, required=True)
+    e.add_argument("--seed", type=int, required=True)
+    x = sub.add_parser("ch4-expert-trace")
+    x.add_argument("--randomisation", choices=["partial", "full"], required=True)
+    x.add_argument("--episode-seed", type=int, required=True)
+    x.add_argument("--max-steps", type=int, required=True)
+    x.add_argument("--out", required=True)
+    tb = sub.add_parser("ch4-table")
+    tb.add_argument("--evals", nargs="+", required=True)
+    tb.add_argument("--out-csv", required=True)
+    tb.add_argument("--out-md", required=True)
+    f = sub.add_parser("ch4-figure")
+    for a in ("--agent", "--expert", "--out-png", "--out-pdf"):
+        f.add_argument(a, required=True)
+    r = sub.add_parser("report")
+    r.add_argument("--out", required=True)
+    r.add_argument("--inputs", nargs="+", required=True)
+    args = p.parse_args()
+    print("stub reap", sys.argv[1:])
+
+    def trace(path, n):
+        tt = np.arange(n) * 0.05
+        np.savez(path, t=tt, x=np.sin(tt), z=np.cos(tt), yaw=tt, finger_force=tt > 1)
+
+    if args.cmd == "ch4-generate":
+        Path(args.out).write_text(json.dumps(vars(args)))
+    elif args.cmd == "ch4-train":
+        spec = json.loads(args.spec)
+        assert set(spec) == {"observation", "pretrain_random", "randomisation", "train"}, spec
+        assert bool(args.random_data) == spec["pretrain_random"], (args.random_data, spec)
+        for f in args.random_data + args.expert_data:
+            assert json.loads(Path(f).read_text())["randomisation"] == spec["randomisation"]
+        out = Path(args.out_dir)
+        (out / "model.pt").write_text(json.dumps({"variant": args.variant, "seed": args.seed, "spec": spec}))
+        (out / "train_metrics.json").write_text(json.dumps({"loss": [1.0, 0.5]}))
+    elif args.cmd == "ch4-evaluate":
+        model = json.loads(Path(args.model).read_text())
+        assert model["seed"] == args.seed and model["variant"] == args.variant
+        succ = [int((i + model["seed"]) % 3 != 0) for i in range(args.episodes)]
+        Path(args.out).write_text(json.dumps({
+            "chapter": "ch4", "variant": args.variant, "seed": model["seed"],
+            "randomisation": args.randomisation, "observation": model["spec"]["observation"],
+            "episodes": args.episodes, "episode_seed": args.episode_seed, "successes": succ,
+            "success_rate": sum(succ) / len(succ), "steps": [10] * len(succ), "inference_ms_mean": 1.0}))
+        trace(args.trace, 40)
+    elif args.cmd == "ch4-expert-trace":
+        trace(args.out, 45)
+    elif args.cmd == "ch4-table":
+        from reap.analysis.ch4 import make_table
+        make_table(args.evals, args.out_csv, args.out_md)
+    elif args.cmd == "ch4-figure":
+        from reap.analysis.ch4 import make_trajectory_figure
+        make_trajectory_figure(args.agent, args.expert, args.out_png, args.out_pdf)
+    elif args.cmd == "report":
+        from reap.analysis.report import build_report
+        build_report(args.inputs, args.out)
+    '''
+)
+
+
+@pytest.fixture(scope="module")
+def stub_run(tmp_path_factory):
+    """The smoke DAG run once with the stand-in CLI in a copy of the workflow."""
+    root = copy_workflow(tmp_path_factory.mktemp("stubdag"))
+    bindir = root / "stubbin"
+    bindir.mkdir()
+    stub = bindir / "reap"
+    stub.write_text(f"#!{sys.executable}\n" + STUB)
+    stub.chmod(0o755)
+    result = run_snakemake("--cores", "2", "--configfile", "config/smoke.yaml", cwd=root, path_prefix=bindir)
+    return root, bindir, result
+
+
+def test_stub_dag_builds_every_output(stub_run):
+    root, _, result = stub_run
+    assert result.returncode == 0, result.stdout[-5000:]
+    results = root / "results"
+    for target in ("ch4/table_4_2.csv", "ch4/table_4_2.md", "ch4/fig_4_5.png", "ch4/fig_4_5.pdf", "report.md"):
+        assert (results / target).is_file(), target
+    assert len(list(results.glob("ch4/*/seed*/eval.json"))) == N_VARIANTS * N_SEEDS
+    rows = (results / "ch4" / "table_4_2.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + N_VARIANTS
+    for rule in ("ch4_generate", "ch4_train", "ch4_evaluate", "ch4_expert_trace", "ch4_table", "ch4_figure", "report"):
+        logs = list((results / "logs" / rule).glob("*.log"))
+        assert logs and all("stub reap" in log.read_text() for log in logs), rule
+    report = (results / "report.md").read_text()
+    assert "![Fig 4.5" in report and "| Random + Expert | Full | Grayscale |" in report
+
+
+def _dry_run(root, bindir, *args):
+    return run_snakemake("-n", "-p", "--configfile", "config/smoke.yaml", *args, cwd=root, path_prefix=bindir)
+
+
+def test_stub_dag_is_up_to_date_after_a_run(stub_run):
+    root, bindir, result = stub_run
+    assert result.returncode == 0
+    again = _dry_run(root, bindir)
+    assert again.returncode == 0 and "Nothing to be done" in again.stdout, again.stdout[-3000:]
+
+
+def test_changing_one_variant_reruns_only_that_variant(stub_run, tmp_path):
+    root, bindir, result = stub_run
+    assert result.returncode == 0
+    override = tmp_path / "override.yaml"
+    override.write_text(
+        yaml.safe_dump({"ch4": {"variants": {"random_expert-full-gray": {"train": {"epochs": {"joint": 9}}}}}})
+    )
+    dry = _dry_run(root, bindir, "--configfile", "config/smoke.yaml", str(override))
+    assert dry.returncode == 0, dry.stdout[-3000:]
+    trained = re.findall(r"reap ch4-train --variant (\S+)", dry.stdout)
+    evaluated = re.findall(r"reap ch4-evaluate --variant (\S+)", dry.stdout)
+    assert trained == evaluated == ["random_expert-full-gray"] * N_SEEDS, dry.stdout[-3000:]
+    counts = job_counts(dry.stdout)
+    assert "ch4_generate" not in counts and "ch4_figure" not in counts, counts
+
+
+def test_targeted_rerun_of_one_eval(stub_run):
+    root, bindir, result = stub_run
+    assert result.returncode == 0
+    target = "results/ch4/random_expert-full-gray/seed0/eval.json"
+    dry = _dry_run(root, bindir, "--forcerun", target, "--", target)
+    assert dry.returncode == 0, dry.stdout[-3000:]
+    assert job_counts(dry.stdout) == {"ch4_evaluate": 1, "total": 1}
+
+
+# ----------------------------------------------------------------------------------------
+# The real smoke DAG, end to end (minutes). REAP_E2E_TINY=1 shrinks sizes further, through
+# --config only, so that it exercises exactly the same rules and code paths.
+# ----------------------------------------------------------------------------------------
+
+TINY = "ch4={data: {expert_episodes: 2, random_episodes: 2, shards: 2}, eval: {episodes: 2}}"
+TIMING_KEYS = re.compile(r"(time|_ms|_s$|seconds|duration|wall)")
+
+
+@pytest.fixture(scope="module")
+def e2e_run(tmp_path_factory):
+    root = copy_workflow(tmp_path_factory.mktemp("e2e"))
+    args = ["--cores", "2", "--configfile", "config/smoke.yaml"]
+    if os.environ.get("REAP_E2E_TINY"):
+        args += ["--config", TINY]
+    result = run_snakemake(*args, cwd=root, timeout=3600)
+    return root, args, result
+
+
+@pytest.mark.e2e
+def test_smoke_dag_end_to_end(e2e_run):
+    root, _, result = e2e_run
+    results = root / "results"
+    assert result.returncode == 0, result.stdout[-8000:]
+    for target in ("ch4/table_4_2.csv", "ch4/table_4_2.md", "ch4/fig_4_5.png", "ch4/fig_4_5.pdf", "report.md"):
+        assert (results / target).is_file() and (results / target).stat().st_size > 0, target
+    evals = sorted(results.glob("ch4/*/seed*/eval.json"))
+    assert len(evals) == N_VARIANTS * N_SEEDS
+    for path in evals:
+        record = json.loads(path.read_text())
+        assert record["episodes"] == len(record["successes"]) > 0
+        assert 0.0 <= record["success_rate"] <= 1.0
+    rows = (results / "ch4" / "table_4_2.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + N_VARIANTS
+    assert (results / "mlflow.db").is_file()
+    assert "## Chapter 4" in (results / "report.md").read_text()
+
+
+def _strip_timings(tree):
+    if isinstance(tree, dict):
+        return {k: _strip_timings(v) for k, v in tree.items() if not TIMING_KEYS.search(k)}
+    if isinstance(tree, list):
+        return [_strip_timings(v) for v in tree]
+    return tree
+
+
+@pytest.mark.e2e
+def test_rerun_gives_identical_metrics(e2e_run):
+    root, args, result = e2e_run
+    assert result.returncode == 0, result.stdout[-8000:]
+    run_dir = root / "results" / "ch4" / "random_expert-full-gray" / "seed1"
+    before = {n: json.loads((run_dir / n).read_text()) for n in ("eval.json", "train_metrics.json")}
+    model = str((run_dir / "model.pt").relative_to(root))
+    target = str((run_dir / "eval.json").relative_to(root))
+    rerun = run_snakemake(*args, "--forcerun", model, "--", target, cwd=root, timeout=1800)
+    assert rerun.returncode == 0, rerun.stdout[-8000:]
+    assert "ch4_train" in job_counts(rerun.stdout)
+    after = {n: json.loads((run_dir / n).read_text()) for n in before}
+    assert _strip_timings(after) == _strip_timings(before)

@@ -1,0 +1,108 @@
+# Config validation and the helpers that turn the config into paths and parameters.
+# Everything a rule computes lives in the reap package; these are path wiring only.
+
+import json
+import os
+import re
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(workflow.basedir) / "src"))
+
+from snakemake.exceptions import WorkflowError  # noqa: E402
+
+from reap.config import (  # noqa: E402
+    ConfigError,
+    ch4_datasets,
+    ch4_shard_episodes,
+    ch4_shard_seed,
+    ch4_variant_spec,
+    load_and_validate,
+)
+
+try:
+    config = load_and_validate(config, Path(workflow.basedir) / "workflow/schemas/config.schema.yaml")
+except ConfigError as err:
+    raise WorkflowError(str(err)) from None
+
+# Jobs inherit this; a MLFLOW_TRACKING_URI already in the environment wins.
+if config["mlflow"]["tracking_uri"]:
+    os.environ.setdefault("MLFLOW_TRACKING_URI", config["mlflow"]["tracking_uri"])
+
+# Software of every rule: the active venv, or with `--sdm conda` a conda env that installs
+# environment.lock (see workflow/envs/reap.post-deploy.sh).
+REAP_ENV = "../envs/reap.yaml"
+
+RESULTS = "results"
+LOGS = f"{RESULTS}/logs"
+BENCH = f"{RESULTS}/benchmarks"
+SEEDS = [int(s) for s in config["seeds"]]
+
+# ---------------------------------------------------------------- chapter 4 --------
+CH4 = config["ch4"]
+CH4_VARIANTS = list(CH4["variants"])
+CH4_SHARDS = list(range(CH4["data"]["shards"]))
+
+
+wildcard_constraints:
+    variant="|".join(re.escape(v) for v in CH4_VARIANTS),
+    seed=r"\d+",
+    shard=r"\d+",
+    kind="expert|random",
+    randomisation="partial|full",
+
+
+def ch4_shards(randomisation, kind):
+    return expand(
+        f"{RESULTS}/ch4/data/{randomisation}/{kind}/shard{{shard}}.hdf5", shard=CH4_SHARDS
+    )
+
+
+def ch4_train_data(kind):
+    """Input function: the shards one variant trains on (no random data for expert_only)."""
+
+    def inputs(wildcards):
+        entry = CH4["variants"][wildcards.variant]
+        if kind == "random" and entry["approach"] != "random_expert":
+            return []
+        return ch4_shards(entry["randomisation"], kind)
+
+    return inputs
+
+
+def ch4_spec_json(wildcards):
+    """The variant's full training spec; a param, so editing it reruns that variant only."""
+    return json.dumps(ch4_variant_spec(config, wildcards.variant), sort_keys=True)
+
+
+def ch4_randomisation(wildcards):
+    return CH4["variants"][wildcards.variant]["randomisation"]
+
+
+def ch4_runs(pattern):
+    """`pattern` with {variant} and {seed} expanded over every variant and seed."""
+    return expand(pattern, variant=CH4_VARIANTS, seed=SEEDS)
+
+
+CH4_EVALS = ch4_runs(f"{RESULTS}/ch4/{{variant}}/seed{{seed}}/eval.json")
+CH4_TABLES = [f"{RESULTS}/ch4/table_4_2.csv", f"{RESULTS}/ch4/table_4_2.md"]
+CH4_FIGURES = [f"{RESULTS}/ch4/fig_4_5.png", f"{RESULTS}/ch4/fig_4_5.pdf"]
+CH4_FIGURE_VARIANT = CH4["figure"]["variant"]
+CH4_FIGURE_SEED = CH4["figure"]["seed"]
+CH4_FIGURE_RANDOMISATION = CH4["variants"][CH4_FIGURE_VARIANT]["randomisation"]
+
+# Run times of every job, gathered into the report.
+CH4_BENCHMARKS = (
+    [
+        f"{BENCH}/ch4_generate/{r}-{k}-shard{s}.tsv"
+        for r, k in ch4_datasets(config)
+        for s in CH4_SHARDS
+    ]
+    + ch4_runs(f"{BENCH}/ch4_train/{{variant}}-seed{{seed}}.tsv")
+    + ch4_runs(f"{BENCH}/ch4_evaluate/{{variant}}-seed{{seed}}.tsv")
+    + [f"{BENCH}/ch4_expert_trace/{CH4_FIGURE_RANDOMISATION}.tsv"]
+)
+
+REPORT = f"{RESULTS}/report.md"
+# Config files in the order they were applied (the workflow's own first), for provenance.
+CONFIG_FILES = sorted(workflow.configfiles, key=lambda f: f != "config/config.yaml")
