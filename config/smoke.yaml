@@ -9,6 +9,26 @@ mlflow:
 # Training seeds: every variant is trained and evaluated once per seed.
 seeds: [0, 1, 2]
 
+# Optuna search: one study per (chapter, variant), resumable, seeded TPE sampler.
+# The best parameters go to results/<chapter>/<variant>/tuned.yaml, which training reads.
+tune:
+  enabled: true
+  storage: null           # null: sqlite:///results/optuna.db (a shared RDB URL serves several machines)
+  seed: 0
+  pruner: median          # median | hyperband | none (on the per-epoch validation loss)
+  objective: val_loss     # val_loss (offline) | rollout (success on validation episodes)
+  rollout:                # used only with objective: rollout
+    episodes: 2
+    episode_seed: 54321   # validation episodes: never the evaluation episodes
+    max_steps: 200
+  ch4:
+    n_trials: 2
+    trial_epochs: {random_vae: 1, expert_vae: 1, joint: 1}   # null: the full ch4.train epochs
+    space:
+      lr: {type: float, low: 3.0e-4, high: 3.0e-3, log: true}
+      latent_dim: {type: int, low: 16, high: 64, step: 16}
+      kl_weight: {type: float, low: 0.1, high: 4.0, log: true}
+
 ch4:
   data:
     seed: 1000            # base seed of data generation; shard seeds derive from it

@@ -28,6 +28,11 @@ SIZE_KEYS = {
     "ch4.train.epochs.joint",
     "ch4.train.threads",
     "ch4.eval.episodes",
+    "tune.ch4.n_trials",
+    "tune.ch4.trial_epochs.random_vae",
+    "tune.ch4.trial_epochs.expert_vae",
+    "tune.ch4.trial_epochs.joint",
+    "tune.rollout.episodes",
 }
 
 
@@ -153,6 +158,7 @@ def test_variant_spec():
     config = load_and_validate(load("smoke"), SCHEMA)
     spec = ch4_variant_spec(config, "expert_only-full-depth")
     assert spec == {
+        "approach": "expert_only",
         "observation": "depth",
         "pretrain_random": False,
         "randomisation": "full",

@@ -43,6 +43,12 @@ def copy_workflow(dst: Path) -> Path:
     return dst
 
 
+@pytest.fixture(scope="module")
+def clean_copy(tmp_path_factory):
+    """A copy of the workflow with an empty results/, so dry-runs count every job."""
+    return copy_workflow(tmp_path_factory.mktemp("clean"))
+
+
 def test_lint():
     result = run_snakemake("--lint")
     assert result.returncode == 0, result.stdout
@@ -50,14 +56,15 @@ def test_lint():
 
 
 @pytest.mark.parametrize("profile", sorted(PROFILES))
-def test_dry_run(profile):
-    args = ["-n"] if profile == "default" else ["-n", "--configfile", str(PROFILES[profile])]
-    result = run_snakemake(*args)
+def test_dry_run(profile, clean_copy):
+    args = ["-n"] + ([] if profile == "default" else ["--configfile", str(PROFILES[profile])])
+    result = run_snakemake(*args, cwd=clean_copy)
     assert result.returncode == 0, result.stdout
     counts = job_counts(result.stdout)
     shards = yaml.safe_load(PROFILES[profile].read_text())["ch4"]["data"]["shards"]
     assert counts["ch4_generate"] == 2 * 2 * shards  # {partial, full} x {expert, random}
     assert counts["ch4_train"] == counts["ch4_evaluate"] == N_VARIANTS * N_SEEDS
+    assert counts["ch4_tune"] == N_VARIANTS  # one study per variant
     for rule in ("ch4_expert_trace", "ch4_table", "ch4_figure", "report", "all"):
         assert counts[rule] == 1, (rule, counts)
 
@@ -90,16 +97,16 @@ def test_invalid_config_from_command_line():
     assert "ch4.train.lr: 'abc' is not of type 'number'" in result.stdout, result.stdout
 
 
-def test_sizes_from_command_line():
-    result = run_snakemake("-n", "-p", "--configfile", str(PROFILES["smoke"]), "--config", TINY)
+def test_sizes_from_command_line(clean_copy):
+    result = run_snakemake("-n", "-p", "--configfile", str(PROFILES["smoke"]), "--config", TINY, cwd=clean_copy)
     assert result.returncode == 0, result.stdout
     assert job_counts(result.stdout)["ch4_generate"] == 2 * 2 * 2
     assert "--episodes 1 " in result.stdout and "--episodes 2 " in result.stdout
     assert "--episodes 3 " not in result.stdout
 
 
-def test_workflow_profile():
-    result = run_snakemake("-n", "--workflow-profile", "workflow/profiles/default")
+def test_workflow_profile(clean_copy):
+    result = run_snakemake("-n", "--workflow-profile", "workflow/profiles/default", cwd=clean_copy)
     assert result.returncode == 0, result.stdout
     assert "Using workflow specific profile" in result.stdout, result.stdout
     assert "reap ch4-train --variant" in result.stdout  # printshellcmds
@@ -111,69 +118,46 @@ def test_workflow_profile():
 
 STUB = textwrap.dedent(
     '''
-    import argparse, json, sys
+    import json, sys
     from pathlib import Path
     import numpy as np
+    import yaml
 
-    p = argparse.ArgumentParser(prog="reap")
-    sub = p.add_subparsers(dest="cmd", required=True)
-    g = sub.add_parser("ch4-generate")
-    g.add_argument("--kind", choices=["expert", "random"], required=True)
-    g.add_argument("--randomisation", choices=["partial", "full"], required=True)
-    g.add_argument("--episodes", type=int, required=True)
-    g.add_argument("--seed", type=int, required=True)
-    g.add_argument("--max-steps", type=int, required=True)
-    g.add_argument("--out", required=True)
-    t = sub.add_parser("ch4-train")
-    t.add_argument("--variant", required=True)
-    t.add_argument("--spec", required=True)
-    t.add_argument("--random-data", nargs="*", default=[])
-    t.add_argument("--expert-data", nargs="+", required=True)
-    t.add_argument("--seed", type=int, required=True)
-    t.add_argument("--out-dir", required=True)
-    t.add_argument("--tuned", default=None)
-    e = sub.add_parser("ch4-evaluate")
-    for a in ("--variant", "--model", "--out", "--trace"):
-        e.add_argument(a, required=True)
-    e.add_argument("--randomisation", choices=["partial", "full"], required=True)
-    e.add_argument("--episodes", type=int, required=True)
-    e.add_argument("--episode-seed", type=int, required=True)
-    e.add_argument("--max-steps", type=int, required=True)
-    e.add_argument("--seed", type=int, required=True)
-    x = sub.add_parser("ch4-expert-trace")
-    x.add_argument("--randomisation", choices=["partial", "full"], required=True)
-    x.add_argument("--episode-seed", type=int, required=True)
-    x.add_argument("--max-steps", type=int, required=True)
-    x.add_argument("--out", required=True)
-    tb = sub.add_parser("ch4-table")
-    tb.add_argument("--evals", nargs="+", required=True)
-    tb.add_argument("--out-csv", required=True)
-    tb.add_argument("--out-md", required=True)
-    f = sub.add_parser("ch4-figure")
-    for a in ("--agent", "--expert", "--out-png", "--out-pdf"):
-        f.add_argument(a, required=True)
-    r = sub.add_parser("report")
-    r.add_argument("--out", required=True)
-    r.add_argument("--inputs", nargs="+", required=True)
-    args = p.parse_args()
+    # The real argument parser: a rule passing a flag the CLI does not know fails here.
+    sys.path.insert(0, str(Path.cwd() / "src"))
+    from reap.cli import build_parser
+
+    args = build_parser().parse_args()
     print("stub reap", sys.argv[1:])
 
     def trace(path, n):
         tt = np.arange(n) * 0.05
         np.savez(path, t=tt, x=np.sin(tt), z=np.cos(tt), yaw=tt, finger_force=tt > 1)
 
-    if args.cmd == "ch4-generate":
-        Path(args.out).write_text(json.dumps(vars(args)))
-    elif args.cmd == "ch4-train":
+    if args.command == "ch4-generate":
+        Path(args.out).write_text(json.dumps({k: v for k, v in vars(args).items() if k != "func"}))
+    elif args.command == "ch4-train":
         spec = json.loads(args.spec)
-        assert set(spec) == {"observation", "pretrain_random", "randomisation", "train"}, spec
+        assert set(spec) == {"approach", "observation", "pretrain_random", "randomisation", "train"}, spec
+        tuned = yaml.safe_load(Path(args.tuned).read_text()) if args.tuned else None
+        assert tuned is None or tuned["variant"] == args.variant
         assert bool(args.random_data) == spec["pretrain_random"], (args.random_data, spec)
         for f in args.random_data + args.expert_data:
             assert json.loads(Path(f).read_text())["randomisation"] == spec["randomisation"]
         out = Path(args.out_dir)
         (out / "model.pt").write_text(json.dumps({"variant": args.variant, "seed": args.seed, "spec": spec}))
         (out / "train_metrics.json").write_text(json.dumps({"loss": [1.0, 0.5]}))
-    elif args.cmd == "ch4-evaluate":
+    elif args.command == "ch4-tune":
+        space = json.loads(args.space)
+        best = {f"train.{k}": v["low"] for k, v in space.items()}
+        Path(args.out).write_text(yaml.safe_dump({"variant": args.variant, "params": best}))
+        summary = Path(args.summary_dir)
+        summary.mkdir(parents=True, exist_ok=True)
+        (summary / "summary.json").write_text(json.dumps({
+            "direction": "minimize", "best_value": 0.5, "best_params": best, "importances": {},
+            "trials": [{"state": "COMPLETE"}]}))
+        (summary / "history.png").write_bytes(b"png")
+    elif args.command == "ch4-evaluate":
         model = json.loads(Path(args.model).read_text())
         assert model["seed"] == args.seed and model["variant"] == args.variant
         succ = [int((i + model["seed"]) % 3 != 0) for i in range(args.episodes)]
@@ -183,15 +167,15 @@ STUB = textwrap.dedent(
             "episodes": args.episodes, "episode_seed": args.episode_seed, "successes": succ,
             "success_rate": sum(succ) / len(succ), "steps": [10] * len(succ), "inference_ms_mean": 1.0}))
         trace(args.trace, 40)
-    elif args.cmd == "ch4-expert-trace":
+    elif args.command == "ch4-expert-trace":
         trace(args.out, 45)
-    elif args.cmd == "ch4-table":
+    elif args.command == "ch4-table":
         from reap.analysis.ch4 import make_table
         make_table(args.evals, args.out_csv, args.out_md)
-    elif args.cmd == "ch4-figure":
+    elif args.command == "ch4-figure":
         from reap.analysis.ch4 import make_trajectory_figure
         make_trajectory_figure(args.agent, args.expert, args.out_png, args.out_pdf)
-    elif args.cmd == "report":
+    elif args.command == "report":
         from reap.analysis.report import build_report
         build_report(args.inputs, args.out)
     '''
@@ -220,11 +204,14 @@ def test_stub_dag_builds_every_output(stub_run):
     assert len(list(results.glob("ch4/*/seed*/eval.json"))) == N_VARIANTS * N_SEEDS
     rows = (results / "ch4" / "table_4_2.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + N_VARIANTS
-    for rule in ("ch4_generate", "ch4_train", "ch4_evaluate", "ch4_expert_trace", "ch4_table", "ch4_figure", "report"):
+    assert len(list(results.glob("ch4/*/tuned.yaml"))) == N_VARIANTS
+    for rule in ("ch4_generate", "ch4_tune", "ch4_train", "ch4_evaluate", "ch4_expert_trace", "ch4_table",
+                 "ch4_figure", "report"):
         logs = list((results / "logs" / rule).glob("*.log"))
         assert logs and all("stub reap" in log.read_text() for log in logs), rule
     report = (results / "report.md").read_text()
     assert "![Fig 4.5" in report and "| Random + Expert | Full | Grayscale |" in report
+    assert "## Hyperparameter search (Optuna)" in report
 
 
 def _dry_run(root, bindir, *args):
@@ -252,6 +239,28 @@ def test_changing_one_variant_reruns_only_that_variant(stub_run, tmp_path):
     assert trained == evaluated == ["random_expert-full-gray"] * N_SEEDS, dry.stdout[-3000:]
     counts = job_counts(dry.stdout)
     assert "ch4_generate" not in counts and "ch4_figure" not in counts, counts
+
+
+def test_changing_the_search_space_reruns_tuning_and_what_follows_only(stub_run, tmp_path):
+    root, bindir, result = stub_run
+    assert result.returncode == 0
+    override = tmp_path / "space.yaml"
+    override.write_text(yaml.safe_dump({"tune": {"ch4": {"space": {
+        "lr": {"type": "float", "low": 1.0e-4, "high": 1.0e-3, "log": True}}}}}))
+    dry = _dry_run(root, bindir, "--configfile", "config/smoke.yaml", str(override))
+    assert dry.returncode == 0, dry.stdout[-3000:]
+    counts = job_counts(dry.stdout)
+    assert counts["ch4_tune"] == N_VARIANTS and counts["ch4_train"] == N_VARIANTS * N_SEEDS, counts
+    assert "ch4_generate" not in counts and "ch4_expert_trace" not in counts, counts
+
+
+def test_tuning_disabled_means_no_tune_jobs(stub_run):
+    root, bindir, _ = stub_run
+    dry = _dry_run(root, bindir, "--config", "tune={enabled: false}", "--forceall")
+    assert dry.returncode == 0, dry.stdout[-3000:]
+    counts = job_counts(dry.stdout)
+    assert "ch4_tune" not in counts and counts["ch4_train"] == N_VARIANTS * N_SEEDS, counts
+    assert "--tuned" not in dry.stdout
 
 
 def test_targeted_rerun_of_one_eval(stub_run):

@@ -188,6 +188,12 @@ def _semantic_errors(config: Mapping) -> list[str]:
                     f"ch4.data.shards: {shards} shards but only {n} {kind} episodes "
                     "(every shard needs at least one)"
                 )
+    rollout = (config.get("tune", {}) or {}).get("rollout", {}) or {}
+    if "episode_seed" in rollout and rollout["episode_seed"] == (ch4.get("eval", {}) or {}).get("episode_seed"):
+        errors.append(
+            "tune.rollout.episode_seed: equals ch4.eval.episode_seed; tuning must not see the "
+            "evaluation episodes"
+        )
     return errors
 
 
@@ -244,11 +250,35 @@ def ch4_variant_spec(config: Mapping, variant: str) -> dict:
     entry = config["ch4"]["variants"][variant]
     train = deep_merge(config["ch4"]["train"], entry.get("train", {}))
     return {
+        "approach": entry["approach"],
         "observation": entry["observation"],
         "pretrain_random": entry["approach"] == "random_expert",
         "randomisation": entry["randomisation"],
         "train": train,
     }
+
+
+def ch4_tune_settings(config: Mapping) -> dict:
+    """What `reap ch4-tune --tune` receives: the study's settings, not its search space."""
+    tune = config["tune"]
+    return {
+        "n_trials": tune["ch4"]["n_trials"],
+        "seed": tune["seed"],
+        "pruner": tune["pruner"],
+        "objective": tune["objective"],
+        "storage": tune["storage"],
+        "rollout_episodes": tune["rollout"]["episodes"],
+        "rollout_episode_seed": tune["rollout"]["episode_seed"],
+        "max_steps": tune["rollout"]["max_steps"],
+    }
+
+
+def ch4_tune_spec(config: Mapping, variant: str) -> dict:
+    """The spec trials start from: the variant's, with the trial epochs when set."""
+    spec = ch4_variant_spec(config, variant)
+    if config["tune"]["ch4"]["trial_epochs"] is not None:
+        spec["train"]["epochs"] = dict(config["tune"]["ch4"]["trial_epochs"])
+    return spec
 
 
 def ch4_datasets(config: Mapping) -> list[tuple[str, str]]:

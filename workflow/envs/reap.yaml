@@ -3,7 +3,7 @@
 # post-deploy script beside this file (pip --no-deps, so the result is exactly the lock).
 # Snakemake keys environments on this file's content: bump the line below whenever
 # environment.lock changes, so the environment is rebuilt.
-#   lock revision: 1
+#   lock revision: 2
 channels:
   - conda-forge
   - nodefaults

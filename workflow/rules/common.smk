@@ -16,6 +16,8 @@ from reap.config import (  # noqa: E402
     ch4_datasets,
     ch4_shard_episodes,
     ch4_shard_seed,
+    ch4_tune_settings,
+    ch4_tune_spec,
     ch4_variant_spec,
     load_and_validate,
 )
@@ -75,6 +77,27 @@ def ch4_spec_json(wildcards):
     return json.dumps(ch4_variant_spec(config, wildcards.variant), sort_keys=True)
 
 
+# ---------------------------------------------------------------- tuning -----------
+TUNE = config["tune"]
+
+
+def ch4_tuned_input(wildcards):
+    """tuned.yaml of the variant when tuning is on; nothing (and no tune job) when off."""
+    return [f"{RESULTS}/ch4/{wildcards.variant}/tuned.yaml"] if TUNE["enabled"] else []
+
+
+def ch4_tuned_flag(wildcards, input):
+    return f"--tuned {input.tuned}" if TUNE["enabled"] else ""
+
+
+def ch4_tune_spec_json(wildcards):
+    return json.dumps(ch4_tune_spec(config, wildcards.variant), sort_keys=True)
+
+
+CH4_TUNE_SPACE_JSON = json.dumps(TUNE["ch4"]["space"], sort_keys=True)
+CH4_TUNE_SETTINGS_JSON = json.dumps(ch4_tune_settings(config), sort_keys=True)
+
+
 def ch4_randomisation(wildcards):
     return CH4["variants"][wildcards.variant]["randomisation"]
 
@@ -102,6 +125,14 @@ CH4_BENCHMARKS = (
     + ch4_runs(f"{BENCH}/ch4_evaluate/{{variant}}-seed{{seed}}.tsv")
     + [f"{BENCH}/ch4_expert_trace/{CH4_FIGURE_RANDOMISATION}.tsv"]
 )
+
+CH4_TUNE_SUMMARIES = (
+    expand(f"{RESULTS}/ch4/{{variant}}/tune/summary.json", variant=CH4_VARIANTS)
+    if TUNE["enabled"]
+    else []
+)
+if TUNE["enabled"]:
+    CH4_BENCHMARKS += expand(f"{BENCH}/ch4_tune/{{variant}}.tsv", variant=CH4_VARIANTS)
 
 REPORT = f"{RESULTS}/report.md"
 # Config files in the order they were applied (the workflow's own first), for provenance.

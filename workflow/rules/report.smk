@@ -48,6 +48,7 @@ rule report:
     input:
         CH4_TABLES,
         CH4_FIGURES,
+        CH4_TUNE_SUMMARIES,
         CH4_BENCHMARKS,
         CONFIG_FILES,
     output:

@@ -5,12 +5,14 @@ rule ch4_train:
     input:
         random=ch4_train_data("random"),
         expert=ch4_train_data("expert"),
+        tuned=ch4_tuned_input,
     output:
         model=f"{RESULTS}/ch4/{{variant}}/seed{{seed}}/model.pt",
         metrics=f"{RESULTS}/ch4/{{variant}}/seed{{seed}}/train_metrics.json",
     params:
         spec=ch4_spec_json,
         out_dir=lambda wc, output: os.path.dirname(output.model),
+        tuned=ch4_tuned_flag,
     log:
         f"{LOGS}/ch4_train/{{variant}}-seed{{seed}}.log",
     benchmark:
@@ -23,4 +25,4 @@ rule ch4_train:
     shell:
         "reap ch4-train --variant {wildcards.variant} --spec {params.spec:q}"
         " --random-data {input.random} --expert-data {input.expert}"
-        " --seed {wildcards.seed} --out-dir {params.out_dir} > {log} 2>&1"
+        " --seed {wildcards.seed} --out-dir {params.out_dir} {params.tuned} > {log} 2>&1"

@@ -4,7 +4,7 @@ description: >
   config/paper.yaml) share every key and differ only in sizes. Unknown keys are errors.
 type: object
 additionalProperties: false
-required: [mlflow, seeds, ch4]
+required: [mlflow, seeds, tune, ch4]
 
 $defs:
   posint:
@@ -42,6 +42,42 @@ $defs:
         description: torch threads (and Snakemake threads) of one training job.
         $ref: "#/$defs/posint"
 
+  distribution:
+    description: One searched parameter of an Optuna study.
+    type: object
+    required: [type]
+    oneOf:
+      - additionalProperties: false
+        required: [type, low, high]
+        properties:
+          type: {const: float}
+          low: {type: number}
+          high: {type: number}
+          log: {type: boolean}
+          step: {type: [number, "null"], exclusiveMinimum: 0}
+      - additionalProperties: false
+        required: [type, low, high]
+        properties:
+          type: {const: int}
+          low: {type: integer}
+          high: {type: integer}
+          log: {type: boolean}
+          step: {$ref: "#/$defs/posint"}
+      - additionalProperties: false
+        required: [type, choices]
+        properties:
+          type: {const: categorical}
+          choices: {type: array, minItems: 1}
+
+  search_space:
+    description: >
+      Dotted keys of a variant's training spec (a key without a dot means train.<key>)
+      mapped to their distributions.
+    type: object
+    minProperties: 1
+    propertyNames: {pattern: "^[A-Za-z_][A-Za-z0-9_.]*$"}
+    additionalProperties: {$ref: "#/$defs/distribution"}
+
   variant:
     type: object
     additionalProperties: false
@@ -74,6 +110,51 @@ properties:
     minItems: 1
     uniqueItems: true
     items: {type: integer, minimum: 0}
+
+  tune:
+    description: >
+      Optuna search, one study per (chapter, variant). With enabled false the DAG has no
+      tune jobs and training uses the config's own values.
+    type: object
+    additionalProperties: false
+    required: [enabled, storage, seed, pruner, objective, rollout, ch4]
+    properties:
+      enabled: {type: boolean}
+      storage:
+        description: Optuna storage URL; null = sqlite:///results/optuna.db.
+        type: [string, "null"]
+      seed:
+        description: Seed of the TPE sampler (and of the trial trainings).
+        type: integer
+        minimum: 0
+      pruner: {enum: [median, hyperband, none]}
+      objective:
+        description: >
+          val_loss = held-out BC loss (offline); rollout = success rate on simulated
+          validation episodes (never the evaluation episodes).
+        enum: [val_loss, rollout]
+      rollout:
+        type: object
+        additionalProperties: false
+        required: [episodes, episode_seed, max_steps]
+        properties:
+          episodes: {$ref: "#/$defs/posint"}
+          episode_seed: {type: integer, minimum: 0}
+          max_steps: {$ref: "#/$defs/posint"}
+      ch4:
+        type: object
+        additionalProperties: false
+        required: [n_trials, trial_epochs, space]
+        properties:
+          n_trials:
+            description: Complete or pruned trials per study (a rerun only adds the missing ones).
+            $ref: "#/$defs/posint"
+          trial_epochs:
+            description: Shorter training per trial (reduced-fidelity search); null = as ch4.train.
+            oneOf:
+              - {type: "null"}
+              - $ref: "#/$defs/epochs"
+          space: {$ref: "#/$defs/search_space"}
 
   ch4:
     type: object

@@ -216,12 +216,12 @@ def _md_text(rows: Sequence[Mapping]) -> str:
     dp_steps = sorted({s for r in rows for s in str(r["num_inference_steps"]).split(";") if s})
     notes = [
         "Success: mean ± sample standard deviation (ddof = 1) over training seeds of each seed's "
-        "success rate (success = gripper above 260 mm holding the mock-up within 30 s; 10 trials per "
-        "mock-up per 50, mock-up 5 held out of the training data). 95% CI: Wilson score interval over "
+        "success rate (success = gripper above 260 mm holding the mock-up within 30 s; trials are spread evenly over "
+        "the five mock-ups, 10 each of 50 in the thesis, and mock-up 5 is held out of the training data). 95% CI: Wilson score interval over "
         "all trials of all seeds pooled (it ignores the spread between seeds). Thesis: Table 5.1, mean ± "
         "std over 3 seeds of 50 real-robot trials. Δ: reproduced mean − thesis mean.",
         "Parameters: every parameter of the policy (encoder, bottleneck, head; a frozen encoder "
-        "included). Inference: median wall time of one batch-1 policy call on this machine"
+        "included). Inference: median wall time of one batch-1 policy call on the evaluating machine's CPU"
         + (f" with {', '.join(map(str, threads))} torch thread(s)" if threads else "")
         + "; a Diffusion Policy call plans 16 actions and 8 are executed"
         + (f", with {', '.join(dp_steps)} denoising step(s)" if dp_steps else "")
@@ -422,9 +422,9 @@ def make_trajectory_figure(agent_trace, expert_trace, out_png, out_pdf, *, title
     mock = agent.get("mockup_id")
     outcome = ""
     if "success" in agent and "success" in expert:
-        outcome = (f"; expert {'succeeded' if bool(expert['success']) else 'failed'}, "
+        outcome = (f"\nexpert {'succeeded' if bool(expert['success']) else 'failed'}, "
                    f"agent {'succeeded' if bool(agent['success']) else 'failed'}")
-    fig.suptitle(title or f"Fig 5.7: expert vs trained agent, evaluation trial 0"
+    fig.suptitle(title or "Fig 5.7: expert vs trained agent on evaluation trial 0"
                  + (f" (mock-up {int(mock)})" if mock is not None else "") + outcome, fontsize=10)
     _save(fig, out_png, out_pdf)
 

@@ -104,6 +104,35 @@ def _chapter_section(chapter: str, files: list[Path], base: Path) -> list[str]:
     return lines
 
 
+def _format_value(value) -> str:
+    return f"{value:.3g}" if isinstance(value, float) else str(value)
+
+
+def _tuning_section(summaries: list[Path], base: Path) -> list[str]:
+    """One row per Optuna study: best objective, best parameters, importances, trial counts."""
+    import json
+
+    lines = ["## Hyperparameter search (Optuna)", "",
+             "One study per chapter and variant (seeded TPE sampler, median pruning on the "
+             "per-epoch validation loss). Training uses each study's best parameters.", "",
+             "| chapter | variant | objective | best | best parameters | importance | trials (complete / pruned) | history |",
+             "|---|---|---|---|---|---|---|---|"]
+    for path in summaries:
+        data = json.loads(path.read_text())
+        chapter = _chapter_of(path) or ""
+        variant = path.parent.parent.name
+        params = ", ".join(f"{k.split('.')[-1]}={_format_value(v)}" for k, v in sorted(data["best_params"].items()))
+        importances = data.get("importances") or {}
+        importance = ", ".join(f"{k.split('.')[-1]} {v:.2f}" for k, v in sorted(importances.items(), key=lambda kv: -kv[1])
+                               if isinstance(v, (int, float))) or "—"
+        states = [t["state"] for t in data.get("trials", [])]
+        history = path.with_name("history.png")
+        link = f"[plot]({_rel(history, base)})" if history.exists() else "—"
+        lines.append(f"| {chapter} | {variant} | {data['direction']} | {data['best_value']:.4g} | {params} | "
+                     f"{importance} | {states.count('COMPLETE')} / {states.count('PRUNED')} | {link} |")
+    return lines + [""]
+
+
 def _float(value) -> float:
     try:
         return float(value)
@@ -219,12 +248,15 @@ def build_report(inputs: Sequence[str | os.PathLike], out: str | os.PathLike) ->
     chapters: dict[str, list[Path]] = {}
     benchmarks: list[Path] = []
     configs: list[Path] = []
+    tune_summaries: list[Path] = []
     for item in inputs:
         p = Path(item)
         if not p.exists():
             raise FileNotFoundError(f"build_report: input {p} does not exist")
         if "benchmarks" in p.parts and p.suffix == ".tsv":
             benchmarks.append(p)
+        elif p.name == "summary.json" and p.parent.name == "tune":
+            tune_summaries.append(p)
         elif p.suffix in (".yaml", ".yml") and _chapter_of(p) is None:
             configs.append(p)
         else:
@@ -256,6 +288,8 @@ def build_report(inputs: Sequence[str | os.PathLike], out: str | os.PathLike) ->
             lines += [f"- [{_rel(p, base)}]({_rel(p, base)})" for p in sorted(chapters[ch])] + [""]
         else:
             lines += _chapter_section(ch, sorted(chapters[ch]), base)
+    if tune_summaries:
+        lines += _tuning_section(sorted(tune_summaries), base)
     lines += _runtime_section(sorted(benchmarks))
     lines += _provenance_section(configs, base)
     text = "\n".join(lines).rstrip() + "\n"

@@ -96,7 +96,7 @@ def register(sub) -> None:
     p.add_argument("--episodes", type=int, required=True)
     p.add_argument("--episode-seed", type=int, required=True)
     p.add_argument("--max-steps", type=int, required=True)
-    p.add_argument("--seed", type=int, default=0, help="training seed of the model (for tracking)")
+    p.add_argument("--seed", type=int, required=True, help="training seed of the model")
     p.add_argument("--out", required=True)
     p.add_argument("--trace", required=True)
     p.set_defaults(func=_ch4_evaluate)

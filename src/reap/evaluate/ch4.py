@@ -46,11 +46,13 @@ def evaluate_policy(*, variant: str, model_path: str, randomisation: str, episod
     The environment thresholds the close trigger at 0.1 (EnvConfig.close_threshold), as the
     thesis does at rollout.  Success = outrooted, lifted and still held.
     """
-    from reap.models.vae_bc import load_policy
+    from reap.models.vae_bc import Policy, load_checkpoint
     from reap.tracking import tracked_run
 
     seed_everything(seed, torch_threads=1)
-    policy = load_policy(model_path)
+    checkpoint = load_checkpoint(model_path)
+    policy = Policy.from_checkpoint(checkpoint)
+    approach = checkpoint.get("meta", {}).get("spec", {}).get("approach")
     env = make_env(randomisation, max_steps)
     controller = policy_controller(policy)
     successes, steps, act_ms, first = [], [], [], None
@@ -64,7 +66,7 @@ def evaluate_policy(*, variant: str, model_path: str, randomisation: str, episod
             steps.append(episode["steps"])
             act_ms.extend((episode["act_seconds"] * 1000).tolist())
         result = {
-            "chapter": "ch4", "variant": variant, "seed": seed, "randomisation": randomisation,
+            "chapter": "ch4", "variant": variant, "seed": seed, "randomisation": randomisation, "approach": approach,
             "observation": observation or policy.obs_key, "episodes": episodes, "episode_seed": episode_seed,
             "successes": successes, "success_rate": float(np.mean(successes)), "steps": steps,
             "inference_ms_mean": float(np.mean(act_ms)), "inference_ms_p95": float(np.percentile(act_ms, 95)),

@@ -16,6 +16,7 @@ from pathlib import Path
 import optuna
 import yaml
 
+from reap.analysis._io import atomic_write_text
 from reap.tune.space import apply_params
 from reap.tune.study import best_params, default_storage, plot_history, run_study, study_name, summary
 
@@ -74,17 +75,14 @@ def tune_variant(*, variant: str, spec: dict, space: dict, tune_cfg: dict, rando
                           objective=_objective(variant, spec, random_paths, expert_paths, seed, tune_cfg, run.run_id))
         result = summary(study)
         summary_path = summary_dir / "summary.json"
-        summary_path.write_text(json.dumps(result, indent=2, sort_keys=True))
+        atomic_write_text(summary_path, json.dumps(result, indent=2, sort_keys=True))
         plot_history(study, summary_dir / "history.png", f"ch4 {variant}: {objective_name} ({name})")
         run.log_metrics({"best_value": float(result["best_value"])})
         for path in (summary_path, summary_dir / "history.png"):
             run.log_artifact(path)
     tuned = {"chapter": "ch4", "variant": variant, "study": name, "storage": _safe_storage(storage),
              "objective": objective_name, "best_value": float(result["best_value"]), "params": best_params(study)}
-    out = Path(out_yaml)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(yaml.safe_dump(tuned, sort_keys=True))
-    tmp.replace(out)
+    atomic_write_text(out_yaml, yaml.safe_dump(tuned, sort_keys=True))
     return tuned
 
 

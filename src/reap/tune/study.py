@@ -33,6 +33,18 @@ def default_storage(results_dir: str | Path = "results") -> str:
     return f"sqlite:///{Path(results_dir).resolve() / 'optuna.db'}"
 
 
+def open_storage(url: str) -> optuna.storages.BaseStorage:
+    """An RDB storage; SQLite files wait for each other instead of failing when locked.
+
+    Several tune jobs of one workflow share one SQLite file; SQLite serialises their
+    writes, and a generous busy timeout makes a waiting writer wait, not raise.
+    """
+    if url.startswith("sqlite:///"):
+        Path(url[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
+        return optuna.storages.RDBStorage(url, engine_kwargs={"connect_args": {"timeout": 300}})
+    return optuna.storages.RDBStorage(url)
+
+
 def study_name(chapter: str, variant: str, space: dict, objective: str) -> str:
     digest = hashlib.sha256(json.dumps({"space": space, "objective": objective}, sort_keys=True).encode()).hexdigest()
     return f"{chapter}-{variant}-{digest[:10]}"
@@ -70,10 +82,8 @@ def run_study(*, name: str, storage: str, space: dict, n_trials: int, seed: int,
     `objective(trial, params)` gets the trial (for report/should_prune) and the sampled
     parameters as {dotted key: value}.
     """
-    if storage.startswith("sqlite:///"):
-        Path(storage[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = optuna.create_study(study_name=name, storage=storage, direction=direction,
+    study = optuna.create_study(study_name=name, storage=open_storage(storage), direction=direction,
                                 pruner=make_pruner(pruner), load_if_exists=True)
     _recover_interrupted(study)
     while True:

@@ -1,0 +1,147 @@
+"""Tuning a chapter-5 variant: the thesis chose approach-specific settings, such as BeT's
+action bins, by Bayesian optimisation with Optuna (§5.4).  One study per variant.
+
+Search-space keys (config) name a spec entry:
+    head.n_bins, bottleneck.beta, bottleneck.codebook_size, encoder.channels
+                         -> the architecture (stored as model.<key>)
+    train.lr, lr         -> training settings (a key without a dot is train.<key>)
+    model.<...>          -> as written
+
+Objectives:
+  val_loss        held-out training loss after the last epoch.  Only for spaces that do
+                  not change what the loss measures (not BeT's n_bins: a focal loss over
+                  more bins is a different number).
+  val_action_mse  held-out error of the executed actions (normalised units), comparable
+                  across every setting and head; the default.
+  rollout         success rate on ``rollout_trials`` trials of a *validation* trial seed
+                  (``rollout_eval_seed``), never the test trials of Table 5.1.
+Pruning reads the chosen validation figure after every epoch (rollout: val_action_mse).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import tempfile
+from pathlib import Path
+
+import optuna
+import yaml
+
+from reap.tune.ch4 import _safe_storage
+from reap.tune.space import apply_params
+from reap.tune.study import best_params, default_storage, plot_history, run_study, study_name, summary
+
+log = logging.getLogger(__name__)
+DIRECTIONS = {"val_loss": "minimize", "val_action_mse": "minimize", "rollout": "maximize"}
+DEFAULT_OBJECTIVE = "val_action_mse"
+
+
+def spec_key(key: str) -> str:
+    """The full dotted spec key a search-space key stands for (see the module docstring)."""
+    if "." not in key:
+        return f"train.{key}"
+    if key.split(".", 1)[0] in ("train", "model"):
+        return key
+    return f"model.{key}"
+
+
+def full_space(space: dict) -> dict:
+    """The search space with every key spelled out in full (the study's parameter names)."""
+    out = {}
+    for key, dist in space.items():
+        full = spec_key(key)
+        if full in out:
+            raise ValueError(f"search space names {full} twice")
+        out[full] = dist
+    return out
+
+
+def apply_ch5_params(spec: dict, params: dict) -> dict:
+    """A copy of the chapter-5 spec with tuned parameters applied (keys as spec_key reads them)."""
+    return apply_params(spec, {spec_key(k): v for k, v in params.items()})
+
+
+def _objective(variant, spec, data_paths, seed, tune_cfg, parent_run_id):
+    from reap.tracking import nested_under
+    from reap.train.ch5 import train_ch5_variant
+
+    name = tune_cfg["objective"]
+    monitor = "val_action_mse" if name == "rollout" else name
+
+    def objective(trial: optuna.Trial, params: dict) -> float:
+        trial_spec = apply_ch5_params(spec, params)
+
+        def report(epoch: int, row: dict) -> None:
+            trial.report(float(row[monitor]), epoch)
+            if trial.should_prune():
+                raise optuna.TrialPruned(f"pruned at epoch {epoch} ({monitor} {row[monitor]:.4g})")
+
+        with tempfile.TemporaryDirectory(prefix=f"reap-tune-{variant}-") as scratch, \
+                nested_under(parent_run_id, {"job": "tune-trial", "trial": str(trial.number)}):
+            metrics = train_ch5_variant(variant, trial_spec, data_paths, seed, scratch, callback=report,
+                                        run_name=f"{variant}-trial{trial.number}")
+            if name != "rollout":
+                return float(metrics[name])
+            from reap.evaluate.ch5 import evaluate_ch5
+
+            result = evaluate_ch5(variant, metrics["model_path"], int(tune_cfg["rollout_trials"]),
+                                  int(tune_cfg["rollout_eval_seed"]), str(Path(scratch) / "eval.json"),
+                                  str(Path(scratch) / "trace.npz"), str(Path(scratch) / "emb.npz"), seed,
+                                  max_seconds=float(tune_cfg.get("max_seconds", 30.0)),
+                                  num_inference_steps=tune_cfg.get("num_inference_steps"),
+                                  embedding_trials=0, latency_repeats=1)
+            return float(result["success_rate"])
+
+    return objective
+
+
+def tune_ch5_variant(*, variant: str, spec: dict, space: dict, tune_cfg: dict, data_paths, out_yaml: str,
+                     summary_dir: str) -> dict:
+    """Run (or resume) the variant's study; write tuned.yaml and summary.json + history plots.
+
+    ``tune_cfg``: n_trials, seed, pruner (median | hyperband | none), objective (see
+    DIRECTIONS; default val_action_mse), storage (RDB URL; default a SQLite file in
+    results_dir), results_dir; for rollout also rollout_trials, rollout_eval_seed and
+    optionally max_seconds, num_inference_steps.  tuned.yaml's ``params`` use full spec
+    keys (model.head.n_bins, train.lr), ready for apply_ch5_params.
+    """
+    from reap.tracking import tracked_run
+
+    tune_cfg = {"objective": DEFAULT_OBJECTIVE, "pruner": "median", **dict(tune_cfg)}
+    objective_name = tune_cfg["objective"]
+    if objective_name not in DIRECTIONS:
+        raise ValueError(f"tune objective must be one of {sorted(DIRECTIONS)}, got {objective_name!r}")
+    if objective_name == "rollout" and tune_cfg.get("rollout_eval_seed") is None:
+        raise ValueError("the rollout objective needs rollout_eval_seed (a validation seed, not the test one)")
+    space = full_space(space)
+    name = study_name("ch5", variant, space, objective_name)
+    storage = tune_cfg.get("storage") or default_storage(tune_cfg.get("results_dir", "results"))
+    seed = int(tune_cfg["seed"])
+    data_paths = [str(p) for p in data_paths]
+    summary_dir = Path(summary_dir)
+    summary_dir.mkdir(parents=True, exist_ok=True)
+    params = {"study": name, "space": space, "objective": objective_name, "n_trials": tune_cfg["n_trials"],
+              "pruner": tune_cfg["pruner"], "seed": seed, "spec": spec}
+    with tracked_run(chapter="ch5", variant=variant, seed=seed, job="tune", params=params,
+                     run_name=f"{variant}-study") as run:
+        study = run_study(name=name, storage=storage, space=space, n_trials=int(tune_cfg["n_trials"]), seed=seed,
+                          direction=DIRECTIONS[objective_name], pruner=tune_cfg["pruner"],
+                          objective=_objective(variant, spec, data_paths, seed, tune_cfg, run.run_id))
+        result = summary(study)
+        summary_path = summary_dir / "summary.json"
+        tmp = summary_path.with_name(summary_path.name + ".tmp")
+        tmp.write_text(json.dumps(result, indent=2, sort_keys=True))
+        tmp.replace(summary_path)
+        plot_history(study, summary_dir / "history.png", f"ch5 {variant}: {objective_name} ({name})")
+        run.log_metrics({"best_value": float(result["best_value"])})
+        for path in (summary_path, summary_dir / "history.png"):
+            run.log_artifact(path)
+    tuned = {"chapter": "ch5", "variant": variant, "study": name, "storage": _safe_storage(storage),
+             "objective": objective_name, "best_value": float(result["best_value"]), "params": best_params(study)}
+    out = Path(out_yaml)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text(yaml.safe_dump(tuned, sort_keys=True))
+    tmp.replace(out)
+    return tuned

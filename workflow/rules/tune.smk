@@ -1,0 +1,32 @@
+# Hyperparameter search: one Optuna study per variant; its best parameters feed training.
+# A changed search space (or objective) is a new study and a new tuned.yaml, so tuning and
+# everything after it rerun, and nothing else.
+
+
+rule ch4_tune:
+    input:
+        random=ch4_train_data("random"),
+        expert=ch4_train_data("expert"),
+    output:
+        tuned=f"{RESULTS}/ch4/{{variant}}/tuned.yaml",
+        summary=f"{RESULTS}/ch4/{{variant}}/tune/summary.json",
+        history=f"{RESULTS}/ch4/{{variant}}/tune/history.png",
+    params:
+        spec=ch4_tune_spec_json,
+        space=CH4_TUNE_SPACE_JSON,
+        settings=CH4_TUNE_SETTINGS_JSON,
+        summary_dir=lambda wc, output: os.path.dirname(output.summary),
+    log:
+        f"{LOGS}/ch4_tune/{{variant}}.log",
+    benchmark:
+        f"{BENCH}/ch4_tune/{{variant}}.tsv"
+    conda:
+        REAP_ENV
+    threads: CH4["train"]["threads"]
+    resources:
+        mem_mb=4000,
+    shell:
+        "reap ch4-tune --variant {wildcards.variant} --spec {params.spec:q}"
+        " --space {params.space:q} --tune {params.settings:q}"
+        " --random-data {input.random} --expert-data {input.expert}"
+        " --out {output.tuned} --summary-dir {params.summary_dir} > {log} 2>&1"
