@@ -4,30 +4,22 @@ from __future__ import annotations
 
 import json
 import os
-from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+from reap.analysis._io import atomic_write, atomic_write_text
 from reap.evaluate.rollout import episode_trace, make_env, run_episode, shared_episode_rngs
 from reap.experts.scripted import ScriptedExpert
 from reap.seeding import seed_everything
 
 
 def write_json_atomic(path: str | os.PathLike, payload: dict) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(payload, indent=2, sort_keys=True))
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(payload, indent=2, sort_keys=True))
 
 
 def write_trace_atomic(path: str | os.PathLike, trace: dict) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, **trace)
-    os.replace(tmp, path)
+    atomic_write(path, lambda tmp: np.savez(tmp, **trace))
 
 
 def policy_controller(policy):
