@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import logging
 import tempfile
+import zlib
 from pathlib import Path
 
 import optuna
@@ -63,14 +64,17 @@ def tune_variant(*, variant: str, spec: dict, space: dict, tune_cfg: dict, rando
     objective_name = tune_cfg["objective"]
     name = study_name("ch4", variant, space, objective_name)
     storage = tune_cfg.get("storage") or default_storage(tune_cfg.get("results_dir", "results"))
+    # Each study draws its own proposals: the sampler seed combines tune.seed with the
+    # study's name, so the eight variants do not all try the same points.
     seed = int(tune_cfg["seed"])
+    sampler_seed = zlib.crc32(f"{seed}:{name}".encode())
     summary_dir = Path(summary_dir)
     summary_dir.mkdir(parents=True, exist_ok=True)
     params = {"study": name, "space": space, "objective": objective_name, "n_trials": tune_cfg["n_trials"],
-              "pruner": tune_cfg["pruner"], "seed": seed, "spec": spec}
+              "pruner": tune_cfg["pruner"], "seed": seed, "sampler_seed": sampler_seed, "spec": spec}
     with tracked_run(chapter="ch4", variant=variant, seed=seed, job="tune", params=params,
                      run_name=f"{variant}-study") as run:
-        study = run_study(name=name, storage=storage, space=space, n_trials=int(tune_cfg["n_trials"]), seed=seed,
+        study = run_study(name=name, storage=storage, space=space, n_trials=int(tune_cfg["n_trials"]), seed=sampler_seed,
                           direction=DIRECTIONS[objective_name], pruner=tune_cfg["pruner"],
                           objective=_objective(variant, spec, random_paths, expert_paths, seed, tune_cfg, run.run_id))
         result = summary(study)
