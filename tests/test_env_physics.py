@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pybullet as pb
 import pytest
 
 from reap.envs.mushroom_model import MushroomParams, loads_from_deflection, root_stress
@@ -54,11 +55,29 @@ def test_yield_calibration_pull_alone_exceeds_what_a_1N_grip_can_hold():
     assert loads_from_deflection(p, 0.0, 0.0, math.pi / 2).sigma_vm > p.yield_stress
 
 
-def test_resting_stress_is_the_weight_over_the_stem_area():
+def test_a_steady_pull_on_the_cap_gives_the_stress_of_the_formula():
+    """Pull the cap up with a known force in the simulation: sigma = (F - m g) / A."""
     env = MushroomPickEnv(EnvConfig(), render_images=False)
     env.reset(options={"rng": episode_rng(0, 0)})
-    p = env.mushroom_params
-    assert env.state()["stress"] == pytest.approx(p.mass * 9.81 / p.area, rel=0.05)
+    p, client = env.mushroom_params, env._client
+    pull = 1.5  # N: below the 2.5 N that would outroot it
+    for _ in range(2000):  # ~2 s at 960 Hz: the critically damped spring settles
+        client.applyExternalForce(env.mushroom, 1, [0, 0, pull], [0, 0, 0], pb.LINK_FRAME)
+        env._apply_root_spring()
+        client.stepSimulation()
+    assert env.rooted
+    assert env.state()["stress"] == pytest.approx((pull - p.mass * 9.81) / p.area, rel=0.05)
+    env.close()
+
+
+def test_pressing_down_does_not_outroot():
+    env = MushroomPickEnv(EnvConfig(), render_images=False)
+    env.reset(options={"rng": episode_rng(0, 0)})
+    for _ in range(500):
+        env._client.applyExternalForce(env.mushroom, 1, [0, 0, -20.0], [0, 0, 0], pb.LINK_FRAME)
+        env._apply_root_spring()
+        env._client.stepSimulation()
+    assert env.rooted and env.state()["stress"] < 1.0
     env.close()
 
 
@@ -69,7 +88,7 @@ def test_pulling_alone_under_a_1N_squeeze_slips():
     assert not episode["success"]
     assert episode["peak_stress"] < MushroomParams().yield_stress
     assert episode["obs"]["finger_force"][-1] == 0.0  # the cap has left the fingers
-    assert episode["obs"]["finger_force"].max() > 0.8  # after a real ~1 N squeeze
+    assert 0.8 < episode["obs"]["finger_force"].max() < 1.3  # after a real ~1 N squeeze
 
 
 def test_a_stronger_grip_pulls_it_out_without_twisting():

@@ -39,7 +39,9 @@ def write_shard(path: str | os.PathLike, episodes: Iterable[dict], env_args: dic
     `episodes` may be any iterable: a generator keeps one episode in memory at a time.
     An episode's optional "attrs" dict and the shard-level `attrs` become HDF5 attributes
     of its demo group and of `data` (numbers, strings or bools); `attrs` is read after
-    the last episode, so a generator may still fill it in.
+    the last episode, so a generator may still fill it in.  An episode's optional
+    "datasets" dict adds arrays beside `actions` in its demo group (e.g. chapter 6's
+    `targets`).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -55,6 +57,8 @@ def write_shard(path: str | os.PathLike, episodes: Iterable[dict], env_args: dic
             demo.create_dataset("actions", data=np.asarray(episode["actions"], np.float32))
             demo.create_dataset("rewards", data=np.asarray(episode["rewards"], np.float32))
             demo.create_dataset("dones", data=np.asarray(episode["dones"], np.uint8))
+            for key, value in episode.get("datasets", {}).items():
+                demo.create_dataset(key, data=np.asarray(value), compression="gzip", compression_opts=4)
             n = len(episode["actions"])
             demo.attrs["num_samples"] = n
             demo.attrs["success"] = bool(episode["success"])
@@ -70,10 +74,12 @@ def write_shard(path: str | os.PathLike, episodes: Iterable[dict], env_args: dic
     os.replace(tmp, path)
 
 
-def check_shard(path: str | os.PathLike, required_obs: tuple[str, ...] = REQUIRED_OBS, action_dim: int = 8) -> None:
+def check_shard(path: str | os.PathLike, required_obs: tuple[str, ...] = REQUIRED_OBS, action_dim: int = 8,
+                required_datasets: tuple[str, ...] = ()) -> None:
     """Raise DatasetError naming `path` unless it is a complete, consistent shard.
 
-    The defaults check chapter 4's layout; other chapters name their own keys and width.
+    The defaults check chapter 4's layout; other chapters name their own keys, width
+    and the per-step datasets beside `actions` they need.
     """
     path = Path(path)
     if not path.is_file():
@@ -94,6 +100,11 @@ def check_shard(path: str | os.PathLike, required_obs: tuple[str, ...] = REQUIRE
                         raise DatasetError(path, f"{name} has no obs/{key}")
                     if len(demo[f"obs/{key}"]) != n:
                         raise DatasetError(path, f"{name}: obs/{key} has {len(demo[f'obs/{key}'])} rows, actions {n}")
+                for key in required_datasets:
+                    if key not in demo:
+                        raise DatasetError(path, f"{name} has no {key}")
+                    if len(demo[key]) != n:
+                        raise DatasetError(path, f"{name}: {key} has {len(demo[key])} rows, actions {n}")
                 if demo["actions"].shape[1:] != (action_dim,):
                     raise DatasetError(path, f"{name}: actions have shape {demo['actions'].shape}, "
                                              f"expected (T, {action_dim})")
@@ -107,12 +118,14 @@ def check_shard(path: str | os.PathLike, required_obs: tuple[str, ...] = REQUIRE
 
 
 def read_episodes(path: str | os.PathLike, keys: tuple[str, ...] = ("gray", "depth"),
-                  required_obs: tuple[str, ...] = REQUIRED_OBS, action_dim: int = 8) -> list[dict]:
+                  required_obs: tuple[str, ...] = REQUIRED_OBS, action_dim: int = 8,
+                  datasets: tuple[str, ...] = ()) -> list[dict]:
     """All episodes of one shard: obs arrays for `keys`, actions and attributes.
 
-    "attrs" holds every attribute of the demo group (those named above included).
+    "attrs" holds every attribute of the demo group (those named above included);
+    "datasets" the arrays named in `datasets` (which the check then requires).
     """
-    check_shard(path, required_obs=required_obs, action_dim=action_dim)
+    check_shard(path, required_obs=required_obs, action_dim=action_dim, required_datasets=datasets)
     episodes = []
     with h5py.File(path, "r") as handle:
         data = handle["data"]
@@ -124,6 +137,7 @@ def read_episodes(path: str | os.PathLike, keys: tuple[str, ...] = ("gray", "dep
                 "success": bool(demo.attrs["success"]),
                 "episode_seed": json.loads(demo.attrs["episode_seed"]),
                 "attrs": {k: _plain(v) for k, v in demo.attrs.items()},
+                **({"datasets": {k: demo[k][()] for k in datasets}} if datasets else {}),
             })
     return episodes
 

@@ -27,7 +27,7 @@ import pybullet as pb
 from pybullet_utils import bullet_client
 
 from reap.envs import panda_hand
-from reap.envs.mushroom_model import MushroomParams, loads_from_deflection, mushroom_urdf
+from reap.envs.mushroom_model import MushroomParams, apply_root_spring, load_mushroom, outroot
 
 IMAGE_HEIGHT, IMAGE_WIDTH = 61, 89
 ACTION_DIM = 8
@@ -99,17 +99,6 @@ def quat_yaw(quat) -> float:
     rot = np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
     # The hand's x-axis lies in the horizontal plane when it points straight down.
     return math.atan2(rot[1, 0], rot[0, 0])
-
-
-def _quat_to_rotvec(quat) -> np.ndarray:
-    x, y, z, w = quat
-    if w < 0:
-        x, y, z, w = -x, -y, -z, -w
-    s = math.sqrt(x * x + y * y + z * z)
-    if s < 1e-12:
-        return np.zeros(3)
-    angle = 2.0 * math.atan2(s, w)
-    return np.array([x, y, z]) / s * angle
 
 
 def _rotvec_to_quat(rotvec) -> tuple:
@@ -258,58 +247,20 @@ class MushroomPickEnv(gym.Env):
         return self._client.multiplyTransforms([0, 0, 0], pb.getQuaternionFromEuler([0, 0, yaw]), [0, 0, 0], DOWN)[1]
 
     def _load_mushroom(self, rooted: bool, position, orientation=(0, 0, 0, 1)) -> int:
-        c = self._client
-        with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=True) as handle:
-            handle.write(mushroom_urdf(self.mushroom_params, rooted=rooted))
-            handle.flush()
-            body = c.loadURDF(handle.name, basePosition=list(position), baseOrientation=list(orientation),
-                              useFixedBase=rooted)
-        if rooted:
-            for link in (-1, 0, 1):
-                c.setCollisionFilterPair(body, self.soil, link, -1, 0)
-            # Free the joints from pybullet's default velocity motors; the spring acts instead.
-            c.setJointMotorControl2(body, 1, pb.VELOCITY_CONTROL, force=0)
-            c.setJointMotorControlMultiDof(body, 0, pb.POSITION_CONTROL, targetPosition=[0, 0, 0, 1],
-                                           targetVelocity=[0, 0, 0], positionGain=0, velocityGain=0,
-                                           force=[0, 0, 0])
-        return body
+        return load_mushroom(self._client, self.mushroom_params, rooted, position, orientation, soil=self.soil)
 
     # ------------------------------------------------------------------ physics
     def _apply_root_spring(self) -> None:
         """Spring-damper torques and force on the four root DOFs; check for failure."""
-        c, prm = self._client, self.mushroom_params
-        quat, omega = c.getJointStateMultiDof(self.mushroom, 0)[:2]
-        stretch, stretch_rate = c.getJointState(self.mushroom, 1)[:2]
-        rotvec = _quat_to_rotvec(quat)
-        omega = np.asarray(omega)
-        bend = rotvec[:2]
-        twist = rotvec[2]
-        m = prm.mass
-        i_twist = 0.5 * prm.cap_mass * prm.cap_radius**2 + 0.5 * prm.stem_mass * prm.stem_radius**2
-        i_bend = m * prm.cap_centre_height**2
-        # Critical damping c = 2 sqrt(k m) on each degree of freedom.
-        torque = np.empty(3)
-        torque[:2] = -prm.k_bend * bend - 2 * math.sqrt(prm.k_bend * i_bend) * omega[:2]
-        torque[2] = -prm.k_twist * twist - 2 * math.sqrt(prm.k_twist * i_twist) * omega[2]
-        force = -prm.k_axial * stretch - 2 * math.sqrt(prm.k_axial * m) * stretch_rate
-        c.setJointMotorControlMultiDof(self.mushroom, 0, pb.TORQUE_CONTROL, force=torque.tolist())
-        c.setJointMotorControl2(self.mushroom, 1, pb.TORQUE_CONTROL, force=float(force))
-        loads = loads_from_deflection(prm, stretch, float(np.linalg.norm(bend)), float(twist))
+        loads = apply_root_spring(self._client, self.mushroom, self.mushroom_params)
         self.last_loads = loads
         self.peak_stress = max(self.peak_stress, loads.sigma_vm)
-        if loads.sigma_vm > prm.yield_stress:
+        if loads.sigma_vm > self.mushroom_params.yield_stress:
             self._outroot()
 
     def _outroot(self) -> None:
         """Replace the rooted mushroom by a free body with the same pose and velocity."""
-        c = self._client
-        state = c.getLinkState(self.mushroom, 1, computeLinkVelocity=1)
-        com_pos, com_orn, lin, ang = state[0], state[1], state[6], state[7]
-        c.removeBody(self.mushroom)
-        self.mushroom = self._load_mushroom(rooted=False, position=com_pos, orientation=com_orn)
-        # The base pose of a free body is its centre-of-mass frame, as getLinkState's [0:2].
-        c.resetBasePositionAndOrientation(self.mushroom, com_pos, com_orn)
-        c.resetBaseVelocity(self.mushroom, lin, ang)
+        self.mushroom = outroot(self._client, self.mushroom, self.mushroom_params)
         self.rooted = False
         self.detach_step = self.steps
 
@@ -334,12 +285,15 @@ class MushroomPickEnv(gym.Env):
 
     # ------------------------------------------------------------------ sensing
     def finger_force(self) -> float:
-        """Mean normal force (N) of the two fingers on the mushroom."""
-        total = [0.0, 0.0]
+        """Squeezing force (N): the fingers' contact forces on the mushroom along their closing
+        axis, averaged over the two fingers.  Pressing down on the cap is not squeezing."""
+        _, quat = self._client.getBasePositionAndOrientation(self.hand)
+        closing_axis = np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)[:, 1]
+        total = 0.0
         for finger in (0, 1):
             for contact in self._client.getContactPoints(self.hand, self.mushroom, linkIndexA=finger):
-                total[finger] += contact[9]
-        return 0.5 * (total[0] + total[1])
+                total += contact[9] * abs(float(np.dot(contact[7], closing_axis)))
+        return 0.5 * total
 
     def hand_pose(self) -> tuple[np.ndarray, float]:
         pos, quat = self._client.getBasePositionAndOrientation(self.hand)
