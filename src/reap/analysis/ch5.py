@@ -216,10 +216,11 @@ def _md_text(rows: Sequence[Mapping]) -> str:
     dp_steps = sorted({s for r in rows for s in str(r["num_inference_steps"]).split(";") if s})
     notes = [
         "Success: mean ± sample standard deviation (ddof = 1) over training seeds of each seed's "
-        "success rate (success = gripper above 260 mm holding the mock-up within 30 s; trials are spread evenly over "
-        "the five mock-ups, 10 each of 50 in the thesis, and mock-up 5 is held out of the training data). 95% CI: Wilson score interval over "
-        "all trials of all seeds pooled (it ignores the spread between seeds). Thesis: Table 5.1, mean ± "
-        "std over 3 seeds of 50 real-robot trials. Δ: reproduced mean − thesis mean.",
+        "success rate (success = gripper above 260 mm holding the mock-up within 30 s; trials are "
+        "spread evenly over the five mock-ups, 10 each of 50 in the thesis, and mock-up 5 is held out "
+        "of the training data). 95% CI: Wilson score interval over all trials of all seeds pooled (it "
+        "ignores the spread between seeds). Thesis: Table 5.1, mean ± std over 3 seeds of 50 "
+        "real-robot trials. Δ: reproduced mean − thesis mean.",
         "Parameters: every parameter of the policy (encoder, bottleneck, head; a frozen encoder "
         "included). Inference: median wall time of one batch-1 policy call on the evaluating machine's CPU"
         + (f" with {', '.join(map(str, threads))} torch thread(s)" if threads else "")
