@@ -20,19 +20,14 @@ Pruning reads the chosen validation figure after every epoch (rollout: val_actio
 
 from __future__ import annotations
 
-import json
 import logging
 import tempfile
-import zlib
 from pathlib import Path
 
 import optuna
-import yaml
 
-from reap.analysis._io import atomic_write_text
-from reap.tune.ch4 import _safe_storage
 from reap.tune.space import apply_params
-from reap.tune.study import best_params, default_storage, plot_history, run_study, study_name, summary
+from reap.tune.stage import run_variant_study
 
 log = logging.getLogger(__name__)
 DIRECTIONS = {"val_loss": "minimize", "val_action_mse": "minimize", "rollout": "maximize"}
@@ -108,8 +103,6 @@ def tune_ch5_variant(*, variant: str, spec: dict, space: dict, tune_cfg: dict, d
     optionally max_seconds, num_inference_steps.  tuned.yaml's ``params`` use full spec
     keys (model.head.n_bins, train.lr), ready for apply_ch5_params.
     """
-    from reap.tracking import tracked_run
-
     tune_cfg = _settings(tune_cfg)
     objective_name = tune_cfg["objective"]
     if objective_name not in DIRECTIONS:
@@ -120,34 +113,11 @@ def tune_ch5_variant(*, variant: str, spec: dict, space: dict, tune_cfg: dict, d
     if objective_name == "val_loss" and "model.head.n_bins" in space:
         log.warning("%s: tuning head.n_bins on val_loss compares focal losses over different numbers of "
                     "bins; val_action_mse compares the same quantity for every bin count", variant)
-    name = study_name("ch5", variant, space, objective_name)
-    storage = tune_cfg.get("storage") or default_storage(tune_cfg.get("results_dir", "results"))
-    seed = int(tune_cfg["seed"])
-    # Each study draws its own proposals (as chapter 4's): the sampler seed combines
-    # tune.seed with the study's name, so the variants do not all try the same points.
-    sampler_seed = zlib.crc32(f"{seed}:{name}".encode())
     data_paths = [str(p) for p in data_paths]
-    summary_dir = Path(summary_dir)
-    summary_dir.mkdir(parents=True, exist_ok=True)
-    params = {"study": name, "space": space, "objective": objective_name, "n_trials": tune_cfg["n_trials"],
-              "pruner": tune_cfg["pruner"], "seed": seed, "sampler_seed": sampler_seed, "spec": spec}
-    with tracked_run(chapter="ch5", variant=variant, seed=seed, job="tune", params=params,
-                     run_name=f"{variant}-study") as run:
-        study = run_study(name=name, storage=storage, space=space, n_trials=int(tune_cfg["n_trials"]),
-                          seed=sampler_seed,
-                          direction=DIRECTIONS[objective_name], pruner=tune_cfg["pruner"],
-                          objective=_objective(variant, spec, data_paths, seed, tune_cfg, run.run_id))
-        result = summary(study)
-        summary_path = summary_dir / "summary.json"
-        atomic_write_text(summary_path, json.dumps(result, indent=2, sort_keys=True))
-        plot_history(study, summary_dir / "history.png", f"ch5 {variant}: {objective_name} ({name})")
-        run.log_metrics({"best_value": float(result["best_value"])})
-        for path in (summary_path, summary_dir / "history.png"):
-            run.log_artifact(path)
-    tuned = {"chapter": "ch5", "variant": variant, "study": name, "storage": _safe_storage(storage),
-             "objective": objective_name, "best_value": float(result["best_value"]), "params": best_params(study)}
-    atomic_write_text(out_yaml, yaml.safe_dump(tuned, sort_keys=True))
-    return tuned
+    return run_variant_study(
+        chapter="ch5", variant=variant, spec=spec, space=space, objective_name=objective_name,
+        direction=DIRECTIONS[objective_name], tune_cfg=tune_cfg, out_yaml=out_yaml, summary_dir=summary_dir,
+        make_objective=lambda parent, seed: _objective(variant, spec, data_paths, seed, tune_cfg, parent))
 
 
 def _settings(tune_cfg: dict) -> dict:

@@ -1,0 +1,61 @@
+"""The tune job of any chapter: run (or resume) one variant's study, record it, write tuned.yaml."""
+
+from __future__ import annotations
+
+import json
+import zlib
+from pathlib import Path
+from typing import Callable
+
+import yaml
+
+from reap.analysis._io import atomic_write_text
+from reap.tune.study import best_params, default_storage, plot_history, run_study, study_name, summary
+
+# make_objective(parent_run_id, seed) -> objective(trial, params) for reap.tune.study.run_study
+ObjectiveFactory = Callable[[str, int], Callable]
+
+
+def safe_storage(url: str) -> str:
+    """The storage URL without a password, for the record."""
+    if "@" in url and "://" in url:
+        scheme, rest = url.split("://", 1)
+        return f"{scheme}://***@{rest.split('@', 1)[1]}"
+    return url
+
+
+def run_variant_study(*, chapter: str, variant: str, spec: dict, space: dict, objective_name: str, direction: str,
+                      tune_cfg: dict, make_objective: ObjectiveFactory, out_yaml: str, summary_dir: str) -> dict:
+    """One MLflow run for the study (trials nest under it), summary.json + history plot, tuned.yaml.
+
+    tune_cfg: n_trials, seed, pruner, storage (null: results/optuna.db), results_dir.
+    """
+    from reap.tracking import tracked_run
+
+    name = study_name(chapter, variant, space, objective_name)
+    storage = tune_cfg.get("storage") or default_storage(tune_cfg.get("results_dir", "results"))
+    seed = int(tune_cfg["seed"])
+    # Each study draws its own proposals: the sampler seed combines tune.seed with the
+    # study's name, so the variants do not all try the same points.
+    sampler_seed = zlib.crc32(f"{seed}:{name}".encode())
+    summary_dir = Path(summary_dir)
+    summary_dir.mkdir(parents=True, exist_ok=True)
+    params = {"study": name, "space": space, "objective": objective_name, "n_trials": tune_cfg["n_trials"],
+              "pruner": tune_cfg["pruner"], "seed": seed, "sampler_seed": sampler_seed, "spec": spec}
+    with tracked_run(chapter=chapter, variant=variant, seed=seed, job="tune", params=params,
+                     run_name=f"{variant}-study") as run:
+        study = run_study(name=name, storage=storage, space=space, n_trials=int(tune_cfg["n_trials"]),
+                          seed=sampler_seed, direction=direction, pruner=tune_cfg["pruner"],
+                          objective=make_objective(run.run_id, seed))
+        result = summary(study)
+        summary_path = summary_dir / "summary.json"
+        history_path = summary_dir / "history.png"
+        atomic_write_text(summary_path, json.dumps(result, indent=2, sort_keys=True))
+        plot_history(study, history_path, f"{chapter} {variant}: {objective_name} ({name})")
+        run.log_metrics({"best_value": float(result["best_value"])})
+        for path in (summary_path, history_path):
+            run.log_artifact(path)
+    tuned = {"chapter": chapter, "variant": variant, "study": name, "storage": safe_storage(storage),
+             "objective": objective_name, "best_value": float(result["best_value"]), "params": best_params(study)}
+    atomic_write_text(out_yaml, yaml.safe_dump(tuned, sort_keys=True))
+    return tuned
