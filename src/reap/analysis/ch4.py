@@ -4,8 +4,6 @@ Fig 4.5 (expert vs agent trajectories and finger force on the same episode).
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import os
@@ -15,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from reap.analysis._io import atomic_write, atomic_write_text
+from reap.analysis.tables import csv_text, format_number, wilson_interval
 
 APPROACHES = ("expert_only", "random_expert")
 RANDOMISATIONS = ("partial", "full")
@@ -33,7 +32,6 @@ THESIS_TABLE_4_2 = {
     ("random_expert", "full", "gray"): 78.0,
 }
 
-Z_95 = 1.959963984540054
 
 CSV_COLUMNS = [
     "variant",
@@ -52,17 +50,6 @@ CSV_COLUMNS = [
     "difference_pct",
     "inference_ms_mean",
 ]
-
-
-def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion, as fractions in [0, 1]."""
-    if n <= 0:
-        return (math.nan, math.nan)
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def _approach_of(record: Mapping) -> str:
@@ -156,24 +143,11 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
 
 
 def _num(value, digits: int = 1) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return ""
-    return f"{value:.{digits}f}"
+    return format_number(value, digits)
 
 
 def _csv_text(rows: Sequence[Mapping]) -> str:
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        out = {}
-        for col in CSV_COLUMNS:
-            value = row[col]
-            if isinstance(value, float) or value is None:
-                value = _num(value, 3 if col == "inference_ms_mean" else 2)
-            out[col] = value
-        writer.writerow(out)
-    return buf.getvalue()
+    return csv_text(rows, CSV_COLUMNS, lambda col: 3 if col == "inference_ms_mean" else 2)
 
 
 def _md_text(rows: Sequence[Mapping]) -> str:

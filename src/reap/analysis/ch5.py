@@ -10,8 +10,6 @@ embedding files.  Nothing here trains or rolls out, so restyling reruns nothing 
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import os
@@ -21,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from reap.analysis._io import atomic_write, atomic_write_text
+from reap.analysis.tables import csv_text, format_number, wilson_interval
 
-Z_95 = 1.959963984540054
 MOCKUP_IDS = (1, 2, 3, 4, 5)
 HELD_OUT = 5
 
@@ -47,17 +45,6 @@ CSV_COLUMNS = [
     "difference", *[f"success_mockup{m}" for m in MOCKUP_IDS], "parameters", "parameters_trainable",
     "inference_ms_batch1", "inference_ms_per_step", "num_inference_steps", "encoder_pretrained",
 ]
-
-
-def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion, as fractions in [0, 1]."""
-    if n <= 0:
-        return (math.nan, math.nan)
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def _load_eval(path) -> dict:
@@ -161,24 +148,11 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
 
 
 def _num(value, digits: int = 2) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return ""
-    return f"{value:.{digits}f}"
+    return format_number(value, digits)
 
 
 def _csv_text(rows: Sequence[Mapping]) -> str:
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        out = {}
-        for col in CSV_COLUMNS:
-            value = row[col]
-            if isinstance(value, float) or value is None:
-                value = _num(value, 3 if col.startswith("inference") else 4)
-            out[col] = value
-        writer.writerow(out)
-    return buf.getvalue()
+    return csv_text(rows, CSV_COLUMNS, lambda col: 3 if col.startswith("inference") else 4)
 
 
 def _unpretrained(row: Mapping) -> bool:
