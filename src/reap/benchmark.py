@@ -104,6 +104,24 @@ def model_rates(seconds: float, threads: int) -> dict:
     return figures
 
 
+def ch5_model_figures(repeats: int = 10) -> dict:
+    """Parameter count and batch-1 latency (one act() call) of the eight Table 5.1 models.
+
+    Diffusion Policy's act() plans a chunk of 8 actions with the default 100 denoising
+    steps, so its figure is per chunk, as the thesis compares them.
+    """
+    from reap.models.ch5 import DEFAULT_VARIANTS, build_policy, count_parameters, inference_latency_ms, variant_spec
+
+    figures = {}
+    rng = np.random.default_rng(0)
+    for name in DEFAULT_VARIANTS:
+        policy = build_policy(variant_spec(name), fit_actions=rng.normal(size=(256, 5)).astype(np.float32))
+        counts = count_parameters(policy)
+        figures[f"ch5_{name}_parameters"] = counts["total"]
+        figures[f"ch5_{name}_inference_ms_batch1"] = inference_latency_ms(policy, repeats=repeats, warmup=2)
+    return figures
+
+
 def run_benchmarks(seconds: float = 3.0, out: str | None = None, threads: int = 1) -> dict:
     import torch
 
@@ -113,6 +131,7 @@ def run_benchmarks(seconds: float = 3.0, out: str | None = None, threads: int = 
         **simulator_rates(seconds),
         **render_rate(seconds),
         **model_rates(seconds, threads),
+        **ch5_model_figures(),
     }
     width = max(len(k) for k in results)
     for key, value in results.items():
