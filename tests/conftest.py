@@ -54,3 +54,24 @@ def repo() -> Path:
 @pytest.fixture
 def snakemake():
     return run_snakemake
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """torch on one thread for the tests of a module, restored afterwards."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.fixture(scope="module")
+def mlflow_uri(tmp_path_factory):
+    """A fresh MLflow SQLite store for the tests of a module (MLFLOW_TRACKING_URI points at it)."""
+    uri = f"sqlite:///{tmp_path_factory.mktemp('mlflow') / 'mlflow.db'}"
+    mp = pytest.MonkeyPatch()
+    mp.setenv("MLFLOW_TRACKING_URI", uri)
+    yield uri
+    mp.undo()

@@ -2,7 +2,6 @@
 held-out action error, tuned.yaml written with full spec keys and read back by training."""
 
 import pytest
-import torch
 import yaml
 
 from reap.data.ch5 import generate_ch5_shard
@@ -13,21 +12,8 @@ BET = {"encoder": {"channels": [4, 2]}, "head": {"window": 2, "n_layer": 1, "n_h
 TRAIN = {"epochs": 1, "batch_size": 128, "val_fraction": 0.5, "val_action_windows": 32}
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
-@pytest.fixture(scope="module")
-def mlflow_uri(tmp_path_factory):
-    uri = f"sqlite:///{tmp_path_factory.mktemp('mlflow') / 'mlflow.db'}"
-    mp = pytest.MonkeyPatch()
-    mp.setenv("MLFLOW_TRACKING_URI", uri)
-    yield uri
-    mp.undo()
+# Tiny models fight over two cores when torch uses both; one thread keeps them fast.
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
