@@ -110,15 +110,6 @@ def shards(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def mlflow_uri(tmp_path_factory):
-    uri = f"sqlite:///{tmp_path_factory.mktemp('mlflow') / 'mlflow.db'}"
-    mp = pytest.MonkeyPatch()
-    mp.setenv("MLFLOW_TRACKING_URI", uri)
-    yield uri
-    mp.undo()
-
-
-@pytest.fixture(scope="module")
 def run_a(shards, mlflow_uri, tmp_path_factory):
     rec = Recorder()
     out = train_variant("random_expert-partial-gray", SPEC, shards["random"], shards["expert"], 7,

@@ -1,6 +1,5 @@
 """The tune stage: reproducible proposals, resumable studies, tuned parameters applied."""
 
-import json
 import os
 import subprocess
 import sys
@@ -8,7 +7,6 @@ import textwrap
 
 import optuna
 import pytest
-import yaml
 
 from reap.tune.space import apply_params, suggest
 from reap.tune.study import run_study, study_name

@@ -247,7 +247,7 @@ def _load_trace(trace) -> dict[str, np.ndarray]:
     return data
 
 
-def _agent_label(trace) -> str:
+def agent_label(trace) -> str:
     """'<variant>, seed <k>' from a results/ch4/<variant>/seed<k>/trace.npz path."""
     if isinstance(trace, (str, os.PathLike)):
         p = Path(trace)
@@ -276,7 +276,7 @@ def make_trajectory_figure(
     axes = fig.subplots(len(TRACE_PANELS), 1, sharex=True)
     for ax, (key, label, scale) in zip(axes, TRACE_PANELS):
         ax.plot(expert["t"], expert[key] * scale, color=EXPERT_COLOUR, lw=1.8, label="expert")
-        ax.plot(agent["t"], agent[key] * scale, color=AGENT_COLOUR, lw=1.8, label=_agent_label(agent_trace))
+        ax.plot(agent["t"], agent[key] * scale, color=AGENT_COLOUR, lw=1.8, label=agent_label(agent_trace))
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="best", fontsize="small", frameon=False)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from reap.analysis._io import atomic_write, atomic_write_text
+from reap.analysis.ch4 import agent_label
 from reap.analysis.tables import csv_text, format_number, wilson_interval
 
 MOCKUP_IDS = (1, 2, 3, 4, 5)
@@ -364,15 +365,6 @@ def _load_trace(trace) -> dict[str, np.ndarray]:
     return data
 
 
-def _agent_label(trace) -> str:
-    """'agent (<variant>, seed k)' from a .../<variant>/seed<k>/trace.npz path."""
-    if isinstance(trace, (str, os.PathLike)):
-        p = Path(trace)
-        if p.parent.name.startswith("seed") and p.parent.parent.name:
-            return f"agent ({p.parent.parent.name}, {p.parent.name.replace('seed', 'seed ')})"
-    return "agent"
-
-
 def make_trajectory_figure(agent_trace, expert_trace, out_png, out_pdf, *, title: str | None = None) -> None:
     """Fig 5.7: x, y, z, yaw and the close state over time, expert (orange) and agent (sky blue).
 
@@ -388,7 +380,7 @@ def make_trajectory_figure(agent_trace, expert_trace, out_png, out_pdf, *, title
         draw = ax.step if key == "close" else ax.plot
         kw = {"where": "post"} if key == "close" else {}
         draw(expert["t"], expert[key] * scale, color=EXPERT_COLOUR, lw=1.8, label="expert", **kw)
-        draw(agent["t"], agent[key] * scale, color=AGENT_COLOUR, lw=1.8, label=_agent_label(agent_trace), **kw)
+        draw(agent["t"], agent[key] * scale, color=AGENT_COLOUR, lw=1.8, label=agent_label(agent_trace), **kw)
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
     axes[-1].set_yticks([0, 1], ["open", "closed"])
