@@ -23,5 +23,7 @@ rule all:
     input:
         CH4_TABLES,
         CH4_FIGURES,
+        CH5_TABLES,
+        CH5_FIGURES,
         REPORT,
     default_target: True

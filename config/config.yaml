@@ -28,6 +28,17 @@ tune:
       lr: {type: float, low: 3.0e-4, high: 3.0e-3, log: true}
       latent_dim: {type: int, low: 16, high: 64, step: 16}
       kl_weight: {type: float, low: 0.1, high: 4.0, log: true}
+  ch5:
+    n_trials: 4
+    trial_epochs: 2       # null: the full ch5.train.epochs
+    objective: val_action_mse   # comparable across BeT bin counts (val_loss is not)
+    space:                # the thesis tuned approach-specific settings, such as BeT's bins
+      VanillaBeT:
+        head.n_bins: {type: int, low: 8, high: 48, step: 8}
+      ConvBeT:
+        head.n_bins: {type: int, low: 8, high: 48, step: 8}
+      ConvVQBeT:
+        head.n_bins: {type: int, low: 8, high: 48, step: 8}
 
 ch4:
   data:
@@ -87,3 +98,38 @@ ch4:
       approach: random_expert
       randomisation: full
       observation: depth
+
+# Chapter 5: the eight architectures of Table 5.1 on the simulated xArm6 and its mock-ups.
+ch5:
+  data:
+    seed: 2000            # base seed of the demonstrations; shard seeds derive from it
+    mockups: [1, 2, 3, 4] # training mock-ups; mock-up 5 is held out
+    shards: 4             # HDF5 files (parallel jobs)
+    episodes_per_shard: 5  # recorded demonstrations per shard (thesis: 400 in all)
+  resnet18_weights: null  # local torchvision ResNet18 weights for VanillaBeT; null: random, frozen
+  train:
+    batch_size: 64
+    lr: 1.0e-3
+    epochs: 5
+    threads: 1
+    val_action_windows: 128   # validation windows scored by val_action_mse
+  eval:
+    trials: 20            # per model and seed, cycling mock-ups 1-5 (thesis: 50)
+    eval_seed: 5150       # the same trials for every model
+    max_seconds: 30       # success within this time (thesis: 30 s)
+    num_inference_steps: 16  # Diffusion Policy denoising steps per plan (null: as trained)
+    embedding_trials: 1   # trials whose embeddings Fig 5.9 shows
+  figure:                 # Fig 5.7 agent; Fig 5.9 compares embeddings with and without VQ
+    variant: ConvVQDense
+    seed: 0
+    vq_variant: ConvVQDense
+    plain_variant: ConvDense
+  variants:               # encoder x bottleneck x head (parameters: reap.models.ch5.builder)
+    VanillaBeT: {encoder: resnet18_frozen, bottleneck: none, head: bet}
+    ConvBeT: {encoder: conv_residual, bottleneck: none, head: bet}
+    ConvVQBeT: {encoder: conv_residual, bottleneck: vq, head: bet}
+    ConvDP: {encoder: conv_residual, bottleneck: none, head: diffusion}
+    ConvVQDP: {encoder: conv_residual, bottleneck: vq, head: diffusion}
+    ConvDense: {encoder: conv_residual, bottleneck: none, head: dense}
+    ConvVEDense: {encoder: conv_residual, bottleneck: variational, head: dense}
+    ConvVQDense: {encoder: conv_residual, bottleneck: vq, head: dense}

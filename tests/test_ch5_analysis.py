@@ -111,10 +111,10 @@ def test_figures_and_cli(evals, tmp_path):
     agent, expert = _trace(tmp_path / "a.npz", 3, 20), _trace(tmp_path / "x.npz", 30, 18)
     written = make_figures(evals, agent, expert, vq, plain, tmp_path / "figs")
     assert sorted(p.rsplit("/", 1)[1] for p in written) == [
-        "fig5_7.pdf", "fig5_7.png", "fig5_8.pdf", "fig5_8.png", "fig5_9.pdf", "fig5_9.png"]
+        "fig_5_7.pdf", "fig_5_7.png", "fig_5_8.pdf", "fig_5_8.png", "fig_5_9.pdf", "fig_5_9.png"]
     assert main(["ch5-table", "--evals", *evals, "--out-csv", str(tmp_path / "c.csv"),
                  "--out-md", str(tmp_path / "c.md")]) == 0
     assert main(["ch5-figures", "--evals", *evals, "--agent-trace", agent, "--expert-trace", expert,
                  "--embeddings-vq", vq, "--embeddings-plain", plain, "--out-dir", str(tmp_path / "cli")]) == 0
-    assert (tmp_path / "c.md").is_file() and (tmp_path / "cli" / "fig5_9.pdf").is_file()
+    assert (tmp_path / "c.md").is_file() and (tmp_path / "cli" / "fig_5_9.pdf").is_file()
     assert not list(tmp_path.glob("**/.*.png"))  # no temporary files left behind

@@ -14,6 +14,9 @@ from reap.config import (
     ch4_shard_episodes,
     ch4_shard_seed,
     ch4_variant_spec,
+    ch5_tune_spec,
+    ch5_tuned_variants,
+    ch5_variant_spec,
     load_and_validate,
     split_evenly,
 )
@@ -33,6 +36,15 @@ SIZE_KEYS = {
     "tune.ch4.trial_epochs.expert_vae",
     "tune.ch4.trial_epochs.joint",
     "tune.rollout.episodes",
+    "tune.ch5.n_trials",
+    "tune.ch5.trial_epochs",
+    "ch5.data.shards",
+    "ch5.data.episodes_per_shard",
+    "ch5.train.epochs",
+    "ch5.train.val_action_windows",
+    "ch5.eval.trials",
+    "ch5.eval.max_seconds",
+    "ch5.eval.num_inference_steps",
 }
 
 
@@ -75,6 +87,68 @@ def test_profile_sizes_grow():
     for key in ("expert_episodes", "random_episodes"):
         assert smoke["data"][key] < default["data"][key] < paper["data"][key]
     assert smoke["eval"]["episodes"] < default["eval"]["episodes"] < paper["eval"]["episodes"] == 50
+
+
+def test_ch5_profile_sizes_grow():
+    smoke, default, paper = (load(n)["ch5"] for n in ("smoke", "default", "paper"))
+    demos = [c["data"]["shards"] * c["data"]["episodes_per_shard"] for c in (smoke, default, paper)]
+    assert demos[0] < demos[1] < demos[2] == 400  # the thesis's 400 demonstrations
+    assert smoke["eval"]["trials"] < default["eval"]["trials"] < paper["eval"]["trials"] == 50
+    assert paper["eval"]["max_seconds"] == 30 and paper["eval"]["num_inference_steps"] is None
+    assert list(paper["variants"]) == list(default["variants"]) and len(paper["variants"]) == 8
+
+
+def test_ch5_cross_key_checks():
+    config = load("smoke")
+    config["ch5"]["figure"]["vq_variant"] = "ConvVQMLP"
+    config["tune"]["ch5"]["space"]["ConvNope"] = {"head.n_bins": {"type": "int", "low": 8, "high": 16}}
+    config["ch5"]["variants"]["ConvDense"]["head"] = "transformer"
+    config["ch5"]["variants"]["ConvVQDense"]["bottleneck"] = {"type": "vq", "codebook": 64}
+    config["tune"]["rollout"]["episode_seed"] = config["ch5"]["eval"]["eval_seed"]
+    errors = errors_of(config)
+    assert "ch5.figure.vq_variant: 'ConvVQMLP' is not a key of ch5.variants" in errors
+    assert "tune.ch5.space.ConvNope: not a key of ch5.variants" in errors
+    assert any(e.startswith("ch5.variants.ConvDense: head type must be one of") for e in errors), errors
+    assert any(e.startswith("ch5.variants.ConvVQDense: unknown bottleneck (vq) keys: ['codebook']")
+               for e in errors), errors
+    assert any(e.startswith("tune.rollout.episode_seed: equals ch5.eval.eval_seed") for e in errors)
+
+
+def test_ch5_schema_errors_name_their_keys():
+    config = load("smoke")
+    config["ch5"]["train"]["dropout"] = 0.1
+    config["ch5"]["data"]["mockups"] = [1, 5]
+    del config["ch5"]["variants"]["ConvDP"]["head"]
+    errors = errors_of(config)
+    assert "ch5.train.dropout: unknown key" in errors
+    assert any(e.startswith("ch5.data.mockups[1]: 5 is not one of") for e in errors), errors
+    assert "ch5.variants.ConvDP.head: required key is missing" in errors
+
+
+def test_ch5_variant_spec_holds_only_that_variant():
+    config = load_and_validate(load("smoke"), SCHEMA)
+    spec = ch5_variant_spec(config, "ConvVQDense")
+    assert spec == {"model": {"encoder": "conv_residual", "bottleneck": "vq", "head": "dense"},
+                    "train": config["ch5"]["train"]}
+    assert "resnet18_weights" not in ch5_variant_spec(config, "VanillaBeT")["model"]
+    config["ch5"]["resnet18_weights"] = "/weights/resnet18.pth"
+    assert ch5_variant_spec(config, "VanillaBeT")["model"]["resnet18_weights"] == "/weights/resnet18.pth"
+    assert "resnet18_weights" not in ch5_variant_spec(config, "ConvBeT")["model"]
+    assert ch5_tune_spec(config, "ConvBeT")["train"]["epochs"] == config["tune"]["ch5"]["trial_epochs"]
+    assert ch5_tuned_variants(config) == ["VanillaBeT", "ConvBeT", "ConvVQBeT"]
+    config["tune"]["enabled"] = False
+    assert ch5_tuned_variants(config) == []
+
+
+def test_ch5_new_composition_from_config_is_accepted():
+    config = load("smoke")
+    config["ch5"]["variants"]["ConvVEBeT"] = {"encoder": "conv_residual", "bottleneck": "variational",
+                                              "head": {"type": "bet", "n_bins": 16}}
+    config = load_and_validate(config, SCHEMA)
+    from reap.models.ch5 import variant_spec
+
+    spec = variant_spec("ConvVEBeT", ch5_variant_spec(config, "ConvVEBeT")["model"])
+    assert (spec["bottleneck"]["type"], spec["head"]["type"], spec["head"]["n_bins"]) == ("variational", "bet", 16)
 
 
 def test_every_variant_combination_present():

@@ -17,6 +17,10 @@ import yaml
 from conftest import PROFILES, REPO, run_snakemake
 
 N_VARIANTS, N_SEEDS = 8, 3
+CH5_ARCHS = ["VanillaBeT", "ConvBeT", "ConvVQBeT", "ConvDP", "ConvVQDP", "ConvDense", "ConvVEDense", "ConvVQDense"]
+CH5_TUNED = ["VanillaBeT", "ConvBeT", "ConvVQBeT"]  # BeT's bins, as in the thesis
+CH5_OUTPUTS = ["ch5/table_5_1.csv", "ch5/table_5_1.md"] + [
+    f"ch5/fig_5_{n}.{ext}" for n in (7, 8, 9) for ext in ("png", "pdf")]
 
 
 def job_counts(output: str) -> dict[str, int]:
@@ -66,6 +70,12 @@ def test_dry_run(profile, clean_copy):
     assert counts["ch4_train"] == counts["ch4_evaluate"] == N_VARIANTS * N_SEEDS
     assert counts["ch4_tune"] == N_VARIANTS  # one study per variant
     for rule in ("ch4_expert_trace", "ch4_table", "ch4_figure", "report", "all"):
+        assert counts[rule] == 1, (rule, counts)
+    ch5 = yaml.safe_load(PROFILES[profile].read_text())["ch5"]
+    assert counts["ch5_generate"] == ch5["data"]["shards"]
+    assert counts["ch5_train"] == counts["ch5_evaluate"] == len(CH5_ARCHS) * N_SEEDS
+    assert counts["ch5_tune"] == len(CH5_TUNED)
+    for rule in ("ch5_expert_trace", "ch5_table", "ch5_figures"):
         assert counts[rule] == 1, (rule, counts)
 
 
@@ -175,6 +185,47 @@ STUB = textwrap.dedent(
     elif args.command == "ch4-figure":
         from reap.analysis.ch4 import make_trajectory_figure
         make_trajectory_figure(args.agent, args.expert, args.out_png, args.out_pdf)
+    elif args.command == "ch5-generate":
+        assert all(1 <= m <= 4 for m in args.mockups), args.mockups  # mock-up 5 is held out
+        Path(args.out).write_text(json.dumps({k: v for k, v in vars(args).items() if k != "func"}))
+    elif args.command == "ch5-train":
+        spec = json.loads(args.spec)
+        assert set(spec) == {"model", "train"} and {"encoder", "bottleneck", "head"} <= set(spec["model"]), spec
+        tuned = yaml.safe_load(Path(args.tuned).read_text()) if args.tuned else None
+        assert tuned is None or tuned["variant"] == args.variant
+        assert all(json.loads(Path(f).read_text())["mockups"] for f in args.data)
+        out = Path(args.out_dir)
+        (out / "model.pt").write_text(json.dumps({"variant": args.variant, "seed": args.seed, "spec": spec}))
+        (out / "train_metrics.json").write_text(json.dumps({"val_loss": 0.5}))
+    elif args.command == "ch5-tune":
+        space = json.loads(args.space)
+        best = {f"model.{k}": v["low"] for k, v in space.items()}
+        Path(args.out).write_text(yaml.safe_dump({"variant": args.variant, "params": best}))
+        summary = Path(args.summary_dir)
+        summary.mkdir(parents=True, exist_ok=True)
+        (summary / "summary.json").write_text(json.dumps({
+            "direction": "minimize", "best_value": 0.5, "best_params": best, "importances": {},
+            "trials": [{"state": "COMPLETE"}]}))
+        (summary / "history.png").write_bytes(b"png")
+    elif args.command == "ch5-evaluate":
+        model = json.loads(Path(args.model).read_text())
+        assert model["seed"] == args.seed and model["variant"] == args.variant
+        Path(args.out).write_text(json.dumps({"chapter": "ch5", "variant": args.variant, "seed": args.seed,
+                                              "trials": args.trials, "eval_seed": args.eval_seed}))
+        trace(args.trace, 30)
+        np.savez(args.embeddings, embeddings=np.zeros((3, 4)))
+    elif args.command == "ch5-expert-trace":
+        trace(args.out, 30)
+    elif args.command == "ch5-table":
+        records = [json.loads(Path(f).read_text()) for f in args.evals]
+        assert len({r["eval_seed"] for r in records}) == 1  # the same trials for every model
+        rows = sorted({r["variant"] for r in records})
+        Path(args.out_csv).write_text("variant\\n" + "\\n".join(rows) + "\\n")
+        Path(args.out_md).write_text("| variant |\\n|---|\\n" + "\\n".join(f"| {r} |" for r in rows) + "\\n")
+    elif args.command == "ch5-figures":
+        for n in (7, 8, 9):
+            for ext in ("png", "pdf"):
+                (Path(args.out_dir) / f"fig_5_{n}.{ext}").write_bytes(b"figure")
     elif args.command == "report":
         from reap.analysis.report import build_report
         build_report(args.inputs, args.out)
@@ -205,13 +256,19 @@ def test_stub_dag_builds_every_output(stub_run):
     rows = (results / "ch4" / "table_4_2.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + N_VARIANTS
     assert len(list(results.glob("ch4/*/tuned.yaml"))) == N_VARIANTS
+    for target in CH5_OUTPUTS:
+        assert (results / target).is_file(), target
+    assert len(list(results.glob("ch5/*/seed*/eval.json"))) == len(CH5_ARCHS) * N_SEEDS
+    assert sorted(p.parent.name for p in results.glob("ch5/*/tuned.yaml")) == sorted(CH5_TUNED)
     for rule in ("ch4_generate", "ch4_tune", "ch4_train", "ch4_evaluate", "ch4_expert_trace", "ch4_table",
-                 "ch4_figure", "report"):
+                 "ch4_figure", "ch5_generate", "ch5_tune", "ch5_train", "ch5_evaluate", "ch5_expert_trace",
+                 "ch5_table", "ch5_figures", "report"):
         logs = list((results / "logs" / rule).glob("*.log"))
         assert logs and all("stub reap" in log.read_text() for log in logs), rule
     report = (results / "report.md").read_text()
     assert "![Fig 4.5" in report and "| Random + Expert | Full | Grayscale |" in report
     assert "## Hyperparameter search (Optuna)" in report
+    assert "## Chapter 5" in report and "![Fig 5.9" in report and "| ConvVQDense |" in report
 
 
 def _dry_run(root, bindir, *args):
@@ -239,6 +296,22 @@ def test_changing_one_variant_reruns_only_that_variant(stub_run, tmp_path):
     assert trained == evaluated == ["random_expert-full-gray"] * N_SEEDS, dry.stdout[-3000:]
     counts = job_counts(dry.stdout)
     assert "ch4_generate" not in counts and "ch4_figure" not in counts, counts
+
+
+def test_changing_one_ch5_architecture_reruns_only_its_jobs(stub_run, tmp_path):
+    root, bindir, result = stub_run
+    assert result.returncode == 0
+    override = tmp_path / "override.yaml"
+    override.write_text(yaml.safe_dump({"ch5": {"variants": {"ConvDP": {"head": {"type": "diffusion",
+                                                                                   "action_steps": 4}}}}}))
+    dry = _dry_run(root, bindir, "--configfile", "config/smoke.yaml", str(override))
+    assert dry.returncode == 0, dry.stdout[-3000:]
+    trained = re.findall(r"reap ch5-train --variant (\S+)", dry.stdout)
+    evaluated = re.findall(r"reap ch5-evaluate --variant (\S+)", dry.stdout)
+    assert trained == evaluated == ["ConvDP"] * N_SEEDS, dry.stdout[-3000:]
+    counts = job_counts(dry.stdout)
+    assert counts["ch5_table"] == counts["ch5_figures"] == 1, counts
+    assert not {"ch5_generate", "ch5_tune", "ch4_train", "ch5_expert_trace"} & set(counts), counts
 
 
 def test_changing_the_search_space_reruns_tuning_and_what_follows_only(stub_run, tmp_path):
@@ -308,6 +381,15 @@ def test_smoke_dag_end_to_end(e2e_run):
     assert len(rows) == 1 + N_VARIANTS
     assert (results / "mlflow.db").is_file()
     assert "## Chapter 4" in (results / "report.md").read_text()
+    for target in CH5_OUTPUTS:
+        assert (results / target).is_file() and (results / target).stat().st_size > 0, target
+    ch5_evals = sorted(results.glob("ch5/*/seed*/eval.json"))
+    assert len(ch5_evals) == len(CH5_ARCHS) * N_SEEDS
+    trials = {json.loads(p.read_text())["eval_seed"] for p in ch5_evals}
+    assert len(trials) == 1  # every model met the same trials
+    rows = (results / "ch5" / "table_5_1.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + len(CH5_ARCHS)
+    assert "## Chapter 5" in (results / "report.md").read_text()
 
 
 def _strip_timings(tree):

@@ -194,7 +194,7 @@ def _semantic_errors(config: Mapping) -> list[str]:
             "tune.rollout.episode_seed: equals ch4.eval.episode_seed; tuning must not see the "
             "evaluation episodes"
         )
-    return errors
+    return errors + _ch5_semantic_errors(config)
 
 
 def load_and_validate(config: Mapping, schema_path: str | Path) -> dict:
@@ -317,3 +317,95 @@ def ch4_shard_seed(config: Mapping, randomisation: str, kind: str, shard: int) -
         ]
     )
     return int(ss.generate_state(1, dtype=np.uint32)[0] >> 1)  # fits a signed 32-bit int
+
+
+# --------------------------------------------------------------------------------------
+# Chapter 5 derived values
+# --------------------------------------------------------------------------------------
+
+RESERVED_CH5_NAMES = frozenset({"data", "expert_trace"})
+CH5_MODEL_PARTS = ("encoder", "bottleneck", "head")
+
+
+def ch5_variant_spec(config: Mapping, variant: str) -> dict:
+    """The JSON spec ``reap ch5-train --spec`` receives: this variant's architecture and
+    training settings, and nothing of any other variant (so editing one reruns one)."""
+    ch5 = config["ch5"]
+    entry = ch5["variants"][variant]
+    model = {part: copy.deepcopy(entry[part]) for part in CH5_MODEL_PARTS}
+    encoder = entry["encoder"]
+    encoder_type = encoder if isinstance(encoder, str) else encoder.get("type")
+    if encoder_type == "resnet18_frozen" and ch5["resnet18_weights"]:
+        model["resnet18_weights"] = ch5["resnet18_weights"]
+    return {"model": model, "train": deep_merge(ch5["train"], entry.get("train", {}))}
+
+
+def ch5_tune_spec(config: Mapping, variant: str) -> dict:
+    spec = ch5_variant_spec(config, variant)
+    if config["tune"]["ch5"]["trial_epochs"] is not None:
+        spec["train"]["epochs"] = int(config["tune"]["ch5"]["trial_epochs"])
+    return spec
+
+
+def ch5_tune_settings(config: Mapping) -> dict:
+    """What `reap ch5-tune --tune` receives; rollout trials are validation trials, never
+    the evaluation ones (the config check keeps their seeds apart)."""
+    tune, ev = config["tune"], config["ch5"]["eval"]
+    return {
+        "n_trials": tune["ch5"]["n_trials"],
+        "seed": tune["seed"],
+        "pruner": tune["pruner"],
+        "objective": tune["ch5"]["objective"],
+        "storage": tune["storage"],
+        "rollout_trials": tune["rollout"]["episodes"],
+        "rollout_eval_seed": tune["rollout"]["episode_seed"],
+        "max_seconds": ev["max_seconds"],
+        "num_inference_steps": ev["num_inference_steps"],
+    }
+
+
+def ch5_tuned_variants(config: Mapping) -> list[str]:
+    """Variants with a study (named in tune.ch5.space), when tuning is on."""
+    if not config["tune"]["enabled"]:
+        return []
+    return [v for v in config["ch5"]["variants"] if v in config["tune"]["ch5"]["space"]]
+
+
+def ch5_shard_seed(config: Mapping, shard: int) -> int:
+    """Seed of one demonstration shard, independent of every other shard and of chapter 4."""
+    ss = np.random.SeedSequence([int(config["ch5"]["data"]["seed"]), 5, int(shard)])
+    return int(ss.generate_state(1, dtype=np.uint32)[0] >> 1)
+
+
+def _ch5_semantic_errors(config: Mapping) -> list[str]:
+    errors: list[str] = []
+    ch5 = config.get("ch5", {}) or {}
+    variants = ch5.get("variants", {}) or {}
+    for name in variants:
+        if name in RESERVED_CH5_NAMES:
+            errors.append(f"ch5.variants.{name}: reserved name (a results/ch5/ directory)")
+    figure = ch5.get("figure", {}) or {}
+    for key in ("variant", "vq_variant", "plain_variant"):
+        if key in figure and variants and figure[key] not in variants:
+            errors.append(f"ch5.figure.{key}: {figure[key]!r} is not a key of ch5.variants")
+    seeds = config.get("seeds", [])
+    if "seed" in figure and seeds and figure["seed"] not in seeds:
+        errors.append(f"ch5.figure.seed: {figure['seed']!r} is not one of seeds {list(seeds)}")
+    space = ((config.get("tune", {}) or {}).get("ch5", {}) or {}).get("space", {}) or {}
+    for name in space:
+        if variants and name not in variants:
+            errors.append(f"tune.ch5.space.{name}: not a key of ch5.variants")
+    rollout = (config.get("tune", {}) or {}).get("rollout", {}) or {}
+    if "episode_seed" in rollout and rollout["episode_seed"] == (ch5.get("eval", {}) or {}).get("eval_seed"):
+        errors.append("tune.rollout.episode_seed: equals ch5.eval.eval_seed; tuning must not see the "
+                      "evaluation trials")
+    # Architectures are checked by the model builder itself, so the config and the CLI
+    # accept exactly the same specs; this reports a bad one before any job runs.
+    from reap.models.ch5 import variant_spec
+
+    for name, entry in variants.items():
+        try:
+            variant_spec(name, {part: entry[part] for part in CH5_MODEL_PARTS if part in entry})
+        except (KeyError, ValueError, TypeError) as err:
+            errors.append(f"ch5.variants.{name}: {err}")
+    return errors

@@ -19,6 +19,11 @@ from reap.config import (  # noqa: E402
     ch4_tune_settings,
     ch4_tune_spec,
     ch4_variant_spec,
+    ch5_shard_seed,
+    ch5_tune_settings,
+    ch5_tune_spec,
+    ch5_tuned_variants,
+    ch5_variant_spec,
     load_and_validate,
 )
 
@@ -133,6 +138,62 @@ CH4_TUNE_SUMMARIES = (
 )
 if TUNE["enabled"]:
     CH4_BENCHMARKS += expand(f"{BENCH}/ch4_tune/{{variant}}.tsv", variant=CH4_VARIANTS)
+
+# ---------------------------------------------------------------- chapter 5 --------
+CH5 = config["ch5"]
+CH5_ARCHS = list(CH5["variants"])  # {arch}: one row of Table 5.1
+CH5_SHARDS = expand(f"{RESULTS}/ch5/data/shard{{shard}}.hdf5", shard=range(CH5["data"]["shards"]))
+CH5_TUNED = ch5_tuned_variants(config)
+
+
+wildcard_constraints:
+    arch="|".join(re.escape(v) for v in CH5_ARCHS),
+
+
+def ch5_spec_json(wildcards):
+    return json.dumps(ch5_variant_spec(config, wildcards.arch), sort_keys=True)
+
+
+def ch5_tune_spec_json(wildcards):
+    return json.dumps(ch5_tune_spec(config, wildcards.arch), sort_keys=True)
+
+
+def ch5_tune_space_json(wildcards):
+    return json.dumps(TUNE["ch5"]["space"][wildcards.arch], sort_keys=True)
+
+
+CH5_TUNE_SETTINGS_JSON = json.dumps(ch5_tune_settings(config), sort_keys=True)
+
+
+def ch5_tuned_input(wildcards):
+    """tuned.yaml of the variant if it has a study; nothing otherwise."""
+    return [f"{RESULTS}/ch5/{wildcards.arch}/tuned.yaml"] if wildcards.arch in CH5_TUNED else []
+
+
+def ch5_tuned_flag(wildcards, input):
+    return f"--tuned {input.tuned}" if wildcards.arch in CH5_TUNED else ""
+
+
+def ch5_runs(pattern):
+    return expand(pattern, arch=CH5_ARCHS, seed=SEEDS)
+
+
+def ch5_run_file(arch, name):
+    return f"{RESULTS}/ch5/{arch}/seed{CH5['figure']['seed']}/{name}"
+
+
+CH5_EVALS = ch5_runs(f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/eval.json")
+CH5_TABLES = [f"{RESULTS}/ch5/table_5_1.csv", f"{RESULTS}/ch5/table_5_1.md"]
+CH5_FIGURES = [f"{RESULTS}/ch5/fig_5_{n}.{ext}" for n in (7, 8, 9) for ext in ("png", "pdf")]
+CH5_EXPERT_TRACE = f"{RESULTS}/ch5/expert_trace/trial0.npz"
+CH5_TUNE_SUMMARIES = expand(f"{RESULTS}/ch5/{{arch}}/tune/summary.json", arch=CH5_TUNED)
+CH5_BENCHMARKS = (
+    expand(f"{BENCH}/ch5_generate/shard{{shard}}.tsv", shard=range(CH5["data"]["shards"]))
+    + ch5_runs(f"{BENCH}/ch5_train/{{arch}}-seed{{seed}}.tsv")
+    + ch5_runs(f"{BENCH}/ch5_evaluate/{{arch}}-seed{{seed}}.tsv")
+    + [f"{BENCH}/ch5_expert_trace/trial0.tsv"]
+    + expand(f"{BENCH}/ch5_tune/{{arch}}.tsv", arch=CH5_TUNED)
+)
 
 REPORT = f"{RESULTS}/report.md"
 # Config files in the order they were applied (the workflow's own first), for provenance.

@@ -21,3 +21,28 @@ rule ch4_generate:
         "reap ch4-generate --kind {wildcards.kind} --randomisation {wildcards.randomisation}"
         " --episodes {params.episodes} --seed {params.seed} --max-steps {params.max_steps}"
         " --out {output} > {log} 2>&1"
+
+
+# Chapter 5 data: rule-based expert demonstrations on the training mock-ups (1-4), each
+# recorded at ~30 Hz and sub-sampled into several 3 Hz trajectories.
+
+
+rule ch5_generate:
+    output:
+        f"{RESULTS}/ch5/data/shard{{shard}}.hdf5",
+    params:
+        mockups=" ".join(str(m) for m in CH5["data"]["mockups"]),
+        episodes=CH5["data"]["episodes_per_shard"],
+        seed=lambda wc: ch5_shard_seed(config, int(wc.shard)),
+    log:
+        f"{LOGS}/ch5_generate/shard{{shard}}.log",
+    benchmark:
+        f"{BENCH}/ch5_generate/shard{{shard}}.tsv"
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=2000,
+    shell:
+        "reap ch5-generate --mockups {params.mockups} --episodes {params.episodes}"
+        " --seed {params.seed} --out {output} > {log} 2>&1"

@@ -47,3 +47,60 @@ rule ch4_expert_trace:
         "reap ch4-expert-trace --randomisation {wildcards.randomisation}"
         " --episode-seed {params.episode_seed} --max-steps {params.max_steps}"
         " --out {output} > {log} 2>&1"
+
+
+# Chapter 5 evaluation: the same trials (cycling mock-ups 1-5) for every architecture.
+
+
+rule ch5_evaluate:
+    input:
+        model=f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/model.pt",
+    output:
+        eval=f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/eval.json",
+        trace=f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/trace.npz",
+        embeddings=f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/embeddings.npz",
+    params:
+        trials=CH5["eval"]["trials"],
+        eval_seed=CH5["eval"]["eval_seed"],
+        max_seconds=CH5["eval"]["max_seconds"],
+        embedding_trials=CH5["eval"]["embedding_trials"],
+        inference_steps=(
+            f"--num-inference-steps {CH5['eval']['num_inference_steps']}"
+            if CH5["eval"]["num_inference_steps"]
+            else ""
+        ),
+    log:
+        f"{LOGS}/ch5_evaluate/{{arch}}-seed{{seed}}.log",
+    benchmark:
+        f"{BENCH}/ch5_evaluate/{{arch}}-seed{{seed}}.tsv"
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=3000,
+    shell:
+        "reap ch5-evaluate --variant {wildcards.arch} --model {input.model}"
+        " --trials {params.trials} --eval-seed {params.eval_seed} --seed {wildcards.seed}"
+        " --max-seconds {params.max_seconds} --embedding-trials {params.embedding_trials}"
+        " {params.inference_steps} --out {output.eval} --trace {output.trace}"
+        " --embeddings {output.embeddings} > {log} 2>&1"
+
+
+rule ch5_expert_trace:
+    output:
+        CH5_EXPERT_TRACE,
+    params:
+        eval_seed=CH5["eval"]["eval_seed"],
+        max_seconds=CH5["eval"]["max_seconds"],
+    log:
+        f"{LOGS}/ch5_expert_trace/trial0.log",
+    benchmark:
+        f"{BENCH}/ch5_expert_trace/trial0.tsv"
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=1000,
+    shell:
+        "reap ch5-expert-trace --eval-seed {params.eval_seed} --trial 0"
+        " --max-seconds {params.max_seconds} --out {output} > {log} 2>&1"

@@ -5,6 +5,8 @@
 localrules:
     ch4_table,
     ch4_figure,
+    ch5_table,
+    ch5_figures,
     report,
 
 
@@ -44,12 +46,57 @@ rule ch4_figure:
         " --out-png {output.png} --out-pdf {output.pdf} > {log} 2>&1"
 
 
+rule ch5_table:
+    input:
+        CH5_EVALS,
+    output:
+        csv=CH5_TABLES[0],
+        md=CH5_TABLES[1],
+    log:
+        f"{LOGS}/ch5_table/table_5_1.log",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=500,
+    shell:
+        "reap ch5-table --evals {input} --out-csv {output.csv} --out-md {output.md} > {log} 2>&1"
+
+
+rule ch5_figures:
+    input:
+        evals=CH5_EVALS,
+        agent=ch5_run_file(CH5["figure"]["variant"], "trace.npz"),
+        expert=CH5_EXPERT_TRACE,
+        vq=ch5_run_file(CH5["figure"]["vq_variant"], "embeddings.npz"),
+        plain=ch5_run_file(CH5["figure"]["plain_variant"], "embeddings.npz"),
+    output:
+        CH5_FIGURES,
+    params:
+        out_dir=lambda wc, output: os.path.dirname(output[0]),
+    log:
+        f"{LOGS}/ch5_figures/figures.log",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=1000,
+    shell:
+        "reap ch5-figures --evals {input.evals} --agent-trace {input.agent}"
+        " --expert-trace {input.expert} --embeddings-vq {input.vq}"
+        " --embeddings-plain {input.plain} --out-dir {params.out_dir} > {log} 2>&1"
+
+
 rule report:
     input:
         CH4_TABLES,
         CH4_FIGURES,
         CH4_TUNE_SUMMARIES,
         CH4_BENCHMARKS,
+        CH5_TABLES,
+        CH5_FIGURES,
+        CH5_TUNE_SUMMARIES,
+        CH5_BENCHMARKS,
         CONFIG_FILES,
     output:
         REPORT,

@@ -26,3 +26,31 @@ rule ch4_train:
         "reap ch4-train --variant {wildcards.variant} --spec {params.spec:q}"
         " --random-data {input.random} --expert-data {input.expert}"
         " --seed {wildcards.seed} --out-dir {params.out_dir} {params.tuned} > {log} 2>&1"
+
+
+# Chapter 5 training: one Table 5.1 architecture and seed per job, end to end.
+
+
+rule ch5_train:
+    input:
+        data=CH5_SHARDS,
+        tuned=ch5_tuned_input,
+    output:
+        model=f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/model.pt",
+        metrics=f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/train_metrics.json",
+    params:
+        spec=ch5_spec_json,
+        out_dir=lambda wc, output: os.path.dirname(output.model),
+        tuned=ch5_tuned_flag,
+    log:
+        f"{LOGS}/ch5_train/{{arch}}-seed{{seed}}.log",
+    benchmark:
+        f"{BENCH}/ch5_train/{{arch}}-seed{{seed}}.tsv"
+    conda:
+        REAP_ENV
+    threads: CH5["train"]["threads"]
+    resources:
+        mem_mb=6000,
+    shell:
+        "reap ch5-train --variant {wildcards.arch} --spec {params.spec:q} --data {input.data}"
+        " --seed {wildcards.seed} --out-dir {params.out_dir} {params.tuned} > {log} 2>&1"

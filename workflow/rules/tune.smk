@@ -30,3 +30,33 @@ rule ch4_tune:
         " --space {params.space:q} --tune {params.settings:q}"
         " --random-data {input.random} --expert-data {input.expert}"
         " --out {output.tuned} --summary-dir {params.summary_dir} > {log} 2>&1"
+
+
+# Chapter 5: the variants named in tune.ch5.space (BeT's action bins, as in the thesis).
+
+
+rule ch5_tune:
+    input:
+        data=CH5_SHARDS,
+    output:
+        tuned=f"{RESULTS}/ch5/{{arch}}/tuned.yaml",
+        summary=f"{RESULTS}/ch5/{{arch}}/tune/summary.json",
+        history=f"{RESULTS}/ch5/{{arch}}/tune/history.png",
+    params:
+        spec=ch5_tune_spec_json,
+        space=ch5_tune_space_json,
+        settings=CH5_TUNE_SETTINGS_JSON,
+        summary_dir=lambda wc, output: os.path.dirname(output.summary),
+    log:
+        f"{LOGS}/ch5_tune/{{arch}}.log",
+    benchmark:
+        f"{BENCH}/ch5_tune/{{arch}}.tsv"
+    conda:
+        REAP_ENV
+    threads: CH5["train"]["threads"]
+    resources:
+        mem_mb=6000,
+    shell:
+        "reap ch5-tune --variant {wildcards.arch} --spec {params.spec:q}"
+        " --space {params.space:q} --tune {params.settings:q} --data {input.data}"
+        " --out {output.tuned} --summary-dir {params.summary_dir} > {log} 2>&1"

@@ -4,7 +4,7 @@ description: >
   config/paper.yaml) share every key and differ only in sizes. Unknown keys are errors.
 type: object
 additionalProperties: false
-required: [mlflow, seeds, tune, ch4]
+required: [mlflow, seeds, tune, ch4, ch5]
 
 $defs:
   posint:
@@ -92,6 +92,59 @@ $defs:
         description: Per-variant overrides of ch4.train (deep-merged).
         $ref: "#/$defs/train"
 
+  ch5_part:
+    description: >
+      One part of a chapter-5 architecture: its type alone, or the type with parameters
+      (see reap.models.ch5.builder for every parameter and its default).
+    oneOf:
+      - type: string
+      - type: object
+        required: [type]
+        properties:
+          type: {type: string}
+
+  ch5_train:
+    type: object
+    additionalProperties: false
+    properties:
+      batch_size: {$ref: "#/$defs/posint"}
+      lr: {type: number, exclusiveMinimum: 0}
+      weight_decay: {type: number, minimum: 0}
+      epochs: {type: integer, minimum: 0}
+      threads:
+        description: torch threads (and Snakemake threads) of one training job.
+        $ref: "#/$defs/posint"
+      val_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      device:
+        description: cpu is the deterministic reference; cuda, or auto (cuda when available).
+        enum: [cpu, cuda, auto]
+      val_action_windows:
+        description: >
+          Validation windows whose executed action is scored (val_action_mse); Diffusion
+          Policy runs its whole reverse process on each.
+        type: integer
+        minimum: 0
+      grad_clip: {type: [number, "null"], exclusiveMinimum: 0}
+
+  ch5_variant:
+    description: One row of Table 5.1, composed from an encoder, a bottleneck and a head.
+    type: object
+    additionalProperties: false
+    required: [encoder, bottleneck, head]
+    properties:
+      encoder:
+        description: conv_residual | resnet18_frozen (or an object with type and parameters).
+        $ref: "#/$defs/ch5_part"
+      bottleneck:
+        description: none | vq | variational (or an object with type and parameters).
+        $ref: "#/$defs/ch5_part"
+      head:
+        description: dense | bet | diffusion (or an object with type and parameters).
+        $ref: "#/$defs/ch5_part"
+      train:
+        description: Per-variant overrides of ch5.train.
+        $ref: "#/$defs/ch5_train"
+
 properties:
   mlflow:
     type: object
@@ -117,7 +170,7 @@ properties:
       tune jobs and training uses the config's own values.
     type: object
     additionalProperties: false
-    required: [enabled, storage, seed, pruner, objective, rollout, ch4]
+    required: [enabled, storage, seed, pruner, objective, rollout, ch4, ch5]
     properties:
       enabled: {type: boolean}
       storage:
@@ -155,6 +208,30 @@ properties:
               - {type: "null"}
               - $ref: "#/$defs/epochs"
           space: {$ref: "#/$defs/search_space"}
+      ch5:
+        type: object
+        additionalProperties: false
+        required: [n_trials, trial_epochs, objective, space]
+        properties:
+          n_trials: {$ref: "#/$defs/posint"}
+          trial_epochs:
+            description: Epochs of each trial's training; null = ch5.train.epochs.
+            oneOf:
+              - {type: "null"}
+              - {type: integer, minimum: 1}
+          objective:
+            description: >
+              val_action_mse = held-out error of the executed action (comparable across bin
+              counts; the default); val_loss; rollout = success on validation trials
+              (tune.rollout.episodes trials of tune.rollout.episode_seed).
+            enum: [val_action_mse, val_loss, rollout]
+          space:
+            description: >
+              Variants that get a study, each with its search space (keys such as
+              head.n_bins, bottleneck.beta, train.lr). Variants not named train untuned.
+            type: object
+            propertyNames: {$ref: "#/$defs/name"}
+            additionalProperties: {$ref: "#/$defs/search_space"}
 
   ch4:
     type: object
@@ -217,3 +294,83 @@ properties:
         minProperties: 1
         propertyNames: {$ref: "#/$defs/name"}
         additionalProperties: {$ref: "#/$defs/variant"}
+
+  ch5:
+    type: object
+    additionalProperties: false
+    required: [data, resnet18_weights, train, eval, figure, variants]
+    properties:
+      data:
+        type: object
+        additionalProperties: false
+        required: [seed, mockups, shards, episodes_per_shard]
+        properties:
+          seed:
+            description: Base seed of the demonstrations (shard seeds derive from it).
+            type: integer
+            minimum: 0
+          mockups:
+            description: Training mock-ups (mock-up 5 is held out for evaluation only).
+            type: array
+            minItems: 1
+            uniqueItems: true
+            items: {enum: [1, 2, 3, 4]}
+          shards:
+            description: Files (and parallel jobs) of demonstrations.
+            $ref: "#/$defs/posint"
+          episodes_per_shard:
+            description: >
+              Recorded demonstrations per shard (400 in all in the thesis), each sub-sampled
+              into several 3 Hz trajectories.
+            $ref: "#/$defs/posint"
+      resnet18_weights:
+        description: >
+          Local torchvision ResNet18 state_dict for the frozen encoder of VanillaBeT (it
+          cannot be downloaded here); null = random frozen weights, stated in the run's
+          tags and the table's footnote.
+        type: [string, "null"]
+      train:
+        allOf:
+          - $ref: "#/$defs/ch5_train"
+          - required: [batch_size, lr, epochs, threads, val_action_windows]
+      eval:
+        type: object
+        additionalProperties: false
+        required: [trials, eval_seed, max_seconds, num_inference_steps, embedding_trials]
+        properties:
+          trials:
+            description: Trials per model and seed, cycling mock-ups 1-5 (the thesis used 50).
+            $ref: "#/$defs/posint"
+          eval_seed:
+            description: Seed of the shared evaluation trials, the same for every model.
+            type: integer
+            minimum: 0
+          max_seconds:
+            description: Success must come within this many simulated seconds (the thesis used 30).
+            type: number
+            exclusiveMinimum: 0
+          num_inference_steps:
+            description: Diffusion Policy denoising steps per plan at rollout; null = as trained.
+            oneOf:
+              - {type: "null"}
+              - $ref: "#/$defs/posint"
+          embedding_trials:
+            description: Trials whose embeddings are kept for Fig 5.9.
+            $ref: "#/$defs/posint"
+      figure:
+        description: >
+          Fig 5.7 shows this variant beside the expert; Fig 5.9 compares vq_variant's
+          embeddings with plain_variant's, all from this seed.
+        type: object
+        additionalProperties: false
+        required: [variant, seed, vq_variant, plain_variant]
+        properties:
+          variant: {$ref: "#/$defs/name"}
+          seed: {type: integer, minimum: 0}
+          vq_variant: {$ref: "#/$defs/name"}
+          plain_variant: {$ref: "#/$defs/name"}
+      variants:
+        type: object
+        minProperties: 1
+        propertyNames: {$ref: "#/$defs/name"}
+        additionalProperties: {$ref: "#/$defs/ch5_variant"}

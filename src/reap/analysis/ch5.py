@@ -396,16 +396,16 @@ def make_trajectory_figure(agent_trace, expert_trace, out_png, out_pdf, *, title
     _save(fig, out_png, out_pdf)
 
 
-FIGURE_NAMES = ("fig5_7", "fig5_8", "fig5_9")
+FIGURE_NAMES = ("fig_5_7", "fig_5_8", "fig_5_9")
 
 
 def make_figures(eval_paths, agent_trace, expert_trace, vq_embeddings, plain_embeddings, out_dir, *,
                  labels: tuple[str, str] | None = None) -> list[str]:
-    """Figs 5.7-5.9 as ``out_dir``/fig5_{7,8,9}.{png,pdf}; returns the paths written."""
+    """Figs 5.7-5.9 as ``out_dir``/fig_5_{7,8,9}.{png,pdf}; returns the paths written."""
     out_dir = Path(out_dir)
     paths = {name: (out_dir / f"{name}.png", out_dir / f"{name}.pdf") for name in FIGURE_NAMES}
-    make_trajectory_figure(agent_trace, expert_trace, *paths["fig5_7"])
-    make_mockup_figure(eval_paths, *paths["fig5_8"])
+    make_trajectory_figure(agent_trace, expert_trace, *paths["fig_5_7"])
+    make_mockup_figure(eval_paths, *paths["fig_5_8"])
     kw = {"labels": labels} if labels else {}
-    make_embedding_figure(vq_embeddings, plain_embeddings, *paths["fig5_9"], **kw)
+    make_embedding_figure(vq_embeddings, plain_embeddings, *paths["fig_5_9"], **kw)
     return [str(p) for pair in paths.values() for p in pair]

@@ -30,7 +30,14 @@ CHAPTERS = {
         "Variants: expert-only vs random + expert pre-training, partial vs full "
         "randomisation, grayscale vs noisy depth input; three seeds each.",
     ),
-    "ch5": ("Chapter 5: rigid gripper and mock-ups (simulated analogue)", ""),
+    "ch5": (
+        "Chapter 5: rigid gripper and mock-ups (simulated analogue)",
+        "End-to-end policies on a simulated xArm6 with an eye-in-hand RGB camera and five "
+        "mushroom mock-ups held by an adhesive root (mock-up 5 never seen in training). "
+        "Eight architectures composed from an encoder (frozen ResNet18 or conv residual), a "
+        "bottleneck (none, VQ, variational) and a head (Dense, BeT, Diffusion Policy); "
+        "three seeds each, the same trials for every model.",
+    ),
     "ch6": ("Chapter 6: one-shot visual servoing (simulated analogue)", ""),
     "ch7": ("Chapter 7: interpretable representations", ""),
 }
@@ -40,6 +47,13 @@ CAPTIONS = {
     "fig_4_5": (
         "Fig 4.5: x, z position, yaw and finger squeezing force over time, expert (orange) "
         "and trained agent (cyan) on the same evaluation episode."
+    ),
+    "table_5_1": "Table 5.1",
+    "fig_5_7": "Fig 5.7: end-effector trajectory of the expert and the trained agent on the same trial.",
+    "fig_5_8": "Fig 5.8: success rate per mock-up (mean ± std over seeds); mock-up 5 is held out.",
+    "fig_5_9": (
+        "Fig 5.9: PCA of the embeddings the action head receives, with VQ (top) and without "
+        "(bottom), coloured by episode step."
     ),
 }
 

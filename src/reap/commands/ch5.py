@@ -147,7 +147,7 @@ def register(sub) -> None:
     p.add_argument("--out-md", required=True)
     p.set_defaults(func=_ch5_table)
 
-    p = sub.add_parser("ch5-figures", help="Figs 5.7, 5.8, 5.9 as fig5_{7,8,9}.{png,pdf}")
+    p = sub.add_parser("ch5-figures", help="Figs 5.7, 5.8, 5.9 as fig_5_{7,8,9}.{png,pdf}")
     p.add_argument("--evals", nargs="+", required=True, help="every eval.json (Fig 5.8)")
     p.add_argument("--agent-trace", required=True, help="trace.npz of the Fig 5.7 agent")
     p.add_argument("--expert-trace", required=True)

@@ -122,11 +122,20 @@ def _deep_update(base: dict, over: dict) -> dict:
 
 
 def variant_spec(name: str, overrides: dict | None = None) -> dict:
-    """Resolved spec of a Table 5.1 variant, with config overrides merged in (deeply)."""
-    if name not in DEFAULT_VARIANTS:
-        raise KeyError(f"unknown chapter-5 variant {name!r}; known: {list(DEFAULT_VARIANTS)}")
-    base = resolve_spec({"name": name, **DEFAULT_VARIANTS[name]})
-    return resolve_spec(_deep_update(base, overrides or {}))
+    """Resolved spec of a variant, with config overrides merged in (deeply).
+
+    A Table 5.1 name starts from its entry in DEFAULT_VARIANTS; any other name must bring
+    its own encoder, bottleneck and head in ``overrides`` (a new composition from config).
+    """
+    overrides = overrides or {}
+    if name in DEFAULT_VARIANTS:
+        base = resolve_spec({"name": name, **DEFAULT_VARIANTS[name]})
+    elif all(part in overrides for part in ("encoder", "bottleneck", "head")):
+        base = {"name": name}
+    else:
+        raise KeyError(f"unknown chapter-5 variant {name!r}: name one of {list(DEFAULT_VARIANTS)} "
+                       "or give its encoder, bottleneck and head")
+    return resolve_spec(_deep_update(base, overrides))
 
 
 def build_policy(spec: dict, fit_actions=None, *, load_encoder_weights: bool = True) -> Ch5Policy:
