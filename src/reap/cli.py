@@ -8,7 +8,7 @@ import logging
 import sys
 
 # One module per chapter under reap.commands, each adding its own subcommands.
-COMMAND_MODULES = ("ch4", "ch5")
+COMMAND_MODULES = ("ch4", "ch5", "ch6")
 
 
 def _report(args) -> None:

@@ -1,0 +1,88 @@
+"""Tuning a chapter-6 model: one Optuna study per learned variant (vq-rec, vq-norec, cnn-c2f).
+
+Objective: `val_tp_error_mm`, the held-out grasp-point error after the last epoch
+(reap.train.ch6), minimised; pruning reads it after every epoch.  It means the same for
+every variant and every loss weighting, unlike the loss itself (whose scale changes with
+beta and lambda).
+
+Search-space keys name spec entries (reap.train.ch6_spec):
+    train.lr, train.batch_size, train.weight_decay   (a key without a dot is train.<key>)
+    loss.beta                                        (VQ variants)
+    loss.lambda_rec                                  (vq-rec only: rejected for the others)
+    augment.<key>, model.<...>                       as written
+tuned.yaml's params use these full keys, ready for `apply_ch6_params` (ch6-train --tuned).
+"""
+
+from __future__ import annotations
+
+import tempfile
+
+import optuna
+
+from reap.tune.space import apply_params
+from reap.tune.stage import run_variant_study
+
+OBJECTIVE = "val_tp_error_mm"
+SECTIONS = ("train", "loss", "augment", "model")
+
+
+def spec_key(key: str) -> str:
+    if "." not in key:
+        return f"train.{key}"
+    if key.split(".", 1)[0] not in SECTIONS:
+        raise ValueError(f"search-space key {key!r} must start with one of {SECTIONS}")
+    return key
+
+
+def check_space(variant: str, space: dict) -> dict:
+    out = {}
+    for key, dist in space.items():
+        full = spec_key(key)
+        if full == "loss.lambda_rec" and variant != "vq-rec":
+            raise ValueError(f"loss.lambda_rec is tuned for vq-rec only, not {variant}")
+        if full == "loss.beta" and not variant.startswith("vq-"):
+            raise ValueError(f"loss.beta has no effect on {variant} (no quantiser)")
+        if full in out:
+            raise ValueError(f"search space names {full} twice")
+        out[full] = dist
+    return out
+
+
+def apply_ch6_params(spec: dict, params: dict) -> dict:
+    """A copy of the spec with tuned parameters (keys as spec_key reads them) applied."""
+    return apply_params(spec, {spec_key(k): v for k, v in params.items()})
+
+
+def _objective(variant, spec, data_paths, seed, parent_run_id):
+    from reap.tracking import nested_under
+    from reap.train.ch6 import train_ch6_variant
+
+    def objective(trial: optuna.Trial, params: dict) -> float:
+        trial_spec = apply_ch6_params(spec, params)
+
+        def report(epoch: int, row: dict) -> None:
+            trial.report(float(row[OBJECTIVE]), epoch)
+            if trial.should_prune():
+                raise optuna.TrialPruned(f"pruned at epoch {epoch} ({OBJECTIVE} {row[OBJECTIVE]:.4g})")
+
+        with tempfile.TemporaryDirectory(prefix=f"reap-tune-{variant}-") as scratch, \
+                nested_under(parent_run_id, {"job": "tune-trial", "trial": str(trial.number)}):
+            metrics = train_ch6_variant(variant, trial_spec, data_paths, seed, scratch, callback=report,
+                                        run_name=f"{variant}-trial{trial.number}")
+            return float(metrics[OBJECTIVE])
+
+    return objective
+
+
+def tune_ch6_variant(*, variant: str, spec: dict, space: dict, tune_cfg: dict, data_paths, out_yaml: str,
+                     summary_dir: str) -> dict:
+    """Run (or resume) the variant's study; write tuned.yaml and summary.json + history plot.
+
+    tune_cfg: n_trials, seed, pruner (median | hyperband | none), storage, results_dir.
+    """
+    cfg = {"pruner": "median", **dict(tune_cfg)}
+    full = check_space(variant, space)
+    data_paths = [str(p) for p in data_paths]
+    return run_variant_study(chapter="ch6", variant=variant, spec=spec, space=full, objective_name=OBJECTIVE,
+                             direction="minimize", tune_cfg=cfg, out_yaml=out_yaml, summary_dir=summary_dir,
+                             make_objective=lambda parent, seed: _objective(variant, spec, data_paths, seed, parent))
