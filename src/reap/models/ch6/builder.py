@@ -17,7 +17,7 @@ resolved spec is what a checkpoint stores)::
     reconstruction: true   lambda_rec: 1.0    image_decoder: {channels: [20, 3], kernels: [3, 5]}
     cnn: {channels: [32, 64, 64, 64], kernel: 3, stride: 2, hidden: [256], use_z: true}
     detector: {channels: [16, 32, 64, 64, 64], strides: [2, 2, 1, 1, 1], dilations: [1, 1, 1, 2, 2],
-               anchor: 16.0, conf_threshold: 0.5, nms_iou: 0.45, box_weight: 5.0}
+               anchor: 16.0, conf_threshold: 0.25, nms_iou: 0.45, box_weight: 5.0}
 
 Only the blocks a kind uses are kept.  Checkpoint: torch.save dict (weights_only
 loadable) with format "reap.ch6_model", format_version, spec, state_dict, meta.
@@ -45,7 +45,7 @@ BLOCKS = {
     "image_decoder": {"channels": [20, 3], "kernels": [3, 5]},
     "cnn": {"channels": [32, 64, 64, 64], "kernel": 3, "stride": 2, "hidden": [256], "use_z": True},
     "detector": {"channels": [16, 32, 64, 64, 64], "strides": [2, 2, 1, 1, 1], "dilations": [1, 1, 1, 2, 2],
-                 "anchor": 16.0, "conf_threshold": 0.5, "nms_iou": 0.45, "box_weight": 5.0},
+                 "anchor": 16.0, "conf_threshold": 0.25, "nms_iou": 0.45, "box_weight": 5.0},
 }
 KIND_KEYS = {
     "vq": {"history": 5, "target_scale": 0.01, "z_scale": 0.1, "reconstruction": True, "lambda_rec": 1.0,
