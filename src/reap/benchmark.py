@@ -122,6 +122,21 @@ def ch5_model_figures(repeats: int = 10) -> dict:
     return figures
 
 
+def ch6_model_figures(repeats: int = 10) -> dict:
+    """Parameter count and batch-1 latency (one prediction from a 5-frame history) of the
+    chapter-6 models at the thesis's sizes (Table 6.1), and of yolo-vs's detector + controller."""
+    from reap.evaluate.ch6 import latency_ms
+    from reap.evaluate.ch6_predictors import make_predictor
+    from reap.models.ch6 import VARIANTS, build_model, count_parameters, variant_spec
+
+    figures = {}
+    for name in VARIANTS:
+        model = build_model(variant_spec(name)).eval()
+        figures[f"ch6_{name}_parameters"] = count_parameters(model)["total"]
+        figures[f"ch6_{name}_inference_ms_batch1"] = latency_ms(make_predictor(model), repeats=repeats, warmup=2)
+    return figures
+
+
 def run_benchmarks(seconds: float = 3.0, out: str | None = None, threads: int = 1) -> dict:
     import torch
 
@@ -132,6 +147,7 @@ def run_benchmarks(seconds: float = 3.0, out: str | None = None, threads: int = 
         **render_rate(seconds),
         **model_rates(seconds, threads),
         **ch5_model_figures(),
+        **ch6_model_figures(),
     }
     width = max(len(k) for k in results)
     for key, value in results.items():
