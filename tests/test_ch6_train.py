@@ -101,3 +101,20 @@ def test_tuning_keys():
     spec = apply_ch6_params({"train": {"epochs": 3}}, {"train.lr": 0.002, "loss.lambda_rec": 0.5})
     assert spec == {"train": {"epochs": 3, "lr": 0.002}, "loss": {"lambda_rec": 0.5}}
     assert resolve_train_spec("vq-rec", spec, 0)["model"]["lambda_rec"] == 0.5
+
+
+def test_tune_study_writes_tuned_yaml_that_training_accepts(shard, tmp_path, mlflow_uri):
+    import yaml
+
+    from reap.tune.ch6 import tune_ch6_variant
+
+    space = {"train.lr": {"type": "float", "low": 1e-4, "high": 1e-2, "log": True},
+             "loss.lambda_rec": {"type": "float", "low": 0.1, "high": 2.0}}
+    tuned = tune_ch6_variant(variant="vq-rec", spec=TINY, space=space,
+                             tune_cfg={"n_trials": 1, "seed": 0, "results_dir": str(tmp_path)}, data_paths=[shard],
+                             out_yaml=str(tmp_path / "tuned.yaml"), summary_dir=str(tmp_path / "summary"))
+    saved = yaml.safe_load((tmp_path / "tuned.yaml").read_text())
+    assert saved["objective"] == "val_tp_error_mm" and set(saved["params"]) == set(space)
+    assert tuned["best_value"] > 0
+    resolved = resolve_train_spec("vq-rec", apply_ch6_params(TINY, saved["params"]), 0)
+    assert resolved["model"]["lambda_rec"] == pytest.approx(saved["params"]["loss.lambda_rec"])
