@@ -22,7 +22,7 @@ import torch
 from torch import nn
 import torch.nn.functional as F
 
-from reap.models.ch5.bottlenecks import VectorQuantizerEMA
+from reap.models.ch6.vq import ChunkedVectorQuantizerEMA
 from reap.models.ch6.nets import CoarseCNN, ImageDecoder, ImageEncoder, TargetPositionDecoder
 
 
@@ -94,7 +94,7 @@ class VQServoNet(ServoModel):
         super().__init__(spec)
         enc, vq, dec = spec["encoder"], spec["vq"], spec["decoder"]
         self.encoder = ImageEncoder(enc["channels"], enc["kernels"], enc["stride"])
-        self.quantiser = VectorQuantizerEMA(self.encoder.out_channels, vq["codebook_size"], vq["code_dim"],
+        self.quantiser = ChunkedVectorQuantizerEMA(self.encoder.out_channels, vq["codebook_size"], vq["code_dim"],
                                             vq["decay"], vq["beta"], vq["eps"], vq["init"], spec["seed"])
         c, h, w = self.image_shape
         with torch.no_grad():
