@@ -153,3 +153,17 @@ def test_yolo_vs_geometry_has_no_notion_of_scale():
     # A box below the image centre lies towards gripper -x; right of it towards -y.
     assert box_to_target([u - w / 2, v, u + w / 2, v + w], f)[0] < 0
     assert box_to_target([u, v - w / 2, u + w, v + w / 2], f)[1] < 0
+
+
+def test_chunked_quantiser_matches_chapter_5s(monkeypatch):
+    from reap.models.ch5.bottlenecks import VectorQuantizerEMA
+    from reap.models.ch6 import vq
+
+    monkeypatch.setattr(vq, "CHUNK", 100)  # several chunks even for a small input
+    dense, chunked = VectorQuantizerEMA(10, 64, 10, seed=1), vq.ChunkedVectorQuantizerEMA(10, 64, 10, seed=1)
+    x = torch.randn(4, 10, 14, 21, generator=torch.Generator().manual_seed(0))
+    for _ in range(3):
+        za, la, _ = dense(x)
+        zb, lb, _ = chunked(x)
+        assert torch.allclose(za, zb, atol=1e-5) and float(la) == pytest.approx(float(lb), rel=1e-5)
+    assert torch.allclose(dense.codebook, chunked.codebook, atol=1e-5)
