@@ -29,8 +29,8 @@ tune:
       latent_dim: {type: int, low: 16, high: 64, step: 16}
       kl_weight: {type: float, low: 0.1, high: 4.0, log: true}
   ch5:
-    n_trials: 4
-    trial_epochs: 2       # null: the full ch5.train.epochs
+    n_trials: 3
+    trial_epochs: 1       # null: the full ch5.train.epochs
     objective: val_action_mse   # comparable across BeT bin counts (val_loss is not)
     space:                # the thesis tuned approach-specific settings, such as BeT's bins
       VanillaBeT:
@@ -104,17 +104,17 @@ ch5:
   data:
     seed: 2000            # base seed of the demonstrations; shard seeds derive from it
     mockups: [1, 2, 3, 4] # training mock-ups; mock-up 5 is held out
-    shards: 4             # HDF5 files (parallel jobs)
-    episodes_per_shard: 5  # recorded demonstrations per shard (thesis: 400 in all)
+    shards: 2             # HDF5 files (parallel jobs)
+    episodes_per_shard: 4  # recorded demonstrations per shard (thesis: 400 in all)
   resnet18_weights: null  # local torchvision ResNet18 weights for VanillaBeT; null: random, frozen
   train:
     batch_size: 64
     lr: 1.0e-3
-    epochs: 5
+    epochs: 3
     threads: 1
-    val_action_windows: 128   # validation windows scored by val_action_mse
+    val_action_windows: 64   # validation windows scored by val_action_mse
   eval:
-    trials: 20            # per model and seed, cycling mock-ups 1-5 (thesis: 50)
+    trials: 10            # per model and seed, cycling mock-ups 1-5 (thesis: 50)
     eval_seed: 5150       # the same trials for every model
     max_seconds: 30       # success within this time (thesis: 30 s)
     num_inference_steps: 16  # Diffusion Policy denoising steps per plan (null: as trained)

@@ -128,7 +128,8 @@ def test_ch5_schema_errors_name_their_keys():
 def test_ch5_variant_spec_holds_only_that_variant():
     config = load_and_validate(load("smoke"), SCHEMA)
     spec = ch5_variant_spec(config, "ConvVQDense")
-    assert spec == {"model": {"encoder": "conv_residual", "bottleneck": "vq", "head": "dense"},
+    assert spec == {"model": {"encoder": {"type": "conv_residual"}, "bottleneck": {"type": "vq"},
+                              "head": {"type": "dense"}},
                     "train": config["ch5"]["train"]}
     assert "resnet18_weights" not in ch5_variant_spec(config, "VanillaBeT")["model"]
     config["ch5"]["resnet18_weights"] = "/weights/resnet18.pth"

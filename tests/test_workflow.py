@@ -200,6 +200,8 @@ STUB = textwrap.dedent(
     elif args.command == "ch5-tune":
         space = json.loads(args.space)
         best = {f"model.{k}": v["low"] for k, v in space.items()}
+        from reap.tune.ch5 import apply_ch5_params
+        apply_ch5_params(json.loads(args.spec), best)  # the tuned keys land in the spec
         Path(args.out).write_text(yaml.safe_dump({"variant": args.variant, "params": best}))
         summary = Path(args.summary_dir)
         summary.mkdir(parents=True, exist_ok=True)

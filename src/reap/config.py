@@ -332,10 +332,11 @@ def ch5_variant_spec(config: Mapping, variant: str) -> dict:
     training settings, and nothing of any other variant (so editing one reruns one)."""
     ch5 = config["ch5"]
     entry = ch5["variants"][variant]
-    model = {part: copy.deepcopy(entry[part]) for part in CH5_MODEL_PARTS}
-    encoder = entry["encoder"]
-    encoder_type = encoder if isinstance(encoder, str) else encoder.get("type")
-    if encoder_type == "resnet18_frozen" and ch5["resnet18_weights"]:
+    # Parts as {type: ..., ...}, never a bare type name, so tuned parameters such as
+    # head.n_bins have a mapping to land in.
+    model = {part: {"type": entry[part]} if isinstance(entry[part], str) else copy.deepcopy(entry[part])
+             for part in CH5_MODEL_PARTS}
+    if model["encoder"]["type"] == "resnet18_frozen" and ch5["resnet18_weights"]:
         model["resnet18_weights"] = ch5["resnet18_weights"]
     return {"model": model, "train": deep_merge(ch5["train"], entry.get("train", {}))}
 

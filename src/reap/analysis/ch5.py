@@ -141,6 +141,7 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
             "encoder_pretrained": ";".join(pretrained),
             "eval_seeds": sorted({int(r["eval_seed"]) for r in recs if r.get("eval_seed") is not None}),
             "threads": sorted({int(r["threads"]) for r in recs if r.get("threads") is not None}),
+            "max_seconds": sorted({float(r["max_seconds"]) for r in recs if r.get("max_seconds") is not None}),
         }
         for m, rates in mockup_rates(recs).items():
             row[f"success_mockup{m}"] = _mean_std(rates)[0]
@@ -189,9 +190,11 @@ def _md_text(rows: Sequence[Mapping]) -> str:
     eval_seeds = sorted({s for r in rows for s in r["eval_seeds"]})
     threads = sorted({t for r in rows for t in r["threads"]})
     dp_steps = sorted({s for r in rows for s in str(r["num_inference_steps"]).split(";") if s})
+    limits = sorted({t for r in rows for t in r.get("max_seconds", [])}) or [30.0]
+    within = " or ".join(f"{t:g}" for t in limits)
     notes = [
         "Success: mean ± sample standard deviation (ddof = 1) over training seeds of each seed's "
-        "success rate (success = gripper above 260 mm holding the mock-up within 30 s; trials are "
+        f"success rate (success = gripper above 260 mm holding the mock-up within {within} s, 30 s in the thesis; trials are "
         "spread evenly over the five mock-ups, 10 each of 50 in the thesis, and mock-up 5 is held out "
         "of the training data). 95% CI: Wilson score interval over all trials of all seeds pooled (it "
         "ignores the spread between seeds). Thesis: Table 5.1, mean ± std over 3 seeds of 50 "
