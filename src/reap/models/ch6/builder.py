@@ -12,7 +12,8 @@ resolved spec is what a checkpoint stores)::
     image_shape: [3, 56, 84]   history: 5   seed: 0
     target_scale: 0.01 (m per output unit)   z_scale: 0.1 (m per input unit)
     encoder: {channels: [20, 10], kernels: [5, 3], stride: 2}
-    vq: {codebook_size: 1024, code_dim: 10, decay: 0.99, beta: 0.25, eps: 1.0e-5, init: data}
+    vq: {codebook_size: 1024, code_dim: 10, decay: 0.99, beta: 0.25, eps: 1.0e-5, init: data,
+         restart_below: 0.05}                 # dead-code restart (reap.models.ch6.vq), 0 = off
     decoder: {hidden: [1024, 1024]}           # the LSTM layers
     reconstruction: true   lambda_rec: 1.0    image_decoder: {channels: [20, 3], kernels: [3, 5]}
     cnn: {channels: [32, 64, 64, 64], kernel: 3, stride: 2, hidden: [256], use_z: true}
@@ -40,7 +41,8 @@ CHECKPOINT_VERSION = 1
 COMMON = {"name": None, "kind": None, "image_shape": [3, IMAGE_HEIGHT, IMAGE_WIDTH], "seed": 0}
 BLOCKS = {
     "encoder": {"channels": [20, 10], "kernels": [5, 3], "stride": 2},
-    "vq": {"codebook_size": 1024, "code_dim": 10, "decay": 0.99, "beta": 0.25, "eps": 1e-5, "init": "data"},
+    "vq": {"codebook_size": 1024, "code_dim": 10, "decay": 0.99, "beta": 0.25, "eps": 1e-5, "init": "data",
+           "restart_below": 0.05},
     "decoder": {"hidden": [1024, 1024]},
     "image_decoder": {"channels": [20, 3], "kernels": [3, 5]},
     "cnn": {"channels": [32, 64, 64, 64], "kernel": 3, "stride": 2, "hidden": [256], "use_z": True},

@@ -95,7 +95,8 @@ class VQServoNet(ServoModel):
         enc, vq, dec = spec["encoder"], spec["vq"], spec["decoder"]
         self.encoder = ImageEncoder(enc["channels"], enc["kernels"], enc["stride"])
         self.quantiser = ChunkedVectorQuantizerEMA(self.encoder.out_channels, vq["codebook_size"], vq["code_dim"],
-                                            vq["decay"], vq["beta"], vq["eps"], vq["init"], spec["seed"])
+                                            vq["decay"], vq["beta"], vq["eps"], vq["init"], spec["seed"],
+                                                   restart_below=vq["restart_below"])
         c, h, w = self.image_shape
         with torch.no_grad():
             grid = self.encoder(torch.zeros(1, c, h, w)).shape[2:]

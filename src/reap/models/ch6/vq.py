@@ -8,6 +8,14 @@ per step and dominates training.  This subclass computes exactly the same quanti
 (|e|^2 is dropped: it does not change the argmin) and scatter-adds for the EMA
 statistics.  Everything else (straight-through estimator, commitment loss, data
 initialisation, Laplace smoothing, buffers) is the parent's.
+
+Dead-code restart (`restart_below` > 0): with 1,024 codes on 294 positions per frame the
+encoder moves away from the codes it was initialised with faster than the EMA follows,
+and the assignments collapse onto a handful of codes (perplexity ~1, measured), which
+leaves the decoder a constant input.  After each EMA step, codes whose EMA count has
+fallen below `restart_below` times the mean count are moved onto randomly chosen vectors of the current
+batch (a seeded generator, so training stays deterministic), the standard remedy
+(Dhariwal et al. 2020, Jukebox; Zeghidour et al. 2021, SoundStream).  0 switches it off.
 """
 
 from __future__ import annotations
@@ -20,6 +28,11 @@ CHUNK = 8192  # rows per distance block: 8192 x 1024 floats = 32 MB
 
 
 class ChunkedVectorQuantizerEMA(VectorQuantizerEMA):
+    def __init__(self, *args, restart_below: float = 0.0, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.restart_below = float(restart_below)
+        self._restart_gen = torch.Generator().manual_seed(self.seed + 0x5EED)
+
     def nearest(self, flat: torch.Tensor) -> torch.Tensor:
         sq = self.codebook.pow(2).sum(1)
         out = torch.empty(flat.shape[0], dtype=torch.long, device=flat.device)
@@ -37,3 +50,11 @@ class ChunkedVectorQuantizerEMA(VectorQuantizerEMA):
         n = self.ema_count.sum()
         smoothed = (self.ema_count + self.eps) / (n + self.codebook_size * self.eps) * n
         self.codebook.copy_(self.ema_sum / smoothed[:, None])
+        if self.restart_below > 0:
+            mean = self.ema_count.sum() / self.codebook_size
+            dead = torch.nonzero(self.ema_count < self.restart_below * mean).flatten()
+            if len(dead):
+                pick = torch.randint(flat.shape[0], (len(dead),), generator=self._restart_gen).to(flat.device)
+                self.codebook[dead] = flat[pick]
+                self.ema_sum[dead] = flat[pick]
+                self.ema_count[dead] = 1.0
