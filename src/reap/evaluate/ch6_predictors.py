@@ -20,9 +20,11 @@ with the 1 mm stopping rule to whatever the predictor returns.
       g_z    = -(d - d_grasp)                           d_grasp: camera height over the TCP
 
   with f the focal length in pixels (from the camera's field of view) and (c_x, c_y)
-  the principal point.  The z reading is not used.  When nothing is detected it repeats
-  its last target (rising 20 mm if it never saw one), so a box lost to a finger does
-  not stop the servo.
+  the principal point.  The z reading is not used.  When nothing is detected it rises
+  (20 mm) if it has never seen a box, and otherwise holds still, which ends servoing
+  under the 1 mm rule: a box lost at close range (the cap filling the view, the
+  fingers around it) means the gripper is there.  Repeating the last target instead
+  was measured to run the gripper away open loop.
 """
 
 from __future__ import annotations
@@ -99,7 +101,7 @@ class DetectorServo:
         box = central_box(boxes)
         if box is None:
             self.misses += 1
-            return self.last.copy() if self.last is not None else np.array([0.0, 0.0, SEARCH_RISE])
+            return np.zeros(3) if self.last is not None else np.array([0.0, 0.0, SEARCH_RISE])
         self.last = box_to_target(box, self.focal, self.camera, self.diameter)
         return self.last.copy()
 
