@@ -25,5 +25,7 @@ rule all:
         CH4_FIGURES,
         CH5_TABLES,
         CH5_FIGURES,
+        CH6_TABLES,
+        CH6_FIGURES,
         REPORT,
     default_target: True

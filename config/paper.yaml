@@ -39,6 +39,19 @@ tune:
         head.n_bins: {type: int, low: 8, high: 48, step: 8}
       ConvVQBeT:
         head.n_bins: {type: int, low: 8, high: 48, step: 8}
+  ch6:
+    n_trials: 25
+    trial_epochs: 5       # null: the approach's own epochs
+    space:                # objective: validation target-position error (mm)
+      vq-rec:
+        train.lr: {type: float, low: 3.0e-4, high: 3.0e-3, log: true}
+        loss.beta: {type: float, low: 0.05, high: 1.0, log: true}
+        loss.lambda_rec: {type: float, low: 0.1, high: 3.0, log: true}
+      vq-norec:
+        train.lr: {type: float, low: 3.0e-4, high: 3.0e-3, log: true}
+        loss.beta: {type: float, low: 0.05, high: 1.0, log: true}
+      cnn-c2f:
+        train.lr: {type: float, low: 3.0e-4, high: 3.0e-3, log: true}
 
 ch4:
   data:
@@ -133,3 +146,36 @@ ch5:
     ConvDense: {encoder: conv_residual, bottleneck: none, head: dense}
     ConvVEDense: {encoder: conv_residual, bottleneck: variational, head: dense}
     ConvVQDense: {encoder: conv_residual, bottleneck: vq, head: dense}
+
+# Chapter 6: one-shot visual servoing on the simulated gantry with a soft gripper (Table 6.2).
+ch6:
+  data:
+    seed: 3000            # the conical spirals (spiral i derives from this and i)
+    spirals: 17            # trajectories (thesis: 17)
+    pairs_per_spiral: 981  # (image, z, target) pairs per spiral (thesis: ~981)
+    shards: 17             # HDF5 files (parallel jobs)
+    demo_seed: 3001       # the one expert demonstration whose manipulation is replayed
+    detection_seed: 3002  # rendered, automatically labelled images for yolo-vs's detector
+    detection_images: 200  # (thesis: ~200)
+  train:                  # vq-rec, vq-norec and cnn-c2f (yolo-vs: its own detector defaults)
+    batch_size: 64
+    lr: 1.0e-3
+    epochs: 20
+    threads: 1
+    max_train_windows: null  # windows per epoch (null: all)
+  eval:
+    trials: 50            # per model and seed, clusters of 2-5 (thesis: 50)
+    eval_seed: 6160       # the same trials for every approach
+    max_servo_seconds: 30  # servoing gives up after this long
+  figure:                 # Fig 6.9: this approach beside the expert
+    approach: vq-rec
+    seed: 0
+  approaches:             # the rows of Table 6.2 (sizes: reap.models.ch6.builder; thesis at paper)
+    vq-rec:
+      model: {decoder: {hidden: [1024, 1024]}, vq: {codebook_size: 1024}}
+    vq-norec:
+      model: {decoder: {hidden: [1024, 1024]}, vq: {codebook_size: 1024}}
+    cnn-c2f:
+      model: {cnn: {channels: [32, 64, 64, 64], hidden: [256]}}
+    yolo-vs:
+      train: {epochs: 60}

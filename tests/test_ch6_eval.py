@@ -75,7 +75,7 @@ def test_end_to_end_cli(tmp_path, mlflow_uri, capsys):
           "--agent-trace", str(d / "vq-rec" / "trace.npz"),
           "--embeddings", *[str(d / v / "emb.npz") for v in ("cnn-c2f", "vq-norec", "vq-rec")],
           "--out-dir", str(d / "figs")])
-    for name in ("fig6_8", "fig6_9", "fig6_10"):
+    for name in ("fig_6_8", "fig_6_9", "fig_6_10"):
         for ext in ("png", "pdf"):
             assert (d / "figs" / f"{name}.{ext}").stat().st_size > 1000
 

@@ -17,6 +17,8 @@ from reap.config import (
     ch5_tune_spec,
     ch5_tuned_variants,
     ch5_variant_spec,
+    ch6_approach_spec,
+    ch6_shard_spirals,
     load_and_validate,
     split_evenly,
 )
@@ -45,6 +47,25 @@ SIZE_KEYS = {
     "ch5.eval.trials",
     "ch5.eval.max_seconds",
     "ch5.eval.num_inference_steps",
+    "tune.ch6.n_trials",
+    "tune.ch6.trial_epochs",
+    "ch6.data.spirals",
+    "ch6.data.pairs_per_spiral",
+    "ch6.data.shards",
+    "ch6.data.detection_images",
+    "ch6.train.batch_size",
+    "ch6.train.epochs",
+    "ch6.train.max_train_windows",
+    "ch6.eval.trials",
+    "ch6.eval.max_servo_seconds",
+    # Network sizes: the thesis's at the paper profile, smaller where a CPU must train them.
+    "ch6.approaches.vq-rec.model.decoder.hidden",
+    "ch6.approaches.vq-rec.model.vq.codebook_size",
+    "ch6.approaches.vq-norec.model.decoder.hidden",
+    "ch6.approaches.vq-norec.model.vq.codebook_size",
+    "ch6.approaches.cnn-c2f.model.cnn.channels",
+    "ch6.approaches.cnn-c2f.model.cnn.hidden",
+    "ch6.approaches.yolo-vs.train.epochs",
 }
 
 
@@ -150,6 +171,42 @@ def test_ch5_new_composition_from_config_is_accepted():
 
     spec = variant_spec("ConvVEBeT", ch5_variant_spec(config, "ConvVEBeT")["model"])
     assert (spec["bottleneck"]["type"], spec["head"]["type"], spec["head"]["n_bins"]) == ("variational", "bet", 16)
+
+
+def test_ch6_paper_profile_is_the_thesis_scale():
+    ch6 = load("paper")["ch6"]
+    assert (ch6["data"]["spirals"], ch6["data"]["pairs_per_spiral"]) == (17, 981)  # ~16,680 pairs
+    assert ch6["eval"]["trials"] == 50 and ch6["data"]["detection_images"] == 200
+    assert ch6["approaches"]["vq-rec"]["model"] == {"decoder": {"hidden": [1024, 1024]}, "vq": {"codebook_size": 1024}}
+    smoke, default = load("smoke")["ch6"], load("default")["ch6"]
+    assert smoke["eval"]["trials"] < default["eval"]["trials"] < ch6["eval"]["trials"]
+
+
+def test_ch6_specs_are_checked_by_the_training_code():
+    config = load("smoke")
+    config["ch6"]["approaches"]["vq-norec"]["loss"] = {"lambda_rec": 0.5}
+    config["ch6"]["approaches"]["cnn-c2f"]["model"] = {"vq": {"codebook_size": 8}}
+    config["ch6"]["approaches"]["yolo-vs"]["train"] = {"max_train_windows": 10}
+    config["tune"]["ch6"]["space"]["cnn-c2f"] = {"loss.beta": {"type": "float", "low": 0.1, "high": 1.0}}
+    config["ch6"]["data"]["shards"] = 9
+    config["ch6"]["figure"]["seed"] = 7
+    errors = errors_of(config)
+    assert any(e.startswith("ch6.approaches.vq-norec: loss.lambda_rec applies to vq-rec only") for e in errors), errors
+    assert any(e.startswith("ch6.approaches.cnn-c2f: unknown keys for a cnn spec: ['vq']") for e in errors), errors
+    assert any(e.startswith("ch6.approaches.yolo-vs: unknown keys in spec.train") for e in errors), errors
+    assert any(e.startswith("tune.ch6.space.cnn-c2f: loss.beta has no effect") for e in errors), errors
+    assert "ch6.data.shards: 9 shards but only 4 spirals (every shard needs at least one)" in errors
+    assert "ch6.figure.seed: 7 is not one of seeds [0, 1, 2]" in errors
+
+
+def test_ch6_approach_specs_and_spiral_shards():
+    config = load_and_validate(load("default"), SCHEMA)
+    vq = ch6_approach_spec(config, "vq-rec")
+    assert vq["train"] == config["ch6"]["train"] and vq["model"]["vq"]["codebook_size"] == 256
+    detector = ch6_approach_spec(config, "yolo-vs")
+    assert detector["train"] == {"epochs": 40}  # the detector keeps its own defaults otherwise
+    shards = [ch6_shard_spirals(config, i) for i in range(config["ch6"]["data"]["shards"])]
+    assert sum(shards, []) == list(range(config["ch6"]["data"]["spirals"]))
 
 
 def test_every_variant_combination_present():

@@ -21,6 +21,10 @@ CH5_ARCHS = ["VanillaBeT", "ConvBeT", "ConvVQBeT", "ConvDP", "ConvVQDP", "ConvDe
 CH5_TUNED = ["VanillaBeT", "ConvBeT", "ConvVQBeT"]  # BeT's bins, as in the thesis
 CH5_OUTPUTS = ["ch5/table_5_1.csv", "ch5/table_5_1.md"] + [
     f"ch5/fig_5_{n}.{ext}" for n in (7, 8, 9) for ext in ("png", "pdf")]
+CH6_LEARNED = ["vq-rec", "vq-norec", "cnn-c2f"]
+CH6_APPROACHES = CH6_LEARNED + ["yolo-vs"]
+CH6_OUTPUTS = ["ch6/table_6_2.csv", "ch6/table_6_2.md", "ch6/table_6_2_causes.csv"] + [
+    f"ch6/fig_6_{n}.{ext}" for n in (8, 9, 10) for ext in ("png", "pdf")]
 
 
 def job_counts(output: str) -> dict[str, int]:
@@ -76,6 +80,12 @@ def test_dry_run(profile, clean_copy):
     assert counts["ch5_train"] == counts["ch5_evaluate"] == len(CH5_ARCHS) * N_SEEDS
     assert counts["ch5_tune"] == len(CH5_TUNED)
     for rule in ("ch5_expert_trace", "ch5_table", "ch5_figures"):
+        assert counts[rule] == 1, (rule, counts)
+    ch6 = yaml.safe_load(PROFILES[profile].read_text())["ch6"]
+    assert counts["ch6_spiral"] == ch6["data"]["shards"]
+    assert counts["ch6_train"] == len(CH6_LEARNED) * N_SEEDS and counts["ch6_train_detector"] == N_SEEDS
+    assert counts["ch6_evaluate"] == len(CH6_APPROACHES) * N_SEEDS and counts["ch6_tune"] == len(CH6_LEARNED)
+    for rule in ("ch6_expert_demo", "ch6_detection_data", "ch6_table", "ch6_figures"):
         assert counts[rule] == 1, (rule, counts)
 
 
@@ -228,6 +238,52 @@ STUB = textwrap.dedent(
         for n in (7, 8, 9):
             for ext in ("png", "pdf"):
                 (Path(args.out_dir) / f"fig_5_{n}.{ext}").write_bytes(b"figure")
+    elif args.command in ("ch6-spiral", "ch6-expert-demo", "ch6-detection-data"):
+        Path(args.out).write_text(json.dumps({k: v for k, v in vars(args).items() if k != "func"}))
+    elif args.command in ("ch6-train", "ch6-train-detector"):
+        spec = json.loads(args.spec)
+        variant = getattr(args, "variant", "yolo-vs")
+        data = args.data if isinstance(args.data, list) else [args.data]
+        inputs = [json.loads(Path(f).read_text()) for f in data]
+        assert all(("indices" in d) == (variant != "yolo-vs") for d in inputs), (variant, inputs)
+        tuned = yaml.safe_load(Path(args.tuned).read_text()) if getattr(args, "tuned", None) else None
+        assert tuned is None or tuned["variant"] == variant
+        from reap.train.ch6_spec import resolve_detector_spec, resolve_train_spec
+        resolve_detector_spec(spec, args.seed) if variant == "yolo-vs" else resolve_train_spec(variant, spec, args.seed)
+        out = Path(args.out_dir)
+        (out / "model.pt").write_text(json.dumps({"variant": variant, "seed": args.seed}))
+        (out / "train_metrics.json").write_text(json.dumps({"val_tp_error_mm": 5.0}))
+    elif args.command == "ch6-tune":
+        best = {k if "." in k else f"train.{k}": v["low"] for k, v in json.loads(args.space).items()}
+        from reap.tune.ch6 import apply_ch6_params
+        apply_ch6_params(json.loads(args.spec), best)
+        Path(args.out).write_text(yaml.safe_dump({"variant": args.variant, "params": best}))
+        summary = Path(args.summary_dir)
+        summary.mkdir(parents=True, exist_ok=True)
+        (summary / "summary.json").write_text(json.dumps({
+            "direction": "minimize", "best_value": 3.0, "best_params": best, "importances": {},
+            "trials": [{"state": "COMPLETE"}]}))
+        (summary / "history.png").write_bytes(b"png")
+    elif args.command == "ch6-evaluate":
+        model = json.loads(Path(args.model).read_text())
+        assert model["seed"] == args.seed and model["variant"] == args.variant
+        assert "n_mushrooms" in json.loads(Path(args.demo).read_text())  # the expert demo, not a shard
+        Path(args.out).write_text(json.dumps({"chapter": "ch6", "variant": args.variant, "seed": args.seed,
+                                              "trials": args.trials, "eval_seed": args.eval_seed}))
+        for path in (args.trace, args.offline, args.embeddings):
+            np.savez(path, x=np.zeros(3))
+    elif args.command == "ch6-table":
+        records = [json.loads(Path(f).read_text()) for f in args.evals]
+        assert len({r["eval_seed"] for r in records}) == 1
+        rows = sorted({r["variant"] for r in records})
+        for path in (args.out_csv, args.out_causes):
+            Path(path).write_text("approach\\n" + "\\n".join(rows) + "\\n")
+        Path(args.out_md).write_text("| approach |\\n|---|\\n" + "\\n".join(f"| {r} |" for r in rows) + "\\n")
+    elif args.command == "ch6-figures":
+        assert len(args.offline) == len(args.embeddings) == 3
+        for n in (8, 9, 10):
+            for ext in ("png", "pdf"):
+                (Path(args.out_dir) / f"fig_6_{n}.{ext}").write_bytes(b"figure")
     elif args.command == "report":
         from reap.analysis.report import build_report
         build_report(args.inputs, args.out)
@@ -271,6 +327,15 @@ def test_stub_dag_builds_every_output(stub_run):
     assert "![Fig 4.5" in report and "| Random + Expert | Full | Grayscale |" in report
     assert "## Hyperparameter search (Optuna)" in report
     assert "## Chapter 5" in report and "![Fig 5.9" in report and "| ConvVQDense |" in report
+    for target in CH6_OUTPUTS:
+        assert (results / target).is_file(), target
+    assert len(list(results.glob("ch6/*/seed*/eval.json"))) == len(CH6_APPROACHES) * N_SEEDS
+    assert sorted(p.parent.name for p in results.glob("ch6/*/tuned.yaml")) == sorted(CH6_LEARNED)
+    for rule in ("ch6_spiral", "ch6_expert_demo", "ch6_detection_data", "ch6_tune", "ch6_train",
+                 "ch6_train_detector", "ch6_evaluate", "ch6_table", "ch6_figures"):
+        logs = list((results / "logs" / rule).glob("*.log"))
+        assert logs and all("stub reap" in log.read_text() for log in logs), rule
+    assert "## Chapter 6" in report and "![Fig 6.10" in report and "| vq-rec |" in report
 
 
 def _dry_run(root, bindir, *args):
@@ -392,6 +457,14 @@ def test_smoke_dag_end_to_end(e2e_run):
     rows = (results / "ch5" / "table_5_1.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + len(CH5_ARCHS)
     assert "## Chapter 5" in (results / "report.md").read_text()
+    for target in CH6_OUTPUTS:
+        assert (results / target).is_file() and (results / target).stat().st_size > 0, target
+    ch6_evals = [json.loads(p.read_text()) for p in sorted(results.glob("ch6/*/seed*/eval.json"))]
+    assert len(ch6_evals) == len(CH6_APPROACHES) * N_SEEDS
+    assert len({r["eval_seed"] for r in ch6_evals}) == 1
+    rows = (results / "ch6" / "table_6_2.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + len(CH6_APPROACHES)
+    assert "## Chapter 6" in (results / "report.md").read_text()
 
 
 def _strip_timings(tree):

@@ -24,7 +24,14 @@ from reap.config import (  # noqa: E402
     ch5_tune_spec,
     ch5_tuned_variants,
     ch5_variant_spec,
+    ch6_approach_spec,
+    ch6_shard_spirals,
+    ch6_tune_settings,
+    ch6_tune_spec,
+    ch6_tuned_approaches,
     load_and_validate,
+    CH6_APPROACHES,
+    CH6_LEARNED,
 )
 
 try:
@@ -193,6 +200,56 @@ CH5_BENCHMARKS = (
     + ch5_runs(f"{BENCH}/ch5_evaluate/{{arch}}-seed{{seed}}.tsv")
     + [f"{BENCH}/ch5_expert_trace/trial0.tsv"]
     + expand(f"{BENCH}/ch5_tune/{{arch}}.tsv", arch=CH5_TUNED)
+)
+
+# ---------------------------------------------------------------- chapter 6 --------
+CH6 = config["ch6"]
+CH6_DATA = f"{RESULTS}/ch6/data"
+CH6_SPIRALS = expand(f"{CH6_DATA}/spirals{{shard}}.hdf5", shard=range(CH6["data"]["shards"]))
+CH6_DEMO = f"{CH6_DATA}/expert_demo.hdf5"
+CH6_DETECTION = f"{CH6_DATA}/detection.hdf5"
+CH6_TUNED = ch6_tuned_approaches(config)
+
+
+wildcard_constraints:
+    approach="|".join(re.escape(a) for a in CH6_APPROACHES),  # {approach}: a row of Table 6.2
+    learner="|".join(re.escape(a) for a in CH6_LEARNED),  # {learner}: one trained on the spirals
+
+
+def ch6_spec_json(name):
+    return json.dumps(ch6_approach_spec(config, name), sort_keys=True)
+
+
+def ch6_tuned_input(wildcards):
+    return [f"{RESULTS}/ch6/{wildcards.learner}/tuned.yaml"] if wildcards.learner in CH6_TUNED else []
+
+
+def ch6_tuned_flag(wildcards, input):
+    return f"--tuned {input.tuned}" if wildcards.learner in CH6_TUNED else ""
+
+
+CH6_TUNE_SETTINGS_JSON = json.dumps(ch6_tune_settings(config), sort_keys=True)
+
+
+def ch6_runs(pattern, approaches=CH6_APPROACHES):
+    return expand(pattern, approach=approaches, seed=SEEDS)
+
+
+def ch6_figure_file(approach, name):
+    return f"{RESULTS}/ch6/{approach}/seed{CH6['figure']['seed']}/{name}"
+
+
+CH6_EVALS = ch6_runs(f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/eval.json")
+CH6_TABLES = [f"{RESULTS}/ch6/table_6_2.csv", f"{RESULTS}/ch6/table_6_2.md", f"{RESULTS}/ch6/table_6_2_causes.csv"]
+CH6_FIGURES = [f"{RESULTS}/ch6/fig_6_{n}.{ext}" for n in (8, 9, 10) for ext in ("png", "pdf")]
+CH6_TUNE_SUMMARIES = expand(f"{RESULTS}/ch6/{{learner}}/tune/summary.json", learner=CH6_TUNED)
+CH6_BENCHMARKS = (
+    expand(f"{BENCH}/ch6_spiral/spirals{{shard}}.tsv", shard=range(CH6["data"]["shards"]))
+    + [f"{BENCH}/ch6_expert_demo/expert_demo.tsv", f"{BENCH}/ch6_detection_data/detection.tsv"]
+    + expand(f"{BENCH}/ch6_train/{{learner}}-seed{{seed}}.tsv", learner=CH6_LEARNED, seed=SEEDS)
+    + expand(f"{BENCH}/ch6_train_detector/seed{{seed}}.tsv", seed=SEEDS)
+    + ch6_runs(f"{BENCH}/ch6_evaluate/{{approach}}-seed{{seed}}.tsv")
+    + expand(f"{BENCH}/ch6_tune/{{learner}}.tsv", learner=CH6_TUNED)
 )
 
 REPORT = f"{RESULTS}/report.md"

@@ -46,3 +46,65 @@ rule ch5_generate:
     shell:
         "reap ch5-generate --mockups {params.mockups} --episodes {params.episodes}"
         " --seed {params.seed} --out {output} > {log} 2>&1"
+
+
+# Chapter 6 data: conical spirals up from the grasp pose, the one expert demonstration,
+# and the rendered, automatically labelled images yolo-vs's detector learns from.
+
+
+rule ch6_spiral:
+    output:
+        f"{CH6_DATA}/spirals{{shard}}.hdf5",
+    params:
+        seed=CH6["data"]["seed"],
+        indices=lambda wc: " ".join(str(i) for i in ch6_shard_spirals(config, int(wc.shard))),
+        pairs=CH6["data"]["pairs_per_spiral"],
+    log:
+        f"{LOGS}/ch6_spiral/spirals{{shard}}.log",
+    benchmark:
+        f"{BENCH}/ch6_spiral/spirals{{shard}}.tsv"
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=2000,
+    shell:
+        "reap ch6-spiral --seed {params.seed} --indices {params.indices} --pairs {params.pairs}"
+        " --out {output} > {log} 2>&1"
+
+
+rule ch6_expert_demo:
+    output:
+        CH6_DEMO,
+    params:
+        seed=CH6["data"]["demo_seed"],
+    log:
+        f"{LOGS}/ch6_expert_demo/expert_demo.log",
+    benchmark:
+        f"{BENCH}/ch6_expert_demo/expert_demo.tsv"
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=1000,
+    shell:
+        "reap ch6-expert-demo --seed {params.seed} --out {output} > {log} 2>&1"
+
+
+rule ch6_detection_data:
+    output:
+        CH6_DETECTION,
+    params:
+        seed=CH6["data"]["detection_seed"],
+        images=CH6["data"]["detection_images"],
+    log:
+        f"{LOGS}/ch6_detection_data/detection.log",
+    benchmark:
+        f"{BENCH}/ch6_detection_data/detection.tsv"
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=2000,
+    shell:
+        "reap ch6-detection-data --seed {params.seed} --images {params.images} --out {output} > {log} 2>&1"

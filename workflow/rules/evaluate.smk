@@ -104,3 +104,36 @@ rule ch5_expert_trace:
     shell:
         "reap ch5-expert-trace --eval-seed {params.eval_seed} --trial 0"
         " --max-seconds {params.max_seconds} --out {output} > {log} 2>&1"
+
+
+# Chapter 6 evaluation: servo until the prediction is within 1 mm, then replay the
+# expert's grasp-twist-lift; the same trials for every approach and seed.
+
+
+rule ch6_evaluate:
+    input:
+        model=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/model.pt",
+        demo=CH6_DEMO,
+    output:
+        eval=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/eval.json",
+        trace=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/trace.npz",
+        offline=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/offline.npz",
+        embeddings=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/embeddings.npz",
+    params:
+        trials=CH6["eval"]["trials"],
+        eval_seed=CH6["eval"]["eval_seed"],
+        max_servo_seconds=CH6["eval"]["max_servo_seconds"],
+    log:
+        f"{LOGS}/ch6_evaluate/{{approach}}-seed{{seed}}.log",
+    benchmark:
+        f"{BENCH}/ch6_evaluate/{{approach}}-seed{{seed}}.tsv"
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=3000,
+    shell:
+        "reap ch6-evaluate --variant {wildcards.approach} --model {input.model} --demo {input.demo}"
+        " --trials {params.trials} --eval-seed {params.eval_seed} --seed {wildcards.seed}"
+        " --max-servo-seconds {params.max_servo_seconds} --out {output.eval} --trace {output.trace}"
+        " --offline {output.offline} --embeddings {output.embeddings} > {log} 2>&1"

@@ -7,6 +7,8 @@ localrules:
     ch4_figure,
     ch5_table,
     ch5_figures,
+    ch6_table,
+    ch6_figures,
     report,
 
 
@@ -87,6 +89,47 @@ rule ch5_figures:
         " --embeddings-plain {input.plain} --out-dir {params.out_dir} > {log} 2>&1"
 
 
+rule ch6_table:
+    input:
+        CH6_EVALS,
+    output:
+        csv=CH6_TABLES[0],
+        md=CH6_TABLES[1],
+        causes=CH6_TABLES[2],
+    log:
+        f"{LOGS}/ch6_table/table_6_2.log",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=500,
+    shell:
+        "reap ch6-table --evals {input} --out-csv {output.csv} --out-md {output.md}"
+        " --out-causes {output.causes} > {log} 2>&1"
+
+
+rule ch6_figures:
+    input:
+        offline=[ch6_figure_file(a, "offline.npz") for a in CH6_LEARNED],
+        agent=ch6_figure_file(CH6["figure"]["approach"], "trace.npz"),
+        embeddings=[ch6_figure_file(a, "embeddings.npz") for a in CH6_LEARNED],
+    output:
+        CH6_FIGURES,
+    params:
+        agent=CH6["figure"]["approach"],
+        out_dir=lambda wc, output: os.path.dirname(output[0]),
+    log:
+        f"{LOGS}/ch6_figures/figures.log",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=1000,
+    shell:
+        "reap ch6-figures --offline {input.offline} --agent-trace {input.agent} --agent {params.agent}"
+        " --embeddings {input.embeddings} --out-dir {params.out_dir} > {log} 2>&1"
+
+
 rule report:
     input:
         CH4_TABLES,
@@ -97,6 +140,10 @@ rule report:
         CH5_FIGURES,
         CH5_TUNE_SUMMARIES,
         CH5_BENCHMARKS,
+        CH6_TABLES,
+        CH6_FIGURES,
+        CH6_TUNE_SUMMARIES,
+        CH6_BENCHMARKS,
         CONFIG_FILES,
     output:
         REPORT,

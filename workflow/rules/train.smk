@@ -54,3 +54,55 @@ rule ch5_train:
     shell:
         "reap ch5-train --variant {wildcards.arch} --spec {params.spec:q} --data {input.data}"
         " --seed {wildcards.seed} --out-dir {params.out_dir} {params.tuned} > {log} 2>&1"
+
+
+# Chapter 6 training: the servoing models on the spirals, and yolo-vs's detector on the
+# labelled images; one job per approach and seed.
+
+
+rule ch6_train:
+    input:
+        data=CH6_SPIRALS,
+        tuned=ch6_tuned_input,
+    output:
+        model=f"{RESULTS}/ch6/{{learner}}/seed{{seed}}/model.pt",
+        metrics=f"{RESULTS}/ch6/{{learner}}/seed{{seed}}/train_metrics.json",
+    params:
+        spec=lambda wc: ch6_spec_json(wc.learner),
+        out_dir=lambda wc, output: os.path.dirname(output.model),
+        tuned=ch6_tuned_flag,
+    log:
+        f"{LOGS}/ch6_train/{{learner}}-seed{{seed}}.log",
+    benchmark:
+        f"{BENCH}/ch6_train/{{learner}}-seed{{seed}}.tsv"
+    conda:
+        REAP_ENV
+    threads: CH6["train"]["threads"]
+    resources:
+        mem_mb=6000,
+    shell:
+        "reap ch6-train --variant {wildcards.learner} --spec {params.spec:q} --data {input.data}"
+        " --seed {wildcards.seed} --out-dir {params.out_dir} {params.tuned} > {log} 2>&1"
+
+
+rule ch6_train_detector:
+    input:
+        data=CH6_DETECTION,
+    output:
+        model=f"{RESULTS}/ch6/yolo-vs/seed{{seed}}/model.pt",
+        metrics=f"{RESULTS}/ch6/yolo-vs/seed{{seed}}/train_metrics.json",
+    params:
+        spec=ch6_spec_json("yolo-vs"),
+        out_dir=lambda wc, output: os.path.dirname(output.model),
+    log:
+        f"{LOGS}/ch6_train_detector/seed{{seed}}.log",
+    benchmark:
+        f"{BENCH}/ch6_train_detector/seed{{seed}}.tsv"
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=3000,
+    shell:
+        "reap ch6-train-detector --spec {params.spec:q} --data {input.data}"
+        " --seed {wildcards.seed} --out-dir {params.out_dir} > {log} 2>&1"

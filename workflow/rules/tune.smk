@@ -60,3 +60,34 @@ rule ch5_tune:
         "reap ch5-tune --variant {wildcards.arch} --spec {params.spec:q}"
         " --space {params.space:q} --tune {params.settings:q} --data {input.data}"
         " --out {output.tuned} --summary-dir {params.summary_dir} > {log} 2>&1"
+
+
+# Chapter 6: the spiral-trained approaches named in tune.ch6.space (validation
+# target-position error).
+
+
+rule ch6_tune:
+    input:
+        data=CH6_SPIRALS,
+    output:
+        tuned=f"{RESULTS}/ch6/{{learner}}/tuned.yaml",
+        summary=f"{RESULTS}/ch6/{{learner}}/tune/summary.json",
+        history=f"{RESULTS}/ch6/{{learner}}/tune/history.png",
+    params:
+        spec=lambda wc: json.dumps(ch6_tune_spec(config, wc.learner), sort_keys=True),
+        space=lambda wc: json.dumps(TUNE["ch6"]["space"][wc.learner], sort_keys=True),
+        settings=CH6_TUNE_SETTINGS_JSON,
+        summary_dir=lambda wc, output: os.path.dirname(output.summary),
+    log:
+        f"{LOGS}/ch6_tune/{{learner}}.log",
+    benchmark:
+        f"{BENCH}/ch6_tune/{{learner}}.tsv"
+    conda:
+        REAP_ENV
+    threads: CH6["train"]["threads"]
+    resources:
+        mem_mb=6000,
+    shell:
+        "reap ch6-tune --variant {wildcards.learner} --spec {params.spec:q}"
+        " --space {params.space:q} --tune {params.settings:q} --data {input.data}"
+        " --out {output.tuned} --summary-dir {params.summary_dir} > {log} 2>&1"

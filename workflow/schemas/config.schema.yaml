@@ -4,7 +4,7 @@ description: >
   config/paper.yaml) share every key and differ only in sizes. Unknown keys are errors.
 type: object
 additionalProperties: false
-required: [mlflow, seeds, tune, ch4, ch5]
+required: [mlflow, seeds, tune, ch4, ch5, ch6]
 
 $defs:
   posint:
@@ -145,6 +145,49 @@ $defs:
         description: Per-variant overrides of ch5.train.
         $ref: "#/$defs/ch5_train"
 
+  ch6_train:
+    type: object
+    additionalProperties: false
+    properties:
+      batch_size: {$ref: "#/$defs/posint"}
+      lr: {type: number, exclusiveMinimum: 0}
+      weight_decay: {type: number, minimum: 0}
+      epochs: {type: integer, minimum: 0}
+      threads:
+        description: torch threads (and Snakemake threads) of one training job.
+        $ref: "#/$defs/posint"
+      val_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      grad_clip: {type: [number, "null"], exclusiveMinimum: 0}
+      max_train_windows:
+        description: Training windows per epoch (an evenly spread subset); null = all.
+        oneOf:
+          - {type: "null"}
+          - $ref: "#/$defs/posint"
+
+  ch6_approach:
+    description: >
+      Overrides of one Table 6.2 approach (checked by reap.models.ch6 and
+      reap.train.ch6_spec before any job runs).
+    type: object
+    additionalProperties: false
+    properties:
+      model:
+        description: "Architecture overrides, e.g. {decoder: {hidden: [256]}, vq: {codebook_size: 256}}."
+        type: object
+      loss:
+        description: "beta (VQ commitment weight) and lambda_rec (reconstruction weight, vq-rec only)."
+        type: object
+        additionalProperties: false
+        properties:
+          beta: {type: number, minimum: 0}
+          lambda_rec: {type: [number, "null"], minimum: 0}
+      train:
+        description: Overrides of ch6.train (yolo-vs has its own detector defaults instead).
+        $ref: "#/$defs/ch6_train"
+      augment:
+        description: Brightness, contrast and Gaussian-noise augmentation (and reverse_prob / hflip).
+        type: object
+
 properties:
   mlflow:
     type: object
@@ -170,7 +213,7 @@ properties:
       tune jobs and training uses the config's own values.
     type: object
     additionalProperties: false
-    required: [enabled, storage, seed, pruner, objective, rollout, ch4, ch5]
+    required: [enabled, storage, seed, pruner, objective, rollout, ch4, ch5, ch6]
     properties:
       enabled: {type: boolean}
       storage:
@@ -231,6 +274,25 @@ properties:
               head.n_bins, bottleneck.beta, train.lr). Variants not named train untuned.
             type: object
             propertyNames: {$ref: "#/$defs/name"}
+            additionalProperties: {$ref: "#/$defs/search_space"}
+
+      ch6:
+        type: object
+        additionalProperties: false
+        required: [n_trials, trial_epochs, space]
+        properties:
+          n_trials: {$ref: "#/$defs/posint"}
+          trial_epochs:
+            description: Epochs of each trial's training; null = the approach's own epochs.
+            oneOf:
+              - {type: "null"}
+              - {type: integer, minimum: 1}
+          space:
+            description: >
+              The spiral-trained approaches that get a study (objective: validation target-position
+              error, mm), each with its search space (train.lr, loss.beta, loss.lambda_rec, ...).
+            type: object
+            propertyNames: {enum: [vq-rec, vq-norec, cnn-c2f]}
             additionalProperties: {$ref: "#/$defs/search_space"}
 
   ch4:
@@ -374,3 +436,79 @@ properties:
         minProperties: 1
         propertyNames: {$ref: "#/$defs/name"}
         additionalProperties: {$ref: "#/$defs/ch5_variant"}
+
+  ch6:
+    type: object
+    additionalProperties: false
+    required: [data, train, eval, figure, approaches]
+    properties:
+      data:
+        type: object
+        additionalProperties: false
+        required: [seed, spirals, pairs_per_spiral, shards, demo_seed, detection_seed, detection_images]
+        properties:
+          seed:
+            description: Seed of the conical spirals (spiral i of every shard derives from it and i).
+            type: integer
+            minimum: 0
+          spirals:
+            description: Conical-spiral trajectories (the thesis used 17).
+            $ref: "#/$defs/posint"
+          pairs_per_spiral:
+            description: (image, z, target) pairs recorded per spiral (about 981 in the thesis).
+            $ref: "#/$defs/posint"
+          shards:
+            description: Files (and parallel jobs) the spirals are split over.
+            $ref: "#/$defs/posint"
+          demo_seed:
+            description: Seed of the one expert demonstration whose manipulation is replayed.
+            type: integer
+            minimum: 0
+          detection_seed:
+            description: Seed of the rendered, automatically labelled detector images.
+            type: integer
+            minimum: 0
+          detection_images:
+            description: Labelled images for yolo-vs's detector (about 200 in the thesis).
+            $ref: "#/$defs/posint"
+      train:
+        description: Training of the spiral-trained approaches (vq-rec, vq-norec, cnn-c2f).
+        allOf:
+          - $ref: "#/$defs/ch6_train"
+          - required: [batch_size, lr, epochs, threads]
+      eval:
+        type: object
+        additionalProperties: false
+        required: [trials, eval_seed, max_servo_seconds]
+        properties:
+          trials:
+            description: Trials per model and seed on clusters of 2-5 mushrooms (the thesis used 50).
+            $ref: "#/$defs/posint"
+          eval_seed:
+            description: Seed of the shared evaluation trials, the same for every approach.
+            type: integer
+            minimum: 0
+          max_servo_seconds:
+            description: Servoing stops after this long even if the prediction never comes within 1 mm.
+            type: number
+            exclusiveMinimum: 0
+      figure:
+        description: >
+          Fig 6.9 shows this approach's rollout beside the expert's; Figs 6.8 and 6.10 show
+          every spiral-trained approach; all from this seed.
+        type: object
+        additionalProperties: false
+        required: [approach, seed]
+        properties:
+          approach: {enum: [vq-rec, vq-norec, cnn-c2f, yolo-vs]}
+          seed: {type: integer, minimum: 0}
+      approaches:
+        description: The rows of Table 6.2, with their overrides ({} = as the thesis).
+        type: object
+        additionalProperties: false
+        required: [vq-rec, vq-norec, cnn-c2f, yolo-vs]
+        properties:
+          vq-rec: {$ref: "#/$defs/ch6_approach"}
+          vq-norec: {$ref: "#/$defs/ch6_approach"}
+          cnn-c2f: {$ref: "#/$defs/ch6_approach"}
+          yolo-vs: {$ref: "#/$defs/ch6_approach"}

@@ -293,7 +293,7 @@ def make_embedding_figure(embeddings: Mapping[str, str | os.PathLike], out_png, 
     return out
 
 
-FIGURE_NAMES = ("fig6_8", "fig6_9", "fig6_10")
+FIGURE_NAMES = ("fig_6_8", "fig_6_9", "fig_6_10")
 
 
 def _by_variant(paths) -> dict[str, str]:
@@ -312,7 +312,7 @@ def _by_variant(paths) -> dict[str, str]:
 
 
 def make_figures(offline_paths, agent_trace, embedding_paths, out_dir, *, agent: str = "vq-rec") -> list[str]:
-    """Figs 6.8-6.10 as out_dir/fig6_{8,9,10}.{png,pdf}.
+    """Figs 6.8-6.10 as out_dir/fig_6_{8,9,10}.{png,pdf}.
 
     offline_paths / embedding_paths: one file per IL approach (the approach is read from
     the embeddings file, and from the path for offline files); yolo-vs is left out of
@@ -322,7 +322,7 @@ def make_figures(offline_paths, agent_trace, embedding_paths, out_dir, *, agent:
     paths = {n: (out_dir / f"{n}.png", out_dir / f"{n}.pdf") for n in FIGURE_NAMES}
     offline = {k: v for k, v in _by_variant(offline_paths).items() if k != "yolo-vs"}
     embeddings = {k: v for k, v in _by_variant(embedding_paths).items() if k != "yolo-vs"}
-    make_offline_figure(offline, *paths["fig6_8"])
-    make_rollout_figure(agent_trace, *paths["fig6_9"], agent=agent)
-    make_embedding_figure(embeddings, *paths["fig6_10"])
+    make_offline_figure(offline, *paths["fig_6_8"])
+    make_rollout_figure(agent_trace, *paths["fig_6_9"], agent=agent)
+    make_embedding_figure(embeddings, *paths["fig_6_10"])
     return [str(p) for pair in paths.values() for p in pair]

@@ -38,7 +38,14 @@ CHAPTERS = {
         "bottleneck (none, VQ, variational) and a head (Dense, BeT, Diffusion Policy); "
         "three seeds each, the same trials for every model.",
     ),
-    "ch6": ("Chapter 6: one-shot visual servoing (simulated analogue)", ""),
+    "ch6": (
+        "Chapter 6: one-shot visual servoing (simulated analogue)",
+        "A PyBullet gantry (x, y, z and twist) with a soft three-finger gripper whose fingers "
+        "drift, an in-palm camera and clusters of 2-5 mushrooms. Servoing models learn the "
+        "target's position from conical-spiral trajectories; after servoing to within 1 mm, "
+        "the grasp-twist-lift of one expert demonstration is replayed. yolo-vs centres a "
+        "trained detector's box instead. Three seeds each, the same trials for every approach.",
+    ),
     "ch7": ("Chapter 7: interpretable representations", ""),
 }
 
@@ -49,6 +56,11 @@ CAPTIONS = {
         "and trained agent (cyan) on the same evaluation episode."
     ),
     "table_5_1": "Table 5.1",
+    "table_6_2": "Table 6.2",
+    "table_6_2_causes": "Table 6.2, failures by cause",
+    "fig_6_8": "Fig 6.8: offline target-position predictions on the expert demonstration beside the truth.",
+    "fig_6_9": "Fig 6.9: the expert's and an agent's rollout from the same start.",
+    "fig_6_10": "Fig 6.10: t-SNE (perplexity 5) of the embeddings of the expert demonstration's frames.",
     "fig_5_7": "Fig 5.7: end-effector trajectory of the expert and the trained agent on the same trial.",
     "fig_5_8": "Fig 5.8: success rate per mock-up (mean ± std over seeds); mock-up 5 is held out.",
     "fig_5_9": (

@@ -179,7 +179,7 @@ def register(sub) -> None:
     p.add_argument("--out-causes", default=None, help="failure causes as CSV")
     p.set_defaults(func=_ch6_table)
 
-    p = sub.add_parser("ch6-figures", help="Figs 6.8, 6.9, 6.10 as fig6_{8,9,10}.{png,pdf}")
+    p = sub.add_parser("ch6-figures", help="Figs 6.8, 6.9, 6.10 as fig_6_{8,9,10}.{png,pdf}")
     p.add_argument("--offline", nargs="+", required=True, help="offline.npz of each IL approach (Fig 6.8)")
     p.add_argument("--agent-trace", required=True, help="trace.npz of the Fig 6.9 agent")
     p.add_argument("--agent", default="vq-rec", help="label of that agent")
