@@ -36,7 +36,7 @@ def test_round_trip_keeps_the_robomimic_layout(tmp_path):
     depth = load_images_actions([str(path)], "depth")
     assert depth["images"][-1, 0, 0, 0] == pytest.approx(235 / 255)
     assert read_episodes(path)[1]["episode_seed"] == [1, 20]
-    assert not list(tmp_path.glob("*.tmp"))
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary file left
 
 
 def test_a_corrupt_file_is_named(tmp_path):

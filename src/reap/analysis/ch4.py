@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reap.analysis._io import atomic_write, atomic_write_text
+from reap.io import atomic_write, atomic_write_text
 from reap.analysis.tables import csv_text, format_number, wilson_interval
 
 APPROACHES = ("expert_only", "random_expert")

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reap.analysis._io import atomic_write_text
+from reap.io import atomic_write_text
 from reap.analysis.ch5 import AGENT_COLOUR, EXPERT_COLOUR, _load_npz, _mean_std, _save
 from reap.analysis.tables import csv_text, format_number, wilson_interval
 

@@ -20,7 +20,7 @@ import subprocess
 from collections.abc import Sequence
 from pathlib import Path
 
-from reap.analysis._io import atomic_write_text
+from reap.io import atomic_write_text
 
 CHAPTERS = {
     "ch4": (

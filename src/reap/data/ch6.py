@@ -38,6 +38,7 @@ import numpy as np
 from reap.data.hdf5 import DatasetError, check_shard, read_episodes, write_shard
 from reap.envs.gantry_pick import IMAGE_HEIGHT, IMAGE_WIDTH, GantryPickConfig, GantryPickEnv, sample_layout
 from reap.experts.ch6_replay import manipulation_segment
+from reap.io import atomic_write
 from reap.experts.ch6_spiral import PAIRS_PER_SPIRAL, SpiralConfig, collect_spiral
 from reap.seeding import episode_rng
 
@@ -268,16 +269,15 @@ def render_detection_dataset(seed: int, n_images: int = 200, *, config: GantryPi
 def write_detection_dataset(path: str | os.PathLike, seed: int, n_images: int = 200, **kwargs) -> dict:
     """Render and write the labelled set atomically (HDF5: the arrays of render_detection_dataset)."""
     data = render_detection_dataset(seed, n_images, **kwargs)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with h5py.File(tmp, "w") as handle:
-        for key in ("images", "boxes", "box_image", "box_target", "box_pixels"):
-            handle.create_dataset(key, data=data[key], compression="gzip", compression_opts=4)
-        handle.attrs.update({"kind": DETECTION_KIND, "seed": int(seed), "n_images": int(n_images),
-                             "box_format": "x_min y_min x_max y_max (pixels, max exclusive)",
-                             "image_size": json.dumps([IMAGE_HEIGHT, IMAGE_WIDTH])})
-    os.replace(tmp, path)
+    def write(tmp: str) -> None:
+        with h5py.File(tmp, "w") as handle:
+            for key in ("images", "boxes", "box_image", "box_target", "box_pixels"):
+                handle.create_dataset(key, data=data[key], compression="gzip", compression_opts=4)
+            handle.attrs.update({"kind": DETECTION_KIND, "seed": int(seed), "n_images": int(n_images),
+                                 "box_format": "x_min y_min x_max y_max (pixels, max exclusive)",
+                                 "image_size": json.dumps([IMAGE_HEIGHT, IMAGE_WIDTH])})
+
+    atomic_write(path, write)
     return {"n_images": len(data["images"]), "n_boxes": len(data["boxes"])}
 
 

@@ -20,6 +20,8 @@ from typing import Iterable
 import h5py
 import numpy as np
 
+from reap.io import atomic_write
+
 REQUIRED_OBS = ("gray", "depth")
 
 
@@ -43,35 +45,35 @@ def write_shard(path: str | os.PathLike, episodes: Iterable[dict], env_args: dic
     "datasets" dict adds arrays beside `actions` in its demo group (e.g. chapter 6's
     `targets`).
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with h5py.File(tmp, "w") as handle:
-        data = handle.create_group("data")
-        total = 0
-        for index, episode in enumerate(episodes):
-            demo = data.create_group(f"demo_{index}")
-            obs = demo.create_group("obs")
-            for key, value in episode["obs"].items():
-                obs.create_dataset(key, data=np.asarray(value), compression="gzip", compression_opts=4)
-            demo.create_dataset("actions", data=np.asarray(episode["actions"], np.float32))
-            demo.create_dataset("rewards", data=np.asarray(episode["rewards"], np.float32))
-            demo.create_dataset("dones", data=np.asarray(episode["dones"], np.uint8))
-            for key, value in episode.get("datasets", {}).items():
-                demo.create_dataset(key, data=np.asarray(value), compression="gzip", compression_opts=4)
-            n = len(episode["actions"])
-            demo.attrs["num_samples"] = n
-            demo.attrs["success"] = bool(episode["success"])
-            demo.attrs["episode_seed"] = json.dumps(episode["episode_seed"])
-            for key, value in episode.get("attrs", {}).items():
-                demo.attrs[key] = value
-            total += n
-        data.attrs["total"] = total
-        data.attrs["env_args"] = json.dumps(env_args, sort_keys=True)
-        data.attrs["kind"] = kind
-        for key, value in (attrs or {}).items():
-            data.attrs[key] = value
-    os.replace(tmp, path)
+
+    def write(tmp: str) -> None:
+        with h5py.File(tmp, "w") as handle:
+            data = handle.create_group("data")
+            total = 0
+            for index, episode in enumerate(episodes):
+                demo = data.create_group(f"demo_{index}")
+                obs = demo.create_group("obs")
+                for key, value in episode["obs"].items():
+                    obs.create_dataset(key, data=np.asarray(value), compression="gzip", compression_opts=4)
+                demo.create_dataset("actions", data=np.asarray(episode["actions"], np.float32))
+                demo.create_dataset("rewards", data=np.asarray(episode["rewards"], np.float32))
+                demo.create_dataset("dones", data=np.asarray(episode["dones"], np.uint8))
+                for key, value in episode.get("datasets", {}).items():
+                    demo.create_dataset(key, data=np.asarray(value), compression="gzip", compression_opts=4)
+                n = len(episode["actions"])
+                demo.attrs["num_samples"] = n
+                demo.attrs["success"] = bool(episode["success"])
+                demo.attrs["episode_seed"] = json.dumps(episode["episode_seed"])
+                for key, value in episode.get("attrs", {}).items():
+                    demo.attrs[key] = value
+                total += n
+            data.attrs["total"] = total
+            data.attrs["env_args"] = json.dumps(env_args, sort_keys=True)
+            data.attrs["kind"] = kind
+            for key, value in (attrs or {}).items():
+                data.attrs[key] = value
+
+    atomic_write(path, write)
 
 
 def check_shard(path: str | os.PathLike, required_obs: tuple[str, ...] = REQUIRED_OBS, action_dim: int = 8,

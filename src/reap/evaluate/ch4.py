@@ -8,7 +8,7 @@ import os
 import numpy as np
 from tqdm import tqdm
 
-from reap.analysis._io import atomic_write, atomic_write_text
+from reap.io import atomic_write, atomic_write_text
 from reap.evaluate.rollout import episode_trace, make_env, run_episode, shared_episode_rngs
 from reap.experts.scripted import ScriptedExpert
 from reap.seeding import seed_everything

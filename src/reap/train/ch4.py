@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from reap.models.checkpoint import atomic_write_text
+from reap.io import atomic_write_text
 from reap.models.vae_bc import ModelConfig, VAEBC, action_stats, count_parameters, save_checkpoint
 from reap.seeding import seed_everything
 from reap.train import loops
@@ -192,7 +192,7 @@ def train_variant(variant: str, spec: dict, random_paths, expert_paths, seed: in
         metrics_path = out_dir / "train_metrics.json"
         save_checkpoint(model_path, model, obs_key, mean, std,
                         meta={"chapter": "ch4", "variant": variant, "seed": seed, "spec": resolved})
-        atomic_write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n", metrics_path)
+        atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
         run.log_metrics({"val_bc_loss": metrics["val_bc_loss"],
                          "best_val_bc_loss": metrics["best_val_bc_loss"]})
         run.log_artifact(model_path)

@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from reap.models.checkpoint import atomic_write_text
+from reap.io import atomic_write_text
 from reap.models.ch5 import build_policy, count_parameters, save_checkpoint
 from reap.seeding import seed_everything
 from reap.train.ch5_data import (action_stats, load_ch5_frames, make_windows, split_by_demonstration,
@@ -198,7 +198,7 @@ def train_ch5_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir,
         policy.cpu()
         save_checkpoint(model_path, policy, meta={"chapter": "ch5", "variant": variant, "seed": seed,
                                                   "spec": resolved})
-        atomic_write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n", metrics_path)
+        atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
         run.log_metrics({k: metrics[k] for k in ("val_loss", "val_action_mse", "best_val_loss",
                                                  "best_val_action_mse")})
         run.log_artifact(model_path)

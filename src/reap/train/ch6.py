@@ -27,7 +27,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from reap.models.checkpoint import atomic_write_text
+from reap.io import atomic_write_text
 from reap.models.ch6 import build_model, count_parameters, save_checkpoint
 from reap.seeding import seed_everything
 from reap.train.ch5 import NoRun
@@ -169,7 +169,7 @@ def train_ch6_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir,
         model_path, metrics_path = out_dir / "model.pt", out_dir / "train_metrics.json"
         save_checkpoint(model_path, model, meta={"chapter": "ch6", "variant": variant, "seed": seed,
                                                  "spec": resolved})
-        atomic_write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n", metrics_path)
+        atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
         run.log_metrics({k: metrics[k] for k in ("val_loss", "val_tp_error_mm", "best_val_tp_error_mm")})
         run.log_artifact(model_path)
         run.log_artifact(metrics_path)

@@ -25,7 +25,7 @@ import torch
 from tqdm import tqdm
 
 from reap.data.ch6 import augment_images, read_detection_dataset
-from reap.models.checkpoint import atomic_write_text
+from reap.io import atomic_write_text
 from reap.models.ch6 import average_precision, build_model, count_parameters, save_checkpoint
 from reap.seeding import seed_everything
 from reap.train.ch6 import tracking_context
@@ -124,7 +124,7 @@ def train_ch6_detector(spec: dict, data_path, seed: int, out_dir, *, track: bool
         model_path, metrics_path = out_dir / "model.pt", out_dir / "train_metrics.json"
         save_checkpoint(model_path, model, meta={"chapter": "ch6", "variant": "yolo-vs", "seed": seed,
                                                  "spec": resolved})
-        atomic_write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n", metrics_path)
+        atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
         run.log_metrics({f"val_{k}": float(v) for k, v in metrics["val"].items()
                          if isinstance(v, (int, float)) and not (isinstance(v, float) and math.isnan(v))})
         run.log_artifact(model_path)

@@ -9,7 +9,7 @@ from typing import Callable
 
 import yaml
 
-from reap.analysis._io import atomic_write_text
+from reap.io import atomic_write_text
 from reap.tune.study import best_params, default_storage, plot_history, run_study, study_name, summary
 
 # make_objective(parent_run_id, seed) -> objective(trial, params) for reap.tune.study.run_study

@@ -23,6 +23,7 @@ from typing import Callable
 import optuna
 from optuna.trial import TrialState
 
+from reap.io import atomic_write
 from reap.tune.space import decode_params, suggest
 
 log = logging.getLogger(__name__)
@@ -150,6 +151,6 @@ def plot_history(study: optuna.Study, out_png: str | Path, title: str) -> None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     out_png = Path(out_png)
-    fig.savefig(out_png, dpi=120)
-    fig.savefig(out_png.with_suffix(".pdf"))
+    atomic_write(out_png, lambda tmp: fig.savefig(tmp, format="png", dpi=120))
+    atomic_write(out_png.with_suffix(".pdf"), lambda tmp: fig.savefig(tmp, format="pdf"))
     plt.close(fig)
