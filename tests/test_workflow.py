@@ -154,6 +154,16 @@ STUB = textwrap.dedent(
         tt = np.arange(n) * 0.05
         np.savez(path, t=tt, x=np.sin(tt), z=np.cos(tt), yaw=tt, finger_force=tt > 1)
 
+    def write_study(best):
+        """tuned.yaml and the study summary, as every chapter's tune command writes them."""
+        Path(args.out).write_text(yaml.safe_dump({"variant": args.variant, "params": best}))
+        summary = Path(args.summary_dir)
+        summary.mkdir(parents=True, exist_ok=True)
+        (summary / "summary.json").write_text(json.dumps({
+            "direction": "minimize", "best_value": 0.5, "best_params": best, "importances": {},
+            "trials": [{"state": "COMPLETE"}]}))
+        (summary / "history.png").write_bytes(b"png")
+
     if args.command == "ch4-generate":
         Path(args.out).write_text(json.dumps({k: v for k, v in vars(args).items() if k != "func"}))
     elif args.command == "ch4-train":
@@ -170,13 +180,7 @@ STUB = textwrap.dedent(
     elif args.command == "ch4-tune":
         space = json.loads(args.space)
         best = {f"train.{k}": v["low"] for k, v in space.items()}
-        Path(args.out).write_text(yaml.safe_dump({"variant": args.variant, "params": best}))
-        summary = Path(args.summary_dir)
-        summary.mkdir(parents=True, exist_ok=True)
-        (summary / "summary.json").write_text(json.dumps({
-            "direction": "minimize", "best_value": 0.5, "best_params": best, "importances": {},
-            "trials": [{"state": "COMPLETE"}]}))
-        (summary / "history.png").write_bytes(b"png")
+        write_study(best)
     elif args.command == "ch4-evaluate":
         model = json.loads(Path(args.model).read_text())
         assert model["seed"] == args.seed and model["variant"] == args.variant
@@ -212,13 +216,7 @@ STUB = textwrap.dedent(
         best = {f"model.{k}": v["low"] for k, v in space.items()}
         from reap.tune.ch5 import apply_ch5_params
         apply_ch5_params(json.loads(args.spec), best)  # the tuned keys land in the spec
-        Path(args.out).write_text(yaml.safe_dump({"variant": args.variant, "params": best}))
-        summary = Path(args.summary_dir)
-        summary.mkdir(parents=True, exist_ok=True)
-        (summary / "summary.json").write_text(json.dumps({
-            "direction": "minimize", "best_value": 0.5, "best_params": best, "importances": {},
-            "trials": [{"state": "COMPLETE"}]}))
-        (summary / "history.png").write_bytes(b"png")
+        write_study(best)
     elif args.command == "ch5-evaluate":
         model = json.loads(Path(args.model).read_text())
         assert model["seed"] == args.seed and model["variant"] == args.variant
@@ -257,13 +255,7 @@ STUB = textwrap.dedent(
         best = {k if "." in k else f"train.{k}": v["low"] for k, v in json.loads(args.space).items()}
         from reap.tune.ch6 import apply_ch6_params
         apply_ch6_params(json.loads(args.spec), best)
-        Path(args.out).write_text(yaml.safe_dump({"variant": args.variant, "params": best}))
-        summary = Path(args.summary_dir)
-        summary.mkdir(parents=True, exist_ok=True)
-        (summary / "summary.json").write_text(json.dumps({
-            "direction": "minimize", "best_value": 3.0, "best_params": best, "importances": {},
-            "trials": [{"state": "COMPLETE"}]}))
-        (summary / "history.png").write_bytes(b"png")
+        write_study(best)
     elif args.command == "ch6-evaluate":
         model = json.loads(Path(args.model).read_text())
         assert model["seed"] == args.seed and model["variant"] == args.variant
