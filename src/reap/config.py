@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from reap.mappings import deep_merge
+
 # Names that would collide with other directories under results/ch4/.
 RESERVED_CH4_NAMES = frozenset({"data", "expert_trace"})
 
@@ -230,16 +232,6 @@ def load_config_file(path: str | Path, schema_path: str | Path) -> dict:
 # --------------------------------------------------------------------------------------
 # Chapter 4 derived values
 # --------------------------------------------------------------------------------------
-
-def deep_merge(base: Mapping, override: Mapping) -> dict:
-    out = copy.deepcopy(dict(base))
-    for key, value in override.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = deep_merge(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
-
 
 def ch4_variant_spec(config: Mapping, variant: str) -> dict:
     """The JSON spec ``reap ch4-train --spec`` receives: everything that defines one variant.

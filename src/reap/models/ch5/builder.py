@@ -30,6 +30,7 @@ import copy
 
 import torch
 
+from reap.mappings import deep_merge
 from reap.models.checkpoint import atomic_torch_save
 from reap.models.ch5.bottlenecks import build_bottleneck
 from reap.models.ch5.encoders import IMAGE_SHAPE, build_encoder
@@ -112,15 +113,6 @@ def resolve_spec(spec: dict) -> dict:
     return out
 
 
-def _deep_update(base: dict, over: dict) -> dict:
-    for k, v in over.items():
-        if isinstance(v, dict) and isinstance(base.get(k), dict):
-            _deep_update(base[k], v)
-        else:
-            base[k] = copy.deepcopy(v)
-    return base
-
-
 def variant_spec(name: str, overrides: dict | None = None) -> dict:
     """Resolved spec of a variant, with config overrides merged in (deeply).
 
@@ -135,7 +127,7 @@ def variant_spec(name: str, overrides: dict | None = None) -> dict:
     else:
         raise KeyError(f"unknown chapter-5 variant {name!r}: name one of {list(DEFAULT_VARIANTS)} "
                        "or give its encoder, bottleneck and head")
-    return resolve_spec(_deep_update(base, overrides))
+    return resolve_spec(deep_merge(base, overrides))
 
 
 def build_policy(spec: dict, fit_actions=None, *, load_encoder_weights: bool = True) -> Ch5Policy:

@@ -31,6 +31,7 @@ import copy
 import torch
 
 from reap.envs.gantry_pick import IMAGE_HEIGHT, IMAGE_WIDTH
+from reap.mappings import deep_merge
 from reap.models.checkpoint import atomic_torch_save
 from reap.models.ch6.detector import GridDetector
 from reap.models.ch6.servo import C2FServoNet, VQServoNet
@@ -100,21 +101,12 @@ def resolve_spec(spec: dict) -> dict:
     return out
 
 
-def _deep_update(base: dict, over: dict) -> dict:
-    for k, v in over.items():
-        if isinstance(v, dict) and isinstance(base.get(k), dict):
-            _deep_update(base[k], v)
-        else:
-            base[k] = copy.deepcopy(v)
-    return base
-
-
 def variant_spec(name: str, overrides: dict | None = None) -> dict:
     """Resolved spec of a Table 6.2 approach with overrides merged in (deeply)."""
     if name not in VARIANTS:
         raise KeyError(f"unknown chapter-6 variant {name!r}; known: {list(VARIANTS)}")
     base = {"name": name, **copy.deepcopy(VARIANTS[name])}
-    return resolve_spec(_deep_update(base, dict(overrides or {})))
+    return resolve_spec(deep_merge(base, dict(overrides or {})))
 
 
 def build_model(spec: dict):
