@@ -6,6 +6,8 @@ file beside its final path, flushed to disk, and renamed into place in one step.
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import os
 import tempfile
 from collections.abc import Callable
@@ -43,3 +45,18 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], None]) -> None:
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+
+
+def process_temp_file(prefix: str, suffix: str, write: Callable[[str], None]) -> str:
+    """A temporary file that lives as long as this process: ``write(path)`` fills it, and it is
+    removed at exit.  For generated URDFs, meshes and textures that PyBullet loads by path."""
+    fd, path = tempfile.mkstemp(prefix=prefix, suffix=suffix)
+    os.close(fd)
+    atexit.register(_remove_quietly, path)
+    write(path)
+    return path
+
+
+def _remove_quietly(path: str) -> None:
+    with contextlib.suppress(OSError):
+        os.unlink(path)

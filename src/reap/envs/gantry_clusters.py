@@ -37,14 +37,20 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from reap.envs.gantry_gripper import FINGER_ANGLES, FINGER_RADIUS, PALM_RING_RADIUS, REST_SPLAY, TIP_REACH
+from reap.envs.gantry_gripper import (
+    FINGER_ANGLES,
+    FINGER_RADIUS,
+    PALM_RING_RADIUS,
+    REST_SPLAY,
+    TIP_REACH,
+)
 from reap.envs.mushroom_model import MushroomParams
+from reap.io import process_temp_file
 
 CAP_EQUATOR = 0.3  # widest circle of the cap, as a fraction of its height above its base
 _CAP_SEMI_AXIS = 1.0 - CAP_EQUATOR  # ellipsoid semi-axis along the stem (unit cap height 1)
@@ -90,11 +96,9 @@ def _cap_obj(rings: int = 7, segments: int = 20) -> str:
 
 @functools.lru_cache(maxsize=1)
 def cap_mesh_path() -> str:
-    """Path of the unit cap mesh (written once per process)."""
-    fd, path = tempfile.mkstemp(prefix="reap_cap_", suffix=".obj")
-    with os.fdopen(fd, "w") as handle:
-        handle.write(_cap_obj())
-    return path
+    """Path of the unit cap mesh (written once per process, removed when it exits)."""
+    text = _cap_obj()
+    return process_temp_file("reap_cap_", ".obj", lambda path: Path(path).write_text(text))
 
 
 def grasp_height(params: MushroomParams) -> float:

@@ -34,11 +34,12 @@ from __future__ import annotations
 
 import functools
 import math
-import os
-import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+
+from reap.io import process_temp_file
 
 FINGER_COUNT = 3
 FINGER_ANGLES = tuple(2 * math.pi * i / FINGER_COUNT for i in range(FINGER_COUNT))  # finger 0 along the palm's +x
@@ -240,7 +241,5 @@ def _gantry_urdf(params: SoftGripperParams) -> str:
 @functools.lru_cache(maxsize=8)
 def gantry_urdf_path(params: SoftGripperParams = SoftGripperParams()) -> str:
     """Path of the generated gantry URDF (written once per process and parameter set)."""
-    fd, path = tempfile.mkstemp(prefix="reap_gantry_", suffix=".urdf")
-    with os.fdopen(fd, "w") as handle:
-        handle.write(_gantry_urdf(params))
-    return path
+    text = _gantry_urdf(params)
+    return process_temp_file("reap_gantry_", ".urdf", lambda path: Path(path).write_text(text))

@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import functools
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -27,7 +25,13 @@ import pybullet as pb
 from pybullet_utils import bullet_client
 
 from reap.envs import panda_hand
-from reap.envs.mushroom_model import MushroomParams, apply_root_spring, load_mushroom, outroot
+from reap.envs.mushroom_model import (
+    MushroomParams,
+    apply_root_spring,
+    load_mushroom,
+    outroot,
+)
+from reap.io import process_temp_file
 
 IMAGE_HEIGHT, IMAGE_WIDTH = 61, 89
 ACTION_DIM = 8
@@ -185,10 +189,8 @@ def soil_texture_path() -> str:
     noise = (noise - noise.min()) / (noise.max() - noise.min())
     shade = 0.12 + 0.50 * noise
     rgb = np.stack([shade * 1.0, shade * 0.78, shade * 0.55], axis=-1)
-    fd, path = tempfile.mkstemp(prefix="reap_soil_", suffix=".png")
-    os.close(fd)
-    cv2.imwrite(path, (rgb[:, :, ::-1] * 255).astype(np.uint8))
-    return path
+    image = (rgb[:, :, ::-1] * 255).astype(np.uint8)
+    return process_temp_file("reap_soil_", ".png", lambda path: cv2.imwrite(path, image))
 
 
 class MushroomPickEnv(gym.Env):

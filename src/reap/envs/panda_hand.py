@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import functools
 import os
-import tempfile
+from pathlib import Path
 
 import pybullet_data
+
+from reap.io import process_temp_file
 
 FINGER_TRAVEL = 0.04  # metres per finger, from panda.urdf
 FINGER_ORIGIN_Z = 0.0584  # finger joint origin in the hand frame
@@ -59,7 +61,5 @@ def _urdf_text(mesh_dir: str, finger_friction: float) -> str:
 def hand_urdf_path(finger_friction: float = 1.0) -> str:
     """Path of the generated hand URDF (written once per process and friction value)."""
     mesh_dir = os.path.join(pybullet_data.getDataPath(), "franka_panda", "meshes", "collision")
-    fd, path = tempfile.mkstemp(prefix="reap_panda_hand_", suffix=".urdf")
-    with os.fdopen(fd, "w") as handle:
-        handle.write(_urdf_text(mesh_dir, finger_friction))
-    return path
+    text = _urdf_text(mesh_dir, finger_friction)
+    return process_temp_file("reap_panda_hand_", ".urdf", lambda path: Path(path).write_text(text))

@@ -20,11 +20,12 @@ from __future__ import annotations
 import functools
 import os
 import re
-import tempfile
+from pathlib import Path
 
 import pybullet_data
 
 from reap.envs.mockups import FINGER_FRICTION
+from reap.io import process_temp_file
 
 TCP_OFFSET = 0.172  # m, flange to the point between the pads (xArm gripper TCP)
 FINGER_TRAVEL = 0.042  # m per pad (84 mm full opening)
@@ -101,10 +102,8 @@ def robot_urdf_text(finger_friction: float = FINGER_FRICTION) -> str:
 @functools.lru_cache(maxsize=4)
 def robot_urdf_path(finger_friction: float = FINGER_FRICTION) -> str:
     """Path of the generated robot URDF (written once per process and friction value)."""
-    fd, path = tempfile.mkstemp(prefix="reap_xarm6_", suffix=".urdf")
-    with os.fdopen(fd, "w") as handle:
-        handle.write(robot_urdf_text(finger_friction))
-    return path
+    text = robot_urdf_text(finger_friction)
+    return process_temp_file("reap_xarm6_", ".urdf", lambda path: Path(path).write_text(text))
 
 
 def joint_indices(client, body: int) -> dict[str, int]:
