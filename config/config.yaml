@@ -1,5 +1,6 @@
-# Default profile: every chapter-4 table and figure on a laptop CPU, well under an hour
-# on 2 cores. Same keys as config/smoke.yaml and config/paper.yaml; only sizes differ.
+# Default profile: every table and figure of chapters 4-6 on a laptop CPU (about two
+# hours on 2 cores; more cores, less time). Same keys as config/smoke.yaml and
+# config/paper.yaml; only sizes differ.
 #   snakemake --cores all
 
 mlflow:

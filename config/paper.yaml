@@ -1,5 +1,6 @@
-# Paper profile: the thesis's scale (about 80,000 images per training pass, 50 evaluation
-# rollouts per model). For a GPU workstation or a cluster.
+# Paper profile: the thesis's scale (chapter 4: about 80,000 images per training pass;
+# chapter 5: 400 demonstrations; chapter 6: 17 spirals of ~981 pairs and the thesis's
+# network sizes; 50 evaluation trials per model). For a GPU workstation or a cluster.
 #   snakemake --configfile config/paper.yaml --cores all
 
 mlflow:
