@@ -21,13 +21,12 @@ Pruning reads the chosen validation figure after every epoch (rollout: val_actio
 from __future__ import annotations
 
 import logging
-import tempfile
 from pathlib import Path
 
 import optuna
 
 from reap.tune.space import apply_params
-from reap.tune.stage import run_variant_study
+from reap.tune.stage import pruning_report, run_variant_study, trial_run
 
 log = logging.getLogger(__name__)
 DIRECTIONS = {"val_loss": "minimize", "val_action_mse": "minimize", "rollout": "maximize"}
@@ -60,7 +59,6 @@ def apply_ch5_params(spec: dict, params: dict) -> dict:
 
 
 def _objective(variant, spec, data_paths, seed, tune_cfg, parent_run_id):
-    from reap.tracking import nested_under
     from reap.train.ch5 import train_ch5_variant
 
     name = tune_cfg["objective"]
@@ -68,15 +66,9 @@ def _objective(variant, spec, data_paths, seed, tune_cfg, parent_run_id):
 
     def objective(trial: optuna.Trial, params: dict) -> float:
         trial_spec = apply_ch5_params(spec, params)
-
-        def report(epoch: int, row: dict) -> None:
-            trial.report(float(row[monitor]), epoch)
-            if trial.should_prune():
-                raise optuna.TrialPruned(f"pruned at epoch {epoch} ({monitor} {row[monitor]:.4g})")
-
-        with tempfile.TemporaryDirectory(prefix=f"reap-tune-{variant}-") as scratch, \
-                nested_under(parent_run_id, {"job": "tune-trial", "trial": str(trial.number)}):
-            metrics = train_ch5_variant(variant, trial_spec, data_paths, seed, scratch, callback=report,
+        with trial_run(variant, trial, parent_run_id) as scratch:
+            metrics = train_ch5_variant(variant, trial_spec, data_paths, seed, scratch,
+                                        callback=pruning_report(trial, monitor),
                                         run_name=f"{variant}-trial{trial.number}")
             if name != "rollout":
                 return float(metrics[name])

@@ -15,12 +15,10 @@ tuned.yaml's params use these full keys, ready for `apply_ch6_params` (ch6-train
 
 from __future__ import annotations
 
-import tempfile
-
 import optuna
 
 from reap.tune.space import apply_params
-from reap.tune.stage import run_variant_study
+from reap.tune.stage import pruning_report, run_variant_study, trial_run
 
 OBJECTIVE = "val_tp_error_mm"
 SECTIONS = ("train", "loss", "augment", "model")
@@ -54,20 +52,13 @@ def apply_ch6_params(spec: dict, params: dict) -> dict:
 
 
 def _objective(variant, spec, data_paths, seed, parent_run_id):
-    from reap.tracking import nested_under
     from reap.train.ch6 import train_ch6_variant
 
     def objective(trial: optuna.Trial, params: dict) -> float:
         trial_spec = apply_ch6_params(spec, params)
-
-        def report(epoch: int, row: dict) -> None:
-            trial.report(float(row[OBJECTIVE]), epoch)
-            if trial.should_prune():
-                raise optuna.TrialPruned(f"pruned at epoch {epoch} ({OBJECTIVE} {row[OBJECTIVE]:.4g})")
-
-        with tempfile.TemporaryDirectory(prefix=f"reap-tune-{variant}-") as scratch, \
-                nested_under(parent_run_id, {"job": "tune-trial", "trial": str(trial.number)}):
-            metrics = train_ch6_variant(variant, trial_spec, data_paths, seed, scratch, callback=report,
+        with trial_run(variant, trial, parent_run_id) as scratch:
+            metrics = train_ch6_variant(variant, trial_spec, data_paths, seed, scratch,
+                                        callback=pruning_report(trial, OBJECTIVE),
                                         run_name=f"{variant}-trial{trial.number}")
             return float(metrics[OBJECTIVE])
 

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import tempfile
 import zlib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Callable
 
+import optuna
 import yaml
 
 from reap.io import atomic_write_text
@@ -14,6 +18,28 @@ from reap.tune.study import best_params, default_storage, plot_history, run_stud
 
 # make_objective(parent_run_id, seed) -> objective(trial, params) for reap.tune.study.run_study
 ObjectiveFactory = Callable[[str, int], Callable]
+
+
+def pruning_report(trial: optuna.Trial, monitor: str) -> Callable[[int, dict], None]:
+    """A training callback that reports ``row[monitor]`` after every epoch and prunes the
+    trial when the study's pruner says so (the trainings stop on the exception)."""
+
+    def report(epoch: int, row: dict) -> None:
+        trial.report(float(row[monitor]), epoch)
+        if trial.should_prune():
+            raise optuna.TrialPruned(f"pruned at epoch {epoch} ({monitor} {row[monitor]:.4g})")
+
+    return report
+
+
+@contextlib.contextmanager
+def trial_run(variant: str, trial: optuna.Trial, parent_run_id: str) -> Iterator[str]:
+    """A scratch directory for one trial's training, inside an MLflow run nested under the study's."""
+    from reap.tracking import nested_under
+
+    with tempfile.TemporaryDirectory(prefix=f"reap-tune-{variant}-") as scratch, \
+            nested_under(parent_run_id, {"job": "tune-trial", "trial": str(trial.number)}):
+        yield scratch
 
 
 def safe_storage(url: str) -> str:
