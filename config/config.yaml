@@ -1,5 +1,5 @@
-# Default profile: every table and figure of chapters 4-6 on a laptop CPU (about two
-# hours on 2 cores; more cores, less time). Same keys as config/smoke.yaml and
+# Default profile: every table and figure of chapters 4-6 on a laptop CPU (2-3 hours
+# on 2 cores; more cores, less time). Same keys as config/smoke.yaml and
 # config/paper.yaml; only sizes differ.
 #   snakemake --cores all
 
