@@ -132,17 +132,8 @@ def sample_layout(config: GantryPickConfig, rng: np.random.Generator, n_mushroom
     height = rng.uniform(*config.start.height)
     start = np.array([radius * math.cos(angle), radius * math.sin(angle), height])
     drift = gg.FingerDrift.sample(config.drift, rng, np.zeros(2))
-    azimuth = rng.uniform(-math.pi, math.pi)
-    elevation = math.radians(rng.uniform(*config.light.elevation_deg))
-    colour = 1.0 + rng.uniform(-config.light.colour_jitter, config.light.colour_jitter, size=3)
-    ambient = rng.uniform(*config.light.ambient)
-    diffuse = rng.uniform(*config.light.diffuse)
-    if not config.random_light:
-        azimuth, elevation, colour = 0.6, math.radians(70.0), np.ones(3)
-        ambient, diffuse = float(np.mean(config.light.ambient)), float(np.mean(config.light.diffuse))
-    direction = (math.cos(elevation) * math.cos(azimuth), math.cos(elevation) * math.sin(azimuth), math.sin(elevation))
-    return GantryLayout(cluster, start, drift.ageing, drift.widths, direction, tuple(float(c) for c in colour),
-                        float(ambient), float(diffuse))
+    direction, colour, ambient, diffuse = config.light.sample(rng, config.random_light)
+    return GantryLayout(cluster, start, drift.ageing, drift.widths, direction, colour, ambient, diffuse)
 
 
 def _yaw_matrix(yaw: float) -> np.ndarray:

@@ -96,6 +96,24 @@ class LightConfig:
     diffuse: tuple[float, float] = (0.30, 0.55)
     colour_jitter: float = 0.06  # per channel, around white
 
+    def sample(self, rng: np.random.Generator, random: bool = True) -> tuple[tuple, tuple, float, float]:
+        """(direction, colour, ambient, diffuse) of one episode's light.
+
+        The five draws happen even when ``random`` is false (a fixed, mid-range light), so
+        everything drawn after the light is the same either way.
+        """
+        azimuth = rng.uniform(-math.pi, math.pi)
+        elevation = math.radians(rng.uniform(*self.elevation_deg))
+        colour = 1.0 + rng.uniform(-self.colour_jitter, self.colour_jitter, size=3)
+        ambient = rng.uniform(*self.ambient)
+        diffuse = rng.uniform(*self.diffuse)
+        if not random:
+            azimuth, elevation, colour = 0.6, math.radians(70.0), np.ones(3)
+            ambient, diffuse = float(np.mean(self.ambient)), float(np.mean(self.diffuse))
+        direction = (math.cos(elevation) * math.cos(azimuth), math.cos(elevation) * math.sin(azimuth),
+                     math.sin(elevation))
+        return direction, tuple(float(c) for c in colour), float(ambient), float(diffuse)
+
 
 @dataclass(frozen=True)
 class XArmPickConfig:
@@ -144,18 +162,9 @@ def sample_layout(config: XArmPickConfig, mockup_id: int, rng: np.random.Generat
     half = config.start_square / 2
     offset = rng.uniform(-half, half, size=2)
     mockup_yaw = rng.uniform(-math.pi, math.pi)
-    azimuth = rng.uniform(-math.pi, math.pi)
-    elevation = math.radians(rng.uniform(*config.light.elevation_deg))
-    colour = 1.0 + rng.uniform(-config.light.colour_jitter, config.light.colour_jitter, size=3)
-    ambient = rng.uniform(*config.light.ambient)
-    diffuse = rng.uniform(*config.light.diffuse)
-    if not config.random_light:
-        azimuth, elevation, colour = 0.6, math.radians(70.0), np.ones(3)
-        ambient, diffuse = float(np.mean(config.light.ambient)), float(np.mean(config.light.diffuse))
-    direction = (math.cos(elevation) * math.cos(azimuth), math.cos(elevation) * math.sin(azimuth), math.sin(elevation))
+    direction, colour, ambient, diffuse = config.light.sample(rng, config.random_light)
     start = np.array([config.mockup_xy[0] + offset[0], config.mockup_xy[1] + offset[1], config.start_height])
-    return TrialLayout(int(mockup_id), float(mockup_yaw), start, 0.0, direction, tuple(float(c) for c in colour),
-                       float(ambient), float(diffuse))
+    return TrialLayout(int(mockup_id), float(mockup_yaw), start, 0.0, direction, colour, ambient, diffuse)
 
 
 class XArmPickEnv(gym.Env):
