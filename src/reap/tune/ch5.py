@@ -25,7 +25,7 @@ from pathlib import Path
 
 import optuna
 
-from reap.tune.space import apply_params
+from reap.tune.space import apply_params, spell_out
 from reap.tune.stage import pruning_report, run_variant_study, trial_run
 
 log = logging.getLogger(__name__)
@@ -44,13 +44,7 @@ def spec_key(key: str) -> str:
 
 def full_space(space: dict) -> dict:
     """The search space with every key spelled out in full (the study's parameter names)."""
-    out = {}
-    for key, dist in space.items():
-        full = spec_key(key)
-        if full in out:
-            raise ValueError(f"search space names {full} twice")
-        out[full] = dist
-    return out
+    return spell_out(space, spec_key)
 
 
 def apply_ch5_params(spec: dict, params: dict) -> dict:

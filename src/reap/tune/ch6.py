@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import optuna
 
-from reap.tune.space import apply_params
+from reap.tune.space import apply_params, spell_out
 from reap.tune.stage import pruning_report, run_variant_study, trial_run
 
 OBJECTIVE = "val_tp_error_mm"
@@ -33,17 +33,13 @@ def spec_key(key: str) -> str:
 
 
 def check_space(variant: str, space: dict) -> dict:
-    out = {}
-    for key, dist in space.items():
-        full = spec_key(key)
-        if full == "loss.lambda_rec" and variant != "vq-rec":
-            raise ValueError(f"loss.lambda_rec is tuned for vq-rec only, not {variant}")
-        if full == "loss.beta" and not variant.startswith("vq-"):
-            raise ValueError(f"loss.beta has no effect on {variant} (no quantiser)")
-        if full in out:
-            raise ValueError(f"search space names {full} twice")
-        out[full] = dist
-    return out
+    """The space spelled out in full; loss weights the variant does not have are errors."""
+    full = spell_out(space, spec_key)
+    if "loss.lambda_rec" in full and variant != "vq-rec":
+        raise ValueError(f"loss.lambda_rec is tuned for vq-rec only, not {variant}")
+    if "loss.beta" in full and not variant.startswith("vq-"):
+        raise ValueError(f"loss.beta has no effect on {variant} (no quantiser)")
+    return full
 
 
 def apply_ch6_params(spec: dict, params: dict) -> dict:

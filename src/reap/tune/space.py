@@ -20,6 +20,18 @@ def _full_key(key: str) -> str:
     return key if "." in key else f"train.{key}"
 
 
+def spell_out(space: dict, full_key=_full_key) -> dict:
+    """The space with every key as ``full_key`` spells it (the study's parameter names);
+    two keys that name the same spec entry are an error."""
+    out = {}
+    for key, dist in space.items():
+        full = full_key(key)
+        if full in out:
+            raise ValueError(f"search space names {full} twice")
+        out[full] = dist
+    return out
+
+
 def suggest(trial, space: dict) -> dict:
     """Ask the trial for one value per entry of `space`; return {dotted key: value}."""
     params = {}
