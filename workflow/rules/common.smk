@@ -93,13 +93,23 @@ def ch4_spec_json(wildcards):
 TUNE = config["tune"]
 
 
-def ch4_tuned_input(wildcards):
-    """tuned.yaml of the variant when tuning is on; nothing (and no tune job) when off."""
-    return [f"{RESULTS}/ch4/{wildcards.variant}/tuned.yaml"] if TUNE["enabled"] else []
+def tuned_input(chapter, wildcard, tuned):
+    """Input function: tuned.yaml of the job's variant if it is in `tuned` (it has a study);
+    nothing, and so no tune job, otherwise."""
+
+    def inputs(wildcards):
+        name = getattr(wildcards, wildcard)
+        return [f"{RESULTS}/{chapter}/{name}/tuned.yaml"] if name in tuned else []
+
+    return inputs
 
 
-def ch4_tuned_flag(wildcards, input):
-    return f"--tuned {input.tuned}" if TUNE["enabled"] else ""
+def tuned_flag(wildcards, input):
+    """`--tuned <file>` for a training job whose tuned input exists, else nothing."""
+    return f"--tuned {input.tuned}" if input.tuned else ""
+
+
+CH4_TUNED = CH4_VARIANTS if TUNE["enabled"] else []
 
 
 def ch4_tune_spec_json(wildcards):
@@ -138,13 +148,8 @@ CH4_BENCHMARKS = (
     + [f"{BENCH}/ch4_expert_trace/{CH4_FIGURE_RANDOMISATION}.tsv"]
 )
 
-CH4_TUNE_SUMMARIES = (
-    expand(f"{RESULTS}/ch4/{{variant}}/tune/summary.json", variant=CH4_VARIANTS)
-    if TUNE["enabled"]
-    else []
-)
-if TUNE["enabled"]:
-    CH4_BENCHMARKS += expand(f"{BENCH}/ch4_tune/{{variant}}.tsv", variant=CH4_VARIANTS)
+CH4_TUNE_SUMMARIES = expand(f"{RESULTS}/ch4/{{variant}}/tune/summary.json", variant=CH4_TUNED)
+CH4_BENCHMARKS += expand(f"{BENCH}/ch4_tune/{{variant}}.tsv", variant=CH4_TUNED)
 
 # ---------------------------------------------------------------- chapter 5 --------
 CH5 = config["ch5"]
@@ -170,15 +175,6 @@ def ch5_tune_space_json(wildcards):
 
 
 CH5_TUNE_SETTINGS_JSON = json.dumps(ch5_tune_settings(config), sort_keys=True)
-
-
-def ch5_tuned_input(wildcards):
-    """tuned.yaml of the variant if it has a study; nothing otherwise."""
-    return [f"{RESULTS}/ch5/{wildcards.arch}/tuned.yaml"] if wildcards.arch in CH5_TUNED else []
-
-
-def ch5_tuned_flag(wildcards, input):
-    return f"--tuned {input.tuned}" if wildcards.arch in CH5_TUNED else ""
 
 
 def ch5_runs(pattern):
@@ -218,14 +214,6 @@ wildcard_constraints:
 
 def ch6_spec_json(name):
     return json.dumps(ch6_approach_spec(config, name), sort_keys=True)
-
-
-def ch6_tuned_input(wildcards):
-    return [f"{RESULTS}/ch6/{wildcards.learner}/tuned.yaml"] if wildcards.learner in CH6_TUNED else []
-
-
-def ch6_tuned_flag(wildcards, input):
-    return f"--tuned {input.tuned}" if wildcards.learner in CH6_TUNED else ""
 
 
 CH6_TUNE_SETTINGS_JSON = json.dumps(ch6_tune_settings(config), sort_keys=True)

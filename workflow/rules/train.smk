@@ -5,14 +5,14 @@ rule ch4_train:
     input:
         random=ch4_train_data("random"),
         expert=ch4_train_data("expert"),
-        tuned=ch4_tuned_input,
+        tuned=tuned_input("ch4", "variant", CH4_TUNED),
     output:
         model=f"{RESULTS}/ch4/{{variant}}/seed{{seed}}/model.pt",
         metrics=f"{RESULTS}/ch4/{{variant}}/seed{{seed}}/train_metrics.json",
     params:
         spec=ch4_spec_json,
         out_dir=lambda wc, output: os.path.dirname(output.model),
-        tuned=ch4_tuned_flag,
+        tuned=tuned_flag,
     log:
         f"{LOGS}/ch4_train/{{variant}}-seed{{seed}}.log",
     benchmark:
@@ -34,14 +34,14 @@ rule ch4_train:
 rule ch5_train:
     input:
         data=CH5_SHARDS,
-        tuned=ch5_tuned_input,
+        tuned=tuned_input("ch5", "arch", CH5_TUNED),
     output:
         model=f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/model.pt",
         metrics=f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/train_metrics.json",
     params:
         spec=ch5_spec_json,
         out_dir=lambda wc, output: os.path.dirname(output.model),
-        tuned=ch5_tuned_flag,
+        tuned=tuned_flag,
     log:
         f"{LOGS}/ch5_train/{{arch}}-seed{{seed}}.log",
     benchmark:
@@ -63,14 +63,14 @@ rule ch5_train:
 rule ch6_train:
     input:
         data=CH6_SPIRALS,
-        tuned=ch6_tuned_input,
+        tuned=tuned_input("ch6", "learner", CH6_TUNED),
     output:
         model=f"{RESULTS}/ch6/{{learner}}/seed{{seed}}/model.pt",
         metrics=f"{RESULTS}/ch6/{{learner}}/seed{{seed}}/train_metrics.json",
     params:
         spec=lambda wc: ch6_spec_json(wc.learner),
         out_dir=lambda wc, output: os.path.dirname(output.model),
-        tuned=ch6_tuned_flag,
+        tuned=tuned_flag,
     log:
         f"{LOGS}/ch6_train/{{learner}}-seed{{seed}}.log",
     benchmark:
