@@ -119,6 +119,7 @@ ch5:
     mockups: [1, 2, 3, 4] # training mock-ups; mock-up 5 is held out
     shards: 1             # HDF5 files (parallel jobs)
     episodes_per_shard: 4  # recorded demonstrations per shard (thesis: 400 in all)
+    offsets_per_demo: 2   # sub-sampled 3 Hz trajectories kept per demonstration (null: all 10-13, as the thesis)
   resnet18_weights: null  # local torchvision ResNet18 weights for VanillaBeT; null: random, frozen
   train:
     batch_size: 64

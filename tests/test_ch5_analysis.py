@@ -118,3 +118,18 @@ def test_figures_and_cli(evals, tmp_path):
                  "--embeddings-vq", vq, "--embeddings-plain", plain, "--out-dir", str(tmp_path / "cli")]) == 0
     assert (tmp_path / "c.md").is_file() and (tmp_path / "cli" / "fig_5_9.pdf").is_file()
     assert not list(tmp_path.glob("**/.*.png"))  # no temporary files left behind
+
+
+def test_seen_and_held_out_mockups_and_the_expert_row(evals, tmp_path):
+    expert = _eval(tmp_path, "Expert", 0, [1] * 10, encoder_pretrained="n/a", parameters={})
+    rows = make_table(evals + [expert], tmp_path / "t.csv", tmp_path / "t.md")
+    assert rows[0]["variant"] == "Expert" and rows[0]["thesis_success_mean"] is None
+    assert rows[0]["encoder"] == "privileged state"
+    plain = next(r for r in rows if r["variant"] == "ConvDense")
+    # ConvDense seed 0 succeeds on the even trials: 4 of the 8 on mock-ups 1-4, and trial 4
+    # but not trial 9 of mock-up 5; seeds 1 and 2 fail and succeed throughout.
+    assert plain["success_seen_mean"] == pytest.approx(np.mean([0.5, 0.0, 1.0]))
+    assert plain["success_held_out_mean"] == pytest.approx(np.mean([0.5, 0.0, 1.0]))
+    assert plain["success_held_out_std"] == pytest.approx(0.5)
+    md = (tmp_path / "t.md").read_text()
+    assert "Mock-up 5 (held out)" in md and "| Expert |" in md and "privileged state" in md

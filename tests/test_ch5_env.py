@@ -7,7 +7,8 @@ import pytest
 
 from reap.envs.mockups import (HELD_OUT_MOCKUP, MOCKUPS, TRAIN_MOCKUPS, AdhesiveBond, grip_pull_capacity,
                                grip_twist_capacity)
-from reap.envs.xarm_pick import XArmPickConfig, XArmPickEnv, hold_physics_steps
+from reap.envs.xarm_pick import (XArmPickConfig, XArmPickEnv, gripper_to_world, hold_physics_steps,
+                                 world_to_gripper)
 from reap.envs.xarm_rollout import evaluation_trials, rollout_ch5, trial_mockup
 from reap.evaluate.rollout import run_episode
 from reap.experts.ch5_expert import Ch5Expert
@@ -123,12 +124,36 @@ def test_k_recorded_steps_span_exactly_one_control_step(record_hz):
         assert sum(hold_physics_steps(i, 240, record_hz) for i in range(start, start + k)) == 80
 
 
+def test_gripper_frame_velocity_round_trips():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        v, yaw = rng.normal(size=3), rng.uniform(-4, 4)
+        np.testing.assert_allclose(world_to_gripper(gripper_to_world(v, yaw), yaw), v, atol=1e-12)
+        assert gripper_to_world(v, yaw)[2] == v[2]  # vertical speed does not turn
+    np.testing.assert_allclose(gripper_to_world([1.0, 0.0], np.pi / 2), [0.0, 1.0], atol=1e-12)
+
+
+def test_sideways_action_follows_the_gripper_yaw(env):
+    """A gripper turned by 90 degrees moves along world +y when told to move along its own x."""
+    env.reset(options={"rng": episode_rng(0, 3), "control_hz": 3.0})
+    for _ in range(6):  # turn by 90 degrees on the spot (1/3 s at pi/4 rad/s each)
+        env.step([0, 0, 0, np.pi / 4, 0.0])
+    assert env.target_yaw == pytest.approx(np.pi / 2, abs=1e-9)
+    start = env.target_pos.copy()
+    env.step([0.03, 0.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(env.target_pos - start, [0.0, 0.01, 0.0], atol=1e-9)
+
+
 def test_an_action_is_held_for_one_control_period(env):
     env.reset(options={"rng": episode_rng(0, 2), "control_hz": 3.0})
     start, yaw = env.target_pos.copy(), env.target_yaw
     _, _, _, _, info = env.step([0.03, -0.03, -0.06, 0.3, 0.0])
     assert info["duration"] == pytest.approx(1 / 3)
-    np.testing.assert_allclose(env.target_pos - start, np.array([0.01, -0.01, -0.02]), atol=1e-9)
+    # v_x, v_y in the gripper frame, turned by the commanded yaw at every physics step
+    dt = 1 / 240
+    expected = sum(gripper_to_world([0.03, -0.03, -0.06], yaw + 0.3 * dt * k) * dt for k in range(80))
+    np.testing.assert_allclose(env.target_pos - start, expected, atol=1e-9)
+    assert np.linalg.norm(expected[:2] - [0.01, -0.01]) > 1e-4  # the turn matters
     assert env.target_yaw - yaw == pytest.approx(0.1)
     assert np.linalg.norm(info["state"]["ee_pos"] - env.target_pos) < 0.002  # the arm tracks it
 

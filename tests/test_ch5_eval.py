@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from reap.evaluate.ch5 import evaluate_ch5, expert_trace
+from reap.evaluate.ch5 import evaluate_ch5, evaluate_expert, expert_trace
 from reap.models.ch5 import build_policy, save_checkpoint, variant_spec
 
 EVAL_KEYS = {
@@ -107,3 +107,13 @@ def test_expert_trace_is_the_first_trial(tmp_path):
     assert r["mockup_id"] == 1 and r["success"]
     with np.load(out) as t:
         assert t["z"][-1] > 0.26 and t["close"].max() == 1.0
+
+
+def test_expert_is_scored_on_the_shared_trials(tmp_path):
+    r = evaluate_expert(5, 77, str(tmp_path / "eval.json"), str(tmp_path / "trace.npz"))
+    assert r["variant"] == "Expert" and r["mockup_ids"] == [1, 2, 3, 4, 5]
+    assert r["success_rate"] == 1.0 and r["per_mockup"]["5"]["held_out"]
+    assert json.loads((tmp_path / "eval.json").read_text())["successes"] == [1] * 5
+    expert_trace(77, str(tmp_path / "t0.npz"))
+    with np.load(tmp_path / "trace.npz") as t, np.load(tmp_path / "t0.npz") as t0:
+        np.testing.assert_array_equal(t["z"], t0["z"])  # trial 0 is expert_trace's

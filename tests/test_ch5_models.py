@@ -53,7 +53,14 @@ def _policy(name, actions, seed=0, overrides=None):
 def _batch(policy, b=3, seed=0):
     g = torch.Generator().manual_seed(seed)
     return {"obs": torch.rand((b, policy.obs_horizon, 3, 56, 84), generator=g),
+            "proprio": torch.rand((b, policy.obs_horizon, policy.proprio_dim), generator=g),
             "actions": torch.randn((b, policy.action_horizon, 5), generator=g)}
+
+
+def P(frames):
+    """Proprioceptive features for each frame of a history (one frame: CHW or HWC)."""
+    n = 1 if np.ndim(frames) == 3 else len(frames)
+    return np.random.default_rng(n).random((n, 4)).astype(np.float32)
 
 
 def test_table_5_1_variants_are_the_eight_combinations():
@@ -73,12 +80,12 @@ def test_shapes_loss_act_embed(name, train_actions):
     assert total.ndim == 0 and torch.isfinite(total)
     assert {"total", "head", "bottleneck"} <= set(parts) and all(np.isfinite(v) for v in parts.values())
     frames = np.random.default_rng(1).random((t_obs, 3, 56, 84)).astype(np.float32)
-    a = p.act(frames)
+    a = p.act(frames, proprio=P(frames))
     assert a.shape == (k, 5) and a.dtype == np.float32 and np.isfinite(a).all()
     assert p.training  # act() restores the mode it found
     # uint8 HWC frames and a one-frame history (episode start) are accepted as well
     first = (np.random.default_rng(2).random((56, 84, 3)) * 255).astype(np.uint8)
-    assert p.act(first).shape == (k, 5)
+    assert p.act(first, proprio=P(first)).shape == (k, 5)
     e = p.embed(torch.rand(4, 3, 56, 84))
     assert e.shape == (4, dim)
     with pytest.raises(ValueError):
@@ -119,7 +126,7 @@ def test_cached_features_give_the_same_loss_for_the_frozen_encoder(train_actions
     batch = _batch(p)
     b, t = batch["obs"].shape[:2]
     feats = p.precompute_features(batch["obs"].flatten(0, 1), batch_size=4)
-    cached = {"features": feats.view(b, t, *feats.shape[1:]), "actions": batch["actions"]}
+    cached = {"features": feats.view(b, t, *feats.shape[1:]), "proprio": batch["proprio"], "actions": batch["actions"]}
     assert p.loss(cached)[1] == p.loss(batch)[1]
     conv = _policy("ConvVQDense", train_actions)
     with pytest.raises(TypeError):
@@ -163,7 +170,7 @@ def test_same_seed_same_outputs(name, train_actions):
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
     frames = np.random.default_rng(5).random((a.obs_horizon, 3, 56, 84)).astype(np.float32)
     g1, g2 = torch.Generator().manual_seed(9), torch.Generator().manual_seed(9)
-    assert np.array_equal(a.act(frames, g1), b.act(frames, g2))
+    assert np.array_equal(a.act(frames, g1, proprio=P(frames)), b.act(frames, g2, proprio=P(frames)))
     # and training steps from the same state give the same losses and weights
     for p in (a, b):
         torch.manual_seed(0)
@@ -183,33 +190,35 @@ def test_same_seed_same_outputs(name, train_actions):
 def test_sampling_heads_are_seeded(train_actions):
     p = _policy("ConvVQDP", train_actions)
     frames = np.random.default_rng(5).random((2, 3, 56, 84)).astype(np.float32)
-    x = p.act(frames, torch.Generator().manual_seed(1))
-    assert np.array_equal(x, p.act(frames, torch.Generator().manual_seed(1)))
-    assert not np.array_equal(x, p.act(frames, torch.Generator().manual_seed(2)))
+    x = p.act(frames, torch.Generator().manual_seed(1), proprio=P(frames))
+    assert np.array_equal(x, p.act(frames, torch.Generator().manual_seed(1), proprio=P(frames)))
+    assert not np.array_equal(x, p.act(frames, torch.Generator().manual_seed(2), proprio=P(frames)))
     p.reset_rng()
-    y = p.act(frames)
+    y = p.act(frames, proprio=P(frames))
     p.reset_rng()
-    assert np.array_equal(y, p.act(frames))
+    assert np.array_equal(y, p.act(frames, proprio=P(frames)))
 
 
 def test_rollout_agent_replans_every_exec_horizon(train_actions):
     p = _policy("ConvDP", train_actions)
     calls = []
     real = p.act
-    p.act = lambda h, g=None: calls.append(len(h)) or real(h, g)
+    p.act = lambda h, g=None, proprio=None: calls.append((len(h), len(proprio))) or real(h, g, proprio=proprio)
     agent = RolloutAgent(p, seed=0)
-    frame = np.zeros((3, 56, 84), np.float32)
-    out = [agent.step(frame) for _ in range(17)]
+    obs = {"rgb": np.zeros((56, 84, 3), np.uint8), "ee_pos": np.array([0.4, 0.0, 0.28], np.float32),
+           "ee_yaw": np.zeros(1, np.float32), "grip": np.ones(1, np.float32)}
+    out = [agent.step(obs) for _ in range(17)]
+    calls = [n for n, m in calls if n == m]  # the proprioception matches the frames
     assert len(calls) == 3 and calls[0] == 1 and calls[1] == 2 and all(o.shape == (5,) for o in out)
 
 
 def test_action_stats_undone_by_act(train_actions):
     p = _policy("ConvDense", train_actions)
     frames = np.random.default_rng(0).random((1, 3, 56, 84)).astype(np.float32)
-    raw = p.act(frames)
+    raw = p.act(frames, proprio=P(frames))
     mean, std = np.arange(5, dtype=np.float32), np.full(5, 2.0, np.float32)
     p.set_action_stats(mean, std)
-    np.testing.assert_allclose(p.act(frames), raw * std + mean, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(p.act(frames, proprio=P(frames)), raw * std + mean, rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.parametrize("name", ["ConvVQBeT", "ConvVQDP", "VanillaBeT"])
@@ -223,7 +232,7 @@ def test_checkpoint_round_trip(name, tmp_path, train_actions):
     assert not q.training and q.spec == p.spec and q.tags() == p.tags()
     frames = np.random.default_rng(0).random((p.obs_horizon, 3, 56, 84)).astype(np.float32)
     g1, g2 = torch.Generator().manual_seed(0), torch.Generator().manual_seed(0)
-    np.testing.assert_array_equal(p.eval().act(frames, g1), q.act(frames, g2))
+    np.testing.assert_array_equal(p.eval().act(frames, g1, proprio=P(frames)), q.act(frames, g2, proprio=P(frames)))
 
 
 def test_spec_validation():

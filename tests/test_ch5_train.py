@@ -81,8 +81,11 @@ def test_dense_outputs_split_and_checkpoint(dense_run, shard):
     assert ckpt["spec"]["seed"] == 5 and ckpt["spec"]["encoder"]["channels"] == [4, 2]
     np.testing.assert_allclose(ckpt["state_dict"]["action_mean"].numpy(), written["action_mean"], rtol=1e-6)
     policy = load_policy(dense_run["model_path"])
-    a = policy.act(np.zeros((56, 84, 3), np.uint8))
+    a = policy.act(np.zeros((56, 84, 3), np.uint8), proprio=np.array([0.28, 0.0, 1.0, 1.0], np.float32))
     assert a.shape == (1, 5) and np.all(np.isfinite(a))
+    assert written["checkpoint"]["kind"] == "best"
+    assert written["checkpoint"]["val_action_mse"] == written["best_val_action_mse"]
+    np.testing.assert_allclose(ckpt["state_dict"]["proprio_std"].numpy() > 0, True)
 
 
 def test_same_seed_is_bit_identical(dense_run, shard, tmp_path):
@@ -105,7 +108,8 @@ def test_bet_and_dp_train_and_write_outputs(variant, shard, tmp_path):
         assert window == {"obs_horizon": 2, "action_horizon": 16, "pad_before": 1, "pad_after": 7}
     assert all(np.isfinite(r["val_loss"]) and np.isfinite(r["val_action_mse"]) for r in out["epochs"])
     policy = load_policy(out["model_path"])
-    assert policy.act(np.zeros((2, 56, 84, 3), np.uint8)).shape == (policy.exec_horizon, 5)
+    proprio = np.tile(np.array([0.28, 0.0, 1.0, 1.0], np.float32), (2, 1))
+    assert policy.act(np.zeros((2, 56, 84, 3), np.uint8), proprio=proprio).shape == (policy.exec_horizon, 5)
 
 
 def test_training_is_one_tracked_run(dense_run, mlflow_uri):

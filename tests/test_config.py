@@ -42,6 +42,7 @@ SIZE_KEYS = {
     "tune.ch5.trial_epochs",
     "ch5.data.shards",
     "ch5.data.episodes_per_shard",
+    "ch5.data.offsets_per_demo",
     "ch5.train.epochs",
     "ch5.train.val_action_windows",
     "ch5.eval.trials",

@@ -330,6 +330,8 @@ def ch5_variant_spec(config: Mapping, variant: str) -> dict:
              for part in CH5_MODEL_PARTS}
     if model["encoder"]["type"] == "resnet18_frozen" and ch5["resnet18_weights"]:
         model["resnet18_weights"] = ch5["resnet18_weights"]
+    if "proprio" in entry:
+        model["proprio"] = list(entry["proprio"])
     return {"model": model, "train": deep_merge(ch5["train"], entry.get("train", {}))}
 
 

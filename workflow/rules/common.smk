@@ -189,6 +189,7 @@ CH5_EVALS = ch5_runs(f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/eval.json")
 CH5_TABLES = [f"{RESULTS}/ch5/table_5_1.csv", f"{RESULTS}/ch5/table_5_1.md"]
 CH5_FIGURES = [f"{RESULTS}/ch5/fig_5_{n}.{ext}" for n in (7, 8, 9) for ext in ("png", "pdf")]
 CH5_EXPERT_TRACE = f"{RESULTS}/ch5/expert_trace/trial0.npz"
+CH5_EXPERT_EVAL = f"{RESULTS}/ch5/expert_trace/eval.json"
 CH5_TUNE_SUMMARIES = expand(f"{RESULTS}/ch5/{{arch}}/tune/summary.json", arch=CH5_TUNED)
 CH5_BENCHMARKS = (
     expand(f"{BENCH}/ch5_generate/shard{{shard}}.tsv", shard=range(CH5["data"]["shards"]))

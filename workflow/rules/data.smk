@@ -34,6 +34,7 @@ rule ch5_generate:
         mockups=" ".join(str(m) for m in CH5["data"]["mockups"]),
         episodes=CH5["data"]["episodes_per_shard"],
         seed=lambda wc: ch5_shard_seed(config, int(wc.shard)),
+        offsets=CH5["data"]["offsets_per_demo"] or 0,
     log:
         f"{LOGS}/ch5_generate/shard{{shard}}.log",
     benchmark:
@@ -45,7 +46,7 @@ rule ch5_generate:
         mem_mb=2000,
     shell:
         "reap ch5-generate --mockups {params.mockups} --episodes {params.episodes}"
-        " --seed {params.seed} --out {output} > {log} 2>&1"
+        " --seed {params.seed} --offsets-per-demo {params.offsets} --out {output} > {log} 2>&1"
 
 
 # Chapter 6 data: conical spirals up from the grasp pose, the one expert demonstration,

@@ -88,8 +88,10 @@ rule ch5_evaluate:
 
 rule ch5_expert_trace:
     output:
-        CH5_EXPERT_TRACE,
+        trace=CH5_EXPERT_TRACE,
+        eval=CH5_EXPERT_EVAL,
     params:
+        trials=CH5["eval"]["trials"],
         eval_seed=CH5["eval"]["eval_seed"],
         max_seconds=CH5["eval"]["max_seconds"],
     log:
@@ -102,8 +104,8 @@ rule ch5_expert_trace:
     resources:
         mem_mb=1000,
     shell:
-        "reap ch5-expert-trace --eval-seed {params.eval_seed} --trial 0"
-        " --max-seconds {params.max_seconds} --out {output} > {log} 2>&1"
+        "reap ch5-expert-trace --eval-seed {params.eval_seed} --trials {params.trials}"
+        " --max-seconds {params.max_seconds} --out {output.trace} --out-eval {output.eval} > {log} 2>&1"
 
 
 # Chapter 6 evaluation: servo until the prediction is within 1 mm, then replay the

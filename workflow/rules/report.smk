@@ -50,7 +50,7 @@ rule ch4_figure:
 
 rule ch5_table:
     input:
-        CH5_EVALS,
+        CH5_EVALS + [CH5_EXPERT_EVAL],
     output:
         csv=CH5_TABLES[0],
         md=CH5_TABLES[1],

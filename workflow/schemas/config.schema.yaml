@@ -125,6 +125,21 @@ $defs:
         type: integer
         minimum: 0
       grad_clip: {type: [number, "null"], exclusiveMinimum: 0}
+      checkpoint:
+        description: >
+          Weights kept in model.pt: best (the epoch of lowest val_action_mse) or last.
+        enum: [best, last]
+      augment:
+        description: >
+          Training-image augmentation (never at validation or rollout): a random shift of
+          up to shift pixels (edge padding), brightness and contrast factors drawn from
+          1 +- brightness / contrast. Zeros switch it off.
+        type: object
+        additionalProperties: false
+        properties:
+          shift: {type: integer, minimum: 0}
+          brightness: {type: number, minimum: 0, maximum: 1}
+          contrast: {type: number, minimum: 0, maximum: 1}
 
   ch5_variant:
     description: One row of Table 5.1, composed from an encoder, a bottleneck and a head.
@@ -132,6 +147,13 @@ $defs:
     additionalProperties: false
     required: [encoder, bottleneck, head]
     properties:
+      proprio:
+        description: >
+          Proprioceptive inputs concatenated to the image embedding before the head
+          (z, yaw, grip; default all three, [] = image only).
+        type: array
+        uniqueItems: true
+        items: {enum: [z, yaw, grip]}
       encoder:
         description: conv_residual | resnet18_frozen (or an object with type and parameters).
         $ref: "#/$defs/ch5_part"
@@ -365,8 +387,15 @@ properties:
       data:
         type: object
         additionalProperties: false
-        required: [seed, mockups, shards, episodes_per_shard]
+        required: [seed, mockups, shards, episodes_per_shard, offsets_per_demo]
         properties:
+          offsets_per_demo:
+            description: >
+              Sub-sampled 3 Hz trajectories kept per demonstration, at evenly spread
+              offsets (null keeps all 10-13, as the thesis did); they are near-duplicates.
+            oneOf:
+              - {type: "null"}
+              - $ref: "#/$defs/posint"
           seed:
             description: Base seed of the demonstrations (shard seeds derive from it).
             type: integer

@@ -40,10 +40,13 @@ ENCODER_LABEL = {"resnet18_frozen": "ResNet18 (frozen)", "conv_residual": "Conv 
 BOTTLENECK_LABEL = {"none": "None", "vq": "VQ", "variational": "VE"}
 HEAD_LABEL = {"dense": "Dense", "bet": "BeT", "diffusion": "Diffusion"}
 
+EXPERT_VARIANT = "Expert"  # the rule-based demonstrator's eval.json (reap.evaluate.ch5.evaluate_expert)
+
 CSV_COLUMNS = [
     "variant", "encoder", "bottleneck", "head", "seeds", "n_seeds", "trials_per_seed", "trials_total",
     "success_mean", "success_std", "ci95_low", "ci95_high", "thesis_success_mean", "thesis_success_std",
-    "difference", *[f"success_mockup{m}" for m in MOCKUP_IDS], "parameters", "parameters_trainable",
+    "difference", "success_seen_mean", "success_seen_std", "success_held_out_mean", "success_held_out_std",
+    *[f"success_mockup{m}" for m in MOCKUP_IDS], "parameters", "parameters_trainable",
     "inference_ms_batch1", "inference_ms_per_step", "num_inference_steps", "encoder_pretrained",
 ]
 
@@ -70,7 +73,7 @@ def _group(eval_paths) -> dict[str, list[dict]]:
         if len(set(seeds)) != len(seeds):
             raise ValueError(f"variant {variant}: more than one eval.json for a seed: {sorted(seeds)}")
         recs.sort(key=lambda r: int(r["seed"]))
-    order = list(THESIS_TABLE_5_1)
+    order = [EXPERT_VARIANT, *THESIS_TABLE_5_1]
     return dict(sorted(by_variant.items(), key=lambda kv: (order.index(kv[0]) if kv[0] in order else len(order),
                                                             kv[0])))
 
@@ -92,6 +95,16 @@ def mockup_rates(recs: Sequence[Mapping]) -> dict[int, list[float]]:
     for m in MOCKUP_IDS:
         out[m] = [_rate([s for s, mid in zip(r["successes"], r["mockup_ids"]) if int(mid) == m]) for r in recs]
     return out
+
+
+def split_rates(recs: Sequence[Mapping]) -> tuple[list[float], list[float]]:
+    """Each seed's success rate on the training mock-ups (1-4) and on the held-out one (5)."""
+    seen, held = [], []
+    for r in recs:
+        pairs = list(zip(r["successes"], r["mockup_ids"]))
+        seen.append(_rate([s for s, mid in pairs if int(mid) != HELD_OUT]))
+        held.append(_rate([s for s, mid in pairs if int(mid) == HELD_OUT]))
+    return seen, held
 
 
 def _label(recs, key: str, labels: dict, fallback: str) -> str:
@@ -143,14 +156,25 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
             "threads": sorted({int(r["threads"]) for r in recs if r.get("threads") is not None}),
             "max_seconds": sorted({float(r["max_seconds"]) for r in recs if r.get("max_seconds") is not None}),
         }
+        seen, held = split_rates(recs)
+        row["success_seen_mean"], row["success_seen_std"] = _mean_std(seen)
+        row["success_held_out_mean"], row["success_held_out_std"] = _mean_std(held)
         for m, rates in mockup_rates(recs).items():
             row[f"success_mockup{m}"] = _mean_std(rates)[0]
+        if variant == EXPERT_VARIANT:
+            row.update(encoder="privileged state", bottleneck="—", head="rule-based")
         rows.append(row)
     return rows
 
 
 def _num(value, digits: int = 2) -> str:
     return format_number(value, digits)
+
+
+def _pm(mean, std) -> str:
+    """'mean ± std', or the mean alone when there is no spread (one seed)."""
+    spread = _num(std)
+    return f"{_num(mean)} ± {spread}" if spread else _num(mean)
 
 
 def _csv_text(rows: Sequence[Mapping]) -> str:
@@ -168,16 +192,15 @@ def _md_text(rows: Sequence[Mapping]) -> str:
         "task (a simulated analogue of the thesis's real-robot experiment), beside the thesis's numbers.",
         "",
         "| Architecture | Encoder | VQ/VE | Action decoder | Success mean ± std | 95% CI | Thesis "
-        "| Δ | Seeds × trials | Parameters | Inference (ms) |",
-        "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| Δ | Mock-ups 1–4 | Mock-up 5 (held out) | Seeds × trials | Parameters | Inference (ms) |",
+        "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     any_unpretrained = False
     for r in rows:
         mark = ""
         if _unpretrained(r):
             mark, any_unpretrained = "†", True
-        std = _num(r["success_std"])
-        success = f"{_num(r['success_mean'])} ± {std}" if std else _num(r["success_mean"])
+        success = _pm(r["success_mean"], r["success_std"])
         thesis = (f"{r['thesis_success_mean']:.2f} ± {r['thesis_success_std']:.2f}"
                   if r["thesis_success_mean"] is not None else dash)
         diff = f"{r['difference']:+.2f}" if r["difference"] is not None else dash
@@ -185,6 +208,8 @@ def _md_text(rows: Sequence[Mapping]) -> str:
         lines.append("| " + " | ".join([
             f"{r['variant']}{mark}", r["encoder"], r["bottleneck"], r["head"], success,
             f"{_num(r['ci95_low'])}–{_num(r['ci95_high'])}", thesis, diff,
+            _pm(r["success_seen_mean"], r["success_seen_std"]) or dash,
+            _pm(r["success_held_out_mean"], r["success_held_out_std"]) or dash,
             f"{r['n_seeds']} × {r['trials_per_seed']}", params, _num(r["inference_ms_batch1"], 1) or dash,
         ]) + " |")
     eval_seeds = sorted({s for r in rows for s in r["eval_seeds"]})
@@ -211,6 +236,10 @@ def _md_text(rows: Sequence[Mapping]) -> str:
                      "so the comparisons are paired.")
     elif eval_seeds:
         notes.append(f"Evaluation seeds differ between rows ({eval_seeds}): comparisons are not paired.")
+    if any(r["variant"] == EXPERT_VARIANT for r in rows):
+        notes.append("Expert: the rule-based demonstrator that recorded the training data, on the same "
+                     "trials; it reads the mock-up's pose (privileged state) and runs at the 30 Hz "
+                     "recording rate, where the policies act at 3 Hz.")
     if any_unpretrained:
         notes.append("† The frozen ResNet18 encoder ran with randomly initialised weights: no local "
                      "ImageNet weights file was given and none is downloaded, whereas the thesis (after "

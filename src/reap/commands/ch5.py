@@ -19,7 +19,8 @@ def _ch5_generate(args) -> None:
     from reap.data.ch5 import generate_ch5_shard
 
     t0 = time.perf_counter()
-    s = generate_ch5_shard(args.mockups, args.episodes, args.seed, args.out)
+    s = generate_ch5_shard(args.mockups, args.episodes, args.seed, args.out,
+                           offsets_per_demo=args.offsets_per_demo or None)
     _say(f"ch5-generate: {s['successes']}/{s['episodes']} demonstrations (mock-ups {s['mockups']}, "
          f"seed {s['seed']}) -> {s['trajectories']} trajectories, {s['samples']} steps in "
          f"{time.perf_counter() - t0:.1f} s -> {args.out}")
@@ -65,8 +66,14 @@ def _ch5_evaluate(args) -> None:
 
 
 def _ch5_expert_trace(args) -> None:
-    from reap.evaluate.ch5 import expert_trace
+    from reap.evaluate.ch5 import evaluate_expert, expert_trace
 
+    if args.out_eval:
+        r = evaluate_expert(args.trials, args.eval_seed, args.out_eval, args.out, max_seconds=args.max_seconds)
+        per = ", ".join(f"{k}: {v['successes']}/{v['trials']}" for k, v in r["per_mockup"].items())
+        _say(f"ch5-expert-trace: expert success {r['success_rate']:.2f} over {r['trials']} trials (per mock-up "
+             f"{per}) -> {args.out_eval}, trial 0 -> {args.out}")
+        return
     r = expert_trace(args.eval_seed, args.out, trial=args.trial, max_seconds=args.max_seconds)
     _say(f"ch5-expert-trace: trial {args.trial} (mock-up {r['mockup_id']}) "
          f"{'succeeded' if r['success'] else 'FAILED'} in {r['seconds']:.1f} s -> {args.out}")
@@ -96,6 +103,8 @@ def register(sub) -> None:
     p.add_argument("--episodes", type=int, required=True, help="recorded demonstrations in this shard")
     p.add_argument("--seed", type=int, required=True)
     p.add_argument("--out", required=True)
+    p.add_argument("--offsets-per-demo", type=int, default=0,
+                   help="sub-sampled 3 Hz trajectories kept per demonstration (0: all 10-13)")
     p.set_defaults(func=_ch5_generate)
 
     p = sub.add_parser("ch5-train", help="end-to-end training of one Table 5.1 variant and seed")
@@ -134,9 +143,12 @@ def register(sub) -> None:
     p.add_argument("--threads", type=int, default=1, help="torch threads (latency is reported for this)")
     p.set_defaults(func=_ch5_evaluate)
 
-    p = sub.add_parser("ch5-expert-trace", help="the expert on an evaluation trial (Fig 5.7)")
+    p = sub.add_parser("ch5-expert-trace", help="the expert on an evaluation trial (Fig 5.7), or on all of them")
     p.add_argument("--eval-seed", type=int, required=True)
     p.add_argument("--trial", type=int, default=0)
+    p.add_argument("--trials", type=int, default=50, help="with --out-eval: trials the expert is scored on")
+    p.add_argument("--out-eval", default=None,
+                   help="eval.json of the expert on trials 0..N-1 (Table 5.1's expert row); --out gets trial 0")
     p.add_argument("--max-seconds", type=float, default=30.0)
     p.add_argument("--out", required=True)
     p.set_defaults(func=_ch5_expert_trace)

@@ -90,13 +90,26 @@ def subsample_actions(actions: np.ndarray, durations: np.ndarray, close_threshol
     return out
 
 
-def subsample(episode: dict, control_hz: float = CONTROL_HZ) -> list[dict]:
-    """Split one recorded episode into its k sub-sampled trajectories (offsets 0..k-1)."""
+def subsample_offsets(stride: int, count: int | None) -> list[int]:
+    """`count` offsets spread evenly over 0..stride-1 (all of them for None or count >= stride).
+
+    The k trajectories of one demonstration are near-duplicates (the same scenes 1/30 s
+    apart), so a small profile keeps a few of them and records more demonstrations instead.
+    """
+    if count is None or int(count) >= stride:
+        return list(range(stride))
+    if int(count) < 1:
+        raise ValueError(f"offsets per demonstration must be >= 1, got {count}")
+    return sorted({int(v) for v in np.linspace(0, stride - 1, int(count)).round()})
+
+
+def subsample(episode: dict, control_hz: float = CONTROL_HZ, offsets_per_demo: int | None = None) -> list[dict]:
+    """Split one recorded episode into its sub-sampled trajectories (offsets 0..k-1, or a spread subset)."""
     k = subsample_stride(episode["record_hz"], control_hz)
     n = len(episode["actions"])
     durations = np.array([hold_physics_steps(i, episode["sim_hz"], episode["record_hz"]) for i in range(n)])
     trajectories = []
-    for offset in range(k):
+    for offset in subsample_offsets(k, offsets_per_demo):
         steps = (n - offset) // k
         if steps == 0:
             continue
@@ -135,14 +148,15 @@ def _check_mockups(mockups: Sequence[int], allow_held_out: bool) -> list[int]:
 def generate_ch5_shard(mockups: Sequence[int], episodes: int, seed: int, out: str, *,
                        record_hz_choices: Sequence[int] = RECORD_HZ_CHOICES, control_hz: float = CONTROL_HZ,
                        config: XArmPickConfig | None = None, render: bool = True, allow_held_out: bool = False,
-                       keep_failures: bool = False) -> dict:
+                       keep_failures: bool = False, offsets_per_demo: int | None = None) -> dict:
     """Record `episodes` expert demonstrations, sub-sample them and write one HDF5 shard.
 
     Episode i uses mock-up mockups[i mod len(mockups)] and the generator
     episode_rng(seed, i), split into two streams: the layout (start, mock-up yaw, light)
     and the recording rate.  The shard is a pure function of its arguments; shards get
     distinct seeds from the workflow.  Failed demonstrations (rare) are left out unless
-    `keep_failures`; the summary counts them.
+    `keep_failures`; the summary counts them.  `offsets_per_demo` keeps that many of each
+    demonstration's k sub-sampled trajectories (evenly spread offsets; None keeps all k).
     """
     mockups = _check_mockups(mockups, allow_held_out)
     for rate in record_hz_choices:
@@ -171,7 +185,7 @@ def generate_ch5_shard(mockups: Sequence[int], episodes: int, seed: int, out: st
                     continue
             summary["recorded_seconds"].append(round(float(episode["seconds"]), 3))
             summary["record_hz"].append(record_hz)
-            for trajectory in subsample(episode, control_hz):
+            for trajectory in subsample(episode, control_hz, offsets_per_demo):
                 summary["trajectories"] += 1
                 summary["samples"] += len(trajectory["actions"])
                 yield trajectory
@@ -179,7 +193,8 @@ def generate_ch5_shard(mockups: Sequence[int], episodes: int, seed: int, out: st
 
     env_args = {"env_name": "XArmPick", "type": "reap", "env_kwargs": dataclasses.asdict(config)}
     attrs = {"control_hz": float(control_hz), "sim_hz": int(config.sim_hz), "mockups": json.dumps(mockups),
-             "record_hz_choices": json.dumps([int(r) for r in record_hz_choices]), "rendered": bool(render)}
+             "record_hz_choices": json.dumps([int(r) for r in record_hz_choices]), "rendered": bool(render),
+             "offsets_per_demo": -1 if offsets_per_demo is None else int(offsets_per_demo)}
     write_shard(out, trajectories(), env_args, "expert", attrs=attrs)
     env.close()
     log.info("wrote %s: %s", out, json.dumps({k: v for k, v in summary.items() if not isinstance(v, list)}))

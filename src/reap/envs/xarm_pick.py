@@ -6,10 +6,13 @@ grip-force limit, lifting alone makes the mock-up slip out of the fingers, while
 twisting first breaks the bond.  Success, as in §5.4: the gripper above 260 mm from
 the table, holding the mock-up, within 30 s.
 
-Action (5-D, §5.1): task-space velocities v_x, v_y, v_z (m/s, world frame, of the TCP),
+Action (5-D, §5.1): task-space velocities of the gripper v_x, v_y, v_z (m/s, of the TCP),
 omega_yaw (rad/s) and the close trigger, a continuous value the env thresholds
 (closed when > `close_threshold`, 0.5).  Roll and pitch are held at zero: the gripper
-always points straight down.
+always points straight down.  v_x and v_y are in the gripper's own frame (its commanded
+yaw; `gripper_to_world`), v_z is vertical: the eye-in-hand camera turns with the gripper,
+so an offset in the image asks for the same action whatever the gripper's yaw, which a
+world-frame label would not (the same picture would carry labels rotated by the yaw).
 
 Control rate.  An action is held for 1/control_hz seconds.  The physics runs at
 `sim_hz`; step i covers the physics steps round(i*sim_hz/f) .. round((i+1)*sim_hz/f),
@@ -65,6 +68,22 @@ def hold_physics_steps(step_index: int, sim_hz: int, control_hz: float) -> int:
     """
     ratio = sim_hz / control_hz
     return int(round((step_index + 1) * ratio)) - int(round(step_index * ratio))
+
+
+def gripper_to_world(velocity, yaw: float) -> np.ndarray:
+    """(v_x, v_y[, ...]) in the gripper frame at `yaw` -> the same in the world frame.
+
+    Only the first two components turn (about the vertical); the rest pass through.
+    """
+    v = np.array(velocity, np.float64)
+    c, s = math.cos(yaw), math.sin(yaw)
+    v[0], v[1] = c * v[0] - s * v[1], s * v[0] + c * v[1]
+    return v
+
+
+def world_to_gripper(velocity, yaw: float) -> np.ndarray:
+    """Inverse of `gripper_to_world`."""
+    return gripper_to_world(velocity, -yaw)
 
 
 def down_quat(yaw: float) -> tuple:
@@ -307,7 +326,7 @@ class XArmPickEnv(gym.Env):
         cfg, c = self.config, self._client
         lin = np.clip(action[:3], -cfg.max_linear_speed, cfg.max_linear_speed)
         yaw_rate = float(np.clip(action[3], -cfg.max_yaw_rate, cfg.max_yaw_rate))
-        target = self.target_pos + lin * dt
+        target = self.target_pos + gripper_to_world(lin, self.target_yaw) * dt
         centre = np.asarray(cfg.mockup_xy)
         target[:2] = np.clip(target[:2], centre - cfg.workspace_half, centre + cfg.workspace_half)
         target[2] = float(np.clip(target[2], robot.PAD_BELOW_TCP + 0.003, cfg.ceiling))  # pad tips stop at the table

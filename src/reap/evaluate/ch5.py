@@ -25,7 +25,8 @@ from tqdm import tqdm
 
 from reap.envs.mockups import HELD_OUT_MOCKUP, MOCKUPS
 from reap.envs.xarm_pick import XArmPickConfig, XArmPickEnv
-from reap.envs.xarm_rollout import EVAL_CONTROL_HZ, evaluation_trials, expert_trace_ch5, rollout_ch5
+from reap.envs.xarm_rollout import (EVAL_CONTROL_HZ, EXPERT_RECORD_HZ, evaluation_trials, expert_trace_ch5,
+                                   rollout_ch5)
 from reap.evaluate.ch4 import write_json_atomic, write_trace_atomic
 from reap.models.ch5 import RolloutAgent, count_parameters, inference_latency_ms, load_policy
 from reap.seeding import seed_everything
@@ -53,7 +54,7 @@ class AgentPolicy:
     def __call__(self, obs: dict) -> np.ndarray:
         if self.record:
             self.frames.append(np.asarray(obs["rgb"]).copy())
-        return self.agent.step(obs["rgb"])
+        return self.agent.step(obs)
 
 
 def _per_mockup(results: list[dict]) -> dict:
@@ -186,6 +187,36 @@ def _embeddings(policy, embedded: list) -> dict:
             "trial": np.concatenate([np.full(len(f), i) for i, _, f in embedded]).astype(np.int64),
             "mockup_id": np.concatenate([np.full(len(f), m) for _, m, f in embedded]).astype(np.int64),
             "variant": np.array(policy.name)}
+
+
+def evaluate_expert(trials: int, eval_seed: int, out_json: str, trace_path: str, *,
+                    max_seconds: float = 30.0) -> dict:
+    """The rule-based expert on the shared trials: Table 5.1's reference row and Fig 5.7's trace.
+
+    eval.json has the fields the table reads (variant "Expert", seed 0, successes,
+    mockup_ids, trial_results, per_mockup, eval_seed, max_seconds, control_hz), so the
+    expert is tabled like a policy; the trace (.npz) is trial 0's, as ``expert_trace``.
+    """
+    wall0 = time.perf_counter()
+    results, first = [], None
+    for trial in tqdm(evaluation_trials(eval_seed, trials), desc="eval expert", unit="trial", file=sys.stderr,
+                      mininterval=1.0):
+        res = expert_trace_ch5(trial.mockup_id, trial.rng, max_seconds)
+        results.append({"index": trial.index, "mockup_id": trial.mockup_id, "success": bool(res["success"]),
+                        "steps": int(res["steps"]), "seconds": float(res["seconds"]),
+                        "bond_broken": bool(res["bond_broken"])})
+        if trial.index == 0:
+            first = {**res["trace"], "success": np.array(res["success"]), "mockup_id": np.array(trial.mockup_id),
+                     "trial": np.array(0)}
+    successes = [int(r["success"]) for r in results]
+    result = {"chapter": "ch5", "variant": "Expert", "seed": 0, "eval_seed": int(eval_seed), "trials": len(results),
+              "max_seconds": float(max_seconds), "control_hz": EXPERT_RECORD_HZ, "successes": successes,
+              "mockup_ids": [r["mockup_id"] for r in results], "trial_results": results,
+              "success_rate": float(np.mean(successes)) if successes else None, "per_mockup": _per_mockup(results),
+              "encoder_pretrained": "n/a", "tags": {}, "wall_seconds": time.perf_counter() - wall0}
+    write_trace_atomic(trace_path, first or {})
+    write_json_atomic(out_json, result)
+    return result
 
 
 def expert_trace(eval_seed: int, out: str, *, trial: int = 0, max_seconds: float = 30.0) -> dict:

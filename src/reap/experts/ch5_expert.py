@@ -2,10 +2,18 @@
 
 Like the thesis's expert (§5.3) it reads the mock-up's pose directly (privileged state:
 cap centre and the direction of the stem's tilt) and outputs the 5-D task-space action
-the policies learn.  It turns the gripper so that the pads close across the tilt (the
-cap's full width is then at the height of its centre), grasps the cap at its centre,
-twists by `twist_angle` to break the putty bond, and lifts.  `twist_angle=0` gives the
-"lift alone" behaviour of Fig 5.4, used to show that the mock-up then slips.
+the policies learn, with v_x, v_y in the gripper frame as the env takes them.  It
+centres over the cap, descends to the cap's centre, closes, twists by `twist_angle` to
+break the putty bond, and lifts.  `twist_angle=0` gives the "lift alone" behaviour of
+Fig 5.4, used to show that the mock-up then slips.
+
+Yaw alignment.  `align_yaw=True` first turns the gripper so that the pads close across
+the stem's tilt.  It is off by default: the grasp succeeds at any yaw (the demonstrations
+and the evaluation trials show it), and the turn's target is set by the tilt's
+direction, a 1-3 pixel cue in the eye-in-hand image, so a policy would have to learn
+an action its camera can barely explain.  Without it, yaw changes only in the twist,
+when the gripper does not move sideways.
+
 
 Phase changes depend on time in seconds, never on step counts, so the expert behaves
 the same at any control rate (demonstrations are recorded at 30-39 Hz).
@@ -18,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reap.envs.xarm_pick import wrap_angle
+from reap.envs.xarm_pick import world_to_gripper, wrap_angle
 
 
 @dataclass
@@ -37,6 +45,7 @@ class Ch5Expert:
     yaw_tol: float = 0.03  # rad
     z_tol: float = 0.002  # m
     grasp_drop: float = 0.0  # m below the cap centre at which the pads close
+    align_yaw: bool = False  # turn the pads across the stem's tilt before descending
 
     def __post_init__(self) -> None:
         self.reset()
@@ -52,11 +61,21 @@ class Ch5Expert:
         self._phase_start = state["time"]
 
     def _grasp_yaw_for(self, state: dict) -> float:
-        """Gripper yaw with the x-axis along the tilt (pads close across it), the nearest one."""
+        """Gripper yaw with the x-axis along the tilt (pads close across it), the nearest one.
+
+        Without `align_yaw`, the yaw the gripper already has."""
+        if not self.align_yaw:
+            return float(state["target_yaw"])
         tilt = state["tilt_yaw"]
         return state["ee_yaw"] + wrap_angle(2 * (tilt - state["ee_yaw"])) / 2
 
     def act(self, state: dict) -> np.ndarray:
+        """The next action, v_x and v_y in the gripper frame (the commanded yaw the env turns them by)."""
+        action = self._act_world(state)
+        action[:3] = world_to_gripper(action[:3], float(state["target_yaw"]))
+        return action
+
+    def _act_world(self, state: dict) -> np.ndarray:
         action = np.zeros(5, np.float32)
         pos, yaw, now = state["ee_pos"], state["ee_yaw"], state["time"]
         cap = state["cap_centre"]

@@ -109,6 +109,9 @@ def train_ch5_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir,
 
     policy = build_policy(resolved["model"])
     policy.set_action_stats(mean, std)
+    proprio = data.proprio(policy.proprio_keys)
+    policy.set_proprio_stats(*action_stats(proprio[train_steps]))
+    proprio = torch.from_numpy(proprio)
     if policy.needs_action_bins:
         policy.fit_action_bins(norm_actions[torch.from_numpy(train_steps)].numpy())
     policy.to(device)
@@ -120,8 +123,8 @@ def train_ch5_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir,
                          f"{max(shape.obs_horizon, shape.action_horizon)} steps in {shard_paths}")
     frozen = bool(getattr(policy.encoder, "frozen", False))
     source = _features(policy, data.frames, device) if frozen else torch.from_numpy(data.frames)
-    train_b = WindowBatches(source, norm_actions, tr_obs, tr_act, device, features=frozen)
-    val_b = WindowBatches(source, norm_actions, va_obs, va_act, device, features=frozen)
+    train_b = WindowBatches(source, norm_actions, tr_obs, tr_act, device, features=frozen, proprio=proprio)
+    val_b = WindowBatches(source, norm_actions, va_obs, va_act, device, features=frozen, proprio=proprio)
     val_rows = spread_subset(len(val_b), int(t["val_action_windows"]))
     tags = policy.tags()
 
@@ -133,6 +136,7 @@ def train_ch5_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir,
                  "n_train_windows": len(train_b), "n_val_windows": len(val_b),
                  "n_val_action_windows": int(len(val_rows)),
                  "train_steps_per_mockup": _mockup_counts(data, train_traj),
+                 "val_steps_per_mockup": _mockup_counts(data, val_traj),
                  "val_demonstrations": [list(data.groups[g]) for g in np.unique(data.group[val_traj])],
                  "window": {"obs_horizon": shape.obs_horizon, "action_horizon": shape.action_horizon,
                             "pad_before": shape.pad_before, "pad_after": shape.pad_after},
@@ -158,12 +162,15 @@ def train_ch5_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir,
                                      weight_decay=float(t["weight_decay"]))
         order = make_generator(seed, _ORDER_TAG)
         epochs, bs = int(t["epochs"]), int(t["batch_size"])
+        augment = {} if frozen else dict(t["augment"])  # cached ResNet18 features cannot be augmented
+        metrics["augment_applied"] = augment
         seconds, samples = 0.0, 0
+        best_state, best_epoch, best_score = None, 0, math.inf
         with tqdm(total=epochs * math.ceil(len(train_b) / bs), desc=f"{variant} s{seed}", file=sys.stderr,
                   mininterval=1.0, dynamic_ncols=True, leave=False) as bar:
             for epoch in range(1, epochs + 1):
                 t0 = time.perf_counter()
-                tr = train_epoch(policy, train_b, bs, optimizer, order, t["grad_clip"], bar)
+                tr = train_epoch(policy, train_b, bs, optimizer, order, t["grad_clip"], bar, augment)
                 seconds += time.perf_counter() - t0
                 samples += tr.pop("samples")
                 val = validation_loss(policy, val_b, seed)
@@ -173,6 +180,9 @@ def train_ch5_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir,
                        "val_action_mse": validation_action_mse(policy, val_b, val_rows, seed)}
                 row["train_loss"] = row["train_total"]
                 metrics["epochs"].append(row)
+                if t["checkpoint"] == "best" and row["val_action_mse"] < best_score:
+                    best_score, best_epoch = row["val_action_mse"], epoch
+                    best_state = {k: v.detach().cpu().clone() for k, v in policy.state_dict().items()}
                 run.log_metrics({k: v for k, v in row.items() if k != "epoch"}, step=epoch)
                 bar.write(f"[{variant} s{seed}] epoch {epoch}/{epochs} loss {row['train_loss']:.5g} "
                           f"val {row['val_loss']:.5g} val_action_mse {row['val_action_mse']:.5g}",
@@ -196,6 +206,11 @@ def train_ch5_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir,
 
         model_path, metrics_path = out_dir / "model.pt", out_dir / "train_metrics.json"
         policy.cpu()
+        if best_state is not None:
+            policy.load_state_dict(best_state)
+        metrics["checkpoint"] = {"kind": t["checkpoint"], "epoch": best_epoch if best_state is not None
+                                 else len(metrics["epochs"]),
+                                 "val_action_mse": best_score if best_state is not None else metrics["val_action_mse"]}
         save_checkpoint(model_path, policy, meta={"chapter": "ch5", "variant": variant, "seed": seed,
                                                   "spec": resolved})
         atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")

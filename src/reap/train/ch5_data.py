@@ -15,7 +15,8 @@ last action repeated), so every step is a "current frame" of some window.
 
 Validation holds out whole recorded demonstrations: the 10-13 sub-sampled trajectories
 of one demonstration share ``source_episode`` and nearly every image, so splitting by
-trajectory would put the same scenes on both sides.
+trajectory would put the same scenes on both sides.  The split is stratified by mock-up,
+so the validation figures (and the tuning objective) cover every training mock-up.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from reap.data.ch5 import read_ch5_shards
+from reap.models.ch5.proprio import proprio_features
 
 
 @dataclass
@@ -32,7 +34,8 @@ class Ch5Frames:
     """All steps of a set of shards.
 
     frames (N, 3, H, W) uint8, actions (N, 5) float32 in env units, mockup (N,) int,
-    traj (N,) trajectory id; ``starts``/``lengths`` per trajectory; ``group`` per
+    ee_pos (N, 3), ee_yaw (N,), grip (N,) the recorded proprioception (``proprio`` turns
+    it into a policy's features), traj (N,) trajectory id; ``starts``/``lengths`` per trajectory; ``group`` per
     trajectory the recorded demonstration it came from, and ``groups`` (shard path,
     source_episode) for each group id, so a split can be reported and looked up.
     """
@@ -45,9 +48,22 @@ class Ch5Frames:
     lengths: np.ndarray
     group: np.ndarray
     groups: list = field(default_factory=list)
+    ee_pos: np.ndarray | None = None
+    ee_yaw: np.ndarray | None = None
+    grip: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.frames.shape[0])
+
+    def proprio(self, keys) -> np.ndarray:
+        """(N, P) proprioceptive features of every step (reap.models.ch5.proprio)."""
+        return proprio_features(self.ee_pos, self.ee_yaw, self.grip, keys)
+
+    def group_mockup(self) -> np.ndarray:
+        """Mock-up of each recorded demonstration (group id -> mock-up)."""
+        out = np.zeros(len(self.groups), np.int64)
+        out[self.group] = self.mockup[self.starts]
+        return out
 
     @property
     def n_trajectories(self) -> int:
@@ -57,10 +73,11 @@ class Ch5Frames:
 def load_ch5_frames(paths) -> Ch5Frames:
     """Read every sub-sampled trajectory of the shards (images transposed to CHW once)."""
     frames, actions, mockup, traj, starts, lengths, group = [], [], [], [], [], [], []
+    ee_pos, ee_yaw, grip = [], [], []
     groups: dict[tuple[str, int], int] = {}
     offset = 0
     for path in paths:
-        for trajectory in read_ch5_shards([str(path)], keys=("rgb", "mockup_id")):
+        for trajectory in read_ch5_shards([str(path)], keys=("rgb", "mockup_id", "ee_pos", "ee_yaw", "grip")):
             rgb = np.asarray(trajectory["obs"]["rgb"])
             act = np.asarray(trajectory["actions"], np.float32)
             if rgb.ndim != 4 or rgb.shape[-1] != 3 or len(rgb) != len(act):
@@ -71,6 +88,9 @@ def load_ch5_frames(paths) -> Ch5Frames:
             frames.append(np.ascontiguousarray(rgb.transpose(0, 3, 1, 2)))
             actions.append(act)
             mockup.append(np.asarray(trajectory["obs"]["mockup_id"], np.int64).reshape(t))
+            ee_pos.append(np.asarray(trajectory["obs"]["ee_pos"], np.float32).reshape(t, 3))
+            ee_yaw.append(np.asarray(trajectory["obs"]["ee_yaw"], np.float32).reshape(t))
+            grip.append(np.asarray(trajectory["obs"]["grip"], np.float32).reshape(t))
             traj.append(np.full(t, len(starts), np.int64))
             starts.append(offset)
             lengths.append(t)
@@ -80,16 +100,30 @@ def load_ch5_frames(paths) -> Ch5Frames:
         raise ValueError(f"no steps in {list(map(str, paths))}")
     return Ch5Frames(np.concatenate(frames), np.concatenate(actions), np.concatenate(mockup),
                      np.concatenate(traj), np.asarray(starts, np.int64), np.asarray(lengths, np.int64),
-                     np.asarray(group, np.int64), list(groups))
+                     np.asarray(group, np.int64), list(groups), np.concatenate(ee_pos), np.concatenate(ee_yaw),
+                     np.concatenate(grip))
 
 
 def split_by_demonstration(data: Ch5Frames, val_fraction: float, rng: np.random.Generator):
-    """Boolean masks over trajectories (train, val): round(val_fraction * demos) held out, >= 1."""
+    """Boolean masks over trajectories (train, val), holding out whole demonstrations.
+
+    Stratified by mock-up: of each mock-up's n demonstrations, round(val_fraction * n)
+    are held out, at least one when n >= 2 (a mock-up with one demonstration stays in
+    training), so validation covers every training mock-up that can spare one.
+    """
     ids = np.unique(data.group)
     if len(ids) < 2:
         raise ValueError(f"need at least 2 recorded demonstrations to hold one out, got {len(ids)}")
-    n_val = min(len(ids) - 1, max(1, int(round(val_fraction * len(ids)))))
-    val_ids = rng.permutation(ids)[:n_val]
+    of_mockup = data.group_mockup()
+    val_ids = []
+    for mockup_id in np.unique(of_mockup[ids]):
+        mine = ids[of_mockup[ids] == mockup_id]
+        if len(mine) < 2:
+            continue
+        n_val = min(len(mine) - 1, max(1, int(round(val_fraction * len(mine)))))
+        val_ids.extend(rng.permutation(mine)[:n_val].tolist())
+    if not val_ids:  # one demonstration per mock-up: hold out one demonstration of any
+        val_ids = rng.permutation(ids)[:1].tolist()
     val = np.isin(data.group, val_ids)
     return ~val, val
 

@@ -30,15 +30,18 @@ _VAL_LOSS_TAG, _VAL_ACT_TAG = 0x7A11, 0x7A12
 
 
 class WindowBatches:
-    """Assembles batches {obs | features, actions} from window index arrays.
+    """Assembles batches {obs | features, proprio, actions} from window index arrays.
 
     ``source`` is either the uint8 frames (N, 3, H, W), scaled to [0, 1] per batch, or
-    cached float features of a frozen encoder (N, C, h, w).
+    cached float features of a frozen encoder (N, C, h, w).  ``proprio`` (N, P) holds
+    the raw proprioceptive features of every step (P may be 0).
     """
 
     def __init__(self, source: torch.Tensor, actions: torch.Tensor, obs_idx: np.ndarray,
-                 act_idx: np.ndarray, device: torch.device, features: bool = False):
+                 act_idx: np.ndarray, device: torch.device, features: bool = False,
+                 proprio: torch.Tensor | None = None):
         self.source, self.actions = source, actions
+        self.proprio = proprio if proprio is not None else torch.zeros(len(source), 0)
         self.obs_idx = torch.as_tensor(obs_idx, dtype=torch.long)
         self.act_idx = torch.as_tensor(act_idx, dtype=torch.long)
         self.device, self.features = device, features
@@ -51,7 +54,35 @@ class WindowBatches:
         if obs.dtype == torch.uint8:
             obs = obs.float().div_(255.0)
         key = "features" if self.features else "obs"
-        return {key: obs.to(self.device), "actions": self.actions[self.act_idx[rows]].to(self.device)}
+        return {key: obs.to(self.device), "proprio": self.proprio[self.obs_idx[rows]].to(self.device),
+                "actions": self.actions[self.act_idx[rows]].to(self.device)}
+
+
+def augment_images(obs: torch.Tensor, generator: torch.Generator, shift: int = 0, brightness: float = 0.0,
+                   contrast: float = 0.0) -> torch.Tensor:
+    """Random shift, brightness and contrast of (B, T, 3, H, W) images in [0, 1], per window.
+
+    Every frame of one window gets the same draw, so the motion between a Diffusion
+    Policy's two frames is kept.  Shift: pad ``shift`` pixels by repeating the edge, crop
+    back at a random offset (DrQ, and the random crops of robomimic and diffusion_policy).
+    Brightness scales the image by U(1 - b, 1 + b); contrast scales its deviation from the
+    window's mean by U(1 - c, 1 + c).  The draws come from ``generator`` alone.
+    """
+    b, t, c, h, w = obs.shape
+    x = obs
+    if shift > 0:
+        padded = torch.nn.functional.pad(obs.reshape(b, t * c, h, w), (shift,) * 4, mode="replicate")
+        offsets = torch.randint(0, 2 * shift + 1, (b, 2), generator=generator).tolist()
+        x = torch.stack([padded[i, :, dy:dy + h, dx:dx + w] for i, (dy, dx) in enumerate(offsets)])
+        x = x.view(b, t, c, h, w)
+    if brightness > 0:
+        factor = 1.0 + (torch.rand(b, generator=generator) * 2 - 1) * brightness
+        x = x * factor.to(x.device).view(b, 1, 1, 1, 1)
+    if contrast > 0:
+        factor = 1.0 + (torch.rand(b, generator=generator) * 2 - 1) * contrast
+        mean = x.mean(dim=(1, 2, 3, 4), keepdim=True)
+        x = (x - mean) * factor.to(x.device).view(b, 1, 1, 1, 1) + mean
+    return x.clamp(0.0, 1.0) if (brightness > 0 or contrast > 0) else x
 
 
 def _accumulate(totals: dict, parts: dict, weight: int) -> None:
@@ -60,16 +91,24 @@ def _accumulate(totals: dict, parts: dict, weight: int) -> None:
 
 
 def train_epoch(policy, batches: WindowBatches, batch_size: int, optimizer, generator: torch.Generator,
-                grad_clip: float | None = None, progress=None) -> dict:
-    """One shuffled pass; returns sample-weighted means of every loss part and the count."""
+                grad_clip: float | None = None, progress=None, augment: dict | None = None) -> dict:
+    """One shuffled pass; returns sample-weighted means of every loss part and the count.
+
+    ``augment`` ({shift, brightness, contrast}) perturbs the training images
+    (``augment_images``, drawing from ``generator``); cached features are never augmented.
+    """
     policy.train()
     order = torch.randperm(len(batches), generator=generator)
     params = policy.trainable_parameters()
+    augment = {k: v for k, v in (augment or {}).items() if v}
     totals: dict = {}
     n = 0
     for i in range(0, len(order), batch_size):
         rows = order[i:i + batch_size]
-        loss, parts = policy.loss(batches.batch(rows))
+        batch = batches.batch(rows)
+        if augment and "obs" in batch:
+            batch["obs"] = augment_images(batch["obs"], generator, **augment)
+        loss, parts = policy.loss(batch)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if grad_clip:
@@ -104,15 +143,9 @@ def validation_loss(policy, batches: WindowBatches, seed: int, batch_size: int =
 
 
 def _embed_windows(policy, batch: dict) -> torch.Tensor:
-    """(B, T, D) embeddings of a batch, as the head sees them."""
-    obs = batch["features"] if "features" in batch else batch["obs"]
-    b, t = obs.shape[:2]
-    flat = obs.reshape(b * t, *obs.shape[2:])
-    if "features" in batch:
-        emb = policy.bottleneck(flat)[0].flatten(1)
-    else:
-        emb = policy.encode(flat)[0]
-    return emb.view(b, t, -1)
+    """(B, T, D + P) head inputs of a batch: image embeddings and proprioception."""
+    features = "features" in batch
+    return policy.encode_windows(batch["features"] if features else batch["obs"], features, batch.get("proprio"))[0]
 
 
 @torch.no_grad()

@@ -3,7 +3,7 @@
     model:  overrides of the variant's architecture (reap.models.ch5.variant_spec), e.g.
             {head: {n_bins: 24}, bottleneck: {beta: 0.5}, resnet18_weights: path}
     train:  batch_size, lr, weight_decay, epochs, threads, val_fraction, device,
-            val_action_windows, grad_clip
+            val_action_windows, grad_clip, checkpoint, augment
 
 The resolved spec (every default filled in, the model's full architecture included) is
 what MLflow records and the config hash covers, so two runs with one hash trained the
@@ -31,7 +31,17 @@ DEFAULT_TRAIN = {
     # evenly spread subset, because Diffusion Policy must run its whole reverse process.
     "val_action_windows": 256,
     "grad_clip": None,
+    # "best": model.pt holds the weights of the epoch with the lowest val_action_mse
+    # (the number that means the same for every head); "last": those of the final epoch.
+    "checkpoint": "best",
+    # Training-image augmentation (reap.train.ch5_loops.augment_images): shift in pixels,
+    # brightness and contrast as relative ranges.  The thesis names none for chapter 5
+    # (it names brightness and contrast for chapter 6); with tens rather than hundreds of
+    # demonstrations, a small shift is what keeps the encoder from memorising scenes.
+    "augment": {"shift": 4, "brightness": 0.2, "contrast": 0.2},
 }
+AUGMENT_KEYS = ("shift", "brightness", "contrast")
+CHECKPOINTS = ("best", "last")
 DEVICES = ("cpu", "cuda", "auto")
 
 
@@ -48,7 +58,12 @@ def resolve_train_spec(variant: str, spec: dict, seed: int) -> dict:
     if bad:
         raise ValueError(f"unknown keys in spec.train: {sorted(bad)}")
     resolved = copy.deepcopy(DEFAULT_TRAIN)
+    augment = train.pop("augment", None) or {}
     resolved.update(copy.deepcopy(train))
+    bad = set(augment) - set(AUGMENT_KEYS)
+    if bad:
+        raise ValueError(f"unknown keys in spec.train.augment: {sorted(bad)} ({', '.join(AUGMENT_KEYS)})")
+    resolved["augment"].update(augment)
     _check(resolved)
     return {"model": variant_spec(variant, model), "train": resolved}
 
@@ -74,3 +89,11 @@ def _check(t: dict) -> None:
         raise ValueError(f"spec.train.device must be one of {DEVICES}, got {t['device']!r}")
     if t["grad_clip"] is not None and not float(t["grad_clip"]) > 0:
         raise ValueError("spec.train.grad_clip must be null or positive")
+    if t["checkpoint"] not in CHECKPOINTS:
+        raise ValueError(f"spec.train.checkpoint must be one of {CHECKPOINTS}, got {t['checkpoint']!r}")
+    aug = t["augment"]
+    if not isinstance(aug["shift"], int) or isinstance(aug["shift"], bool) or aug["shift"] < 0:
+        raise ValueError(f"spec.train.augment.shift must be an integer >= 0, got {aug['shift']!r}")
+    for key in ("brightness", "contrast"):
+        if not 0.0 <= float(aug[key]) <= 1.0:
+            raise ValueError(f"spec.train.augment.{key} must lie in [0, 1], got {aug[key]!r}")

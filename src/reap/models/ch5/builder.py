@@ -13,6 +13,7 @@ Spec layout (every key but the three ``type``s is optional)::
     bottleneck: {type: none} | {type: vq, codebook_size: 128, code_dim: 10, decay: 0.99,
                  beta: 0.25, ...} | {type: variational, kl_weight: 1e-4, ...}
     head:       {type: dense | bet | diffusion, ...head parameters...}
+    proprio: [z, yaw, grip]   # proprioception beside the image (reap.models.ch5.proprio); [] = image only
     action_dim: 5
     image_shape: [3, 56, 84]
     seed: 0            # initialisation, k-means bins, VQ data init, default act() sampling
@@ -36,9 +37,10 @@ from reap.models.ch5.bottlenecks import build_bottleneck
 from reap.models.ch5.encoders import IMAGE_SHAPE, build_encoder
 from reap.models.ch5.heads import build_head
 from reap.models.ch5.policy import Ch5Policy
+from reap.models.ch5.proprio import DEFAULT_PROPRIO, check_proprio_keys, proprio_dim
 
 CHECKPOINT_FORMAT = "reap.ch5_policy"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2  # 2: proprioceptive inputs (spec "proprio", proprio_mean/std buffers)
 
 ENCODER_DEFAULTS = {
     "conv_residual": {"channels": [20, 10], "kernel_size": 3, "stride": 2},
@@ -53,15 +55,16 @@ BOTTLENECK_DEFAULTS = {
 HEAD_DEFAULTS = {
     "dense": {"hidden": [360, 360]},
     "bet": {"n_bins": 32, "window": 3, "n_layer": 4, "n_head": 4, "n_embd": 128, "dropout": 0.1,
-            "focal_gamma": 2.0, "offset_loss_scale": 1.0, "temperature": 1.0, "sample": True,
+            "focal_gamma": 2.0, "offset_loss_scale": 1.0, "temperature": 1.0, "sample": False,
             "kmeans_max_samples": 100_000},
     "diffusion": {"obs_horizon": 2, "pred_horizon": 16, "action_steps": 8,
                   "num_train_timesteps": 100, "num_inference_steps": None,
                   "obs_feature_dim": 256, "down_dims": [64, 128, 256], "step_embed_dim": 64,
                   "kernel_size": 5, "n_groups": 8, "beta_schedule": "squaredcos_cap_v2",
-                  "clip_sample_range": 4.0},
+                  "clip_sample_range": 4.0, "sampler": "ddim"},
 }
-TOP_DEFAULTS = {"name": None, "action_dim": 5, "image_shape": list(IMAGE_SHAPE), "seed": 0}
+TOP_DEFAULTS = {"name": None, "proprio": list(DEFAULT_PROPRIO), "action_dim": 5, "image_shape": list(IMAGE_SHAPE),
+                "seed": 0}
 
 #: Table 5.1, as (encoder, bottleneck, head); sizes are the thesis's through the defaults.
 DEFAULT_VARIANTS: dict[str, dict] = {
@@ -102,6 +105,9 @@ def resolve_spec(spec: dict) -> dict:
     out = {k: copy.deepcopy(spec.get(k, v)) for k, v in TOP_DEFAULTS.items()}
     out["image_shape"] = [int(v) for v in out["image_shape"]]
     out["action_dim"], out["seed"] = int(out["action_dim"]), int(out["seed"])
+    if not isinstance(out["proprio"], (list, tuple)):
+        raise ValueError(f"proprio must be a list of inputs, got {out['proprio']!r}")
+    out["proprio"] = check_proprio_keys(out["proprio"])
     out["encoder"] = _part(spec.get("encoder"), ENCODER_DEFAULTS, "encoder")
     if "resnet18_weights" in spec:
         if out["encoder"]["type"] != "resnet18_frozen" and spec["resnet18_weights"]:
@@ -150,7 +156,7 @@ def build_policy(spec: dict, fit_actions=None, *, load_encoder_weights: bool = T
         encoder.train(was)
         bottleneck = build_bottleneck(spec["bottleneck"], int(fmap[1]), spec["seed"])
         emb_dim = int(bottleneck.out_channels) * int(fmap[2]) * int(fmap[3])
-        head = build_head(spec["head"], emb_dim, spec["action_dim"], spec["seed"])
+        head = build_head(spec["head"], emb_dim + proprio_dim(spec["proprio"]), spec["action_dim"], spec["seed"])
     policy = Ch5Policy(spec, encoder, bottleneck, head)
     policy.embedding_dim = emb_dim
     if fit_actions is not None and policy.needs_action_bins:

@@ -6,9 +6,13 @@ A minGPT-style causal transformer reads the last ``window`` frame embeddings and
 every position, outputs logits over the K bins and one offset per bin.  Training loss
 (as the reference implementation, MinGPT.get_latent_and_loss):
     focal loss (gamma) over bins  +  offset_loss_scale * MSE(offset of the *true* bin).
-At inference the bin of the last position is sampled from softmax(logits / temperature)
-with an explicit torch.Generator (argmax when ``sample`` is off), and its centre plus
-predicted offset is the action.
+At inference the bin of the last position is the most likely one (``sample: false``, the
+default), or is sampled from softmax(logits / temperature) with an explicit
+torch.Generator (``sample: true``, as the reference implementation does); its centre
+plus predicted offset is the action.  The most likely bin is the default because the
+task has one right action per state (no multi-modal choice for sampling to keep), and a
+bin distribution learnt from tens of demonstrations spreads enough mass over wrong bins
+that sampling picks one every few steps.
 
 Bins are fitted by ``fit_bins`` (seeded sklearn KMeans) on the normalised training
 actions before training; they are buffers, so a checkpoint carries them.  The number of
@@ -121,7 +125,7 @@ class BeTHead(ActionHead):
     def __init__(self, in_dim: int, action_dim: int = 5, n_bins: int = 32, window: int = 3,
                  n_layer: int = 4, n_head: int = 4, n_embd: int = 128, dropout: float = 0.1,
                  focal_gamma: float = 2.0, offset_loss_scale: float = 1.0,
-                 temperature: float = 1.0, sample: bool = True, seed: int = 0,
+                 temperature: float = 1.0, sample: bool = False, seed: int = 0,
                  kmeans_max_samples: int = 100_000):
         super().__init__()
         self.obs_horizon = self.action_horizon = int(window)

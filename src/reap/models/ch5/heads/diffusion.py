@@ -16,6 +16,12 @@ conditions on the raw embeddings instead.
 Actions are z-score normalised rather than scaled to [-1, 1], so the scheduler's x0
 clipping uses ``clip_sample_range`` (in standard deviations) instead of 1.
 
+Sampling.  ``sampler: ddim`` (the default) runs the reverse process with
+``diffusers.DDIMScheduler`` (eta 0) on the same trained noise schedule, as
+diffusion_policy's real-robot configurations do: with 16 of 100 steps, DDPM's stochastic
+reverse steps (``sampler: ddpm``) are too coarse and leave noisy chunks, while DDIM is
+built to skip steps.  Training is the same either way (epsilon prediction).
+
 Training draws timesteps and noise from torch's global generator (seeded by the training
 run); inference draws only from the ``generator`` it is given, so it is deterministic.
 """
@@ -113,13 +119,22 @@ class ConditionalUnet1D(nn.Module):
         return self.final(x).transpose(1, 2)
 
 
-def make_scheduler(num_train_timesteps: int, beta_schedule: str, clip_sample_range: float | None):
-    from diffusers import DDPMScheduler
+SAMPLERS = ("ddim", "ddpm")
 
-    return DDPMScheduler(num_train_timesteps=int(num_train_timesteps), beta_schedule=beta_schedule,
-                         variance_type="fixed_small", prediction_type="epsilon",
-                         clip_sample=clip_sample_range is not None,
-                         clip_sample_range=float(clip_sample_range or 1.0))
+
+def make_scheduler(num_train_timesteps: int, beta_schedule: str, clip_sample_range: float | None,
+                   sampler: str = "ddpm"):
+    """The noise schedule (DDPM, for training) or the reverse-process sampler of that schedule."""
+    from diffusers import DDIMScheduler, DDPMScheduler
+
+    common = dict(num_train_timesteps=int(num_train_timesteps), beta_schedule=beta_schedule,
+                  prediction_type="epsilon", clip_sample=clip_sample_range is not None,
+                  clip_sample_range=float(clip_sample_range or 1.0))
+    if sampler == "ddpm":
+        return DDPMScheduler(variance_type="fixed_small", **common)
+    if sampler == "ddim":
+        return DDIMScheduler(set_alpha_to_one=True, steps_offset=0, **common)
+    raise ValueError(f"diffusion sampler must be one of {SAMPLERS}, got {sampler!r}")
 
 
 class DiffusionHead(ActionHead):
@@ -128,7 +143,7 @@ class DiffusionHead(ActionHead):
                  num_inference_steps: int | None = None, obs_feature_dim: int | None = 256,
                  down_dims=(64, 128, 256), step_embed_dim: int = 64, kernel_size: int = 5,
                  n_groups: int = 8, beta_schedule: str = "squaredcos_cap_v2",
-                 clip_sample_range: float | None = 4.0):
+                 clip_sample_range: float | None = 4.0, sampler: str = "ddim"):
         super().__init__()
         n_down = len(down_dims) - 1
         if pred_horizon % (2 ** n_down):
@@ -144,6 +159,8 @@ class DiffusionHead(ActionHead):
         self.unet = ConditionalUnet1D(self.action_dim, feat * self.obs_horizon, step_embed_dim,
                                       down_dims, kernel_size, n_groups)
         self.scheduler = make_scheduler(num_train_timesteps, beta_schedule, clip_sample_range)
+        self.sampler_name = str(sampler)
+        self.sampler = make_scheduler(num_train_timesteps, beta_schedule, clip_sample_range, self.sampler_name)
 
     def _cond(self, emb):
         if emb.shape[1] != self.obs_horizon:
@@ -159,14 +176,14 @@ class DiffusionHead(ActionHead):
         return mse, {"dp_noise_mse": mse.detach()}
 
     def sample_chunk(self, emb, generator=None) -> torch.Tensor:
-        """The whole denoised chunk (B, pred_horizon, A), by the DDPM reverse process."""
+        """The whole denoised chunk (B, pred_horizon, A), by the sampler's reverse process."""
         cond = self._cond(emb)
         x = torch.randn((emb.shape[0], self.action_horizon, self.action_dim),
                         generator=generator, dtype=emb.dtype).to(emb.device)
-        self.scheduler.set_timesteps(self.num_inference_steps)
-        for t in self.scheduler.timesteps:
+        self.sampler.set_timesteps(self.num_inference_steps)
+        for t in self.sampler.timesteps:
             eps = self.unet(x, t.to(emb.device), cond)
-            x = self.scheduler.step(eps, t, x, generator=generator).prev_sample
+            x = self.sampler.step(eps, t, x, generator=generator).prev_sample
         return x
 
     def predict(self, emb, generator=None):
