@@ -119,17 +119,17 @@ ch5:
     seed: 2000            # base seed of the demonstrations; shard seeds derive from it
     mockups: [1, 2, 3, 4] # training mock-ups; mock-up 5 is held out
     shards: 2             # HDF5 files (parallel jobs)
-    episodes_per_shard: 4  # recorded demonstrations per shard (thesis: 400 in all)
+    episodes_per_shard: 20  # recorded demonstrations per shard (thesis: 400 in all)
     offsets_per_demo: 3   # sub-sampled 3 Hz trajectories kept per demonstration (null: all 10-13, as the thesis)
   resnet18_weights: null  # local torchvision ResNet18 weights for VanillaBeT; null: random, frozen
   train:
     batch_size: 64
     lr: 1.0e-3
-    epochs: 3
+    epochs: 5
     threads: 1
     val_action_windows: 64   # validation windows scored by val_action_mse
   eval:
-    trials: 10            # per model and seed, cycling mock-ups 1-5 (thesis: 50)
+    trials: 20            # per model and seed, cycling mock-ups 1-5 (thesis: 50)
     eval_seed: 5150       # the same trials for every model
     max_seconds: 30       # success within this time (thesis: 30 s)
     num_inference_steps: 16  # Diffusion Policy denoising steps per plan (null: as trained)
@@ -148,6 +148,11 @@ ch5:
     ConvDense: {encoder: conv_residual, bottleneck: none, head: dense}
     ConvVEDense: {encoder: conv_residual, bottleneck: variational, head: dense}
     ConvVQDense: {encoder: conv_residual, bottleneck: vq, head: dense}
+  scaling:                # success vs demonstrations: snakemake results/ch5/fig_5_scaling.png (not in all)
+    variants: [ConvDense, ConvVQDense]
+    demonstrations: [10, 25, 50, 100]   # trained on the first N of the study's own demonstrations
+    shards: 4
+    episodes_per_shard: 25
 
 # Chapter 6: one-shot visual servoing on the simulated gantry with a soft gripper (Table 6.2).
 ch6:

@@ -148,6 +148,11 @@ ch5:
     ConvDense: {encoder: conv_residual, bottleneck: none, head: dense}
     ConvVEDense: {encoder: conv_residual, bottleneck: variational, head: dense}
     ConvVQDense: {encoder: conv_residual, bottleneck: vq, head: dense}
+  scaling:                # success vs demonstrations: snakemake results/ch5/fig_5_scaling.png (not in all)
+    variants: [ConvDense, ConvVQDense]
+    demonstrations: [10, 25, 50, 100, 200, 400]   # trained on the first N of the study's own demonstrations
+    shards: 40
+    episodes_per_shard: 10
 
 # Chapter 6: one-shot visual servoing on the simulated gantry with a soft gripper (Table 6.2).
 ch6:

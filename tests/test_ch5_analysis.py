@@ -133,3 +133,30 @@ def test_seen_and_held_out_mockups_and_the_expert_row(evals, tmp_path):
     assert plain["success_held_out_std"] == pytest.approx(0.5)
     md = (tmp_path / "t.md").read_text()
     assert "Mock-up 5 (held out)" in md and "| Expert |" in md and "privileged state" in md
+
+
+def test_scaling_summary_figure_and_paired_test(tmp_path):
+    from reap.analysis.ch5_scaling import make_scaling_figure, mcnemar_exact
+
+    paths = []
+    for n, (plain, vq) in {10: ([0] * 10, [1, 0] * 5), 40: ([1] * 10, [1] * 10)}.items():
+        for seed in range(3):
+            for variant, succ in (("ConvDense", plain), ("ConvVQDense", vq)):
+                p = tmp_path / variant / f"n{n}" / f"seed{seed}"
+                p.mkdir(parents=True)
+                (p / "eval.json").write_text(json.dumps({"variant": variant, "seed": seed, "successes": succ,
+                                                         "mockup_ids": MOCKUPS, "n_demonstrations": n}))
+                paths.append(str(p / "eval.json"))
+    rows = make_scaling_figure(paths, tmp_path / "f.png", tmp_path / "f.pdf", tmp_path / "s.csv")
+    assert [(r["variant"], r["n_demonstrations"]) for r in rows] == [
+        ("ConvDense", 10), ("ConvDense", 40), ("ConvVQDense", 10), ("ConvVQDense", 40)]
+    vq10 = rows[2]
+    assert vq10["success_mean"] == pytest.approx(0.5) and vq10["held_out_mean"] == pytest.approx(0.5)
+    # 3 seeds x 5 trials where only VQ succeeds, none the other way: exact p = 2 / 2**15
+    assert (vq10["mcnemar_vs"], vq10["mcnemar_b"], vq10["mcnemar_c"]) == ("ConvDense", 15, 0)
+    assert vq10["mcnemar_p"] == pytest.approx(2 * 0.5 ** 15)
+    assert rows[3]["mcnemar_p"] == 1.0  # no discordant trial
+    assert (tmp_path / "f.png").stat().st_size > 1000 and (tmp_path / "f.pdf").is_file()
+    assert mcnemar_exact([1, 0, 1], [0, 1, 1])[2] == pytest.approx(1.0)
+    with pytest.raises(ValueError):
+        mcnemar_exact([1], [1, 0])

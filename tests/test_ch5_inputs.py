@@ -9,7 +9,7 @@ import torch
 from reap.data.ch5 import subsample_offsets
 from reap.models.ch5 import DEFAULT_VARIANTS, build_policy, variant_spec
 from reap.models.ch5.proprio import proprio_dim, proprio_features
-from reap.train.ch5_data import Ch5Frames, split_by_demonstration
+from reap.train.ch5_data import Ch5Frames, first_demonstrations, split_by_demonstration
 from reap.train.ch5_loops import augment_images
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -128,3 +128,16 @@ def test_augmentation_is_seeded_shared_within_a_window_and_stays_in_range():
     assert torch.equal(a[:, 0], a[:, 1])  # one draw per window
     assert not torch.equal(a, x) and a.min() >= 0 and a.max() <= 1
     assert torch.equal(augment_images(x, torch.Generator().manual_seed(0)), x)  # all off: unchanged
+
+
+def test_first_demonstrations_keeps_whole_demonstrations_in_order():
+    data = _frames_with_groups([1, 2, 3, 4, 1, 2])
+    data.ee_pos, data.ee_yaw, data.grip = np.zeros((12, 3)), np.zeros(12), np.ones(12)
+    data.actions[:, 0] = np.arange(12)
+    sub = first_demonstrations(data, 4)
+    assert len(sub) == 8 and sub.n_trajectories == 4 and len(sub.groups) == 4
+    assert sub.actions[:, 0].tolist() == list(range(8)) and sub.starts.tolist() == [0, 2, 4, 6]
+    assert sorted(set(sub.group_mockup())) == [1, 2, 3, 4]
+    assert first_demonstrations(data, None) is data and first_demonstrations(data, 99) is data
+    with pytest.raises(ValueError):
+        first_demonstrations(data, 1)

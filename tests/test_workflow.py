@@ -226,12 +226,17 @@ STUB = textwrap.dedent(
         np.savez(args.embeddings, embeddings=np.zeros((3, 4)))
     elif args.command == "ch5-expert-trace":
         trace(args.out, 30)
+        Path(args.out_eval).write_text(json.dumps({"chapter": "ch5", "variant": "Expert", "seed": 0,
+                                                   "trials": args.trials, "eval_seed": args.eval_seed}))
     elif args.command == "ch5-table":
         records = [json.loads(Path(f).read_text()) for f in args.evals]
         assert len({r["eval_seed"] for r in records}) == 1  # the same trials for every model
         rows = sorted({r["variant"] for r in records})
         Path(args.out_csv).write_text("variant\\n" + "\\n".join(rows) + "\\n")
         Path(args.out_md).write_text("| variant |\\n|---|\\n" + "\\n".join(f"| {r} |" for r in rows) + "\\n")
+    elif args.command == "ch5-scaling-figure":
+        for out in (args.out_png, args.out_pdf, args.out_csv):
+            Path(out).write_text(json.dumps(sorted(args.evals)))
     elif args.command == "ch5-figures":
         for n in (7, 8, 9):
             for ext in ("png", "pdf"):
@@ -395,6 +400,20 @@ def test_tuning_disabled_means_no_tune_jobs(stub_run):
     assert "--tuned" not in dry.stdout
 
 
+def test_scaling_study_is_its_own_target(stub_run):
+    root, bindir, result = stub_run
+    assert result.returncode == 0
+    scaling = yaml.safe_load(PROFILES["smoke"].read_text())["ch5"]["scaling"]
+    dry = _dry_run(root, bindir, "--", "results/ch5/fig_5_scaling.png")
+    assert dry.returncode == 0, dry.stdout[-3000:]
+    counts = job_counts(dry.stdout)
+    runs = len(scaling["variants"]) * len(scaling["demonstrations"]) * N_SEEDS
+    assert counts["ch5_scaling_generate"] == scaling["shards"]
+    assert counts["ch5_scaling_train"] == counts["ch5_scaling_evaluate"] == runs
+    assert counts["ch5_scaling_figure"] == 1 and "ch5_train" not in counts  # Table 5.1's models are not rebuilt
+    assert '"demonstrations": 2' in dry.stdout  # each model's spec names its data size
+
+
 def test_targeted_rerun_of_one_eval(stub_run):
     root, bindir, result = stub_run
     assert result.returncode == 0
@@ -419,7 +438,8 @@ def e2e_run(tmp_path_factory):
     args = ["--cores", "2", "--configfile", "config/smoke.yaml"]
     if os.environ.get("REAP_E2E_TINY"):
         args += ["--config", TINY]
-    result = run_snakemake(*args, cwd=root, timeout=3600)
+    # `all` and the data-scaling study, which is its own target
+    result = run_snakemake(*args, "--", "all", "results/ch5/fig_5_scaling.png", cwd=root, timeout=3600)
     return root, args, result
 
 
@@ -447,7 +467,14 @@ def test_smoke_dag_end_to_end(e2e_run):
     trials = {json.loads(p.read_text())["eval_seed"] for p in ch5_evals}
     assert len(trials) == 1  # every model met the same trials
     rows = (results / "ch5" / "table_5_1.csv").read_text().strip().splitlines()
-    assert len(rows) == 1 + len(CH5_ARCHS)
+    assert len(rows) == 1 + 1 + len(CH5_ARCHS)  # header, the expert, the architectures
+    assert rows[1].startswith("Expert,")
+    scaling = yaml.safe_load(PROFILES["smoke"].read_text())["ch5"]["scaling"]
+    rows = (results / "ch5" / "scaling.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + len(scaling["variants"]) * len(scaling["demonstrations"])
+    assert (results / "ch5" / "fig_5_scaling.png").stat().st_size > 1000
+    n = {json.loads(p.read_text())["n_demonstrations"] for p in results.glob("ch5/scaling/*/n*/seed*/eval.json")}
+    assert n == set(scaling["demonstrations"])
     assert "## Chapter 5" in (results / "report.md").read_text()
     for target in CH6_OUTPUTS:
         assert (results / target).is_file() and (results / target).stat().st_size > 0, target

@@ -315,7 +315,7 @@ def ch4_shard_seed(config: Mapping, randomisation: str, kind: str, shard: int) -
 # Chapter 5 derived values
 # --------------------------------------------------------------------------------------
 
-RESERVED_CH5_NAMES = frozenset({"data", "expert_trace"})
+RESERVED_CH5_NAMES = frozenset({"data", "expert_trace", "scaling"})
 CH5_MODEL_PARTS = ("encoder", "bottleneck", "head")
 
 
@@ -366,10 +366,22 @@ def ch5_tuned_variants(config: Mapping) -> list[str]:
     return [v for v in config["ch5"]["variants"] if v in config["tune"]["ch5"]["space"]]
 
 
-def ch5_shard_seed(config: Mapping, shard: int) -> int:
-    """Seed of one demonstration shard, independent of every other shard and of chapter 4."""
-    ss = np.random.SeedSequence([int(config["ch5"]["data"]["seed"]), 5, int(shard)])
+def ch5_shard_seed(config: Mapping, shard: int, study: str = "table") -> int:
+    """Seed of one demonstration shard, independent of every other shard and of chapter 4.
+
+    ``study`` "scaling" gives the data-scaling study's own shards, distinct from Table 5.1's.
+    """
+    tag = {"table": 5, "scaling": 55}[study]
+    ss = np.random.SeedSequence([int(config["ch5"]["data"]["seed"]), tag, int(shard)])
     return int(ss.generate_state(1, dtype=np.uint32)[0] >> 1)
+
+
+def ch5_scaling_spec(config: Mapping, variant: str, demonstrations: int) -> dict:
+    """A variant's Table 5.1 spec, trained on the first ``demonstrations`` demonstrations
+    of the scaling study's data (the config's own parameters: the study is not tuned)."""
+    spec = ch5_variant_spec(config, variant)
+    spec["train"]["demonstrations"] = int(demonstrations)
+    return spec
 
 
 def _ch5_semantic_errors(config: Mapping) -> list[str]:
@@ -390,6 +402,15 @@ def _ch5_semantic_errors(config: Mapping) -> list[str]:
     for name in space:
         if variants and name not in variants:
             errors.append(f"tune.ch5.space.{name}: not a key of ch5.variants")
+    scaling = ch5.get("scaling", {}) or {}
+    for name in scaling.get("variants", []) or []:
+        if variants and name not in variants:
+            errors.append(f"ch5.scaling.variants: {name!r} is not a key of ch5.variants")
+    available = int(scaling.get("shards", 0) or 0) * int(scaling.get("episodes_per_shard", 0) or 0)
+    wanted = max(scaling.get("demonstrations", []) or [0])
+    if available and wanted > available:
+        errors.append(f"ch5.scaling.demonstrations: {wanted} asked for, but shards x episodes_per_shard "
+                      f"records only {available}")
     rollout = (config.get("tune", {}) or {}).get("rollout", {}) or {}
     if "episode_seed" in rollout and rollout["episode_seed"] == (ch5.get("eval", {}) or {}).get("eval_seed"):
         errors.append("tune.rollout.episode_seed: equals ch5.eval.eval_seed; tuning must not see the "

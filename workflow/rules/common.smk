@@ -19,6 +19,7 @@ from reap.config import (  # noqa: E402
     ch4_tune_settings,
     ch4_tune_spec,
     ch4_variant_spec,
+    ch5_scaling_spec,
     ch5_shard_seed,
     ch5_tune_settings,
     ch5_tune_spec,
@@ -160,6 +161,7 @@ CH5_TUNED = ch5_tuned_variants(config)
 
 wildcard_constraints:
     arch="|".join(re.escape(v) for v in CH5_ARCHS),
+    demos=r"\d+",
 
 
 def ch5_spec_json(wildcards):
@@ -190,6 +192,24 @@ CH5_TABLES = [f"{RESULTS}/ch5/table_5_1.csv", f"{RESULTS}/ch5/table_5_1.md"]
 CH5_FIGURES = [f"{RESULTS}/ch5/fig_5_{n}.{ext}" for n in (7, 8, 9) for ext in ("png", "pdf")]
 CH5_EXPERT_TRACE = f"{RESULTS}/ch5/expert_trace/trial0.npz"
 CH5_EXPERT_EVAL = f"{RESULTS}/ch5/expert_trace/eval.json"
+
+# The data-scaling study (its own target, not in `all`): its own shards, the first N
+# demonstrations of them per model.
+SCALING = CH5["scaling"]
+CH5_SCALING_SHARDS = expand(f"{RESULTS}/ch5/scaling/data/shard{{shard}}.hdf5", shard=range(SCALING["shards"]))
+CH5_SCALING_EVALS = expand(
+    f"{RESULTS}/ch5/scaling/{{arch}}/n{{demos}}/seed{{seed}}/eval.json",
+    arch=SCALING["variants"],
+    demos=SCALING["demonstrations"],
+    seed=SEEDS,
+)
+CH5_SCALING_OUTPUTS = [f"{RESULTS}/ch5/fig_5_scaling.{ext}" for ext in ("png", "pdf")] + [
+    f"{RESULTS}/ch5/scaling.csv"
+]
+
+
+def ch5_scaling_spec_json(wildcards):
+    return json.dumps(ch5_scaling_spec(config, wildcards.arch, int(wildcards.demos)), sort_keys=True)
 CH5_TUNE_SUMMARIES = expand(f"{RESULTS}/ch5/{{arch}}/tune/summary.json", arch=CH5_TUNED)
 CH5_BENCHMARKS = (
     expand(f"{BENCH}/ch5_generate/shard{{shard}}.tsv", shard=range(CH5["data"]["shards"]))

@@ -125,6 +125,13 @@ $defs:
         type: integer
         minimum: 0
       grad_clip: {type: [number, "null"], exclusiveMinimum: 0}
+      demonstrations:
+        description: >
+          Train and validate on the first N recorded demonstrations only (null: all); the
+          data-scaling study sets it.
+        oneOf:
+          - {type: "null"}
+          - {type: integer, minimum: 2}
       checkpoint:
         description: >
           Weights kept in model.pt: best (the epoch of lowest val_action_mse) or last.
@@ -382,8 +389,29 @@ properties:
   ch5:
     type: object
     additionalProperties: false
-    required: [data, resnet18_weights, train, eval, figure, variants]
+    required: [data, resnet18_weights, train, eval, figure, variants, scaling]
     properties:
+      scaling:
+        description: >
+          The data-scaling study (results/ch5/fig_5_scaling.png, its own target, not in
+          `all`): success against the number of demonstrations, trained on the first N of
+          its own demonstrations, three seeds each, evaluated on the Table 5.1 trials.
+        type: object
+        additionalProperties: false
+        required: [variants, demonstrations, shards, episodes_per_shard]
+        properties:
+          variants:
+            type: array
+            minItems: 1
+            uniqueItems: true
+            items: {$ref: "#/$defs/name"}
+          demonstrations:
+            type: array
+            minItems: 1
+            uniqueItems: true
+            items: {type: integer, minimum: 2}
+          shards: {$ref: "#/$defs/posint"}
+          episodes_per_shard: {$ref: "#/$defs/posint"}
       data:
         type: object
         additionalProperties: false

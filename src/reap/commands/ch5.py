@@ -96,6 +96,13 @@ def _ch5_figures(args) -> None:
     _say(f"ch5-figures: wrote {len(paths)} files -> {args.out_dir}")
 
 
+def _ch5_scaling_figure(args) -> None:
+    from reap.analysis.ch5_scaling import make_scaling_figure
+
+    rows = make_scaling_figure(args.evals, args.out_png, args.out_pdf, args.out_csv)
+    _say(f"ch5-scaling-figure: {len(rows)} points from {len(args.evals)} eval files -> {args.out_png}")
+
+
 def register(sub) -> None:
     """Add the chapter-5 subcommands to the `reap` parser."""
     p = sub.add_parser("ch5-generate", help="expert demonstrations on the xArm6 mock-ups, one HDF5 shard")
@@ -167,3 +174,10 @@ def register(sub) -> None:
     p.add_argument("--embeddings-plain", required=True, help="embeddings.npz of ConvDense (Fig 5.9, bottom)")
     p.add_argument("--out-dir", required=True)
     p.set_defaults(func=_ch5_figures)
+
+    p = sub.add_parser("ch5-scaling-figure", help="success vs number of demonstrations (fig_5_scaling)")
+    p.add_argument("--evals", nargs="+", required=True, help="the scaling study's eval.json files")
+    p.add_argument("--out-png", required=True)
+    p.add_argument("--out-pdf", required=True)
+    p.add_argument("--out-csv", required=True)
+    p.set_defaults(func=_ch5_scaling_figure)

@@ -28,7 +28,8 @@ from reap.envs.xarm_pick import XArmPickConfig, XArmPickEnv
 from reap.envs.xarm_rollout import (EVAL_CONTROL_HZ, EXPERT_RECORD_HZ, evaluation_trials, expert_trace_ch5,
                                    rollout_ch5)
 from reap.evaluate.ch4 import write_json_atomic, write_trace_atomic
-from reap.models.ch5 import RolloutAgent, count_parameters, inference_latency_ms, load_policy
+from reap.models.ch5 import (RolloutAgent, count_parameters, inference_latency_ms, load_checkpoint,
+                             policy_from_checkpoint)
 from reap.seeding import seed_everything
 from reap.train.ch5 import NoRun
 
@@ -89,7 +90,8 @@ def evaluate_ch5(variant: str, model_path: str, trials: int, eval_seed: int, out
     """Roll the policy in ``model_path`` on ``trials`` shared trials; write the three outputs.
 
     eval.json holds: chapter, variant, seed (training seed), model, eval_seed, trials,
-    max_seconds, control_hz, num_inference_steps (DP, else null), successes (0/1 per
+    max_seconds, n_demonstrations (recorded demonstrations the model was trained and
+    validated on), control_hz, num_inference_steps (DP, else null), successes (0/1 per
     trial), mockup_ids (per trial), trial_results (index, mockup_id, success, steps,
     seconds, bond_broken), success_rate, per_mockup {id: trials, successes,
     success_rate, held_out}, inference_ms_batch1 (median act() at batch 1, one plan),
@@ -101,7 +103,9 @@ def evaluate_ch5(variant: str, model_path: str, trials: int, eval_seed: int, out
     """
     wall0 = time.perf_counter()
     seed_everything(seed, torch_threads=threads)
-    policy = load_policy(model_path)
+    ckpt = load_checkpoint(model_path)
+    policy = policy_from_checkpoint(ckpt)
+    n_demonstrations = (ckpt.get("meta") or {}).get("n_demonstrations")
     steps_used = set_inference_steps(policy, num_inference_steps)
     agent = AgentPolicy(RolloutAgent(policy, seed=int(seed)))
     tags = policy.tags()
@@ -141,7 +145,7 @@ def evaluate_ch5(variant: str, model_path: str, trials: int, eval_seed: int, out
             result = {
                 "chapter": "ch5", "variant": variant, "seed": int(seed), "model": str(model_path),
                 "eval_seed": int(eval_seed), "trials": len(results), "max_seconds": float(max_seconds),
-                "control_hz": EVAL_CONTROL_HZ, "num_inference_steps": steps_used,
+                "n_demonstrations": n_demonstrations, "control_hz": EVAL_CONTROL_HZ, "num_inference_steps": steps_used,
                 "exec_horizon": int(policy.exec_horizon),
                 "successes": successes, "mockup_ids": [r["mockup_id"] for r in results],
                 "trial_results": results,

@@ -32,7 +32,7 @@ from tqdm import tqdm
 from reap.io import atomic_write_text
 from reap.models.ch5 import build_policy, count_parameters, save_checkpoint
 from reap.seeding import seed_everything
-from reap.train.ch5_data import (action_stats, load_ch5_frames, make_windows, split_by_demonstration,
+from reap.train.ch5_data import (action_stats, first_demonstrations, load_ch5_frames, make_windows, split_by_demonstration,
                                  spread_subset, window_shape)
 from reap.train.ch5_loops import WindowBatches, train_epoch, validation_action_mse, validation_loss
 from reap.train.ch5_spec import resolve_train_spec
@@ -100,7 +100,7 @@ def train_ch5_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir,
     device = _device(t["device"])
 
     seed_everything(seed, torch_threads=t["threads"])
-    data = load_ch5_frames(shard_paths)
+    data = first_demonstrations(load_ch5_frames(shard_paths), t["demonstrations"])
     train_traj, val_traj = split_by_demonstration(data, float(t["val_fraction"]),
                                                   np.random.default_rng(derived_seed(seed, _SPLIT_TAG)))
     train_steps = np.isin(data.traj, np.flatnonzero(train_traj))
@@ -212,7 +212,8 @@ def train_ch5_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir,
                                  else len(metrics["epochs"]),
                                  "val_action_mse": best_score if best_state is not None else metrics["val_action_mse"]}
         save_checkpoint(model_path, policy, meta={"chapter": "ch5", "variant": variant, "seed": seed,
-                                                  "spec": resolved})
+                                                  "spec": resolved,
+                                                  "n_demonstrations": metrics["data"]["n_demonstrations"]})
         atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
         run.log_metrics({k: metrics[k] for k in ("val_loss", "val_action_mse", "best_val_loss",
                                                  "best_val_action_mse")})

@@ -104,6 +104,25 @@ def load_ch5_frames(paths) -> Ch5Frames:
                      np.concatenate(grip))
 
 
+def first_demonstrations(data: Ch5Frames, n: int | None) -> Ch5Frames:
+    """The steps of the first ``n`` recorded demonstrations (shard order, then recording order).
+
+    Demonstrations cycle through the training mock-ups, so the first n are spread over
+    them evenly: this is what the data-scaling study trains on.  None keeps everything.
+    """
+    if n is None or int(n) >= len(data.groups):
+        return data
+    if int(n) < 2:
+        raise ValueError(f"need at least 2 demonstrations (one is held out), asked for {n}")
+    keep_traj = np.flatnonzero(data.group < int(n))
+    steps = np.concatenate([np.arange(data.starts[i], data.starts[i] + data.lengths[i]) for i in keep_traj])
+    lengths = data.lengths[keep_traj]
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+    return Ch5Frames(data.frames[steps], data.actions[steps], data.mockup[steps],
+                     np.repeat(np.arange(len(keep_traj)), lengths), starts, lengths, data.group[keep_traj],
+                     data.groups[:int(n)], data.ee_pos[steps], data.ee_yaw[steps], data.grip[steps])
+
+
 def split_by_demonstration(data: Ch5Frames, val_fraction: float, rng: np.random.Generator):
     """Boolean masks over trajectories (train, val), holding out whole demonstrations.
 

@@ -3,7 +3,7 @@
     model:  overrides of the variant's architecture (reap.models.ch5.variant_spec), e.g.
             {head: {n_bins: 24}, bottleneck: {beta: 0.5}, resnet18_weights: path}
     train:  batch_size, lr, weight_decay, epochs, threads, val_fraction, device,
-            val_action_windows, grad_clip, checkpoint, augment
+            val_action_windows, grad_clip, checkpoint, augment, demonstrations
 
 The resolved spec (every default filled in, the model's full architecture included) is
 what MLflow records and the config hash covers, so two runs with one hash trained the
@@ -39,6 +39,9 @@ DEFAULT_TRAIN = {
     # (it names brightness and contrast for chapter 6); with tens rather than hundreds of
     # demonstrations, a small shift is what keeps the encoder from memorising scenes.
     "augment": {"shift": 4, "brightness": 0.2, "contrast": 0.2},
+    # Train (and validate) on the first N recorded demonstrations only; null: all of them.
+    # The data-scaling study sets it; Table 5.1 uses every demonstration.
+    "demonstrations": None,
 }
 AUGMENT_KEYS = ("shift", "brightness", "contrast")
 CHECKPOINTS = ("best", "last")
@@ -89,6 +92,8 @@ def _check(t: dict) -> None:
         raise ValueError(f"spec.train.device must be one of {DEVICES}, got {t['device']!r}")
     if t["grad_clip"] is not None and not float(t["grad_clip"]) > 0:
         raise ValueError("spec.train.grad_clip must be null or positive")
+    if t["demonstrations"] is not None:
+        _positive_int(t, "demonstrations", 2)
     if t["checkpoint"] not in CHECKPOINTS:
         raise ValueError(f"spec.train.checkpoint must be one of {CHECKPOINTS}, got {t['checkpoint']!r}")
     aug = t["augment"]
