@@ -125,7 +125,7 @@ ch5:
   train:
     batch_size: 64
     lr: 1.0e-3
-    epochs: 5
+    epochs: 15            # Dense variants; BeT and DP entries set their own (below)
     threads: 1
     val_action_windows: 64   # validation windows scored by val_action_mse
   eval:
@@ -139,20 +139,23 @@ ch5:
     seed: 0
     vq_variant: ConvVQDense
     plain_variant: ConvDense
-  variants:               # encoder x bottleneck x head (parameters: reap.models.ch5.builder)
-    VanillaBeT: {encoder: resnet18_frozen, bottleneck: none, head: bet}
-    ConvBeT: {encoder: conv_residual, bottleneck: none, head: bet}
-    ConvVQBeT: {encoder: conv_residual, bottleneck: vq, head: bet}
-    ConvDP: {encoder: conv_residual, bottleneck: none, head: diffusion}
-    ConvVQDP: {encoder: conv_residual, bottleneck: vq, head: diffusion}
+  # encoder x bottleneck x head (parameters: reap.models.ch5.builder).  BeT and DP train for
+  # 4 epochs, Dense for 15: an epoch of BeT (3 frames a window) or DP (2 frames, a U-Net)
+  # costs about 4 Dense epochs on a CPU, so each variant gets about the same training time.
+  variants:
+    VanillaBeT: {encoder: resnet18_frozen, bottleneck: none, head: bet, train: {epochs: 4}}
+    ConvBeT: {encoder: conv_residual, bottleneck: none, head: bet, train: {epochs: 4}}
+    ConvVQBeT: {encoder: conv_residual, bottleneck: vq, head: bet, train: {epochs: 4}}
+    ConvDP: {encoder: conv_residual, bottleneck: none, head: diffusion, train: {epochs: 4}}
+    ConvVQDP: {encoder: conv_residual, bottleneck: vq, head: diffusion, train: {epochs: 4}}
     ConvDense: {encoder: conv_residual, bottleneck: none, head: dense}
     ConvVEDense: {encoder: conv_residual, bottleneck: variational, head: dense}
     ConvVQDense: {encoder: conv_residual, bottleneck: vq, head: dense}
   scaling:                # success vs demonstrations: snakemake results/ch5/fig_5_scaling.png (not in all)
     variants: [ConvDense, ConvVQDense]
-    demonstrations: [10, 25, 50, 100]   # trained on the first N of the study's own demonstrations
-    shards: 4
-    episodes_per_shard: 25
+    demonstrations: [10, 20, 40]   # trained on the first N of the study's own demonstrations
+    shards: 2
+    episodes_per_shard: 20
 
 # Chapter 6: one-shot visual servoing on the simulated gantry with a soft gripper (Table 6.2).
 ch6:

@@ -139,11 +139,11 @@ ch5:
     vq_variant: ConvVQDense
     plain_variant: ConvDense
   variants:               # encoder x bottleneck x head (parameters: reap.models.ch5.builder)
-    VanillaBeT: {encoder: resnet18_frozen, bottleneck: none, head: bet}
-    ConvBeT: {encoder: conv_residual, bottleneck: none, head: bet}
-    ConvVQBeT: {encoder: conv_residual, bottleneck: vq, head: bet}
-    ConvDP: {encoder: conv_residual, bottleneck: none, head: diffusion}
-    ConvVQDP: {encoder: conv_residual, bottleneck: vq, head: diffusion}
+    VanillaBeT: {encoder: resnet18_frozen, bottleneck: none, head: bet, train: {epochs: 1}}
+    ConvBeT: {encoder: conv_residual, bottleneck: none, head: bet, train: {epochs: 1}}
+    ConvVQBeT: {encoder: conv_residual, bottleneck: vq, head: bet, train: {epochs: 1}}
+    ConvDP: {encoder: conv_residual, bottleneck: none, head: diffusion, train: {epochs: 1}}
+    ConvVQDP: {encoder: conv_residual, bottleneck: vq, head: diffusion, train: {epochs: 1}}
     ConvDense: {encoder: conv_residual, bottleneck: none, head: dense}
     ConvVEDense: {encoder: conv_residual, bottleneck: variational, head: dense}
     ConvVQDense: {encoder: conv_residual, bottleneck: vq, head: dense}

@@ -43,6 +43,7 @@ SIZE_KEYS = {
     "ch5.data.shards",
     "ch5.data.episodes_per_shard",
     "ch5.data.offsets_per_demo",
+    *[f"ch5.variants.{v}.train.epochs" for v in ("VanillaBeT", "ConvBeT", "ConvVQBeT", "ConvDP", "ConvVQDP")],
     "ch5.scaling.demonstrations",
     "ch5.scaling.shards",
     "ch5.scaling.episodes_per_shard",
