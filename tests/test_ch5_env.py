@@ -207,3 +207,24 @@ def test_rollout_returns_the_figure_trace():
     assert set(trace) == {"t", "x", "y", "z", "yaw", "close"}
     assert all(len(v) == 7 for v in trace.values())  # 6 steps and the final state
     np.testing.assert_allclose(np.diff(trace["t"]), 1 / 3, atol=1e-5)
+
+
+def test_the_expert_arrives_at_the_grasp_height_instead_of_creeping_up(short_env):
+    """Until the step at which it closes, the descending expert moves at least min_speed,
+    so the recorded frames just before the close are not near-copies of the closing one."""
+    expert = Ch5Expert()
+    phases, speeds = [], []
+
+    def controller(_obs, state):
+        action = expert.act(state)
+        phases.append(expert.phase)
+        speeds.append(float(np.linalg.norm(action[:3])))
+        return action
+
+    run_episode(short_env, controller, episode_rng(321, 7), record_images=False,
+                reset_options={"mockup_id": 2, "control_hz": 30.0}, obs_keys=(), state_keys=("time",),
+                outcome=lambda e: {})
+    descent = [s for p, s in zip(phases, speeds) if p == "descend"]
+    assert len(descent) > 30 and "close" in phases
+    # every descending step but the last (capped so as not to step past the target) is at the floor or above
+    assert min(descent[:-1]) >= expert.min_speed - 1e-9

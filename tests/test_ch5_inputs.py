@@ -141,3 +141,19 @@ def test_first_demonstrations_keeps_whole_demonstrations_in_order():
     assert first_demonstrations(data, None) is data and first_demonstrations(data, 99) is data
     with pytest.raises(ValueError):
         first_demonstrations(data, 1)
+
+
+def test_cosine_schedule_decays_to_zero_over_the_run():
+    from reap.train.ch5_loops import make_lr_schedule
+
+    opt = torch.optim.Adam([torch.nn.Parameter(torch.zeros(1))], lr=1e-3)
+    sched = make_lr_schedule(opt, "cosine", 10)
+    lrs = []
+    for _ in range(10):
+        opt.step()
+        sched.step()
+        lrs.append(opt.param_groups[0]["lr"])
+    assert lrs[0] < 1e-3 and lrs[-1] == pytest.approx(0.0, abs=1e-12) and lrs == sorted(lrs, reverse=True)
+    assert make_lr_schedule(opt, "constant", 10) is None
+    with pytest.raises(ValueError):
+        make_lr_schedule(opt, "step", 10)

@@ -125,6 +125,9 @@ $defs:
         type: integer
         minimum: 0
       grad_clip: {type: [number, "null"], exclusiveMinimum: 0}
+      lr_schedule:
+        description: Learning rate per optimiser step, cosine (lr down to 0 over the run) or constant.
+        enum: [cosine, constant]
       demonstrations:
         description: >
           Train and validate on the first N recorded demonstrations only (null: all); the

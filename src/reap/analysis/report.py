@@ -35,8 +35,9 @@ CHAPTERS = {
         "End-to-end policies on a simulated xArm6 with an eye-in-hand RGB camera and five "
         "mushroom mock-ups held by an adhesive root (mock-up 5 never seen in training). "
         "Eight architectures composed from an encoder (frozen ResNet18 or conv residual), a "
-        "bottleneck (none, VQ, variational) and a head (Dense, BeT, Diffusion Policy); "
-        "three seeds each, the same trials for every model.",
+        "bottleneck (none, VQ, variational) and a head (Dense, BeT, Diffusion Policy), each "
+        "fed the image and the gripper's height, yaw and opening; three seeds each, the same "
+        "trials for every model, and the scripted expert on those trials as a reference row.",
     ),
     "ch6": (
         "Chapter 6: one-shot visual servoing (simulated analogue)",

@@ -7,6 +7,13 @@ centres over the cap, descends to the cap's centre, closes, twists by `twist_ang
 break the putty bond, and lifts.  `twist_angle=0` gives the "lift alone" behaviour of
 Fig 5.4, used to show that the mock-up then slips.
 
+Arrival.  The approach and the descent are proportional, but never slower than
+`min_speed`.  A purely proportional descent creeps up on the grasp height for its last
+second: those frames, gripper open and all but still, are what the camera and z see
+when the expert closes, yet are labelled "keep going".  A policy then hovers at the cap
+with a close trigger under the threshold.  With a floor on the speed, the expert is
+moving until the step at which it closes, so the label follows from what it sees.
+
 Yaw alignment.  `align_yaw=True` first turns the gripper so that the pads close across
 the stem's tilt.  It is off by default: the grasp succeeds at any yaw (the demonstrations
 and the evaluation trials show it), and the turn's target is set by the tilt's
@@ -36,6 +43,9 @@ class Ch5Expert:
     max_speed: float = 0.037  # m/s; with these speeds a demonstration lasts 17-20 s (§5.3)
     lift_speed: float = 0.032  # m/s
     gain: float = 2.0  # 1/s, proportional gain of the approach and descent
+    # m/s, the slowest approach and descent: the expert arrives, it does not creep up
+    # (see "Arrival" above)
+    min_speed: float = 0.012
     yaw_gain: float = 2.0  # 1/s
     max_yaw_rate: float = 0.6  # rad/s
     twist_angle: float = math.radians(45.0)  # 1.5x the bond's break angle
@@ -83,8 +93,13 @@ class Ch5Expert:
 
         def move_to(target: np.ndarray) -> np.ndarray:
             velocity = self.gain * (target - pos)
-            speed = np.linalg.norm(velocity)
-            return velocity if speed <= self.max_speed else velocity * (self.max_speed / speed)
+            speed = float(np.linalg.norm(velocity))
+            if speed < 1e-12:
+                return velocity
+            wanted = float(np.clip(speed, self.min_speed, self.max_speed))
+            # never step past the target in one recorded step (at 30 Hz, 0.4 mm at the floor)
+            wanted = min(wanted, float(np.linalg.norm(target - pos)) * 30.0)
+            return velocity * (wanted / speed)
 
         def turn_to(target_yaw: float) -> float:
             return float(np.clip(self.yaw_gain * wrap_angle(target_yaw - yaw), -self.max_yaw_rate, self.max_yaw_rate))

@@ -34,7 +34,8 @@ from reap.models.ch5 import build_policy, count_parameters, save_checkpoint
 from reap.seeding import seed_everything
 from reap.train.ch5_data import (action_stats, first_demonstrations, load_ch5_frames, make_windows, split_by_demonstration,
                                  spread_subset, window_shape)
-from reap.train.ch5_loops import WindowBatches, train_epoch, validation_action_mse, validation_loss
+from reap.train.ch5_loops import (WindowBatches, make_lr_schedule, train_epoch, validation_action_mse,
+                                  validation_loss)
 from reap.train.ch5_spec import resolve_train_spec
 from reap.train.loops import derived_seed, make_generator
 
@@ -162,6 +163,7 @@ def train_ch5_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir,
                                      weight_decay=float(t["weight_decay"]))
         order = make_generator(seed, _ORDER_TAG)
         epochs, bs = int(t["epochs"]), int(t["batch_size"])
+        scheduler = make_lr_schedule(optimizer, t["lr_schedule"], epochs * math.ceil(len(train_b) / bs))
         augment = {} if frozen else dict(t["augment"])  # cached ResNet18 features cannot be augmented
         metrics["augment_applied"] = augment
         seconds, samples = 0.0, 0
@@ -170,7 +172,7 @@ def train_ch5_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir,
                   mininterval=1.0, dynamic_ncols=True, leave=False) as bar:
             for epoch in range(1, epochs + 1):
                 t0 = time.perf_counter()
-                tr = train_epoch(policy, train_b, bs, optimizer, order, t["grad_clip"], bar, augment)
+                tr = train_epoch(policy, train_b, bs, optimizer, order, t["grad_clip"], bar, augment, scheduler)
                 seconds += time.perf_counter() - t0
                 samples += tr.pop("samples")
                 val = validation_loss(policy, val_b, seed)

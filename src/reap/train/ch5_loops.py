@@ -90,8 +90,20 @@ def _accumulate(totals: dict, parts: dict, weight: int) -> None:
         totals[k] = totals.get(k, 0.0) + weight * float(v)
 
 
+def make_lr_schedule(optimizer, kind: str, total_steps: int):
+    """Per-step learning-rate schedule: "cosine" decays from lr to 0 over ``total_steps``
+    (as diffusion_policy and most BC recipes do; the last epochs then settle instead of
+    jumping about the minimum), "constant" keeps lr.  None for constant."""
+    if kind == "constant" or total_steps <= 0:
+        return None
+    if kind == "cosine":
+        return torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=int(total_steps))
+    raise ValueError(f"unknown learning-rate schedule {kind!r} (cosine, constant)")
+
+
 def train_epoch(policy, batches: WindowBatches, batch_size: int, optimizer, generator: torch.Generator,
-                grad_clip: float | None = None, progress=None, augment: dict | None = None) -> dict:
+                grad_clip: float | None = None, progress=None, augment: dict | None = None,
+                scheduler=None) -> dict:
     """One shuffled pass; returns sample-weighted means of every loss part and the count.
 
     ``augment`` ({shift, brightness, contrast}) perturbs the training images
@@ -114,6 +126,8 @@ def train_epoch(policy, batches: WindowBatches, batch_size: int, optimizer, gene
         if grad_clip:
             torch.nn.utils.clip_grad_norm_(params, float(grad_clip))
         optimizer.step()
+        if scheduler is not None:
+            scheduler.step()
         _accumulate(totals, parts, len(rows))
         n += len(rows)
         if progress is not None:

@@ -3,7 +3,7 @@
     model:  overrides of the variant's architecture (reap.models.ch5.variant_spec), e.g.
             {head: {n_bins: 24}, bottleneck: {beta: 0.5}, resnet18_weights: path}
     train:  batch_size, lr, weight_decay, epochs, threads, val_fraction, device,
-            val_action_windows, grad_clip, checkpoint, augment, demonstrations
+            val_action_windows, grad_clip, lr_schedule, checkpoint, augment, demonstrations
 
 The resolved spec (every default filled in, the model's full architecture included) is
 what MLflow records and the config hash covers, so two runs with one hash trained the
@@ -31,6 +31,8 @@ DEFAULT_TRAIN = {
     # evenly spread subset, because Diffusion Policy must run its whole reverse process.
     "val_action_windows": 256,
     "grad_clip": None,
+    # Learning rate per optimiser step: "cosine" (from lr down to 0 over the run) or "constant".
+    "lr_schedule": "cosine",
     # "best": model.pt holds the weights of the epoch with the lowest val_action_mse
     # (the number that means the same for every head); "last": those of the final epoch.
     "checkpoint": "best",
@@ -94,6 +96,8 @@ def _check(t: dict) -> None:
         raise ValueError("spec.train.grad_clip must be null or positive")
     if t["demonstrations"] is not None:
         _positive_int(t, "demonstrations", 2)
+    if t["lr_schedule"] not in ("cosine", "constant"):
+        raise ValueError(f"spec.train.lr_schedule must be cosine or constant, got {t['lr_schedule']!r}")
     if t["checkpoint"] not in CHECKPOINTS:
         raise ValueError(f"spec.train.checkpoint must be one of {CHECKPOINTS}, got {t['checkpoint']!r}")
     aug = t["augment"]
