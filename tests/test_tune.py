@@ -128,3 +128,16 @@ def test_unknown_distribution_type_is_named():
     study = optuna.create_study()
     with pytest.raises(ValueError, match="lr: unknown type 'uniform'"):
         suggest(study.ask(), {"lr": {"type": "uniform", "low": 0, "high": 1}})
+
+
+def test_study_name_changes_with_what_the_trials_train_on(tmp_path):
+    from reap.io import file_digest
+
+    a, b = tmp_path / "a.hdf5", tmp_path / "b.hdf5"
+    a.write_bytes(b"demonstrations")
+    b.write_bytes(b"other demonstrations")
+    same = {"spec": {"train": {"epochs": 3}}, "data": [file_digest(a)]}
+    name = study_name("ch5", "v", SPACE, "val_loss", same)
+    assert name == study_name("ch5", "v", SPACE, "val_loss", {"spec": {"train": {"epochs": 3}}, "data": [file_digest(a)]})
+    assert name != study_name("ch5", "v", SPACE, "val_loss", {**same, "data": [file_digest(b)]})  # new data
+    assert name != study_name("ch5", "v", SPACE, "val_loss", {**same, "spec": {"train": {"epochs": 4}}})

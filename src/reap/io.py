@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import hashlib
 import os
 import tempfile
 from collections.abc import Callable
@@ -60,3 +61,9 @@ def process_temp_file(prefix: str, suffix: str, write: Callable[[str], None]) ->
 def _remove_quietly(path: str) -> None:
     with contextlib.suppress(OSError):
         os.unlink(path)
+
+
+def file_digest(path) -> str:
+    """SHA-256 of a file's bytes (hex): the identity of a data file, whatever its name or mtime."""
+    with open(path, "rb") as handle:
+        return hashlib.file_digest(handle, "sha256").hexdigest()

@@ -60,6 +60,7 @@ def tune_variant(*, variant: str, spec: dict, space: dict, tune_cfg: dict, rando
     return run_variant_study(
         chapter="ch4", variant=variant, spec=spec, space=space, objective_name=objective_name,
         direction=DIRECTIONS[objective_name], tune_cfg=tune_cfg, out_yaml=out_yaml, summary_dir=summary_dir,
+        data_paths=list(random_paths) + list(expert_paths),
         make_objective=lambda parent, seed: _objective(variant, spec, random_paths, expert_paths, seed, tune_cfg,
                                                        parent))
 

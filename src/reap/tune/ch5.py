@@ -103,6 +103,7 @@ def tune_ch5_variant(*, variant: str, spec: dict, space: dict, tune_cfg: dict, d
     return run_variant_study(
         chapter="ch5", variant=variant, spec=spec, space=space, objective_name=objective_name,
         direction=DIRECTIONS[objective_name], tune_cfg=tune_cfg, out_yaml=out_yaml, summary_dir=summary_dir,
+        data_paths=data_paths,
         make_objective=lambda parent, seed: _objective(variant, spec, data_paths, seed, tune_cfg, parent))
 
 

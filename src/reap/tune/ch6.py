@@ -72,4 +72,5 @@ def tune_ch6_variant(*, variant: str, spec: dict, space: dict, tune_cfg: dict, d
     data_paths = [str(p) for p in data_paths]
     return run_variant_study(chapter="ch6", variant=variant, spec=spec, space=full, objective_name=OBJECTIVE,
                              direction="minimize", tune_cfg=cfg, out_yaml=out_yaml, summary_dir=summary_dir,
+                             data_paths=data_paths,
                              make_objective=lambda parent, seed: _objective(variant, spec, data_paths, seed, parent))

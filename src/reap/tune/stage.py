@@ -14,6 +14,7 @@ import optuna
 import yaml
 
 from reap.io import atomic_write_text
+from reap.io import file_digest
 from reap.tune.study import best_params, default_storage, plot_history, run_study, study_name, summary
 
 # make_objective(parent_run_id, seed) -> objective(trial, params) for reap.tune.study.run_study
@@ -51,14 +52,17 @@ def safe_storage(url: str) -> str:
 
 
 def run_variant_study(*, chapter: str, variant: str, spec: dict, space: dict, objective_name: str, direction: str,
-                      tune_cfg: dict, make_objective: ObjectiveFactory, out_yaml: str, summary_dir: str) -> dict:
+                      tune_cfg: dict, make_objective: ObjectiveFactory, out_yaml: str, summary_dir: str,
+                      data_paths=()) -> dict:
     """One MLflow run for the study (trials nest under it), summary.json + history plot, tuned.yaml.
 
     tune_cfg: n_trials, seed, pruner, storage (null: results/optuna.db), results_dir.
+    data_paths: the files the trials train on; their content digests name the study.
     """
     from reap.tracking import tracked_run
 
-    name = study_name(chapter, variant, space, objective_name)
+    identity = {"spec": spec, "data": [file_digest(p) for p in data_paths]}
+    name = study_name(chapter, variant, space, objective_name, identity)
     storage = tune_cfg.get("storage") or default_storage(tune_cfg.get("results_dir", "results"))
     seed = int(tune_cfg["seed"])
     # Each study draws its own proposals: the sampler seed combines tune.seed with the

@@ -2,8 +2,10 @@
 
 * Storage: an RDB URL (default a SQLite file under results/), so a shared database can
   serve several machines and a rerun continues the stored study instead of starting anew.
-* Name: chapter, variant and a hash of (search space, objective): changing the space
-  starts a new study (and Snakemake reruns tuning and everything downstream).
+* Name: chapter, variant and a hash of (search space, objective, and what the trials
+  train: the spec and the content of the data files): changing any of them starts a new
+  study (and Snakemake reruns tuning and everything downstream), so a rerun on new data
+  or with a new spec never resumes trials that were scored on the old ones.
 * Reproducibility: the trial that follows k finished trials is sampled by a TPE sampler
   seeded with (seed, k), so the sequence of proposals is a function of the seed and the
   stored history alone — the same whether the study ran in one go or was killed and
@@ -46,8 +48,10 @@ def open_storage(url: str) -> optuna.storages.BaseStorage:
     return optuna.storages.RDBStorage(url)
 
 
-def study_name(chapter: str, variant: str, space: dict, objective: str) -> str:
-    digest = hashlib.sha256(json.dumps({"space": space, "objective": objective}, sort_keys=True).encode()).hexdigest()
+def study_name(chapter: str, variant: str, space: dict, objective: str, identity: dict | None = None) -> str:
+    """``identity`` (spec, data digests) joins the hash when given."""
+    key = {"space": space, "objective": objective, **({"identity": identity} if identity else {})}
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()
     return f"{chapter}-{variant}-{digest[:10]}"
 
 
