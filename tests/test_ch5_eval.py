@@ -11,7 +11,7 @@ from reap.evaluate.ch5 import evaluate_ch5, evaluate_expert, expert_trace
 from reap.models.ch5 import build_policy, save_checkpoint, variant_spec
 
 EVAL_KEYS = {
-    "chapter", "variant", "seed", "model", "eval_seed", "trials", "max_seconds", "control_hz",
+    "chapter", "variant", "seed", "model", "eval_seed", "trials", "max_seconds", "n_demonstrations", "control_hz",
     "num_inference_steps", "exec_horizon", "successes", "mockup_ids", "trial_results", "success_rate",
     "per_mockup", "inference_ms_batch1", "inference_ms_per_step", "act_ms_mean", "parameters",
     "encoder_pretrained", "encoder_weights", "tags", "threads", "wall_seconds",
@@ -31,7 +31,7 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 def _checkpoint(variant, path):
     policy = build_policy(variant_spec(variant, SMALL[variant]))
     policy.set_action_stats(np.zeros(5), np.full(5, 0.02))
-    save_checkpoint(path, policy, meta={"variant": variant})
+    save_checkpoint(path, policy, meta={"variant": variant, "n_demonstrations": 7})
     return str(path)
 
 
@@ -53,6 +53,7 @@ def test_eval_json_is_as_documented(dense):
     written = json.loads(open(paths["eval"]).read())
     assert set(written) == EVAL_KEYS and written["variant"] == "ConvVQDense"
     assert written["trials"] == 2 and written["mockup_ids"] == [1, 2]  # mock-ups in turn
+    assert written["n_demonstrations"] == 7  # as the checkpoint says it was trained
     assert [r["index"] for r in written["trial_results"]] == [0, 1]
     assert written["successes"] == [int(r["success"]) for r in written["trial_results"]]
     assert all(r["steps"] == 18 for r in written["trial_results"] if not r["success"])  # 6 s at 3 Hz
