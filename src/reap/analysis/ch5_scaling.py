@@ -18,16 +18,14 @@ McNemar is the test for paired binary outcomes.
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections.abc import Sequence
 
 import numpy as np
 
+from reap.analysis.ch5 import _mean_std, _rate, _save, split_rates
 from reap.analysis.tables import csv_text
-from reap.io import atomic_write, atomic_write_text
-
-HELD_OUT = 5
+from reap.io import atomic_write_text
 COLUMNS = ["variant", "n_demonstrations", "n_seeds", "trials_per_seed", "success_mean", "success_std",
            "seen_mean", "seen_std", "held_out_mean", "held_out_std", "mcnemar_vs", "mcnemar_b", "mcnemar_c",
            "mcnemar_p"]
@@ -40,18 +38,6 @@ def _load(path) -> dict:
         if rec.get(key) is None:
             raise ValueError(f"{path}: eval.json lacks {key}")
     return rec
-
-
-def _mean_std(values) -> tuple[float, float]:
-    v = np.asarray([x for x in values if not math.isnan(x)], float)
-    if v.size == 0:
-        return math.nan, math.nan
-    return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else math.nan
-
-
-def _rate(pairs, keep) -> float:
-    hits = [int(s) for s, m in pairs if keep(int(m))]
-    return float(np.mean(hits)) if hits else math.nan
 
 
 def mcnemar_exact(a: Sequence[int], b: Sequence[int]) -> tuple[int, int, float]:
@@ -81,12 +67,12 @@ def summarise_scaling(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
     rows = []
     for (variant, n), recs in sorted(groups.items(), key=lambda kv: (variants.index(kv[0][0]), kv[0][1])):
         recs.sort(key=lambda r: int(r["seed"]))
-        pairs = [list(zip(r["successes"], r["mockup_ids"])) for r in recs]
+        seen, held = split_rates(recs)
         row = {"variant": variant, "n_demonstrations": n, "n_seeds": len(recs),
                "trials_per_seed": len(recs[0]["successes"])}
-        row["success_mean"], row["success_std"] = _mean_std([_rate(p, lambda m: True) for p in pairs])
-        row["seen_mean"], row["seen_std"] = _mean_std([_rate(p, lambda m: m != HELD_OUT) for p in pairs])
-        row["held_out_mean"], row["held_out_std"] = _mean_std([_rate(p, lambda m: m == HELD_OUT) for p in pairs])
+        row["success_mean"], row["success_std"] = _mean_std([_rate(r["successes"]) for r in recs])
+        row["seen_mean"], row["seen_std"] = _mean_std(seen)
+        row["held_out_mean"], row["held_out_std"] = _mean_std(held)
         row.update(mcnemar_vs="", mcnemar_b=None, mcnemar_c=None, mcnemar_p=None)
         rows.append(row)
     if len(variants) == 2:
@@ -136,7 +122,5 @@ def make_scaling_figure(eval_paths, out_png, out_pdf, out_csv) -> list[dict]:
     trials = sorted({r["trials_per_seed"] for r in rows})
     fig.suptitle(f"Chapter 5 data scaling: {', '.join(map(str, seeds))} seeds × "
                  f"{', '.join(map(str, trials))} shared trials per point (simulated xArm6)", fontsize=10)
-    atomic_write(out_png, lambda tmp: fig.savefig(tmp, format="png", dpi=150))
-    atomic_write(out_pdf, lambda tmp: fig.savefig(tmp, format="pdf", metadata={"CreationDate": None,
-                                                                                "ModDate": None}))
+    _save(fig, out_png, out_pdf)
     return rows

@@ -35,8 +35,8 @@ class Ch5Frames:
 
     frames (N, 3, H, W) uint8, actions (N, 5) float32 in env units, mockup (N,) int,
     ee_pos (N, 3), ee_yaw (N,), grip (N,) the recorded proprioception (``proprio`` turns
-    it into a policy's features), traj (N,) trajectory id; ``starts``/``lengths`` per trajectory; ``group`` per
-    trajectory the recorded demonstration it came from, and ``groups`` (shard path,
+    it into a policy's features), traj (N,) trajectory id; ``starts``/``lengths`` per
+    trajectory; ``group`` per trajectory the recorded demonstration it came from, and ``groups`` (shard path,
     source_episode) for each group id, so a split can be reported and looked up.
     """
 

@@ -203,11 +203,10 @@ class Ch5Policy(nn.Module):
         return x.contiguous()
 
     def _proprio_history(self, proprio, n_frames: int) -> torch.Tensor | None:
-        """(T, P) float features matching the frames (None for an image-only policy)."""
-        if self.proprio_dim == 0:
+        """(T, P) float features matching the frames (None for an image-only policy, or none given:
+        ``_with_proprio`` then says whether that is an error)."""
+        if self.proprio_dim == 0 or proprio is None:
             return None
-        if proprio is None:
-            raise ValueError(f"{self.name}: the policy reads proprioception {self.proprio_keys}; none given")
         p = torch.as_tensor(np.asarray(proprio, np.float32)).reshape(-1, self.proprio_dim)
         if p.shape[0] < n_frames:
             raise ValueError(f"{self.name}: {n_frames} frames but proprioception for {p.shape[0]}")
