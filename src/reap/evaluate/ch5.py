@@ -68,6 +68,18 @@ def _per_mockup(results: list[dict]) -> dict:
     return out
 
 
+def _trial_result(index: int, mockup_id: int, out: dict) -> dict:
+    """One trial's line of eval.json, from rollout_ch5's or expert_trace_ch5's result."""
+    return {"index": int(index), "mockup_id": int(mockup_id), "success": bool(out["success"]),
+            "steps": int(out["steps"]), "seconds": float(out["seconds"]), "bond_broken": bool(out["bond_broken"])}
+
+
+def _trace_record(out: dict, mockup_id: int, trial: int) -> dict:
+    """A trial's trace (.npz contents) with its outcome, mock-up and index (Fig 5.7)."""
+    return {**out["trace"], "success": np.array(out["success"]), "mockup_id": np.array(mockup_id),
+            "trial": np.array(trial)}
+
+
 def set_inference_steps(policy, steps: int | None) -> int | None:
     """Denoising steps a Diffusion Policy runs per plan (None leaves the trained setting)."""
     head = policy.head
@@ -130,13 +142,10 @@ def evaluate_ch5(variant: str, model_path: str, trials: int, eval_seed: int, out
                 agent.record = trial.index < int(embedding_trials)
                 out = rollout_ch5(agent, trial.mockup_id, trial.rng, max_seconds, env=env,
                                   control_hz=EVAL_CONTROL_HZ)
-                results.append({"index": trial.index, "mockup_id": trial.mockup_id, "success": bool(out["success"]),
-                                "steps": int(out["steps"]), "seconds": float(out["seconds"]),
-                                "bond_broken": bool(out["bond_broken"])})
+                results.append(_trial_result(trial.index, trial.mockup_id, out))
                 act_ms.extend((np.asarray(out["act_seconds"]) * 1e3).tolist())
                 if trial.index == 0:
-                    first_trace = {**out["trace"], "success": np.array(out["success"]),
-                                   "mockup_id": np.array(trial.mockup_id), "trial": np.array(0)}
+                    first_trace = _trace_record(out, trial.mockup_id, 0)
                 if agent.record and agent.frames:
                     embedded.append((trial.index, trial.mockup_id, np.stack(agent.frames)))
 
@@ -145,7 +154,8 @@ def evaluate_ch5(variant: str, model_path: str, trials: int, eval_seed: int, out
             result = {
                 "chapter": "ch5", "variant": variant, "seed": int(seed), "model": str(model_path),
                 "eval_seed": int(eval_seed), "trials": len(results), "max_seconds": float(max_seconds),
-                "n_demonstrations": n_demonstrations, "control_hz": EVAL_CONTROL_HZ, "num_inference_steps": steps_used,
+                "n_demonstrations": n_demonstrations, "control_hz": EVAL_CONTROL_HZ,
+                "num_inference_steps": steps_used,
                 "exec_horizon": int(policy.exec_horizon),
                 "successes": successes, "mockup_ids": [r["mockup_id"] for r in results],
                 "trial_results": results,
@@ -206,12 +216,9 @@ def evaluate_expert(trials: int, eval_seed: int, out_json: str, trace_path: str,
     for trial in tqdm(evaluation_trials(eval_seed, trials), desc="eval expert", unit="trial", file=sys.stderr,
                       mininterval=1.0):
         res = expert_trace_ch5(trial.mockup_id, trial.rng, max_seconds)
-        results.append({"index": trial.index, "mockup_id": trial.mockup_id, "success": bool(res["success"]),
-                        "steps": int(res["steps"]), "seconds": float(res["seconds"]),
-                        "bond_broken": bool(res["bond_broken"])})
+        results.append(_trial_result(trial.index, trial.mockup_id, res))
         if trial.index == 0:
-            first = {**res["trace"], "success": np.array(res["success"]), "mockup_id": np.array(trial.mockup_id),
-                     "trial": np.array(0)}
+            first = _trace_record(res, trial.mockup_id, 0)
     successes = [int(r["success"]) for r in results]
     result = {"chapter": "ch5", "variant": "Expert", "seed": 0, "eval_seed": int(eval_seed), "trials": len(results),
               "max_seconds": float(max_seconds), "control_hz": EXPERT_RECORD_HZ, "successes": successes,
@@ -227,7 +234,6 @@ def expert_trace(eval_seed: int, out: str, *, trial: int = 0, max_seconds: float
     """The rule-based expert on evaluation trial ``trial`` (same layout): Fig 5.7's reference."""
     t = evaluation_trials(eval_seed, int(trial) + 1)[int(trial)]
     res = expert_trace_ch5(t.mockup_id, t.rng, max_seconds)
-    write_trace_atomic(out, {**res["trace"], "success": np.array(res["success"]),
-                             "mockup_id": np.array(t.mockup_id), "trial": np.array(int(trial))})
+    write_trace_atomic(out, _trace_record(res, t.mockup_id, int(trial)))
     return {"success": bool(res["success"]), "steps": int(res["steps"]), "seconds": float(res["seconds"]),
             "mockup_id": int(t.mockup_id)}

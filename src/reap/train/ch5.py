@@ -32,8 +32,8 @@ from tqdm import tqdm
 from reap.io import atomic_write_text
 from reap.models.ch5 import build_policy, count_parameters, save_checkpoint
 from reap.seeding import seed_everything
-from reap.train.ch5_data import (action_stats, first_demonstrations, load_ch5_frames, make_windows, split_by_demonstration,
-                                 spread_subset, window_shape)
+from reap.train.ch5_data import (action_stats, first_demonstrations, load_ch5_frames, make_windows,
+                                 split_by_demonstration, spread_subset, window_shape)
 from reap.train.ch5_loops import (WindowBatches, make_lr_schedule, train_epoch, validation_action_mse,
                                   validation_loss)
 from reap.train.ch5_spec import resolve_train_spec
