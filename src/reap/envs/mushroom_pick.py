@@ -176,21 +176,63 @@ def noisy_depth(depth_m: np.ndarray, depth_range: float, rng: np.random.Generato
 
 
 @functools.lru_cache(maxsize=1)
+def _soil_noise() -> np.ndarray:
+    """Smoothed noise in [0, 1] over the 1 m soil square (256 x 256), seeded once.
+
+    One field serves both the soil's texture and its relief, so a raised crumb is also a
+    lighter patch, as dry peat on the top of a lump is.
+    """
+    rng = np.random.default_rng(2023)
+    size = 256
+    noise = sum(cv2.resize(rng.random((n, n)).astype(np.float32), (size, size), interpolation=cv2.INTER_CUBIC) / k
+                for n, k in ((8, 1.0), (32, 2.0), (128, 4.0)))
+    return (noise - noise.min()) / (noise.max() - noise.min())
+
+
+@functools.lru_cache(maxsize=1)
 def soil_texture_path() -> str:
     """A fixed casing-soil texture (smoothed noise), so that motion and twist are visible.
 
     A uniform floor would make a twisting gripper's view constant; the real casing soil
     is lumpy.  The texture is the same in every episode (seeded once).
     """
-    rng = np.random.default_rng(2023)
-    size = 256
-    noise = sum(cv2.resize(rng.random((n, n)).astype(np.float32), (size, size), interpolation=cv2.INTER_CUBIC) / k
-                for n, k in ((8, 1.0), (32, 2.0), (128, 4.0)))
-    noise = (noise - noise.min()) / (noise.max() - noise.min())
-    shade = 0.12 + 0.50 * noise
+    shade = 0.12 + 0.50 * _soil_noise()
     rgb = np.stack([shade * 1.0, shade * 0.78, shade * 0.55], axis=-1)
     image = (rgb[:, :, ::-1] * 255).astype(np.uint8)
     return process_temp_file("reap_soil_", ".png", lambda path: cv2.imwrite(path, image))
+
+
+SOIL_HALF_SIZE = 0.5  # m, half the side of the soil square
+SOIL_RELIEF_DEPTH = 0.015  # m, deepest hollow between the casing soil's crumbs
+SOIL_MESH_STEP = 0.012  # m, grid spacing of the relief mesh
+
+
+@functools.lru_cache(maxsize=1)
+def soil_relief_mesh() -> dict:
+    """Vertices, triangles, normals and texture coordinates of the casing soil's relief.
+
+    The relief is what the depth camera sees of the soil: a flat floor is the same depth
+    map at every gripper yaw, so a depth agent could not see its twist progress.  Heights
+    lie in [-SOIL_RELIEF_DEPTH, 0]: the crumbs' tops are the collision box's top face, so
+    nothing the fingers or the stem touch changes (the relief is visual only).
+    """
+    n = int(round(2 * SOIL_HALF_SIZE / SOIL_MESH_STEP)) + 1
+    axis = np.linspace(-SOIL_HALF_SIZE, SOIL_HALF_SIZE, n)
+    noise = cv2.resize(_soil_noise(), (n, n), interpolation=cv2.INTER_AREA)
+    # The texture's rows run along -y (image row 0 at the far edge); the relief follows it.
+    height = -SOIL_RELIEF_DEPTH * (1.0 - noise[::-1, :])
+    xs, ys = np.meshgrid(axis, axis)
+    vertices = np.stack([xs, ys, height], axis=-1).reshape(-1, 3)
+    dz_dy, dz_dx = np.gradient(height, SOIL_MESH_STEP)
+    normals = np.stack([-dz_dx, -dz_dy, np.ones_like(height)], axis=-1)
+    normals = (normals / np.linalg.norm(normals, axis=-1, keepdims=True)).reshape(-1, 3)
+    uvs = np.stack([(xs + SOIL_HALF_SIZE) / (2 * SOIL_HALF_SIZE), (ys + SOIL_HALF_SIZE) / (2 * SOIL_HALF_SIZE)],
+                   axis=-1).reshape(-1, 2)
+    corner = (np.arange(n - 1)[None, :] + n * np.arange(n - 1)[:, None]).ravel()
+    # Two counter-clockwise triangles (seen from above) per grid cell.
+    triangles = np.stack([corner, corner + 1, corner + n + 1, corner, corner + n + 1, corner + n], axis=-1)
+    return {"vertices": vertices.tolist(), "indices": triangles.ravel().tolist(),
+            "normals": normals.tolist(), "uvs": uvs.tolist()}
 
 
 class MushroomPickEnv(gym.Env):
@@ -224,8 +266,9 @@ class MushroomPickEnv(gym.Env):
         c.resetSimulation()
         c.setGravity(0, 0, -9.81)
         c.setPhysicsEngineParameter(fixedTimeStep=1.0 / self.config.sim_hz, numSolverIterations=80)
-        soil_shape = c.createCollisionShape(pb.GEOM_BOX, halfExtents=[0.5, 0.5, 0.01])
-        soil_visual = c.createVisualShape(pb.GEOM_BOX, halfExtents=[0.5, 0.5, 0.01], rgbaColor=[0.30, 0.22, 0.15, 1])
+        soil_shape = c.createCollisionShape(pb.GEOM_BOX, halfExtents=[SOIL_HALF_SIZE, SOIL_HALF_SIZE, 0.01])
+        # Flat collision box (top face at z = 0), lumpy visual relief (see soil_relief_mesh).
+        soil_visual = c.createVisualShape(pb.GEOM_MESH, visualFramePosition=[0, 0, 0.01], **soil_relief_mesh())
         self.soil = c.createMultiBody(0, soil_shape, soil_visual, basePosition=[0, 0, -0.01])
         c.changeVisualShape(self.soil, -1, textureUniqueId=c.loadTexture(soil_texture_path()), rgbaColor=[1, 1, 1, 1])
         self.mushroom_params = layout.mushroom
