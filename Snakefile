@@ -12,15 +12,14 @@ configfile: "config/config.yaml"
 
 
 include: "workflow/rules/common.smk"
-include: "workflow/rules/data.smk"
-include: "workflow/rules/tune.smk"
-include: "workflow/rules/train.smk"
-include: "workflow/rules/evaluate.smk"
+include: "workflow/rules/ch4.smk"
+include: "workflow/rules/ch5.smk"
+include: "workflow/rules/ch6.smk"
 include: "workflow/rules/report.smk"
-include: "workflow/rules/ch5_scaling.smk"
 
 
 rule all:
+    default_target: True
     input:
         CH4_TABLES,
         CH4_FIGURES,
@@ -29,4 +28,3 @@ rule all:
         CH6_TABLES,
         CH6_FIGURES,
         REPORT,
-    default_target: True

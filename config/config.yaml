@@ -139,7 +139,7 @@ ch5:
     seed: 0
     vq_variant: ConvVQDense
     plain_variant: ConvDense
-  # encoder x bottleneck x head (parameters: reap.models.ch5.builder).  BeT and DP train for
+  # encoder x bottleneck x head (parameters: reap.ch5.models.builder).  BeT and DP train for
   # 4 epochs, Dense for 15: an epoch of BeT (3 frames a window) or DP (2 frames, a U-Net)
   # costs about 4 Dense epochs on a CPU, so each variant gets about the same training time.
   variants:
@@ -180,7 +180,7 @@ ch6:
   figure:                 # Fig 6.9: this approach beside the expert
     approach: vq-rec
     seed: 0
-  approaches:             # the rows of Table 6.2 (sizes: reap.models.ch6.builder; thesis at paper)
+  approaches:             # the rows of Table 6.2 (sizes: reap.ch6.models.builder; thesis at paper)
     vq-rec:
       model: {decoder: {hidden: [128]}, vq: {codebook_size: 256}}
     vq-norec:

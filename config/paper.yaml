@@ -139,7 +139,7 @@ ch5:
     seed: 0
     vq_variant: ConvVQDense
     plain_variant: ConvDense
-  variants:               # encoder x bottleneck x head (parameters: reap.models.ch5.builder)
+  variants:               # encoder x bottleneck x head (parameters: reap.ch5.models.builder)
     VanillaBeT: {encoder: resnet18_frozen, bottleneck: none, head: bet, train: {epochs: 50}}
     ConvBeT: {encoder: conv_residual, bottleneck: none, head: bet, train: {epochs: 50}}
     ConvVQBeT: {encoder: conv_residual, bottleneck: vq, head: bet, train: {epochs: 50}}
@@ -177,7 +177,7 @@ ch6:
   figure:                 # Fig 6.9: this approach beside the expert
     approach: vq-rec
     seed: 0
-  approaches:             # the rows of Table 6.2 (sizes: reap.models.ch6.builder; thesis at paper)
+  approaches:             # the rows of Table 6.2 (sizes: reap.ch6.models.builder; thesis at paper)
     vq-rec:
       model: {decoder: {hidden: [1024, 1024]}, vq: {codebook_size: 1024}}
     vq-norec:

@@ -138,7 +138,7 @@ ch5:
     seed: 0
     vq_variant: ConvVQDense
     plain_variant: ConvDense
-  variants:               # encoder x bottleneck x head (parameters: reap.models.ch5.builder)
+  variants:               # encoder x bottleneck x head (parameters: reap.ch5.models.builder)
     VanillaBeT: {encoder: resnet18_frozen, bottleneck: none, head: bet, train: {epochs: 1}}
     ConvBeT: {encoder: conv_residual, bottleneck: none, head: bet, train: {epochs: 1}}
     ConvVQBeT: {encoder: conv_residual, bottleneck: vq, head: bet, train: {epochs: 1}}
@@ -176,7 +176,7 @@ ch6:
   figure:                 # Fig 6.9: this approach beside the expert
     approach: vq-rec
     seed: 0
-  approaches:             # the rows of Table 6.2 (sizes: reap.models.ch6.builder; thesis at paper)
+  approaches:             # the rows of Table 6.2 (sizes: reap.ch6.models.builder; thesis at paper)
     vq-rec:
       model: {decoder: {hidden: [32]}, vq: {codebook_size: 64}}
     vq-norec:

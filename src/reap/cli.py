@@ -3,24 +3,20 @@
 from __future__ import annotations
 
 import argparse
-import importlib
 import logging
 import sys
 
-# One module per chapter under reap.commands, each adding its own subcommands.
-COMMAND_MODULES = ("ch4", "ch5", "ch6")
+from reap import chapters
 
 
 def _report(args) -> None:
-    from reap.analysis.report import build_report
-
-    build_report(args.inputs, args.out)
+    chapters.build_report(args.inputs, args.out)
 
 
 def _benchmark(args) -> None:
-    from reap.benchmark import run_benchmarks
+    from reap.core.benchmark import run_benchmarks
 
-    run_benchmarks(seconds=args.seconds, out=args.out)
+    run_benchmarks(chapters.benchmark_cases(), seconds=args.seconds, out=args.out)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -28,8 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    for module in COMMAND_MODULES:
-        importlib.import_module(f"reap.commands.{module}").register(sub)
+    chapters.register_cli(sub)  # each chapter's reap chN-* subcommands
 
     p = sub.add_parser("report", help="gather tables and figures into one report")
     p.add_argument("--inputs", nargs="+", required=True)
@@ -45,8 +40,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, stream=sys.stderr,
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO,
+        stream=sys.stderr,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
     args.func(args)
     return 0
 

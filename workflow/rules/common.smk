@@ -1,4 +1,5 @@
-# Config validation and the helpers that turn the config into paths and parameters.
+# Config validation and the helpers that turn the config into paths and parameters, one
+# section per chapter; the rules themselves are in rules/chN.smk.
 # Everything a rule computes lives in the reap package; these are path wiring only.
 
 import json
@@ -11,34 +12,48 @@ sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 
 from snakemake.exceptions import WorkflowError  # noqa: E402
 
-from reap.config import (  # noqa: E402
-    ConfigError,
+from reap.ch4.config import (  # noqa: E402
     ch4_datasets,
     ch4_shard_episodes,
     ch4_shard_seed,
     ch4_tune_settings,
     ch4_tune_spec,
     ch4_variant_spec,
+)
+from reap.ch5.config import (  # noqa: E402
     ch5_scaling_spec,
     ch5_shard_seed,
     ch5_tune_settings,
     ch5_tune_spec,
     ch5_tuned_variants,
     ch5_variant_spec,
+)
+from reap.ch6.config import (  # noqa: E402
+    CH6_APPROACHES,
+    CH6_LEARNED,
     ch6_approach_spec,
     ch6_shard_spirals,
     ch6_tune_settings,
     ch6_tune_spec,
     ch6_tuned_approaches,
-    load_and_validate,
-    CH6_APPROACHES,
-    CH6_LEARNED,
 )
+from reap.chapters import load_and_validate  # noqa: E402
+from reap.core.config import ConfigError  # noqa: E402
 
 try:
     config = load_and_validate(config, Path(workflow.basedir) / "workflow/schemas/config.schema.yaml")
 except ConfigError as err:
     raise WorkflowError(str(err)) from None
+
+
+def reported(path, chapter):
+    """`path` marked for `snakemake --report`: captioned from workflow/report/<stem>.rst and
+    filed under its chapter (tables and figures apart)."""
+    stem = Path(path).stem
+    kind = "Tables" if stem.startswith("table") or Path(path).suffix == ".csv" else "Figures"
+    caption = Path(workflow.basedir) / "workflow" / "report" / f"{stem}.rst"
+    return report(path, caption=str(caption), category=f"Chapter {chapter}", subcategory=kind)
+
 
 # Jobs inherit this; a MLFLOW_TRACKING_URI already in the environment wins.
 if config["mlflow"]["tracking_uri"]:
@@ -68,9 +83,7 @@ wildcard_constraints:
 
 
 def ch4_shards(randomisation, kind):
-    return expand(
-        f"{RESULTS}/ch4/data/{randomisation}/{kind}/shard{{shard}}.hdf5", shard=CH4_SHARDS
-    )
+    return expand(f"{RESULTS}/ch4/data/{randomisation}/{kind}/shard{{shard}}.hdf5", shard=CH4_SHARDS)
 
 
 def ch4_train_data(kind):
@@ -139,11 +152,7 @@ CH4_FIGURE_RANDOMISATION = CH4["variants"][CH4_FIGURE_VARIANT]["randomisation"]
 
 # Run times of every job, gathered into the report.
 CH4_BENCHMARKS = (
-    [
-        f"{BENCH}/ch4_generate/{r}-{k}-shard{s}.tsv"
-        for r, k in ch4_datasets(config)
-        for s in CH4_SHARDS
-    ]
+    [f"{BENCH}/ch4_generate/{r}-{k}-shard{s}.tsv" for r, k in ch4_datasets(config) for s in CH4_SHARDS]
     + ch4_runs(f"{BENCH}/ch4_train/{{variant}}-seed{{seed}}.tsv")
     + ch4_runs(f"{BENCH}/ch4_evaluate/{{variant}}-seed{{seed}}.tsv")
     + [f"{BENCH}/ch4_expert_trace/{CH4_FIGURE_RANDOMISATION}.tsv"]
@@ -203,13 +212,13 @@ CH5_SCALING_EVALS = expand(
     demos=SCALING["demonstrations"],
     seed=SEEDS,
 )
-CH5_SCALING_OUTPUTS = [f"{RESULTS}/ch5/fig_5_scaling.{ext}" for ext in ("png", "pdf")] + [
-    f"{RESULTS}/ch5/scaling.csv"
-]
+CH5_SCALING_OUTPUTS = [f"{RESULTS}/ch5/fig_5_scaling.{ext}" for ext in ("png", "pdf")] + [f"{RESULTS}/ch5/scaling.csv"]
 
 
 def ch5_scaling_spec_json(wildcards):
     return json.dumps(ch5_scaling_spec(config, wildcards.arch, int(wildcards.demos)), sort_keys=True)
+
+
 CH5_TUNE_SUMMARIES = expand(f"{RESULTS}/ch5/{{arch}}/tune/summary.json", arch=CH5_TUNED)
 CH5_BENCHMARKS = (
     expand(f"{BENCH}/ch5_generate/shard{{shard}}.tsv", shard=range(CH5["data"]["shards"]))

@@ -95,7 +95,7 @@ $defs:
   ch5_part:
     description: >
       One part of a chapter-5 architecture: its type alone, or the type with parameters
-      (see reap.models.ch5.builder for every parameter and its default).
+      (see reap.ch5.models.builder for every parameter and its default).
     oneOf:
       - type: string
       - type: object
@@ -198,8 +198,8 @@ $defs:
 
   ch6_approach:
     description: >
-      Overrides of one Table 6.2 approach (checked by reap.models.ch6 and
-      reap.train.ch6_spec before any job runs).
+      Overrides of one Table 6.2 approach (checked by reap.ch6.models and
+      reap.ch6.spec before any job runs).
     type: object
     additionalProperties: false
     properties:

@@ -1,0 +1,104 @@
+"""Epoch loops for the two kinds of stage: VAE (stages 1-2) and joint BC (stage 3).
+
+Which parameters a stage may change is decided here, by what each optimiser holds:
+the VAE stages optimise encoder + decoder (the head never sees a gradient), the joint
+stage optimises encoder + head with L_BC only, so the BC gradient reaches the encoder
+while the decoder stays as stage 2 left it.
+
+Batch order comes from a seeded ``torch.Generator`` per stage and the reparameterisation
+noise from another, so a run is a pure function of (data, spec, seed) on the CPU.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch.utils.data import BatchSampler, DataLoader, RandomSampler, SequentialSampler, TensorDataset
+
+from reap.ch4.models.conv_vae import vae_loss
+from reap.ch4.models.vae_bc import VAEBC, bc_loss
+from reap.core.seeding import make_generator
+
+
+def make_loader(tensors: tuple[torch.Tensor, ...], batch_size: int, generator: torch.Generator | None):
+    """Shuffled mini-batches (sequential when generator is None) drawn as whole index lists.
+
+    Indexing the in-memory tensors once per batch (``batch_size=None`` with a BatchSampler)
+    avoids per-sample collation, which dominates the time of a model this small.
+    """
+    ds = TensorDataset(*tensors)
+    base = RandomSampler(ds, generator=generator) if generator is not None else SequentialSampler(ds)
+    return DataLoader(ds, sampler=BatchSampler(base, batch_size, drop_last=False), batch_size=None)
+
+
+def vae_parameters(model: VAEBC) -> list[torch.nn.Parameter]:
+    return list(model.encoder.parameters()) + list(model.decoder.parameters())
+
+
+def bc_parameters(model: VAEBC) -> list[torch.nn.Parameter]:
+    return list(model.encoder.parameters()) + list(model.head.parameters())
+
+
+def train_vae_epoch(
+    model: VAEBC, loader, optimizer, kl_weight: float, noise: torch.Generator, progress=None
+) -> dict[str, float]:
+    """One pass minimising L_VAE; returns sample-weighted mean loss, reconstruction and KL."""
+    model.train()
+    totals = np.zeros(3)
+    n = 0
+    for (x,) in loader:
+        recon, mu, logvar = model.forward_vae(x, noise)
+        loss, rec, kl = vae_loss(x, recon, mu, logvar, kl_weight)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        b = x.shape[0]
+        totals += b * np.array([loss.item(), rec.item(), kl.item()])
+        n += b
+        if progress is not None:
+            progress.update(1)
+            progress.set_postfix(loss=f"{loss.item():.4g}", refresh=False)
+    loss, rec, kl = totals / max(n, 1)
+    return {"loss": float(loss), "recon": float(rec), "kl": float(kl), "samples": n}
+
+
+def train_bc_epoch(model: VAEBC, loader, optimizer, progress=None) -> dict[str, float]:
+    """One pass minimising L_BC through encoder mean and head."""
+    model.train()
+    total, n = 0.0, 0
+    for x, a in loader:
+        loss = bc_loss(model(x), a)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        b = x.shape[0]
+        total += b * loss.item()
+        n += b
+        if progress is not None:
+            progress.update(1)
+            progress.set_postfix(loss=f"{loss.item():.4g}", refresh=False)
+    return {"loss": total / max(n, 1), "samples": n}
+
+
+@torch.no_grad()
+def eval_vae(model: VAEBC, images: torch.Tensor, kl_weight: float, seed: int, batch_size: int = 512) -> float:
+    """L_VAE on held-out images, with the same noise every call so epochs are comparable."""
+    model.eval()
+    noise = make_generator(seed, 0xE7A1)
+    total, n = 0.0, 0
+    for (x,) in make_loader((images,), batch_size, None):
+        recon, mu, logvar = model.forward_vae(x, noise)
+        total += x.shape[0] * vae_loss(x, recon, mu, logvar, kl_weight)[0].item()
+        n += x.shape[0]
+    return total / max(n, 1)
+
+
+@torch.no_grad()
+def eval_bc(model: VAEBC, images: torch.Tensor, actions: torch.Tensor, batch_size: int = 512) -> float:
+    """L_BC (normalised actions) on held-out data."""
+    model.eval()
+    total, n = 0.0, 0
+    for x, a in make_loader((images, actions), batch_size, None):
+        total += x.shape[0] * bc_loss(model(x), a).item()
+        n += x.shape[0]
+    return total / max(n, 1)

@@ -1,0 +1,1 @@
+"""Chapter 4's networks: the convolutional VAE, the MLP head and the VAE-BC policy."""

@@ -1,0 +1,222 @@
+"""Diffusion Policy head (Chi et al. 2023): a FiLM-conditioned 1-D U-Net denoising action chunks.
+
+The network follows diffusion_policy's ``ConditionalUnet1D`` at a small size: residual
+Conv1d-GroupNorm-Mish blocks whose features are modulated per channel (FiLM: scale and
+bias) by the diffusion-step embedding concatenated with the observation features, a
+stride-2 down path, two middle blocks, and an up path with skip connections.  The noise
+schedule and the reverse step come from ``diffusers.DDPMScheduler`` with diffusion
+policy's settings (squared-cosine betas, epsilon prediction, fixed-small variance).
+
+Observation features are the last two frames' embeddings, each first projected by one
+shared linear layer to ``obs_feature_dim`` (the role ResNet18's 512-D output plays in the
+original), because conditioning every FiLM layer on 2 x 2,940 raw values would make the
+network several times larger than the CPU budget allows.  ``obs_feature_dim: null``
+conditions on the raw embeddings instead.
+
+Actions are z-score normalised rather than scaled to [-1, 1], so the scheduler's x0
+clipping uses ``clip_sample_range`` (in standard deviations) instead of 1.
+
+Sampling.  ``sampler: ddim`` (the default) runs the reverse process with
+``diffusers.DDIMScheduler`` (eta 0) on the same trained noise schedule, as
+diffusion_policy's real-robot configurations do: with 16 of 100 steps, DDPM's stochastic
+reverse steps (``sampler: ddpm``) are too coarse and leave noisy chunks, while DDIM is
+built to skip steps.  Training is the same either way (epsilon prediction).
+
+Training draws timesteps and noise from torch's global generator (seeded by the training
+run); inference draws only from the ``generator`` it is given, so it is deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from reap.ch5.models.heads.base import ActionHead
+
+
+class SinusoidalPosEmb(nn.Module):
+    def __init__(self, dim: int):
+        super().__init__()
+        self.dim = dim
+
+    def forward(self, t: torch.Tensor) -> torch.Tensor:
+        half = self.dim // 2
+        freq = torch.exp(torch.arange(half, device=t.device) * (-math.log(10000.0) / (half - 1)))
+        arg = t.float()[:, None] * freq[None, :]
+        return torch.cat([arg.sin(), arg.cos()], dim=-1)
+
+
+class Conv1dBlock(nn.Sequential):
+    def __init__(self, c_in: int, c_out: int, kernel_size: int, n_groups: int = 8):
+        super().__init__(
+            nn.Conv1d(c_in, c_out, kernel_size, padding=kernel_size // 2), nn.GroupNorm(n_groups, c_out), nn.Mish()
+        )
+
+
+class ConditionalResidualBlock1D(nn.Module):
+    """Two conv blocks; between them the features are FiLM-modulated: scale * h + bias."""
+
+    def __init__(self, c_in: int, c_out: int, cond_dim: int, kernel_size: int = 5, n_groups: int = 8):
+        super().__init__()
+        self.block1 = Conv1dBlock(c_in, c_out, kernel_size, n_groups)
+        self.block2 = Conv1dBlock(c_out, c_out, kernel_size, n_groups)
+        self.film = nn.Sequential(nn.Mish(), nn.Linear(cond_dim, 2 * c_out))
+        self.residual = nn.Conv1d(c_in, c_out, 1) if c_in != c_out else nn.Identity()
+        self.c_out = c_out
+
+    def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        h = self.block1(x)
+        scale, bias = self.film(cond).view(-1, 2, self.c_out, 1).unbind(1)
+        h = self.block2(scale * h + bias)
+        return h + self.residual(x)
+
+
+class ConditionalUnet1D(nn.Module):
+    """sample (B, T, A), timestep (B,) and global_cond (B, G) -> predicted noise (B, T, A)."""
+
+    def __init__(
+        self,
+        input_dim: int,
+        global_cond_dim: int,
+        step_embed_dim: int = 64,
+        down_dims=(64, 128, 256),
+        kernel_size: int = 5,
+        n_groups: int = 8,
+    ):
+        super().__init__()
+        dims = [input_dim] + [int(d) for d in down_dims]
+        self.step_encoder = nn.Sequential(
+            SinusoidalPosEmb(step_embed_dim),
+            nn.Linear(step_embed_dim, 4 * step_embed_dim),
+            nn.Mish(),
+            nn.Linear(4 * step_embed_dim, step_embed_dim),
+        )
+        cond = step_embed_dim + global_cond_dim
+        in_out = list(zip(dims[:-1], dims[1:]))
+        blk = lambda a, b: ConditionalResidualBlock1D(a, b, cond, kernel_size, n_groups)  # noqa: E731
+        self.down = nn.ModuleList()
+        for i, (a, b) in enumerate(in_out):
+            last = i == len(in_out) - 1
+            self.down.append(nn.ModuleList([blk(a, b), blk(b, b), nn.Identity() if last else nn.Conv1d(b, b, 3, 2, 1)]))
+        self.mid = nn.ModuleList([blk(dims[-1], dims[-1]), blk(dims[-1], dims[-1])])
+        self.up = nn.ModuleList()
+        for i, (a, b) in enumerate(reversed(in_out[1:])):
+            last = i == len(in_out) - 1
+            self.up.append(
+                nn.ModuleList([blk(2 * b, a), blk(a, a), nn.Identity() if last else nn.ConvTranspose1d(a, a, 4, 2, 1)])
+            )
+        self.final = nn.Sequential(
+            Conv1dBlock(dims[1], dims[1], kernel_size, n_groups), nn.Conv1d(dims[1], input_dim, 1)
+        )
+        self.n_down = len(in_out) - 1
+
+    def forward(self, sample, timestep, global_cond):
+        x = sample.transpose(1, 2)
+        if not torch.is_tensor(timestep) or timestep.ndim == 0:
+            timestep = torch.as_tensor(timestep, device=x.device).reshape(1)
+        cond = torch.cat([self.step_encoder(timestep.expand(x.shape[0])), global_cond], dim=-1)
+        skips = []
+        for res1, res2, down in self.down:
+            x = res2(res1(x, cond), cond)
+            skips.append(x)
+            x = down(x)
+        for m in self.mid:
+            x = m(x, cond)
+        for res1, res2, up in self.up:
+            x = torch.cat([x, skips.pop()], dim=1)
+            x = up(res2(res1(x, cond), cond))
+        return self.final(x).transpose(1, 2)
+
+
+SAMPLERS = ("ddim", "ddpm")
+
+
+def make_scheduler(
+    num_train_timesteps: int, beta_schedule: str, clip_sample_range: float | None, sampler: str = "ddpm"
+):
+    """The noise schedule (DDPM, for training) or the reverse-process sampler of that schedule."""
+    from diffusers import DDIMScheduler, DDPMScheduler
+
+    common = dict(
+        num_train_timesteps=int(num_train_timesteps),
+        beta_schedule=beta_schedule,
+        prediction_type="epsilon",
+        clip_sample=clip_sample_range is not None,
+        clip_sample_range=float(clip_sample_range or 1.0),
+    )
+    if sampler == "ddpm":
+        return DDPMScheduler(variance_type="fixed_small", **common)
+    if sampler == "ddim":
+        return DDIMScheduler(set_alpha_to_one=True, steps_offset=0, **common)
+    raise ValueError(f"diffusion sampler must be one of {SAMPLERS}, got {sampler!r}")
+
+
+class DiffusionHead(ActionHead):
+    def __init__(
+        self,
+        in_dim: int,
+        action_dim: int = 5,
+        obs_horizon: int = 2,
+        pred_horizon: int = 16,
+        action_steps: int = 8,
+        num_train_timesteps: int = 100,
+        num_inference_steps: int | None = None,
+        obs_feature_dim: int | None = 256,
+        down_dims=(64, 128, 256),
+        step_embed_dim: int = 64,
+        kernel_size: int = 5,
+        n_groups: int = 8,
+        beta_schedule: str = "squaredcos_cap_v2",
+        clip_sample_range: float | None = 4.0,
+        sampler: str = "ddim",
+    ):
+        super().__init__()
+        n_down = len(down_dims) - 1
+        if pred_horizon % (2**n_down):
+            raise ValueError(f"pred_horizon {pred_horizon} must be divisible by 2^{n_down}")
+        if obs_horizon - 1 + action_steps > pred_horizon:
+            raise ValueError("executed actions run past the predicted horizon")
+        self.obs_horizon, self.action_horizon = int(obs_horizon), int(pred_horizon)
+        self.exec_horizon, self.action_dim = int(action_steps), int(action_dim)
+        self.num_train_timesteps = int(num_train_timesteps)
+        self.num_inference_steps = int(num_inference_steps or num_train_timesteps)
+        self.obs_proj = nn.Linear(in_dim, obs_feature_dim) if obs_feature_dim else nn.Identity()
+        feat = int(obs_feature_dim or in_dim)
+        self.unet = ConditionalUnet1D(
+            self.action_dim, feat * self.obs_horizon, step_embed_dim, down_dims, kernel_size, n_groups
+        )
+        self.scheduler = make_scheduler(num_train_timesteps, beta_schedule, clip_sample_range)
+        self.sampler_name = str(sampler)
+        self.sampler = make_scheduler(num_train_timesteps, beta_schedule, clip_sample_range, self.sampler_name)
+
+    def _cond(self, emb):
+        if emb.shape[1] != self.obs_horizon:
+            raise ValueError(f"diffusion head needs {self.obs_horizon} frames, got {emb.shape[1]}")
+        return self.obs_proj(emb).flatten(1)
+
+    def loss(self, emb, actions):
+        cond = self._cond(emb)
+        noise = torch.randn_like(actions)
+        t = torch.randint(0, self.num_train_timesteps, (actions.shape[0],), device=actions.device)
+        noisy = self.scheduler.add_noise(actions, noise, t)
+        mse = F.mse_loss(self.unet(noisy, t, cond), noise)
+        return mse, {"dp_noise_mse": mse.detach()}
+
+    def sample_chunk(self, emb, generator=None) -> torch.Tensor:
+        """The whole denoised chunk (B, pred_horizon, A), by the sampler's reverse process."""
+        cond = self._cond(emb)
+        x = torch.randn((emb.shape[0], self.action_horizon, self.action_dim), generator=generator, dtype=emb.dtype).to(
+            emb.device
+        )
+        self.sampler.set_timesteps(self.num_inference_steps)
+        for t in self.sampler.timesteps:
+            eps = self.unet(x, t.to(emb.device), cond)
+            x = self.sampler.step(eps, t, x, generator=generator).prev_sample
+        return x
+
+    def predict(self, emb, generator=None):
+        start = self.obs_horizon - 1  # the current frame's action
+        return self.sample_chunk(emb, generator)[:, start : start + self.exec_horizon]

@@ -1,0 +1,204 @@
+"""`reap ch6-*`: chapter 6 (one-shot visual servoing on the simulated gantry, Table 6.2, Figs 6.8-6.10).
+
+Every subcommand ends with one summary line on stderr, so a Snakemake log shows at a
+glance what a job did.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+from reap.core.cli import add_tune_arguments, run_tune, say
+
+
+def _ch6_spiral(args) -> None:
+    from reap.ch6.data import generate_spiral_shard
+
+    s = generate_spiral_shard(args.out, args.seed, args.indices, args.pairs)
+    say(
+        f"ch6-spiral: spirals {s['spirals']} of seed {args.seed}, {s['samples']} pairs, "
+        f"{s['seconds_per_spiral']:.1f} s per spiral ({s['pairs_per_second']:.0f} pairs/s) -> {args.out}"
+    )
+
+
+def _ch6_expert_demo(args) -> None:
+    from reap.ch6.data import save_expert_demo
+    from reap.ch6.expert import record_expert_demo
+
+    t0 = time.perf_counter()
+    demo = record_expert_demo(args.seed, n_mushrooms=args.n_mushrooms)
+    save_expert_demo(args.out, demo)
+    seg = demo["segment"]
+    say(
+        f"ch6-expert-demo: seed {args.seed}, {demo['n_mushrooms']} mushrooms, {demo['servo_steps']} servo steps, "
+        f"manipulation cut at step {seg.cut_index} ({len(seg.actions)} steps), "
+        f"{'succeeded' if demo['success'] else 'FAILED'}, {time.perf_counter() - t0:.1f} s -> {args.out}"
+    )
+
+
+def _ch6_detection_data(args) -> None:
+    from reap.ch6.data import write_detection_dataset
+
+    t0 = time.perf_counter()
+    s = write_detection_dataset(args.out, args.seed, args.images)
+    say(
+        f"ch6-detection-data: {s['n_images']} images, {s['n_boxes']} boxes (seed {args.seed}), "
+        f"{time.perf_counter() - t0:.1f} s -> {args.out}"
+    )
+
+
+def _spec(args) -> dict:
+    from reap.ch6.tune import apply_ch6_params
+    from reap.core.tune.stage import load_tuned
+
+    return apply_ch6_params(json.loads(args.spec), load_tuned(args.tuned))
+
+
+def _ch6_train(args) -> None:
+    from reap.ch6.train import train_ch6_variant
+
+    m = train_ch6_variant(args.variant, _spec(args), args.data, args.seed, args.out_dir)
+    say(
+        f"ch6-train {args.variant} seed {args.seed}: val error {m['val_tp_error_mm']:.2f} mm (best "
+        f"{m['best_val_tp_error_mm']:.2f}) after {len(m['epochs'])} epoch(s), {m['data']['n_train_windows']} "
+        f"windows, {m['parameters']['total']:,} parameters, {m['timing']['total_seconds']:.1f} s -> {m['model_path']}"
+    )
+
+
+def _ch6_train_detector(args) -> None:
+    from reap.ch6.train_detector import train_ch6_detector
+
+    m = train_ch6_detector(json.loads(args.spec), args.data, args.seed, args.out_dir)
+    v = m["val"]
+    say(
+        f"ch6-train-detector seed {args.seed}: held-out AP@0.5 {v['ap50']:.3f}, precision {v['precision']:.3f}, "
+        f"recall {v['recall']:.3f} on {m['data']['n_val_images']} images, {m['parameters']['total']:,} parameters, "
+        f"{m['timing']['total_seconds']:.1f} s -> {m['model_path']}"
+    )
+
+
+def _ch6_tune(args) -> None:
+    from reap.ch6.tune import tune_ch6_variant
+
+    run_tune(args, tune_ch6_variant, "ch6-tune", digits=3, data_paths=args.data)
+
+
+def _ch6_evaluate(args) -> None:
+    from reap.ch6.evaluate import evaluate_ch6
+
+    r = evaluate_ch6(
+        args.variant,
+        args.model,
+        args.demo,
+        args.trials,
+        args.eval_seed,
+        args.seed,
+        args.out,
+        args.trace,
+        args.offline,
+        args.embeddings,
+        max_servo_seconds=args.max_servo_seconds,
+        threads=args.threads,
+    )
+    per = ", ".join(f"{k}: {v['successes']}/{v['trials']}" for k, v in r["per_cluster_size"].items() if v["trials"])
+    causes = ", ".join(f"{k} {v}" for k, v in r["causes"].items())
+    say(
+        f"ch6-evaluate {args.variant} seed {args.seed}: success {r['success_rate']:.2f} over {r['trials']} trials "
+        f"(per cluster size {per}; failures {causes}), batch-1 inference {r['inference_ms_batch1']:.1f} ms, "
+        f"{r['wall_seconds']:.1f} s -> {args.out}"
+    )
+
+
+def _ch6_table(args) -> None:
+    from reap.ch6.analysis import make_table
+
+    rows, _ = make_table(args.evals, args.out_csv, args.out_md, args.out_causes)
+    shown = ", ".join(f"{r['approach']} {r['success_mean']:.2f}" for r in rows)
+    say(f"ch6-table: {len(rows)} approaches from {len(args.evals)} eval files ({shown}) -> {args.out_md}")
+
+
+def _ch6_figures(args) -> None:
+    from reap.ch6.analysis import make_figures
+
+    paths = make_figures(args.offline, args.agent_trace, args.embeddings, args.out_dir, agent=args.agent)
+    say(f"ch6-figures: wrote {len(paths)} files -> {args.out_dir}")
+
+
+def register(sub) -> None:
+    """Add the chapter-6 subcommands to the `reap` parser."""
+    p = sub.add_parser("ch6-spiral", help="conical-spiral training pairs (§6.3), one HDF5 shard")
+    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--indices", type=int, nargs="+", required=True, help="spiral indices of this shard")
+    p.add_argument("--pairs", type=int, required=True, help="pairs per spiral (thesis: ~981)")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_ch6_spiral)
+
+    p = sub.add_parser("ch6-expert-demo", help="the single expert demonstration (servo, grasp, twist, lift)")
+    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--n-mushrooms", type=int, default=None, help="cluster size (default: drawn, 2-5)")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_ch6_expert_demo)
+
+    p = sub.add_parser("ch6-detection-data", help="labelled images for yolo-vs's detector (thesis: 200)")
+    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--images", type=int, required=True)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_ch6_detection_data)
+
+    p = sub.add_parser("ch6-train", help="train vq-rec, vq-norec or cnn-c2f (one seed) on spiral shards")
+    p.add_argument("--variant", required=True, choices=["vq-rec", "vq-norec", "cnn-c2f"])
+    p.add_argument("--spec", required=True, help='{"model": {...}, "loss": {...}, "train": {...}, "augment": {...}}')
+    p.add_argument("--data", nargs="+", required=True, help="spiral shards")
+    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--out-dir", required=True)
+    p.add_argument("--tuned", default=None, help="tuned.yaml whose best parameters override the spec")
+    p.set_defaults(func=_ch6_train)
+
+    p = sub.add_parser("ch6-train-detector", help="train yolo-vs's detector on a detection set")
+    p.add_argument("--spec", required=True, help='{"model": {"detector": {...}}, "train": {...}, "augment": {...}}')
+    p.add_argument("--data", required=True, help="detection set (ch6-detection-data)")
+    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--out-dir", required=True)
+    p.set_defaults(func=_ch6_train_detector)
+
+    p = sub.add_parser("ch6-tune", help="Optuna study of one learned variant (val_tp_error_mm); writes tuned.yaml")
+    add_tune_arguments(
+        p,
+        variants=["vq-rec", "vq-norec", "cnn-c2f"],
+        spec_help="the variant's spec, as JSON",
+        space_help="search space, JSON (train.lr, loss.beta, loss.lambda_rec, ...)",
+        tune_help="n_trials, seed, pruner, storage, results_dir, as JSON",
+    )
+    p.add_argument("--data", nargs="+", required=True)
+    p.set_defaults(func=_ch6_tune)
+
+    p = sub.add_parser("ch6-evaluate", help="servo + replay on the shared trials; Figs 6.8-6.10 inputs")
+    p.add_argument("--variant", required=True, choices=["yolo-vs", "cnn-c2f", "vq-norec", "vq-rec"])
+    p.add_argument("--model", required=True, help="model.pt (ch6-train or ch6-train-detector)")
+    p.add_argument("--demo", required=True, help="expert demo (ch6-expert-demo): its manipulation is replayed")
+    p.add_argument("--trials", type=int, required=True, help="thesis: 50")
+    p.add_argument("--eval-seed", type=int, required=True, help="the same for every approach and seed")
+    p.add_argument("--seed", type=int, required=True, help="training seed of the model")
+    p.add_argument("--out", required=True, help="eval.json")
+    p.add_argument("--trace", required=True, help="trace.npz: rollout from the demo's start (Fig 6.9)")
+    p.add_argument("--offline", required=True, help="offline.npz: predictions on the demo (Fig 6.8)")
+    p.add_argument("--embeddings", required=True, help="embeddings.npz of the demo's frames (Fig 6.10)")
+    p.add_argument("--max-servo-seconds", type=float, default=30.0)
+    p.add_argument("--threads", type=int, default=1, help="torch threads (latency is reported for this)")
+    p.set_defaults(func=_ch6_evaluate)
+
+    p = sub.add_parser("ch6-table", help="Table 6.2 and the failure-cause table from eval.json files")
+    p.add_argument("--evals", nargs="+", required=True)
+    p.add_argument("--out-csv", required=True)
+    p.add_argument("--out-md", required=True)
+    p.add_argument("--out-causes", default=None, help="failure causes as CSV")
+    p.set_defaults(func=_ch6_table)
+
+    p = sub.add_parser("ch6-figures", help="Figs 6.8, 6.9, 6.10 as fig_6_{8,9,10}.{png,pdf}")
+    p.add_argument("--offline", nargs="+", required=True, help="offline.npz of each IL approach (Fig 6.8)")
+    p.add_argument("--agent-trace", required=True, help="trace.npz of the Fig 6.9 agent")
+    p.add_argument("--agent", default="vq-rec", help="label of that agent")
+    p.add_argument("--embeddings", nargs="+", required=True, help="embeddings.npz of each IL approach (Fig 6.10)")
+    p.add_argument("--out-dir", required=True)
+    p.set_defaults(func=_ch6_figures)

@@ -1,0 +1,281 @@
+"""Chapter-6 evaluation: every approach on the same trials, plus the inputs of Figs 6.8-6.10.
+
+Trials come from reap.ch6.servoing.evaluation_trials(eval_seed): trial i is a
+cluster of 2 + (i mod 4) mushrooms drawn from episode_rng(eval_seed, i), the same for
+every approach and seed, so the rows of Table 6.2 are paired.  Each trial servos with
+the model's predictor under Eq. 6.4 (delta = 1 mm) and then replays the expert's
+manipulation segment; success = the target is still held after the lift.  A failed
+trial's cause ("xy", "z", "other") is read from the true grasp-point error when
+servoing ended (classify_failure).
+
+Outputs:
+  eval.json        documented in `evaluate_ch6`.
+  trace.npz        Fig 6.9: the agent rolled out from the expert demonstration's start
+                   (same cluster, drift and light), beside the expert's own track.
+  offline.npz      Fig 6.8: the model's predictions on the expert demonstration's frames,
+                   offline (each step sees the demo's last 5 frames), with the truth.
+  embeddings.npz   Fig 6.10: what the target-position decoder reads for every frame of
+                   the expert demonstration, with its step index (empty for yolo-vs).
+One MLflow run (job "eval").
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from reap.ch6.data import load_expert_demo
+from reap.ch6.env import GantryPickEnv
+from reap.ch6.expert import expert_demo_rng
+from reap.ch6.models import count_parameters, load_model
+from reap.ch6.predictors import make_predictor
+from reap.ch6.servoing import CAUSES, CLUSTER_SIZES, HISTORY, MAX_SERVO_SECONDS, run_trials, servo_rollout
+from reap.core.io import write_json_atomic, write_trace_atomic
+from reap.core.seeding import seed_everything
+from reap.core.tracking import maybe_tracked_run
+
+
+def _windows(n: int, history: int) -> np.ndarray:
+    """(n, history) indices of the last `history` steps at each step, padded with step 0."""
+    k = np.arange(history)[None, :] - (history - 1)
+    return np.maximum(np.arange(n)[:, None] + k, 0)
+
+
+def offline_predictions(predictor, demo: dict, history: int = HISTORY, variant: str = "") -> dict:
+    """Fig 6.8's input: the predictor on every frame of the demo, fed the demo's own history."""
+    rgb, z = demo["obs"]["rgb"], demo["obs"]["z"]
+    if hasattr(predictor, "reset"):
+        predictor.reset()
+    idx = _windows(len(rgb), history)
+    pred = np.stack([np.asarray(predictor(rgb[w], z[w]), np.float64) for w in idx]) if len(rgb) else np.zeros((0, 3))
+    return {
+        "t": np.arange(len(rgb)) / float(demo["control_hz"]),
+        "step": np.arange(len(rgb)),
+        "prediction": pred,
+        "target_rel": np.asarray(demo["targets"], np.float64),
+        "phase": np.asarray(demo["phase"]).astype(str),
+        "servo_steps": np.array(int(demo["servo_steps"])),
+        "z": np.asarray(z, np.float64),
+        "variant": np.array(variant),
+    }
+
+
+def demo_embeddings(model, demo: dict, variant: str) -> dict:
+    frames = demo["obs"]["rgb"]
+    emb = model.embed(frames).astype(np.float32) if hasattr(model, "embed_frames") else np.zeros((0, 0), np.float32)
+    return {
+        "embeddings": emb,
+        "step": np.arange(len(emb), dtype=np.int64),
+        "phase": np.asarray(demo["phase"][: len(emb)]).astype(str),
+        "variant": np.array(variant),
+    }
+
+
+def _flat_trace(result: dict, demo: dict) -> dict:
+    tr = result["trace"]
+    out = {
+        "t": tr["t"],
+        "tcp": tr["tcp"],
+        "yaw": tr["yaw"],
+        "prediction": tr["prediction"],
+        "target_rel": tr["target_rel"],
+        "success": np.array(bool(result["success"])),
+        "stopped": np.array(bool(result["stopped"])),
+        "xy_error": np.array(result["xy_error"]),
+        "z_error": np.array(result["z_error"]),
+    }
+    out.update({f"replay_{k}": np.asarray(v) for k, v in tr["replay"].items()})
+    n = len(demo["actions"])
+    out.update(
+        {
+            "expert_t": np.arange(n + 1) / float(demo["control_hz"]),
+            "expert_tcp": np.asarray(demo["tcp"]),
+            "expert_yaw": np.asarray(demo["yaw"]),
+            "expert_success": np.array(bool(demo["success"])),
+            "expert_servo_steps": np.array(int(demo["servo_steps"])),
+            "expert_target_rel": np.asarray(demo["targets"], np.float64),
+        }
+    )
+    return out
+
+
+def latency_ms(predictor, repeats: int = 20, warmup: int = 3, history: int = HISTORY) -> float:
+    """Median wall time of one predictor call at batch 1 (a 5-frame history of random images)."""
+    g = np.random.default_rng(0)
+    images = g.integers(0, 256, size=(history, 56, 84, 3), dtype=np.uint8)
+    z = np.full(history, 0.08, np.float32)
+    for _ in range(warmup):
+        predictor(images, z)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        predictor(images, z)
+        times.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(times)
+
+
+def _trial_record(r: dict) -> dict:
+    return {
+        "index": int(r["index"]),
+        "n_mushrooms": int(r["n_mushrooms"]),
+        "success": bool(r["success"]),
+        "stopped": bool(r["stopped"]),
+        "servo_steps": int(r["servo_steps"]),
+        "servo_seconds": float(r["servo_seconds"]),
+        "xy_error": float(r["xy_error"]),
+        "z_error": float(r["z_error"]),
+        "cause": r["cause"],
+        "outrooted": bool(r["outrooted"]),
+    }
+
+
+def _breakdowns(results: list[dict]) -> tuple[dict, dict]:
+    per_size = {}
+    for n in CLUSTER_SIZES:
+        hits = [int(r["success"]) for r in results if r["n_mushrooms"] == n]
+        per_size[str(n)] = {
+            "trials": len(hits),
+            "successes": int(sum(hits)),
+            "success_rate": float(np.mean(hits)) if hits else None,
+        }
+    causes = {c: sum(1 for r in results if r["cause"] == c) for c in CAUSES}
+    return per_size, causes
+
+
+def _detector_metrics(model_path) -> dict | None:
+    path = Path(model_path).with_name("train_metrics.json")
+    if not path.is_file():
+        return None
+    return json.loads(path.read_text()).get("val")
+
+
+def evaluate_ch6(
+    variant: str,
+    model_path,
+    demo_path,
+    trials: int,
+    eval_seed: int,
+    seed: int,
+    out_json,
+    trace_path,
+    offline_path,
+    embeddings_path,
+    *,
+    max_servo_seconds: float = MAX_SERVO_SECONDS,
+    threads: int = 1,
+    latency_repeats: int = 20,
+    track: bool = True,
+    job: str = "eval",
+) -> dict:
+    """Roll `trials` shared trials; write eval.json, trace.npz, offline.npz, embeddings.npz.
+
+    eval.json: chapter, variant, seed, model, demo, eval_seed, trials, max_servo_seconds,
+    successes (0/1 per trial), cluster_sizes, causes_per_trial (null for a success),
+    trial_results (index, n_mushrooms, success, stopped, servo_steps, servo_seconds,
+    xy_error, z_error [m, true, when servoing ended; z > 0: too high], cause, outrooted),
+    success_rate, per_cluster_size {n: trials, successes, success_rate}, causes
+    {xy, z, other}, stopped (trials the 1 mm rule ended), mean_abs_xy_error_mm,
+    mean_abs_z_error_mm, inference_ms_batch1 (median predictor call), act_ms_mean,
+    parameters, detector (yolo-vs: held-out AP@0.5, precision, recall), demo_rollout
+    (success, stopped, xy/z error of the Fig 6.9 rollout), threads, wall_seconds.
+    """
+    wall0 = time.perf_counter()
+    seed_everything(seed, torch_threads=threads)
+    model = load_model(model_path)
+    predictor = make_predictor(model)
+    demo = load_expert_demo(demo_path)
+    segment = demo["segment"]
+    params = {
+        "model": str(model_path),
+        "demo": str(demo_path),
+        "trials": int(trials),
+        "eval_seed": int(eval_seed),
+        "max_servo_seconds": float(max_servo_seconds),
+        "threads": int(threads),
+        "spec": model.spec,
+    }
+    env = GantryPickEnv()
+    results, act_ms = [], []
+    try:
+        with maybe_tracked_run(track, chapter="ch6", variant=variant, seed=int(seed), job=job, params=params) as run:
+            run.set_tags({"ch6_kind": model.spec["kind"]})
+            for i in tqdm(
+                range(int(trials)), desc=f"eval {variant} s{seed}", unit="trial", file=sys.stderr, mininterval=1.0
+            ):
+                out = run_trials(
+                    predictor, segment, eval_seed, trials, env=env, indices=[i], max_servo_seconds=max_servo_seconds
+                )["results"][0]
+                act_ms.extend((np.asarray(out["act_seconds"]) * 1e3).tolist())
+                results.append(_trial_record(out))
+            demo_run = servo_rollout(
+                predictor,
+                env,
+                expert_demo_rng(demo["seed"]),
+                segment=segment,
+                n_mushrooms=demo["n_mushrooms"],
+                max_servo_seconds=max_servo_seconds,
+            )
+            write_trace_atomic(trace_path, _flat_trace(demo_run, demo))
+            write_trace_atomic(offline_path, offline_predictions(predictor, demo, variant=variant))
+            write_trace_atomic(embeddings_path, demo_embeddings(model, demo, variant))
+            per_size, causes = _breakdowns(results)
+            successes = [int(r["success"]) for r in results]
+            result = {
+                "chapter": "ch6",
+                "variant": variant,
+                "seed": int(seed),
+                "model": str(model_path),
+                "demo": str(demo_path),
+                "eval_seed": int(eval_seed),
+                "trials": len(results),
+                "max_servo_seconds": float(max_servo_seconds),
+                "successes": successes,
+                "cluster_sizes": [r["n_mushrooms"] for r in results],
+                "causes_per_trial": [r["cause"] for r in results],
+                "trial_results": results,
+                "success_rate": float(np.mean(successes)) if successes else None,
+                "per_cluster_size": per_size,
+                "causes": causes,
+                "stopped": sum(r["stopped"] for r in results),
+                "mean_abs_xy_error_mm": float(np.mean([r["xy_error"] for r in results]) * 1e3) if results else None,
+                "mean_abs_z_error_mm": float(np.mean([abs(r["z_error"]) for r in results]) * 1e3) if results else None,
+                "inference_ms_batch1": float(latency_ms(predictor, repeats=int(latency_repeats))),
+                "act_ms_mean": float(np.mean(act_ms)) if act_ms else None,
+                "parameters": count_parameters(model),
+                "kind": model.spec["kind"],
+                "detector": _detector_metrics(model_path) if model.spec["kind"] == "detector" else None,
+                "demo_rollout": {
+                    "success": bool(demo_run["success"]),
+                    "stopped": bool(demo_run["stopped"]),
+                    "xy_error": float(demo_run["xy_error"]),
+                    "z_error": float(demo_run["z_error"]),
+                    "servo_steps": int(demo_run["servo_steps"]),
+                },
+                "threads": int(threads),
+                "torch_threads": torch.get_num_threads(),
+            }
+            result["wall_seconds"] = time.perf_counter() - wall0
+            write_json_atomic(out_json, result)
+            metrics = {
+                "success_rate": result["success_rate"] or 0.0,
+                "inference_ms_batch1": result["inference_ms_batch1"],
+                **{f"failures_{c}": float(v) for c, v in causes.items()},
+                **{
+                    f"success_rate_n{k}": v["success_rate"]
+                    for k, v in per_size.items()
+                    if v["success_rate"] is not None
+                },
+            }
+            run.log_metrics(metrics)
+            for path in (out_json, trace_path, offline_path, embeddings_path):
+                run.log_artifact(path)
+    finally:
+        env.close()
+    return result

@@ -1,0 +1,164 @@
+"""One builder for the four chapter-6 approaches, keyed by variant name, sizes from config.
+
+    vq-rec    Image Encoder -> VQ (EMA) -> LSTM Target Position Decoder, + Image Decoder
+    vq-norec  the same without the Image Decoder (lambda = 0, the decoder is not built)
+    cnn-c2f   the coarse-to-fine CNN regressor (Johns 2021), one frame (+ z)
+    yolo-vs   the grid detector behind the centring controller (reap.ch6.predictors)
+
+Spec (a plain dict; `resolve_spec` fills the defaults in and rejects unknown keys, and the
+resolved spec is what a checkpoint stores)::
+
+    name: vq-rec           kind: vq | cnn | detector
+    image_shape: [3, 56, 84]   history: 5   seed: 0
+    target_scale: 0.01 (m per output unit)   z_scale: 0.1 (m per input unit)
+    encoder: {channels: [20, 10], kernels: [5, 3], stride: 2}
+    vq: {codebook_size: 1024, code_dim: 10, decay: 0.99, beta: 0.25, eps: 1.0e-5, init: data,
+         restart_below: 0.05}                 # dead-code restart (reap.ch6.models.vq), 0 = off
+    decoder: {hidden: [1024, 1024]}           # the LSTM layers
+    reconstruction: true   lambda_rec: 1.0    image_decoder: {channels: [20, 3], kernels: [3, 5]}
+    cnn: {channels: [32, 64, 64, 64], kernel: 3, stride: 2, hidden: [256], use_z: true}
+    detector: {channels: [16, 32, 64, 64, 64], strides: [2, 2, 1, 1, 1], dilations: [1, 1, 1, 2, 2],
+               anchor: 16.0, conf_threshold: 0.25, nms_iou: 0.45, box_weight: 5.0}
+
+Only the blocks a kind uses are kept.  Checkpoint: torch.save dict (weights_only
+loadable) with format "reap.ch6_model", format_version, spec, state_dict, meta.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+
+from reap.ch6.env import IMAGE_HEIGHT, IMAGE_WIDTH
+from reap.ch6.models.detector import GridDetector
+from reap.ch6.models.servo import C2FServoNet, VQServoNet
+from reap.core import checkpoint
+from reap.core.checkpoint import atomic_torch_save
+from reap.core.mappings import deep_merge
+
+CHECKPOINT_FORMAT = "reap.ch6_model"
+CHECKPOINT_VERSION = 1
+
+COMMON = {"name": None, "kind": None, "image_shape": [3, IMAGE_HEIGHT, IMAGE_WIDTH], "seed": 0}
+BLOCKS = {
+    "encoder": {"channels": [20, 10], "kernels": [5, 3], "stride": 2},
+    "vq": {
+        "codebook_size": 1024,
+        "code_dim": 10,
+        "decay": 0.99,
+        "beta": 0.25,
+        "eps": 1e-5,
+        "init": "data",
+        "restart_below": 0.05,
+    },
+    "decoder": {"hidden": [1024, 1024]},
+    "image_decoder": {"channels": [20, 3], "kernels": [3, 5]},
+    "cnn": {"channels": [32, 64, 64, 64], "kernel": 3, "stride": 2, "hidden": [256], "use_z": True},
+    "detector": {
+        "channels": [16, 32, 64, 64, 64],
+        "strides": [2, 2, 1, 1, 1],
+        "dilations": [1, 1, 1, 2, 2],
+        "anchor": 16.0,
+        "conf_threshold": 0.25,
+        "nms_iou": 0.45,
+        "box_weight": 5.0,
+    },
+}
+KIND_KEYS = {
+    "vq": {
+        "history": 5,
+        "target_scale": 0.01,
+        "z_scale": 0.1,
+        "reconstruction": True,
+        "lambda_rec": 1.0,
+        "blocks": ("encoder", "vq", "decoder", "image_decoder"),
+    },
+    "cnn": {"history": 1, "target_scale": 0.01, "z_scale": 0.1, "blocks": ("cnn",)},
+    "detector": {"blocks": ("detector",)},
+}
+VARIANTS = {
+    "vq-rec": {"kind": "vq", "reconstruction": True},
+    "vq-norec": {"kind": "vq", "reconstruction": False, "lambda_rec": 0.0},
+    "cnn-c2f": {"kind": "cnn"},
+    "yolo-vs": {"kind": "detector"},
+}
+LEARNED_VARIANTS = ("vq-rec", "vq-norec", "cnn-c2f")  # trained on the spirals
+THESIS_ORDER = ("yolo-vs", "cnn-c2f", "vq-norec", "vq-rec")
+
+
+def _lists(v):
+    return [_lists(x) for x in v] if isinstance(v, (list, tuple)) else v
+
+
+def resolve_spec(spec: dict) -> dict:
+    """Every default filled in for the spec's kind; unknown keys are errors."""
+    spec = copy.deepcopy(dict(spec))
+    kind = spec.get("kind")
+    if kind not in KIND_KEYS:
+        raise ValueError(f"spec kind must be one of {sorted(KIND_KEYS)}, got {kind!r}")
+    keys = {k: v for k, v in KIND_KEYS[kind].items() if k != "blocks"}
+    blocks = KIND_KEYS[kind]["blocks"]
+    unknown = set(spec) - set(COMMON) - set(keys) - set(blocks)
+    if unknown:
+        raise ValueError(f"unknown keys for a {kind} spec: {sorted(unknown)}")
+    out = {**copy.deepcopy(COMMON), **copy.deepcopy(keys)}
+    for k in list(COMMON) + list(keys):
+        if k in spec:
+            out[k] = _lists(spec[k])
+    for block in blocks:
+        given = dict(spec.get(block) or {})
+        bad = set(given) - set(BLOCKS[block])
+        if bad:
+            raise ValueError(f"unknown {block} keys: {sorted(bad)}")
+        out[block] = {**copy.deepcopy(BLOCKS[block]), **{k: _lists(v) for k, v in given.items()}}
+    out["seed"] = int(out["seed"])
+    if kind == "vq" and not out["reconstruction"]:
+        if float(out["lambda_rec"]) != 0.0:
+            raise ValueError(f"{out['name']}: lambda_rec {out['lambda_rec']} without an image decoder")
+        out.pop("image_decoder")
+    if kind == "vq" and int(out["history"]) < 1:
+        raise ValueError("history must be at least 1")
+    return out
+
+
+def variant_spec(name: str, overrides: dict | None = None) -> dict:
+    """Resolved spec of a Table 6.2 approach with overrides merged in (deeply)."""
+    if name not in VARIANTS:
+        raise KeyError(f"unknown chapter-6 variant {name!r}; known: {list(VARIANTS)}")
+    base = {"name": name, **copy.deepcopy(VARIANTS[name])}
+    return resolve_spec(deep_merge(base, dict(overrides or {})))
+
+
+def build_model(spec: dict):
+    """The model a spec describes, initialised from spec['seed'] in a forked RNG."""
+    spec = resolve_spec(spec)
+    cls = {"vq": VQServoNet, "cnn": C2FServoNet, "detector": GridDetector}[spec["kind"]]
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(spec["seed"])
+        return cls(spec)
+
+
+def save_checkpoint(path, model, meta: dict | None = None) -> None:
+    atomic_torch_save(
+        {
+            "format": CHECKPOINT_FORMAT,
+            "format_version": CHECKPOINT_VERSION,
+            "spec": copy.deepcopy(model.spec),
+            "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+            "meta": dict(meta or {}),
+        },
+        path,
+    )
+
+
+def load_checkpoint(path) -> dict:
+    return checkpoint.load_checkpoint(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION)
+
+
+def load_model(path):
+    """The model in `path`, in eval mode."""
+    ckpt = load_checkpoint(path)
+    model = build_model(ckpt["spec"])
+    model.load_state_dict(ckpt["state_dict"])
+    return model.eval()

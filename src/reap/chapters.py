@@ -1,0 +1,65 @@
+"""The chapters reap reproduces, gathered in one place.
+
+``reap.core`` knows no chapter and no chapter knows another; this module is where they
+meet: the CLI registers each chapter's subcommands, the workflow validates the config
+with each chapter's cross-key checks, the benchmark runs each chapter's cases and the
+report takes each chapter's title, summary and captions from here.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from reap.core import config as core_config
+from reap.core import report as core_report
+
+CHAPTERS = ("ch4", "ch5", "ch6")
+# Chapters of the thesis that the workflow does not build yet; the report lists them as pending.
+PENDING = {"ch7": ("Chapter 7: interpretable representations", "")}
+
+
+def chapter(name: str):
+    """The chapter package ``reap.<name>`` (its title, summary and captions)."""
+    return importlib.import_module(f"reap.{name}")
+
+
+def submodule(name: str, part: str):
+    return importlib.import_module(f"reap.{name}.{part}")
+
+
+def semantic_checks() -> list:
+    return [submodule(name, "config").semantic_errors for name in CHAPTERS]
+
+
+def load_and_validate(config: Mapping, schema_path: str | Path) -> dict:
+    """The config checked against the schema and every chapter's cross-key checks."""
+    return core_config.load_and_validate(config, schema_path, semantic_checks())
+
+
+def load_config_file(path: str | Path, schema_path: str | Path) -> dict:
+    return core_config.load_config_file(path, schema_path, semantic_checks())
+
+
+def register_cli(subparsers) -> None:
+    for name in CHAPTERS:
+        submodule(name, "cli").register(subparsers)
+
+
+def benchmark_cases() -> list:
+    return [case for name in CHAPTERS for case in submodule(name, "benchmark").CASES]
+
+
+def report_chapters() -> dict[str, tuple[str, str]]:
+    sections = {name: (chapter(name).TITLE, chapter(name).SUMMARY) for name in CHAPTERS}
+    return {**sections, **PENDING}
+
+
+def report_captions() -> dict[str, str]:
+    return {stem: text for name in CHAPTERS for stem, text in chapter(name).CAPTIONS.items()}
+
+
+def build_report(inputs: Sequence[str | Path], out: str | Path) -> str:
+    """results/report.md with every chapter's section (see reap.core.report)."""
+    return core_report.build_report(inputs, out, chapters=report_chapters(), captions=report_captions())

@@ -1,1 +1,0 @@
-"""Subcommands of `reap`, one module per chapter."""

@@ -1,0 +1,44 @@
+"""What the chapters' `reap chN-*` subcommands share: the summary line every job ends with,
+and the arguments and summary of a tune subcommand."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Callable
+
+
+def say(text: str) -> None:
+    """One line on stderr, so a Snakemake log shows at a glance what a job did."""
+    print(text, file=sys.stderr, flush=True)
+
+
+def add_tune_arguments(parser, *, spec_help: str, space_help: str, tune_help: str, variants=None) -> None:
+    """--variant, --spec, --space, --tune, --out, --summary-dir (the data arguments are the chapter's)."""
+    parser.add_argument("--variant", required=True, choices=variants)
+    parser.add_argument("--spec", required=True, help=spec_help)
+    parser.add_argument("--space", required=True, help=space_help)
+    parser.add_argument("--tune", required=True, help=tune_help)
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--summary-dir", required=True)
+
+
+def run_tune(args, tune: Callable[..., dict], command: str, *, digits: int = 5, **data) -> dict:
+    """Run a chapter's ``tune(variant=, spec=, space=, tune_cfg=, out_yaml=, summary_dir=, **data)``
+    from parsed arguments, then say what the study found."""
+    started = time.perf_counter()
+    tuned = tune(
+        variant=args.variant,
+        spec=json.loads(args.spec),
+        space=json.loads(args.space),
+        tune_cfg=json.loads(args.tune),
+        out_yaml=args.out,
+        summary_dir=args.summary_dir,
+        **data,
+    )
+    say(
+        f"{command} {args.variant}: best {tuned['objective']} {tuned['best_value']:.{digits}g} with {tuned['params']}"
+        f" ({tuned['study']}, {time.perf_counter() - started:.1f} s) -> {args.out}"
+    )
+    return tuned

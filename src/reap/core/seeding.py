@@ -1,0 +1,57 @@
+"""One place where every source of randomness is seeded.
+
+Python's `random`, NumPy's global state and torch (CPU, and CUDA where present) are
+seeded together, and torch is told to prefer deterministic kernels, so that the same
+config and seed give the same numbers on the CPU.  Simulator randomness never uses the
+global state: each episode draws from its own `numpy.random.Generator` made by
+`episode_rng`, so evaluation episodes are identical for every variant.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+
+import numpy as np
+
+
+def seed_everything(seed: int, *, torch_threads: int | None = None) -> np.random.Generator:
+    """Seed python, numpy and torch; return a fresh Generator for the caller's own draws."""
+    seed = int(seed)
+    os.environ["PYTHONHASHSEED"] = str(seed)
+    random.seed(seed)
+    np.random.seed(seed % (2**32))
+    try:
+        import torch
+    except ImportError:  # data generation does not need torch
+        pass
+    else:
+        torch.manual_seed(seed)
+        if torch.cuda.is_available():
+            torch.cuda.manual_seed_all(seed)
+        torch.use_deterministic_algorithms(True, warn_only=True)
+        if torch_threads is not None:
+            torch.set_num_threads(int(torch_threads))
+    return np.random.default_rng(seed)
+
+
+def episode_rng(base_seed: int, episode_index: int) -> np.random.Generator:
+    """The generator of one episode: a pure function of (base seed, episode index).
+
+    SeedSequence spawning keeps episode streams independent of one another and of the
+    number of episodes asked for, so episode 7 is the same episode in a 10-episode and
+    in a 50-episode evaluation.
+    """
+    return np.random.default_rng(np.random.SeedSequence([int(base_seed), int(episode_index)]))
+
+
+def derived_seed(seed: int, *tags: int) -> int:
+    """A 63-bit seed for one purpose (stage, noise, split) derived from the run seed."""
+    return int(np.random.SeedSequence([int(seed), *tags]).generate_state(2, np.uint64)[0] >> np.uint64(1))
+
+
+def make_generator(seed: int, *tags: int):
+    """A ``torch.Generator`` seeded for one purpose (see derived_seed)."""
+    import torch
+
+    return torch.Generator().manual_seed(derived_seed(seed, *tags))

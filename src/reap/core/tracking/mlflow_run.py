@@ -1,0 +1,239 @@
+"""``tracked_run``: one MLflow run per job, safe under parallel Snakemake jobs.
+
+Where runs go: ``MLFLOW_TRACKING_URI`` when set, else ``sqlite:///<cwd>/results/mlflow.db``.
+For any SQLite backend the artifacts live beside the database in ``mlartifacts/<experiment>``
+(so the default is ``results/mlartifacts``) instead of MLflow's ``./mlruns`` fallback, and
+every DB access is serialised by a flock on ``<db>.lock``.  One experiment per chapter,
+named ``reap-<chapter>``.  Every run carries the tags chapter, variant, seed, job,
+git_commit and config_hash, so runs can be grouped across seeds (same config_hash) and
+traced to the code that produced them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import hashlib
+import json
+import logging
+import os
+import subprocess
+import time
+import types
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+from reap.core.tracking.dblock import file_lock
+
+# No telemetry (the machines running this are often offline) and no INFO chatter on DB
+# creation; set before mlflow is first imported.
+os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+os.environ.setdefault("DO_NOT_TRACK", "1")
+
+# Tags that every run opened inside `nested_under` receives (parent run, job override).
+_AMBIENT_TAGS: contextvars.ContextVar[Mapping] = contextvars.ContextVar(
+    "reap_ambient_tags", default=types.MappingProxyType({})
+)
+
+_PARAM_VALUE_MAX = 6000  # MLflow's limit on a parameter value
+_BATCH_MAX = 100  # MLflow's limit on params / metrics per log_batch call
+
+
+def default_tracking_uri(cwd: str | os.PathLike | None = None) -> str:
+    db = Path(cwd or os.getcwd()).resolve() / "results" / "mlflow.db"
+    return f"sqlite:///{db}"
+
+
+def tracking_uri() -> str:
+    """The URI in use: MLFLOW_TRACKING_URI if set, else the project's SQLite file."""
+    return os.environ.get("MLFLOW_TRACKING_URI") or default_tracking_uri()
+
+
+def sqlite_path(uri: str) -> Path | None:
+    """Filesystem path of a ``sqlite:///`` URI (relative paths against cwd), else None."""
+    prefix = "sqlite:///"
+    if not uri.startswith(prefix):
+        return None
+    return Path(uri[len(prefix) :].split("?", 1)[0]).resolve()
+
+
+def canonical_json(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
+
+
+def config_hash(params: dict) -> str:
+    """First 12 hex digits of sha256 over the canonical JSON of ``params``."""
+    return hashlib.sha256(canonical_json(params).encode("utf-8")).hexdigest()[:12]
+
+
+def git_commit(cwd: str | os.PathLike | None = None) -> str:
+    """HEAD of the repository containing ``cwd``; "unknown" outside git or before a commit."""
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=10, check=False
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    sha = out.stdout.strip()
+    return sha if out.returncode == 0 and sha else "unknown"
+
+
+def flatten_params(d: dict, prefix: str = "") -> dict[str, str]:
+    """Nested dict -> {"a.b.c": str(value)}; lists become JSON so they stay readable."""
+    flat: dict[str, str] = {}
+    for key, value in d.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict) and value:
+            flat.update(flatten_params(value, prefix=f"{name}."))
+        else:
+            text = value if isinstance(value, str) else json.dumps(value, default=str)
+            flat[name] = text[:_PARAM_VALUE_MAX]
+    return flat
+
+
+def _quiet_mlflow() -> None:
+    for name in ("mlflow.store.db.utils", "alembic", "alembic.runtime.migration"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+
+
+def _chunks(items: list, n: int = _BATCH_MAX):
+    for i in range(0, len(items), n):
+        yield items[i : i + n]
+
+
+class RunHandle:
+    """Thin, lock-aware wrapper over MlflowClient calls for a single run."""
+
+    def __init__(self, client, run_id: str, experiment_id: str, uri: str, lock_path):
+        self.client = client
+        self.run_id = run_id
+        self.experiment_id = experiment_id
+        self.tracking_uri = uri
+        self._lock = lock_path
+
+    def log_metrics(self, metrics: dict[str, float], step: int | None = None) -> None:
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        entries = [Metric(k, float(v), now, int(step or 0)) for k, v in metrics.items()]
+        with file_lock(self._lock):
+            for chunk in _chunks(entries):
+                self.client.log_batch(self.run_id, metrics=chunk)
+
+    def log_params(self, params: dict) -> None:
+        from mlflow.entities import Param
+
+        entries = [Param(k, v) for k, v in flatten_params(params).items()]
+        with file_lock(self._lock):
+            for chunk in _chunks(entries):
+                self.client.log_batch(self.run_id, params=chunk)
+
+    def set_tags(self, tags: dict) -> None:
+        from mlflow.entities import RunTag
+
+        entries = [RunTag(k, str(v)) for k, v in tags.items()]
+        with file_lock(self._lock):
+            self.client.log_batch(self.run_id, tags=entries)
+
+    def log_artifact(self, path: str | os.PathLike, artifact_path: str | None = None) -> None:
+        with file_lock(self._lock):
+            self.client.log_artifact(self.run_id, str(path), artifact_path)
+
+    def log_dict(self, dictionary: dict, name: str) -> None:
+        with file_lock(self._lock):
+            self.client.log_dict(self.run_id, dictionary, name)
+
+
+def _experiment_id(client, name: str, db: Path | None) -> str:
+    exp = client.get_experiment_by_name(name)
+    if exp is not None:
+        return exp.experiment_id
+    location = (db.parent / "mlartifacts" / name).as_uri() if db is not None else None
+    return client.create_experiment(name, artifact_location=location)
+
+
+@contextlib.contextmanager
+def nested_under(parent_run_id: str | None, tags: dict | None = None) -> Iterator[None]:
+    """Runs opened inside this block become children of `parent_run_id` in the MLflow UI.
+
+    Used by tuning: each Optuna trial's training run nests under its study's run, with
+    extra tags (``job``, ``trial``) overriding the job's own.
+    """
+    extra = dict(tags or {})
+    if parent_run_id:
+        extra["mlflow.parentRunId"] = parent_run_id
+    token = _AMBIENT_TAGS.set({**_AMBIENT_TAGS.get(), **extra})
+    try:
+        yield
+    finally:
+        _AMBIENT_TAGS.reset(token)
+
+
+@contextlib.contextmanager
+def tracked_run(
+    *, chapter: str, variant: str, seed: int, job: str, params: dict, run_name: str | None = None
+) -> Iterator[RunHandle]:
+    """Open one MLflow run, log ``params`` (flattened) and the standard tags, yield a handle.
+
+    The run ends FINISHED on success, KILLED on interruption or an Optuna prune
+    (``TrialPruned``), FAILED on any other exception, which is re-raised.
+    """
+    _quiet_mlflow()
+    from mlflow.entities import Param, RunStatus
+    from mlflow.tracking import MlflowClient
+
+    uri = tracking_uri()
+    db = sqlite_path(uri)
+    lock = None
+    if db is not None:
+        db.parent.mkdir(parents=True, exist_ok=True)
+        lock = db.with_name(db.name + ".lock")
+    tags = {
+        "chapter": chapter,
+        "variant": variant,
+        "seed": str(seed),
+        "job": job,
+        "git_commit": git_commit(),
+        "config_hash": config_hash(params),
+    }
+    if tags["git_commit"] != "unknown":
+        tags["mlflow.source.git.commit"] = tags["git_commit"]
+    tags.update(_AMBIENT_TAGS.get())
+    with file_lock(lock):
+        client = MlflowClient(tracking_uri=uri)
+        exp_id = _experiment_id(client, f"reap-{chapter}", db)
+        run = client.create_run(exp_id, tags=tags, run_name=run_name or f"{variant}-seed{seed}-{job}")
+        entries = [Param(k, v) for k, v in flatten_params(params).items()]
+        for chunk in _chunks(entries):
+            client.log_batch(run.info.run_id, params=chunk)
+    handle = RunHandle(client, run.info.run_id, exp_id, uri, lock)
+    status = RunStatus.to_string(RunStatus.FINISHED)
+    try:
+        yield handle
+    except BaseException as exc:
+        pruned = type(exc).__name__ == "TrialPruned" or isinstance(exc, KeyboardInterrupt)
+        status = RunStatus.to_string(RunStatus.KILLED if pruned else RunStatus.FAILED)
+        raise
+    finally:
+        with file_lock(lock):
+            client.set_terminated(run.info.run_id, status=status)
+
+
+class NoRun:
+    """Stands in for a run handle when tracking is switched off: records nothing."""
+
+    run_id = None
+
+    def log_metrics(self, *a, **k): ...
+    def log_params(self, *a, **k): ...
+    def log_artifact(self, *a, **k): ...
+    def log_dict(self, *a, **k): ...
+    def set_tags(self, *a, **k): ...
+
+
+def maybe_tracked_run(track: bool, **kwargs):
+    """``tracked_run(**kwargs)`` when ``track``, else a context yielding a ``NoRun``."""
+    if not track:
+        return contextlib.nullcontext(NoRun())
+    return tracked_run(**kwargs)

@@ -1,0 +1,162 @@
+"""The tune job of any chapter: run (or resume) one variant's study, record it, write tuned.yaml."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import tempfile
+import zlib
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import optuna
+import yaml
+
+from reap.core.io import atomic_write_text, file_digest
+from reap.core.tune.study import best_params, default_storage, plot_history, run_study, study_name, summary
+
+# make_objective(parent_run_id, seed) -> objective(trial, params) for reap.core.tune.study.run_study
+ObjectiveFactory = Callable[[str, int], Callable]
+
+
+def pruning_report(trial: optuna.Trial, monitor: str) -> Callable[[int, dict], None]:
+    """A training callback that reports ``row[monitor]`` after every epoch and prunes the
+    trial when the study's pruner says so (the trainings stop on the exception)."""
+
+    def report(epoch: int, row: dict) -> None:
+        trial.report(float(row[monitor]), epoch)
+        if trial.should_prune():
+            raise optuna.TrialPruned(f"pruned at epoch {epoch} ({monitor} {row[monitor]:.4g})")
+
+    return report
+
+
+@contextlib.contextmanager
+def trial_run(variant: str, trial: optuna.Trial, parent_run_id: str) -> Iterator[str]:
+    """A scratch directory for one trial's training, inside an MLflow run nested under the study's."""
+    from reap.core.tracking import nested_under
+
+    with (
+        tempfile.TemporaryDirectory(prefix=f"reap-tune-{variant}-") as scratch,
+        nested_under(parent_run_id, {"job": "tune-trial", "trial": str(trial.number)}),
+    ):
+        yield scratch
+
+
+def training_objective(
+    variant: str,
+    parent_run_id: str,
+    *,
+    make_spec: Callable[[dict], dict],
+    train: Callable[..., dict],
+    monitor: str,
+    score: Callable[[dict, str], float] | None = None,
+) -> Callable[[optuna.Trial, dict], float]:
+    """The objective of a study whose trials each train one model.
+
+    A trial's spec is ``make_spec(params)``; ``train(spec, scratch, callback=, run_name=)``
+    trains it in a scratch directory inside the trial's nested MLflow run, reporting
+    ``monitor`` after every epoch for pruning.  The trial's value is ``score(metrics,
+    scratch)`` where given (a rollout, say), else ``metrics[monitor]``.
+    """
+
+    def objective(trial: optuna.Trial, params: dict) -> float:
+        with trial_run(variant, trial, parent_run_id) as scratch:
+            metrics = train(
+                make_spec(params),
+                scratch,
+                callback=pruning_report(trial, monitor),
+                run_name=f"{variant}-trial{trial.number}",
+            )
+            return float(score(metrics, scratch) if score is not None else metrics[monitor])
+
+    return objective
+
+
+def safe_storage(url: str) -> str:
+    """The storage URL without a password, for the record."""
+    if "@" in url and "://" in url:
+        scheme, rest = url.split("://", 1)
+        return f"{scheme}://***@{rest.split('@', 1)[1]}"
+    return url
+
+
+def run_variant_study(
+    *,
+    chapter: str,
+    variant: str,
+    spec: dict,
+    space: dict,
+    objective_name: str,
+    direction: str,
+    tune_cfg: dict,
+    make_objective: ObjectiveFactory,
+    out_yaml: str,
+    summary_dir: str,
+    data_paths=(),
+) -> dict:
+    """One MLflow run for the study (trials nest under it), summary.json + history plot, tuned.yaml.
+
+    tune_cfg: n_trials, seed, pruner, storage (null: results/optuna.db), results_dir.
+    data_paths: the files the trials train on; their content digests name the study.
+    """
+    from reap.core.tracking import tracked_run
+
+    identity = {"spec": spec, "data": [file_digest(p) for p in data_paths]}
+    name = study_name(chapter, variant, space, objective_name, identity)
+    storage = tune_cfg.get("storage") or default_storage(tune_cfg.get("results_dir", "results"))
+    seed = int(tune_cfg["seed"])
+    # Each study draws its own proposals: the sampler seed combines tune.seed with the
+    # study's name, so the variants do not all try the same points.
+    sampler_seed = zlib.crc32(f"{seed}:{name}".encode())
+    summary_dir = Path(summary_dir)
+    summary_dir.mkdir(parents=True, exist_ok=True)
+    params = {
+        "study": name,
+        "space": space,
+        "objective": objective_name,
+        "n_trials": tune_cfg["n_trials"],
+        "pruner": tune_cfg["pruner"],
+        "seed": seed,
+        "sampler_seed": sampler_seed,
+        "spec": spec,
+    }
+    with tracked_run(
+        chapter=chapter, variant=variant, seed=seed, job="tune", params=params, run_name=f"{variant}-study"
+    ) as run:
+        study = run_study(
+            name=name,
+            storage=storage,
+            space=space,
+            n_trials=int(tune_cfg["n_trials"]),
+            seed=sampler_seed,
+            direction=direction,
+            pruner=tune_cfg["pruner"],
+            objective=make_objective(run.run_id, seed),
+        )
+        result = summary(study)
+        summary_path = summary_dir / "summary.json"
+        history_path = summary_dir / "history.png"
+        atomic_write_text(summary_path, json.dumps(result, indent=2, sort_keys=True))
+        plot_history(study, history_path, f"{chapter} {variant}: {objective_name} ({name})")
+        run.log_metrics({"best_value": float(result["best_value"])})
+        for path in (summary_path, history_path):
+            run.log_artifact(path)
+    tuned = {
+        "chapter": chapter,
+        "variant": variant,
+        "study": name,
+        "storage": safe_storage(storage),
+        "objective": objective_name,
+        "best_value": float(result["best_value"]),
+        "params": best_params(study),
+    }
+    atomic_write_text(out_yaml, yaml.safe_dump(tuned, sort_keys=True))
+    return tuned
+
+
+def load_tuned(path: str | None) -> dict:
+    """Best parameters from a tuned.yaml ({} when tuning is off)."""
+    if not path:
+        return {}
+    return dict(yaml.safe_load(Path(path).read_text())["params"])

@@ -1,1 +1,0 @@
-"""Networks: the chapter-4 convolutional VAE with its behavioural-cloning head."""

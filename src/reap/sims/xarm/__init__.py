@@ -1,0 +1,1 @@
+"""The simulated xArm6 with its eye-in-hand camera and the five mushroom mock-ups."""

@@ -1,1 +1,0 @@
-"""Training procedures, one module per chapter."""

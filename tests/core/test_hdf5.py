@@ -1,0 +1,85 @@
+"""Shards in the robomimic layout: round trip, atomic writes, corrupt files named."""
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from reap.ch4.data import generate_shard
+from reap.core.hdf5 import DatasetError, check_shard, load_images_actions, read_episodes, write_shard
+
+
+def _episode(steps: int, value: int) -> dict:
+    return {
+        "obs": {
+            "gray": np.full((steps, 61, 89), value, np.uint8),
+            "depth": np.full((steps, 61, 89), 255 - value, np.uint8),
+            "ee_pos": np.zeros((steps, 3), np.float32),
+        },
+        "actions": np.full((steps, 8), value / 100, np.float32),
+        "rewards": np.zeros(steps, np.float32),
+        "dones": np.eye(1, steps, steps - 1, dtype=np.uint8)[0],
+        "success": True,
+        "episode_seed": [1, value],
+    }
+
+
+def test_round_trip_keeps_the_robomimic_layout(tmp_path):
+    path = tmp_path / "shard.hdf5"
+    write_shard(path, [_episode(5, 10), _episode(3, 20)], {"env_name": "MushroomPick"}, "expert")
+    with h5py.File(path) as handle:
+        assert handle["data"].attrs["total"] == 8
+        assert json.loads(handle["data"].attrs["env_args"])["env_name"] == "MushroomPick"
+        assert handle["data/demo_1/obs/gray"].shape == (3, 61, 89)
+        assert handle["data/demo_0/actions"].shape == (5, 8)
+        assert set(handle["data/demo_0"]) == {"obs", "actions", "rewards", "dones"}
+    loaded = load_images_actions([str(path)], "gray")
+    assert loaded["images"].shape == (8, 1, 61, 89)
+    assert loaded["images"][0, 0, 0, 0] == pytest.approx(10 / 255)
+    np.testing.assert_array_equal(loaded["episode"], [0] * 5 + [1] * 3)
+    depth = load_images_actions([str(path)], "depth")
+    assert depth["images"][-1, 0, 0, 0] == pytest.approx(235 / 255)
+    assert read_episodes(path)[1]["episode_seed"] == [1, 20]
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary file left
+
+
+def test_a_corrupt_file_is_named(tmp_path):
+    path = tmp_path / "broken.hdf5"
+    path.write_bytes(b"this is not hdf5")
+    with pytest.raises(DatasetError, match="broken.hdf5"):
+        check_shard(path)
+    with pytest.raises(DatasetError, match="broken.hdf5"):
+        load_images_actions([str(path)], "gray")
+
+
+def test_an_inconsistent_file_is_named(tmp_path):
+    path = tmp_path / "short.hdf5"
+    write_shard(path, [_episode(4, 1)], {}, "expert")
+    with h5py.File(path, "a") as handle:
+        del handle["data/demo_0/obs/depth"]
+        handle["data/demo_0/obs/depth"] = np.zeros((2, 61, 89), np.uint8)
+    with pytest.raises(DatasetError, match="short.hdf5.*obs/depth has 2 rows"):
+        check_shard(path)
+
+
+def test_missing_file_is_named(tmp_path):
+    with pytest.raises(DatasetError, match="nowhere.hdf5: file does not exist"):
+        check_shard(tmp_path / "nowhere.hdf5")
+
+
+def test_generated_shards_are_reproducible_and_complete(tmp_path):
+    first, second = tmp_path / "a.hdf5", tmp_path / "b.hdf5"
+    summary = generate_shard("expert", "full", 2, seed=7, max_steps=150, out=str(first))
+    generate_shard("expert", "full", 2, seed=7, max_steps=150, out=str(second))
+    check_shard(first)
+    assert summary["successes"] == 2
+    a, b = read_episodes(first), read_episodes(second)
+    for ea, eb in zip(a, b):
+        np.testing.assert_array_equal(ea["obs"]["gray"], eb["obs"]["gray"])
+        np.testing.assert_array_equal(ea["actions"], eb["actions"])
+    random = tmp_path / "r.hdf5"
+    generate_shard("random", "partial", 1, seed=8, max_steps=40, out=str(random))
+    episode = read_episodes(random)[0]
+    assert episode["actions"].shape == (40, 8)
+    assert episode["actions"][:, :6].std(axis=0).min() > 0  # every velocity channel moves

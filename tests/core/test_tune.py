@@ -1,0 +1,192 @@
+"""The tune stage: reproducible proposals, resumable studies, tuned parameters applied."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import optuna
+import pytest
+
+from reap.core.tune.space import apply_params, suggest
+from reap.core.tune.study import run_study, study_name
+
+SPACE = {
+    "lr": {"type": "float", "low": 1e-4, "high": 1e-2, "log": True},
+    "latent_dim": {"type": "int", "low": 8, "high": 64, "step": 8},
+    "hidden": {"type": "categorical", "choices": [[64, 64], [128, 128]]},
+}
+
+
+def _quadratic(trial, params):
+    """A cheap objective with intermediate values, so pruning has something to read."""
+    value = (params["train.lr"] - 3e-3) ** 2 * 1e4 + abs(params["train.latent_dim"] - 32) / 32
+    for step in range(3):
+        trial.report(value + 1.0 / (step + 1), step)
+    return value
+
+
+def _completed_params(study):
+    return [t.params for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+
+
+def test_same_seed_same_space_gives_the_same_proposals(tmp_path):
+    runs = []
+    for name in ("a", "b"):
+        study = run_study(
+            name="s",
+            storage=f"sqlite:///{tmp_path / name}.db",
+            space=SPACE,
+            n_trials=6,
+            seed=3,
+            direction="minimize",
+            pruner="none",
+            objective=_quadratic,
+        )
+        runs.append(_completed_params(study))
+    assert runs[0] == runs[1]
+    other = run_study(
+        name="s",
+        storage=f"sqlite:///{tmp_path / 'c'}.db",
+        space=SPACE,
+        n_trials=6,
+        seed=4,
+        direction="minimize",
+        pruner="none",
+        objective=_quadratic,
+    )
+    assert _completed_params(other) != runs[0]
+
+
+def test_rerun_continues_the_stored_study(tmp_path):
+    storage = f"sqlite:///{tmp_path / 'optuna.db'}"
+    first = run_study(
+        name="s",
+        storage=storage,
+        space=SPACE,
+        n_trials=3,
+        seed=1,
+        direction="minimize",
+        pruner="none",
+        objective=_quadratic,
+    )
+    stored = _completed_params(first)
+    second = run_study(
+        name="s",
+        storage=storage,
+        space=SPACE,
+        n_trials=5,
+        seed=1,
+        direction="minimize",
+        pruner="none",
+        objective=_quadratic,
+    )
+    assert len(second.trials) == 5  # two more, not five new
+    assert _completed_params(second)[:3] == stored
+
+
+KILLER = textwrap.dedent("""
+    import os, sys
+    sys.path.insert(0, {src!r})
+    from reap.core.tune.study import run_study
+    SPACE = {space!r}
+    def objective(trial, params):
+        if trial.number == {kill_at}:
+            os._exit(9)  # the process dies mid-trial, as under SIGKILL
+        return params["train.lr"] * 1000 + params["train.latent_dim"]
+    run_study(name="s", storage={storage!r}, space=SPACE, n_trials=5, seed=11, direction="minimize",
+              pruner="none", objective=objective)
+""")
+
+
+def test_killed_study_resumes_from_stored_trials_with_the_same_proposals(tmp_path):
+    src = os.path.join(os.path.dirname(__file__), "..", "..", "src")
+    storage = f"sqlite:///{tmp_path / 'killed.db'}"
+    script = KILLER.format(src=os.path.abspath(src), space=SPACE, kill_at=2, storage=storage)
+    died = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert died.returncode == 9
+    partial = optuna.load_study(study_name="s", storage=storage)
+    assert [t.state.name for t in partial.trials] == ["COMPLETE", "COMPLETE", "RUNNING"]
+    resumed = subprocess.run([sys.executable, "-c", script.replace("== 2", "== -1")], capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    study = optuna.load_study(study_name="s", storage=storage)
+    assert sum(t.state.name == "COMPLETE" for t in study.trials) == 5
+    assert study.trials[2].state.name == "FAIL"
+    # The interrupted trial is redone first, and the whole sequence matches a study that never died.
+    uninterrupted = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            script.replace(repr(storage), repr(f"sqlite:///{tmp_path / 'u.db'}")).replace("== 2", "== -1"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert uninterrupted.returncode == 0, uninterrupted.stderr
+    clean = optuna.load_study(study_name="s", storage=f"sqlite:///{tmp_path / 'u.db'}")
+    assert _completed_params(study) == _completed_params(clean)
+
+
+def test_median_pruner_prunes_a_clearly_worse_trial(tmp_path):
+    def objective(trial, params):
+        bad = trial.number >= 3
+        for step in range(5):
+            trial.report(10.0 if bad else 1.0 / (step + 1), step)
+            if trial.should_prune():
+                raise optuna.TrialPruned()
+        return 10.0 if bad else 0.2
+
+    study = run_study(
+        name="p",
+        storage=f"sqlite:///{tmp_path / 'p.db'}",
+        space=SPACE,
+        n_trials=4,
+        seed=0,
+        direction="minimize",
+        pruner="median",
+        objective=objective,
+    )
+    assert study.trials[3].state.name == "PRUNED"
+
+
+def test_study_name_changes_with_the_search_space():
+    assert study_name("ch4", "v", SPACE, "val_loss") == study_name("ch4", "v", dict(SPACE), "val_loss")
+    narrower = {**SPACE, "lr": {"type": "float", "low": 1e-4, "high": 1e-3, "log": True}}
+    assert study_name("ch4", "v", narrower, "val_loss") != study_name("ch4", "v", SPACE, "val_loss")
+    assert study_name("ch4", "v", SPACE, "rollout") != study_name("ch4", "v", SPACE, "val_loss")
+
+
+def test_params_land_in_the_training_spec():
+    spec = {"observation": "gray", "train": {"lr": 1e-3, "epochs": {"joint": 2}}}
+    out = apply_params(spec, {"train.lr": 5e-4, "train.hidden": [64, 64], "head.n_bins": 16})
+    assert out["train"] == {"lr": 5e-4, "hidden": [64, 64], "epochs": {"joint": 2}}
+    assert out["head"] == {"n_bins": 16}
+    assert spec["train"]["lr"] == 1e-3  # the original is untouched
+
+
+def test_list_choices_round_trip_through_the_storage(tmp_path):
+    study = optuna.create_study(storage=f"sqlite:///{tmp_path / 'c.db'}")
+    trial = study.ask()
+    params = suggest(trial, {"hidden": SPACE["hidden"]})
+    assert params["train.hidden"] in ([64, 64], [128, 128])
+
+
+def test_unknown_distribution_type_is_named():
+    study = optuna.create_study()
+    with pytest.raises(ValueError, match="lr: unknown type 'uniform'"):
+        suggest(study.ask(), {"lr": {"type": "uniform", "low": 0, "high": 1}})
+
+
+def test_study_name_changes_with_what_the_trials_train_on(tmp_path):
+    from reap.core.io import file_digest
+
+    a, b = tmp_path / "a.hdf5", tmp_path / "b.hdf5"
+    a.write_bytes(b"demonstrations")
+    b.write_bytes(b"other demonstrations")
+    same = {"spec": {"train": {"epochs": 3}}, "data": [file_digest(a)]}
+    name = study_name("ch5", "v", SPACE, "val_loss", same)
+    assert name == study_name(
+        "ch5", "v", SPACE, "val_loss", {"spec": {"train": {"epochs": 3}}, "data": [file_digest(a)]}
+    )
+    assert name != study_name("ch5", "v", SPACE, "val_loss", {**same, "data": [file_digest(b)]})  # new data
+    assert name != study_name("ch5", "v", SPACE, "val_loss", {**same, "spec": {"train": {"epochs": 4}}})

@@ -1,0 +1,360 @@
+"""Config profiles and their validation: unknown or ill-typed keys fail with the key's path."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+import yaml
+
+from reap.ch4.config import ch4_datasets, ch4_shard_episodes, ch4_shard_seed, ch4_variant_spec
+from reap.ch5.config import ch5_tune_spec, ch5_tuned_variants, ch5_variant_spec
+from reap.ch6.config import ch6_approach_spec, ch6_shard_spirals
+from reap.chapters import load_and_validate
+from reap.core.config import ConfigError, split_evenly
+
+from conftest import PROFILES, SCHEMA
+
+# The only leaves allowed to differ between profiles: sizes (and the threads to run them).
+SIZE_KEYS = {
+    "ch4.data.expert_episodes",
+    "ch4.data.random_episodes",
+    "ch4.data.shards",
+    "ch4.train.epochs.random_vae",
+    "ch4.train.epochs.expert_vae",
+    "ch4.train.epochs.joint",
+    "ch4.train.threads",
+    "ch4.eval.episodes",
+    "tune.ch4.n_trials",
+    "tune.ch4.trial_epochs.random_vae",
+    "tune.ch4.trial_epochs.expert_vae",
+    "tune.ch4.trial_epochs.joint",
+    "tune.rollout.episodes",
+    "tune.ch5.n_trials",
+    "tune.ch5.trial_epochs",
+    "ch5.data.shards",
+    "ch5.data.episodes_per_shard",
+    "ch5.data.offsets_per_demo",
+    *[f"ch5.variants.{v}.train.epochs" for v in ("VanillaBeT", "ConvBeT", "ConvVQBeT", "ConvDP", "ConvVQDP")],
+    "ch5.scaling.demonstrations",
+    "ch5.scaling.shards",
+    "ch5.scaling.episodes_per_shard",
+    "ch5.train.epochs",
+    "ch5.train.val_action_windows",
+    "ch5.eval.trials",
+    "ch5.eval.max_seconds",
+    "ch5.eval.num_inference_steps",
+    "tune.ch6.n_trials",
+    "tune.ch6.trial_epochs",
+    "ch6.data.spirals",
+    "ch6.data.pairs_per_spiral",
+    "ch6.data.shards",
+    "ch6.data.detection_images",
+    "ch6.train.batch_size",
+    "ch6.train.epochs",
+    "ch6.train.max_train_windows",
+    "ch6.eval.trials",
+    "ch6.eval.max_servo_seconds",
+    # Network sizes: the thesis's at the paper profile, smaller where a CPU must train them.
+    "ch6.approaches.vq-rec.model.decoder.hidden",
+    "ch6.approaches.vq-rec.model.vq.codebook_size",
+    "ch6.approaches.vq-norec.model.decoder.hidden",
+    "ch6.approaches.vq-norec.model.vq.codebook_size",
+    "ch6.approaches.cnn-c2f.model.cnn.channels",
+    "ch6.approaches.cnn-c2f.model.cnn.hidden",
+    "ch6.approaches.yolo-vs.train.epochs",
+}
+
+
+def load(name: str) -> dict:
+    return yaml.safe_load(PROFILES[name].read_text())
+
+
+def leaves(tree, prefix=""):
+    if isinstance(tree, dict):
+        for key, value in tree.items():
+            yield from leaves(value, f"{prefix}.{key}" if prefix else str(key))
+    else:
+        yield prefix, tree
+
+
+def errors_of(config) -> list[str]:
+    with pytest.raises(ConfigError) as info:
+        load_and_validate(config, SCHEMA)
+    return info.value.errors
+
+
+@pytest.mark.parametrize("name", sorted(PROFILES))
+def test_profiles_are_valid(name):
+    config = load_and_validate(load(name), SCHEMA)
+    assert len(config["ch4"]["variants"]) == 8
+    assert config["seeds"] == [0, 1, 2]
+
+
+def test_profiles_differ_only_in_sizes():
+    default = dict(leaves(load("default")))
+    for name in ("smoke", "paper"):
+        other = dict(leaves(load(name)))
+        assert other.keys() == default.keys(), name
+        differing = {k for k in default if default[k] != other[k]}
+        assert differing <= SIZE_KEYS, (name, differing - SIZE_KEYS)
+
+
+def test_profile_sizes_grow():
+    smoke, default, paper = (load(n)["ch4"] for n in ("smoke", "default", "paper"))
+    for key in ("expert_episodes", "random_episodes"):
+        assert smoke["data"][key] < default["data"][key] < paper["data"][key]
+    assert smoke["eval"]["episodes"] < default["eval"]["episodes"] < paper["eval"]["episodes"] == 50
+
+
+def test_ch5_profile_sizes_grow():
+    smoke, default, paper = (load(n)["ch5"] for n in ("smoke", "default", "paper"))
+    demos = [c["data"]["shards"] * c["data"]["episodes_per_shard"] for c in (smoke, default, paper)]
+    assert demos[0] < demos[1] < demos[2] == 400  # the thesis's 400 demonstrations
+    assert smoke["eval"]["trials"] < default["eval"]["trials"] < paper["eval"]["trials"] == 50
+    assert paper["eval"]["max_seconds"] == 30 and paper["eval"]["num_inference_steps"] is None
+    assert list(paper["variants"]) == list(default["variants"]) and len(paper["variants"]) == 8
+
+
+def test_ch5_cross_key_checks():
+    config = load("smoke")
+    config["ch5"]["figure"]["vq_variant"] = "ConvVQMLP"
+    config["tune"]["ch5"]["space"]["ConvNope"] = {"head.n_bins": {"type": "int", "low": 8, "high": 16}}
+    config["ch5"]["variants"]["ConvDense"]["head"] = "transformer"
+    config["ch5"]["variants"]["ConvVQDense"]["bottleneck"] = {"type": "vq", "codebook": 64}
+    config["tune"]["rollout"]["episode_seed"] = config["ch5"]["eval"]["eval_seed"]
+    errors = errors_of(config)
+    assert "ch5.figure.vq_variant: 'ConvVQMLP' is not a key of ch5.variants" in errors
+    assert "tune.ch5.space.ConvNope: not a key of ch5.variants" in errors
+    assert any(e.startswith("ch5.variants.ConvDense: head type must be one of") for e in errors), errors
+    assert any(e.startswith("ch5.variants.ConvVQDense: unknown bottleneck (vq) keys: ['codebook']") for e in errors), (
+        errors
+    )
+    assert any(e.startswith("tune.rollout.episode_seed: equals ch5.eval.eval_seed") for e in errors)
+
+
+def test_ch5_schema_errors_name_their_keys():
+    config = load("smoke")
+    config["ch5"]["train"]["dropout"] = 0.1
+    config["ch5"]["data"]["mockups"] = [1, 5]
+    del config["ch5"]["variants"]["ConvDP"]["head"]
+    errors = errors_of(config)
+    assert "ch5.train.dropout: unknown key" in errors
+    assert any(e.startswith("ch5.data.mockups[1]: 5 is not one of") for e in errors), errors
+    assert "ch5.variants.ConvDP.head: required key is missing" in errors
+
+
+def test_ch5_variant_spec_holds_only_that_variant():
+    config = load_and_validate(load("smoke"), SCHEMA)
+    spec = ch5_variant_spec(config, "ConvVQDense")
+    assert spec == {
+        "model": {"encoder": {"type": "conv_residual"}, "bottleneck": {"type": "vq"}, "head": {"type": "dense"}},
+        "train": config["ch5"]["train"],
+    }
+    assert "resnet18_weights" not in ch5_variant_spec(config, "VanillaBeT")["model"]
+    config["ch5"]["resnet18_weights"] = "/weights/resnet18.pth"
+    assert ch5_variant_spec(config, "VanillaBeT")["model"]["resnet18_weights"] == "/weights/resnet18.pth"
+    assert "resnet18_weights" not in ch5_variant_spec(config, "ConvBeT")["model"]
+    assert ch5_tune_spec(config, "ConvBeT")["train"]["epochs"] == config["tune"]["ch5"]["trial_epochs"]
+    assert ch5_tuned_variants(config) == ["VanillaBeT", "ConvBeT", "ConvVQBeT"]
+    config["tune"]["enabled"] = False
+    assert ch5_tuned_variants(config) == []
+
+
+def test_ch5_new_composition_from_config_is_accepted():
+    config = load("smoke")
+    config["ch5"]["variants"]["ConvVEBeT"] = {
+        "encoder": "conv_residual",
+        "bottleneck": "variational",
+        "head": {"type": "bet", "n_bins": 16},
+    }
+    config = load_and_validate(config, SCHEMA)
+    from reap.ch5.models import variant_spec
+
+    spec = variant_spec("ConvVEBeT", ch5_variant_spec(config, "ConvVEBeT")["model"])
+    assert (spec["bottleneck"]["type"], spec["head"]["type"], spec["head"]["n_bins"]) == ("variational", "bet", 16)
+
+
+def test_ch6_paper_profile_is_the_thesis_scale():
+    ch6 = load("paper")["ch6"]
+    assert (ch6["data"]["spirals"], ch6["data"]["pairs_per_spiral"]) == (17, 981)  # ~16,680 pairs
+    assert ch6["eval"]["trials"] == 50 and ch6["data"]["detection_images"] == 200
+    assert ch6["approaches"]["vq-rec"]["model"] == {"decoder": {"hidden": [1024, 1024]}, "vq": {"codebook_size": 1024}}
+    smoke, default = load("smoke")["ch6"], load("default")["ch6"]
+    assert smoke["eval"]["trials"] < default["eval"]["trials"] < ch6["eval"]["trials"]
+
+
+def test_ch6_specs_are_checked_by_the_training_code():
+    config = load("smoke")
+    config["ch6"]["approaches"]["vq-norec"]["loss"] = {"lambda_rec": 0.5}
+    config["ch6"]["approaches"]["cnn-c2f"]["model"] = {"vq": {"codebook_size": 8}}
+    config["ch6"]["approaches"]["yolo-vs"]["train"] = {"max_train_windows": 10}
+    config["tune"]["ch6"]["space"]["cnn-c2f"] = {"loss.beta": {"type": "float", "low": 0.1, "high": 1.0}}
+    config["ch6"]["data"]["shards"] = 9
+    config["ch6"]["figure"]["seed"] = 7
+    errors = errors_of(config)
+    assert any(e.startswith("ch6.approaches.vq-norec: loss.lambda_rec applies to vq-rec only") for e in errors), errors
+    assert any(e.startswith("ch6.approaches.cnn-c2f: unknown keys for a cnn spec: ['vq']") for e in errors), errors
+    assert any(e.startswith("ch6.approaches.yolo-vs: unknown keys in spec.train") for e in errors), errors
+    assert any(e.startswith("tune.ch6.space.cnn-c2f: loss.beta has no effect") for e in errors), errors
+    assert "ch6.data.shards: 9 shards but only 4 spirals (every shard needs at least one)" in errors
+    assert "ch6.figure.seed: 7 is not one of seeds [0, 1, 2]" in errors
+
+
+def test_ch6_approach_specs_and_spiral_shards():
+    config = load_and_validate(load("default"), SCHEMA)
+    vq = ch6_approach_spec(config, "vq-rec")
+    assert vq["train"] == config["ch6"]["train"] and vq["model"]["vq"]["codebook_size"] == 256
+    detector = ch6_approach_spec(config, "yolo-vs")
+    assert detector["train"] == {"epochs": 40}  # the detector keeps its own defaults otherwise
+    shards = [ch6_shard_spirals(config, i) for i in range(config["ch6"]["data"]["shards"])]
+    assert sum(shards, []) == list(range(config["ch6"]["data"]["spirals"]))
+
+
+def test_every_variant_combination_present():
+    combos = {
+        (v["approach"], v["randomisation"], v["observation"]) for v in load("default")["ch4"]["variants"].values()
+    }
+    assert len(combos) == 8
+
+
+def test_unknown_key_names_its_path():
+    config = load("smoke")
+    config["ch4"]["trian"] = {"lr": 0.1}
+    config["ch4"]["train"]["epochs"]["jiont"] = 3
+    errors = errors_of(config)
+    assert "ch4.trian: unknown key" in errors
+    assert "ch4.train.epochs.jiont: unknown key" in errors
+
+
+def test_wrong_type_names_its_path():
+    config = load("smoke")
+    config["ch4"]["train"]["lr"] = "abc"
+    config["seeds"] = [0, "one"]
+    errors = errors_of(config)
+    assert "ch4.train.lr: 'abc' is not of type 'number'" in errors
+    assert "seeds[1]: 'one' is not of type 'integer'" in errors
+
+
+def test_missing_key_and_bad_enum():
+    config = load("smoke")
+    del config["ch4"]["eval"]["episodes"]
+    config["ch4"]["variants"]["expert_only-full-gray"]["approach"] = "random_only"
+    errors = errors_of(config)
+    assert "ch4.eval.episodes: required key is missing" in errors
+    assert any(e.startswith("ch4.variants.expert_only-full-gray.approach: 'random_only' is not one of") for e in errors)
+
+
+def test_minimums():
+    config = load("smoke")
+    config["ch4"]["eval"]["episodes"] = 0
+    config["ch4"]["train"]["lr"] = 0
+    errors = errors_of(config)
+    assert any(e.startswith("ch4.eval.episodes: 0 is less than the minimum") for e in errors)
+    assert any(e.startswith("ch4.train.lr:") for e in errors)
+
+
+def test_variant_override_is_checked_too():
+    config = load("smoke")
+    config["ch4"]["variants"]["expert_only-full-gray"]["train"] = {"latent_dim": "big", "dropout": 0.1}
+    errors = errors_of(config)
+    assert "ch4.variants.expert_only-full-gray.train.latent_dim: 'big' is not of type 'integer'" in errors
+    assert "ch4.variants.expert_only-full-gray.train.dropout: unknown key" in errors
+
+
+def test_cross_key_checks():
+    config = load("smoke")
+    config["ch4"]["figure"]["variant"] = "nope"
+    config["ch4"]["data"]["shards"] = 10
+    config["ch4"]["variants"]["expert_only-full-gray"]["randomisation"] = "partial"
+    errors = errors_of(config)
+    assert "ch4.figure.variant: 'nope' is not a key of ch4.variants" in errors
+    assert any(e.startswith("ch4.data.shards: 10 shards but only 6 expert episodes") for e in errors)
+    assert "ch4.variants.expert_only-full-gray.randomisation: 'partial' contradicts the variant name" in errors
+
+
+def test_error_message_lists_every_problem():
+    config = load("smoke")
+    config["ch4"]["trian"] = 1
+    config["ch4"]["train"]["lr"] = "abc"
+    with pytest.raises(ConfigError, match=r"(?s)ch4\.train\.lr: .*ch4\.trian: unknown key"):
+        load_and_validate(config, SCHEMA)
+
+
+def test_validation_does_not_mutate_input():
+    config = load("smoke")
+    before = copy.deepcopy(config)
+    load_and_validate(config, SCHEMA)
+    assert config == before
+
+
+def test_variant_spec():
+    config = load_and_validate(load("smoke"), SCHEMA)
+    spec = ch4_variant_spec(config, "expert_only-full-depth")
+    assert spec == {
+        "approach": "expert_only",
+        "observation": "depth",
+        "pretrain_random": False,
+        "randomisation": "full",
+        "train": config["ch4"]["train"],
+    }
+    assert ch4_variant_spec(config, "random_expert-partial-gray")["pretrain_random"] is True
+
+
+def test_variant_override_changes_only_that_variant():
+    config = load("smoke")
+    before = {v: ch4_variant_spec(config, v) for v in config["ch4"]["variants"]}
+    config["ch4"]["variants"]["random_expert-full-gray"]["train"] = {"epochs": {"joint": 7}}
+    config = load_and_validate(config, SCHEMA)
+    after = {v: ch4_variant_spec(config, v) for v in config["ch4"]["variants"]}
+    changed = {v for v in before if before[v] != after[v]}
+    assert changed == {"random_expert-full-gray"}
+    epochs = after["random_expert-full-gray"]["train"]["epochs"]
+    assert (
+        epochs["joint"] == 7
+        and epochs["expert_vae"] == before["random_expert-full-gray"]["train"]["epochs"]["expert_vae"]
+    )
+
+
+def test_shards():
+    assert split_evenly(10, 4) == [3, 3, 2, 2]
+    assert sum(split_evenly(500, 20)) == 500
+    config = load("default")
+    n = config["ch4"]["data"]["shards"]
+    assert sum(ch4_shard_episodes(config, "expert", i) for i in range(n)) == config["ch4"]["data"]["expert_episodes"]
+    seeds = {
+        ch4_shard_seed(config, r, k, i) for r in ("partial", "full") for k in ("expert", "random") for i in range(n)
+    }
+    assert len(seeds) == 4 * n  # independent streams
+    assert ch4_shard_seed(config, "full", "random", 1) == ch4_shard_seed(load("default"), "full", "random", 1)
+    assert all(0 <= s < 2**31 for s in seeds)
+
+
+def test_command_line_strings_are_coerced_where_they_parse():
+    config = load("smoke")
+    config["ch4"]["eval"]["episodes"] = "2"
+    config["ch4"]["train"]["lr"] = "1e-3"
+    config["ch4"]["train"]["hidden"] = ["64", "32"]
+    config["seeds"] = ["0", "1", "2"]
+    config["ch4"]["variants"]["expert_only-full-gray"]["train"] = {"epochs": {"joint": "3"}}
+    out = load_and_validate(config, SCHEMA)
+    assert out["ch4"]["eval"]["episodes"] == 2 and out["ch4"]["train"]["lr"] == 1e-3
+    assert out["ch4"]["train"]["hidden"] == [64, 32] and out["seeds"] == [0, 1, 2]
+    assert out["ch4"]["variants"]["expert_only-full-gray"]["train"]["epochs"]["joint"] == 3
+    assert out["mlflow"]["tracking_uri"] is None
+    config["ch4"]["eval"]["episodes"] = "2.5"
+    assert "ch4.eval.episodes: '2.5' is not of type 'integer'" in errors_of(config)
+
+
+def test_datasets_needed():
+    config = load("smoke")
+    assert ch4_datasets(config) == [
+        ("partial", "expert"),
+        ("partial", "random"),
+        ("full", "expert"),
+        ("full", "random"),
+    ]
+    config["ch4"]["variants"] = {
+        k: v for k, v in config["ch4"]["variants"].items() if not k.startswith("random_expert-full")
+    }
+    assert ("full", "random") not in ch4_datasets(config) and ("full", "expert") in ch4_datasets(config)

@@ -1,0 +1,538 @@
+"""The Snakemake workflow: lint, dry-runs of every profile, parse-time config validation,
+and the full DAG wired against a stand-in `reap` CLI (fast; no simulation or training)."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+import yaml
+
+from conftest import PROFILES, REPO, run_snakemake
+
+N_VARIANTS, N_SEEDS = 8, 3
+CH5_ARCHS = ["VanillaBeT", "ConvBeT", "ConvVQBeT", "ConvDP", "ConvVQDP", "ConvDense", "ConvVEDense", "ConvVQDense"]
+CH5_TUNED = ["VanillaBeT", "ConvBeT", "ConvVQBeT"]  # BeT's bins, as in the thesis
+CH5_OUTPUTS = ["ch5/table_5_1.csv", "ch5/table_5_1.md"] + [
+    f"ch5/fig_5_{n}.{ext}" for n in (7, 8, 9) for ext in ("png", "pdf")
+]
+CH6_LEARNED = ["vq-rec", "vq-norec", "cnn-c2f"]
+CH6_APPROACHES = CH6_LEARNED + ["yolo-vs"]
+CH6_OUTPUTS = ["ch6/table_6_2.csv", "ch6/table_6_2.md", "ch6/table_6_2_causes.csv"] + [
+    f"ch6/fig_6_{n}.{ext}" for n in (8, 9, 10) for ext in ("png", "pdf")
+]
+
+
+def job_counts(output: str) -> dict[str, int]:
+    """The 'Job stats' table of a Snakemake run as {rule: count}."""
+    counts: dict[str, int] = {}
+    block = output.split("Job stats:", 1)[1]
+    for line in block.splitlines()[3:]:
+        m = re.match(r"^(\S+)\s+(\d+)$", line.strip())
+        if not m:
+            break
+        counts[m.group(1)] = int(m.group(2))
+    return counts
+
+
+def copy_workflow(dst: Path) -> Path:
+    """A copy of everything the workflow needs, so runs do not touch the checkout's results/."""
+    ignore = shutil.ignore_patterns("__pycache__", "*.egg-info", ".snakemake", "results")
+    for name in ("Snakefile", "workflow", "config", "src", "environment.lock", "pyproject.toml"):
+        src = REPO / name
+        if src.is_dir():
+            shutil.copytree(src, dst / name, ignore=ignore)
+        else:
+            shutil.copy2(src, dst / name)
+    return dst
+
+
+@pytest.fixture(scope="module")
+def clean_copy(tmp_path_factory):
+    """A copy of the workflow with an empty results/, so dry-runs count every job."""
+    return copy_workflow(tmp_path_factory.mktemp("clean"))
+
+
+def test_lint():
+    result = run_snakemake("--lint")
+    assert result.returncode == 0, result.stdout
+    assert "good condition" in result.stdout, result.stdout
+
+
+@pytest.mark.parametrize("profile", sorted(PROFILES))
+def test_dry_run(profile, clean_copy):
+    args = ["-n"] + ([] if profile == "default" else ["--configfile", str(PROFILES[profile])])
+    result = run_snakemake(*args, cwd=clean_copy)
+    assert result.returncode == 0, result.stdout
+    counts = job_counts(result.stdout)
+    shards = yaml.safe_load(PROFILES[profile].read_text())["ch4"]["data"]["shards"]
+    assert counts["ch4_generate"] == 2 * 2 * shards  # {partial, full} x {expert, random}
+    assert counts["ch4_train"] == counts["ch4_evaluate"] == N_VARIANTS * N_SEEDS
+    assert counts["ch4_tune"] == N_VARIANTS  # one study per variant
+    for rule in ("ch4_expert_trace", "ch4_table", "ch4_figure", "report", "all"):
+        assert counts[rule] == 1, (rule, counts)
+    ch5 = yaml.safe_load(PROFILES[profile].read_text())["ch5"]
+    assert counts["ch5_generate"] == ch5["data"]["shards"]
+    assert counts["ch5_train"] == counts["ch5_evaluate"] == len(CH5_ARCHS) * N_SEEDS
+    assert counts["ch5_tune"] == len(CH5_TUNED)
+    for rule in ("ch5_expert_trace", "ch5_table", "ch5_figures"):
+        assert counts[rule] == 1, (rule, counts)
+    ch6 = yaml.safe_load(PROFILES[profile].read_text())["ch6"]
+    assert counts["ch6_spiral"] == ch6["data"]["shards"]
+    assert counts["ch6_train"] == len(CH6_LEARNED) * N_SEEDS and counts["ch6_train_detector"] == N_SEEDS
+    assert counts["ch6_evaluate"] == len(CH6_APPROACHES) * N_SEEDS and counts["ch6_tune"] == len(CH6_LEARNED)
+    for rule in ("ch6_expert_demo", "ch6_detection_data", "ch6_table", "ch6_figures"):
+        assert counts[rule] == 1, (rule, counts)
+
+
+@pytest.mark.parametrize(
+    "bad, expected",
+    [
+        ({"ch4": {"trian": {"lr": 0.1}}}, ["ch4.trian: unknown key"]),
+        ({"ch4": {"train": {"lr": "abc"}}}, ["ch4.train.lr: 'abc' is not of type 'number'"]),
+        (
+            {"seeds": [0, 1, 2], "ch4": {"eval": {"episodes": "many"}, "data": {"shard": 2}}},
+            ["ch4.eval.episodes: 'many' is not of type 'integer'", "ch4.data.shard: unknown key"],
+        ),
+    ],
+)
+def test_invalid_config_fails_at_parse_time(tmp_path, bad, expected):
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    result = run_snakemake("-n", "--configfile", str(path))
+    assert result.returncode != 0
+    for message in expected:
+        assert message in result.stdout, result.stdout
+    assert "Job stats" not in result.stdout  # nothing was scheduled
+
+
+def test_invalid_config_from_command_line():
+    result = run_snakemake("-n", "--config", "ch4={train: {threads: 0, lr: abc}}")
+    assert result.returncode != 0
+    assert "ch4.train.threads: 0 is less than the minimum of 1" in result.stdout, result.stdout
+    assert "ch4.train.lr: 'abc' is not of type 'number'" in result.stdout, result.stdout
+
+
+def test_sizes_from_command_line(clean_copy):
+    result = run_snakemake("-n", "-p", "--configfile", str(PROFILES["smoke"]), "--config", TINY, cwd=clean_copy)
+    assert result.returncode == 0, result.stdout
+    assert job_counts(result.stdout)["ch4_generate"] == 2 * 2 * 2
+    assert "--episodes 1 " in result.stdout and "--episodes 2 " in result.stdout
+    assert "--episodes 3 " not in result.stdout
+
+
+def test_workflow_profile(clean_copy):
+    result = run_snakemake("-n", "--workflow-profile", "workflow/profiles/default", cwd=clean_copy)
+    assert result.returncode == 0, result.stdout
+    assert "Using workflow specific profile" in result.stdout, result.stdout
+    assert "reap ch4-train --variant" in result.stdout  # printshellcmds
+
+
+# ----------------------------------------------------------------------------------------
+# The whole DAG against a stand-in CLI that honours the argument contract of `reap`.
+# ----------------------------------------------------------------------------------------
+
+STUB = textwrap.dedent(
+    '''
+    import json, sys
+    from pathlib import Path
+    import numpy as np
+    import yaml
+
+    # The real argument parser: a rule passing a flag the CLI does not know fails here.
+    sys.path.insert(0, str(Path.cwd() / "src"))
+    from reap.cli import build_parser
+
+    args = build_parser().parse_args()
+    print("stub reap", sys.argv[1:])
+
+    def trace(path, n):
+        tt = np.arange(n) * 0.05
+        np.savez(path, t=tt, x=np.sin(tt), z=np.cos(tt), yaw=tt, finger_force=tt > 1)
+
+    def write_study(best):
+        """tuned.yaml and the study summary, as every chapter's tune command writes them."""
+        Path(args.out).write_text(yaml.safe_dump({"variant": args.variant, "params": best}))
+        summary = Path(args.summary_dir)
+        summary.mkdir(parents=True, exist_ok=True)
+        (summary / "summary.json").write_text(json.dumps({
+            "direction": "minimize", "best_value": 0.5, "best_params": best, "importances": {},
+            "trials": [{"state": "COMPLETE"}]}))
+        (summary / "history.png").write_bytes(b"png")
+
+    if args.command == "ch4-generate":
+        Path(args.out).write_text(json.dumps({k: v for k, v in vars(args).items() if k != "func"}))
+    elif args.command == "ch4-train":
+        spec = json.loads(args.spec)
+        assert set(spec) == {"approach", "observation", "pretrain_random", "randomisation", "train"}, spec
+        tuned = yaml.safe_load(Path(args.tuned).read_text()) if args.tuned else None
+        assert tuned is None or tuned["variant"] == args.variant
+        assert bool(args.random_data) == spec["pretrain_random"], (args.random_data, spec)
+        for f in args.random_data + args.expert_data:
+            assert json.loads(Path(f).read_text())["randomisation"] == spec["randomisation"]
+        out = Path(args.out_dir)
+        (out / "model.pt").write_text(json.dumps({"variant": args.variant, "seed": args.seed, "spec": spec}))
+        (out / "train_metrics.json").write_text(json.dumps({"loss": [1.0, 0.5]}))
+    elif args.command == "ch4-tune":
+        space = json.loads(args.space)
+        best = {f"train.{k}": v["low"] for k, v in space.items()}
+        write_study(best)
+    elif args.command == "ch4-evaluate":
+        model = json.loads(Path(args.model).read_text())
+        assert model["seed"] == args.seed and model["variant"] == args.variant
+        succ = [int((i + model["seed"]) % 3 != 0) for i in range(args.episodes)]
+        Path(args.out).write_text(json.dumps({
+            "chapter": "ch4", "variant": args.variant, "seed": model["seed"],
+            "randomisation": args.randomisation, "observation": model["spec"]["observation"],
+            "episodes": args.episodes, "episode_seed": args.episode_seed, "successes": succ,
+            "success_rate": sum(succ) / len(succ), "steps": [10] * len(succ), "inference_ms_mean": 1.0}))
+        trace(args.trace, 40)
+    elif args.command == "ch4-expert-trace":
+        trace(args.out, 45)
+    elif args.command == "ch4-table":
+        from reap.ch4.analysis import make_table
+        make_table(args.evals, args.out_csv, args.out_md)
+    elif args.command == "ch4-figure":
+        from reap.ch4.analysis import make_trajectory_figure
+        make_trajectory_figure(args.agent, args.expert, args.out_png, args.out_pdf)
+    elif args.command == "ch5-generate":
+        assert all(1 <= m <= 4 for m in args.mockups), args.mockups  # mock-up 5 is held out
+        Path(args.out).write_text(json.dumps({k: v for k, v in vars(args).items() if k != "func"}))
+    elif args.command == "ch5-train":
+        spec = json.loads(args.spec)
+        assert set(spec) == {"model", "train"} and {"encoder", "bottleneck", "head"} <= set(spec["model"]), spec
+        tuned = yaml.safe_load(Path(args.tuned).read_text()) if args.tuned else None
+        assert tuned is None or tuned["variant"] == args.variant
+        assert all(json.loads(Path(f).read_text())["mockups"] for f in args.data)
+        out = Path(args.out_dir)
+        (out / "model.pt").write_text(json.dumps({"variant": args.variant, "seed": args.seed, "spec": spec}))
+        (out / "train_metrics.json").write_text(json.dumps({"val_loss": 0.5}))
+    elif args.command == "ch5-tune":
+        space = json.loads(args.space)
+        best = {f"model.{k}": v["low"] for k, v in space.items()}
+        from reap.ch5.tune import apply_ch5_params
+        apply_ch5_params(json.loads(args.spec), best)  # the tuned keys land in the spec
+        write_study(best)
+    elif args.command == "ch5-evaluate":
+        model = json.loads(Path(args.model).read_text())
+        assert model["seed"] == args.seed and model["variant"] == args.variant
+        Path(args.out).write_text(json.dumps({"chapter": "ch5", "variant": args.variant, "seed": args.seed,
+                                              "trials": args.trials, "eval_seed": args.eval_seed}))
+        trace(args.trace, 30)
+        np.savez(args.embeddings, embeddings=np.zeros((3, 4)))
+    elif args.command == "ch5-expert-trace":
+        trace(args.out, 30)
+        Path(args.out_eval).write_text(json.dumps({"chapter": "ch5", "variant": "Expert", "seed": 0,
+                                                   "trials": args.trials, "eval_seed": args.eval_seed}))
+    elif args.command == "ch5-table":
+        records = [json.loads(Path(f).read_text()) for f in args.evals]
+        assert len({r["eval_seed"] for r in records}) == 1  # the same trials for every model
+        rows = sorted({r["variant"] for r in records})
+        Path(args.out_csv).write_text("variant\\n" + "\\n".join(rows) + "\\n")
+        Path(args.out_md).write_text("| variant |\\n|---|\\n" + "\\n".join(f"| {r} |" for r in rows) + "\\n")
+    elif args.command == "ch5-scaling-figure":
+        for out in (args.out_png, args.out_pdf, args.out_csv):
+            Path(out).write_text(json.dumps(sorted(args.evals)))
+    elif args.command == "ch5-figures":
+        for n in (7, 8, 9):
+            for ext in ("png", "pdf"):
+                (Path(args.out_dir) / f"fig_5_{n}.{ext}").write_bytes(b"figure")
+    elif args.command in ("ch6-spiral", "ch6-expert-demo", "ch6-detection-data"):
+        Path(args.out).write_text(json.dumps({k: v for k, v in vars(args).items() if k != "func"}))
+    elif args.command in ("ch6-train", "ch6-train-detector"):
+        spec = json.loads(args.spec)
+        variant = getattr(args, "variant", "yolo-vs")
+        data = args.data if isinstance(args.data, list) else [args.data]
+        inputs = [json.loads(Path(f).read_text()) for f in data]
+        assert all(("indices" in d) == (variant != "yolo-vs") for d in inputs), (variant, inputs)
+        tuned = yaml.safe_load(Path(args.tuned).read_text()) if getattr(args, "tuned", None) else None
+        assert tuned is None or tuned["variant"] == variant
+        from reap.ch6.spec import resolve_detector_spec, resolve_train_spec
+        resolve_detector_spec(spec, args.seed) if variant == "yolo-vs" else resolve_train_spec(variant, spec, args.seed)
+        out = Path(args.out_dir)
+        (out / "model.pt").write_text(json.dumps({"variant": variant, "seed": args.seed}))
+        (out / "train_metrics.json").write_text(json.dumps({"val_tp_error_mm": 5.0}))
+    elif args.command == "ch6-tune":
+        best = {k if "." in k else f"train.{k}": v["low"] for k, v in json.loads(args.space).items()}
+        from reap.ch6.tune import apply_ch6_params
+        apply_ch6_params(json.loads(args.spec), best)
+        write_study(best)
+    elif args.command == "ch6-evaluate":
+        model = json.loads(Path(args.model).read_text())
+        assert model["seed"] == args.seed and model["variant"] == args.variant
+        assert "n_mushrooms" in json.loads(Path(args.demo).read_text())  # the expert demo, not a shard
+        Path(args.out).write_text(json.dumps({"chapter": "ch6", "variant": args.variant, "seed": args.seed,
+                                              "trials": args.trials, "eval_seed": args.eval_seed}))
+        for path in (args.trace, args.offline, args.embeddings):
+            np.savez(path, x=np.zeros(3))
+    elif args.command == "ch6-table":
+        records = [json.loads(Path(f).read_text()) for f in args.evals]
+        assert len({r["eval_seed"] for r in records}) == 1
+        rows = sorted({r["variant"] for r in records})
+        for path in (args.out_csv, args.out_causes):
+            Path(path).write_text("approach\\n" + "\\n".join(rows) + "\\n")
+        Path(args.out_md).write_text("| approach |\\n|---|\\n" + "\\n".join(f"| {r} |" for r in rows) + "\\n")
+    elif args.command == "ch6-figures":
+        assert len(args.offline) == len(args.embeddings) == 3
+        for n in (8, 9, 10):
+            for ext in ("png", "pdf"):
+                (Path(args.out_dir) / f"fig_6_{n}.{ext}").write_bytes(b"figure")
+    elif args.command == "report":
+        from reap.chapters import build_report
+        build_report(args.inputs, args.out)
+    '''
+)
+
+
+@pytest.fixture(scope="module")
+def stub_run(tmp_path_factory):
+    """The smoke DAG run once with the stand-in CLI in a copy of the workflow."""
+    root = copy_workflow(tmp_path_factory.mktemp("stubdag"))
+    bindir = root / "stubbin"
+    bindir.mkdir()
+    stub = bindir / "reap"
+    stub.write_text(f"#!{sys.executable}\n" + STUB)
+    stub.chmod(0o755)
+    result = run_snakemake("--cores", "2", "--configfile", "config/smoke.yaml", cwd=root, path_prefix=bindir)
+    return root, bindir, result
+
+
+def test_stub_dag_builds_every_output(stub_run):
+    root, _, result = stub_run
+    assert result.returncode == 0, result.stdout[-5000:]
+    results = root / "results"
+    for target in ("ch4/table_4_2.csv", "ch4/table_4_2.md", "ch4/fig_4_5.png", "ch4/fig_4_5.pdf", "report.md"):
+        assert (results / target).is_file(), target
+    assert len(list(results.glob("ch4/*/seed*/eval.json"))) == N_VARIANTS * N_SEEDS
+    rows = (results / "ch4" / "table_4_2.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + N_VARIANTS
+    assert len(list(results.glob("ch4/*/tuned.yaml"))) == N_VARIANTS
+    for target in CH5_OUTPUTS:
+        assert (results / target).is_file(), target
+    assert len(list(results.glob("ch5/*/seed*/eval.json"))) == len(CH5_ARCHS) * N_SEEDS
+    assert sorted(p.parent.name for p in results.glob("ch5/*/tuned.yaml")) == sorted(CH5_TUNED)
+    for rule in (
+        "ch4_generate",
+        "ch4_tune",
+        "ch4_train",
+        "ch4_evaluate",
+        "ch4_expert_trace",
+        "ch4_table",
+        "ch4_figure",
+        "ch5_generate",
+        "ch5_tune",
+        "ch5_train",
+        "ch5_evaluate",
+        "ch5_expert_trace",
+        "ch5_table",
+        "ch5_figures",
+        "report",
+    ):
+        logs = list((results / "logs" / rule).glob("*.log"))
+        assert logs and all("stub reap" in log.read_text() for log in logs), rule
+    report = (results / "report.md").read_text()
+    assert "![Fig 4.5" in report and "| Random + Expert | Full | Grayscale |" in report
+    assert "## Hyperparameter search (Optuna)" in report
+    assert "## Chapter 5" in report and "![Fig 5.9" in report and "| ConvVQDense |" in report
+    for target in CH6_OUTPUTS:
+        assert (results / target).is_file(), target
+    assert len(list(results.glob("ch6/*/seed*/eval.json"))) == len(CH6_APPROACHES) * N_SEEDS
+    assert sorted(p.parent.name for p in results.glob("ch6/*/tuned.yaml")) == sorted(CH6_LEARNED)
+    for rule in (
+        "ch6_spiral",
+        "ch6_expert_demo",
+        "ch6_detection_data",
+        "ch6_tune",
+        "ch6_train",
+        "ch6_train_detector",
+        "ch6_evaluate",
+        "ch6_table",
+        "ch6_figures",
+    ):
+        logs = list((results / "logs" / rule).glob("*.log"))
+        assert logs and all("stub reap" in log.read_text() for log in logs), rule
+    assert "## Chapter 6" in report and "![Fig 6.10" in report and "| vq-rec |" in report
+
+
+def _dry_run(root, bindir, *args):
+    return run_snakemake("-n", "-p", "--configfile", "config/smoke.yaml", *args, cwd=root, path_prefix=bindir)
+
+
+def test_stub_dag_is_up_to_date_after_a_run(stub_run):
+    root, bindir, result = stub_run
+    assert result.returncode == 0
+    again = _dry_run(root, bindir)
+    assert again.returncode == 0 and "Nothing to be done" in again.stdout, again.stdout[-3000:]
+
+
+def test_changing_one_variant_reruns_only_that_variant(stub_run, tmp_path):
+    root, bindir, result = stub_run
+    assert result.returncode == 0
+    override = tmp_path / "override.yaml"
+    override.write_text(
+        yaml.safe_dump({"ch4": {"variants": {"random_expert-full-gray": {"train": {"epochs": {"joint": 9}}}}}})
+    )
+    dry = _dry_run(root, bindir, "--configfile", "config/smoke.yaml", str(override))
+    assert dry.returncode == 0, dry.stdout[-3000:]
+    trained = re.findall(r"reap ch4-train --variant (\S+)", dry.stdout)
+    evaluated = re.findall(r"reap ch4-evaluate --variant (\S+)", dry.stdout)
+    assert trained == evaluated == ["random_expert-full-gray"] * N_SEEDS, dry.stdout[-3000:]
+    counts = job_counts(dry.stdout)
+    assert "ch4_generate" not in counts and "ch4_figure" not in counts, counts
+
+
+def test_changing_one_ch5_architecture_reruns_only_its_jobs(stub_run, tmp_path):
+    root, bindir, result = stub_run
+    assert result.returncode == 0
+    override = tmp_path / "override.yaml"
+    override.write_text(
+        yaml.safe_dump({"ch5": {"variants": {"ConvDP": {"head": {"type": "diffusion", "action_steps": 4}}}}})
+    )
+    dry = _dry_run(root, bindir, "--configfile", "config/smoke.yaml", str(override))
+    assert dry.returncode == 0, dry.stdout[-3000:]
+    trained = re.findall(r"reap ch5-train --variant (\S+)", dry.stdout)
+    evaluated = re.findall(r"reap ch5-evaluate --variant (\S+)", dry.stdout)
+    assert trained == evaluated == ["ConvDP"] * N_SEEDS, dry.stdout[-3000:]
+    counts = job_counts(dry.stdout)
+    assert counts["ch5_table"] == counts["ch5_figures"] == 1, counts
+    assert not {"ch5_generate", "ch5_tune", "ch4_train", "ch5_expert_trace"} & set(counts), counts
+
+
+def test_changing_the_search_space_reruns_tuning_and_what_follows_only(stub_run, tmp_path):
+    root, bindir, result = stub_run
+    assert result.returncode == 0
+    override = tmp_path / "space.yaml"
+    override.write_text(
+        yaml.safe_dump(
+            {"tune": {"ch4": {"space": {"lr": {"type": "float", "low": 1.0e-4, "high": 1.0e-3, "log": True}}}}}
+        )
+    )
+    dry = _dry_run(root, bindir, "--configfile", "config/smoke.yaml", str(override))
+    assert dry.returncode == 0, dry.stdout[-3000:]
+    counts = job_counts(dry.stdout)
+    assert counts["ch4_tune"] == N_VARIANTS and counts["ch4_train"] == N_VARIANTS * N_SEEDS, counts
+    assert "ch4_generate" not in counts and "ch4_expert_trace" not in counts, counts
+
+
+def test_tuning_disabled_means_no_tune_jobs(stub_run):
+    root, bindir, _ = stub_run
+    dry = _dry_run(root, bindir, "--config", "tune={enabled: false}", "--forceall")
+    assert dry.returncode == 0, dry.stdout[-3000:]
+    counts = job_counts(dry.stdout)
+    assert "ch4_tune" not in counts and counts["ch4_train"] == N_VARIANTS * N_SEEDS, counts
+    assert "--tuned" not in dry.stdout
+
+
+def test_scaling_study_is_its_own_target(stub_run):
+    root, bindir, result = stub_run
+    assert result.returncode == 0
+    scaling = yaml.safe_load(PROFILES["smoke"].read_text())["ch5"]["scaling"]
+    dry = _dry_run(root, bindir, "--", "results/ch5/fig_5_scaling.png")
+    assert dry.returncode == 0, dry.stdout[-3000:]
+    counts = job_counts(dry.stdout)
+    runs = len(scaling["variants"]) * len(scaling["demonstrations"]) * N_SEEDS
+    assert counts["ch5_scaling_generate"] == scaling["shards"]
+    assert counts["ch5_scaling_train"] == counts["ch5_scaling_evaluate"] == runs
+    assert counts["ch5_scaling_figure"] == 1 and "ch5_train" not in counts  # Table 5.1's models are not rebuilt
+    assert '"demonstrations": 2' in dry.stdout  # each model's spec names its data size
+
+
+def test_targeted_rerun_of_one_eval(stub_run):
+    root, bindir, result = stub_run
+    assert result.returncode == 0
+    target = "results/ch4/random_expert-full-gray/seed0/eval.json"
+    dry = _dry_run(root, bindir, "--forcerun", target, "--", target)
+    assert dry.returncode == 0, dry.stdout[-3000:]
+    assert job_counts(dry.stdout) == {"ch4_evaluate": 1, "total": 1}
+
+
+# ----------------------------------------------------------------------------------------
+# The real smoke DAG, end to end (minutes). REAP_E2E_TINY=1 shrinks sizes further, through
+# --config only, so that it exercises exactly the same rules and code paths.
+# ----------------------------------------------------------------------------------------
+
+TINY = "ch4={data: {expert_episodes: 2, random_episodes: 2, shards: 2}, eval: {episodes: 2}}"
+TIMING_KEYS = re.compile(r"(time|_ms|_s$|seconds|duration|wall)")
+
+
+@pytest.fixture(scope="module")
+def e2e_run(tmp_path_factory):
+    root = copy_workflow(tmp_path_factory.mktemp("e2e"))
+    args = ["--cores", "2", "--configfile", "config/smoke.yaml"]
+    if os.environ.get("REAP_E2E_TINY"):
+        args += ["--config", TINY]
+    # `all` and the data-scaling study, which is its own target
+    result = run_snakemake(*args, "--", "all", "results/ch5/fig_5_scaling.png", cwd=root, timeout=3600)
+    return root, args, result
+
+
+@pytest.mark.e2e
+def test_smoke_dag_end_to_end(e2e_run):
+    root, _, result = e2e_run
+    results = root / "results"
+    assert result.returncode == 0, result.stdout[-8000:]
+    for target in ("ch4/table_4_2.csv", "ch4/table_4_2.md", "ch4/fig_4_5.png", "ch4/fig_4_5.pdf", "report.md"):
+        assert (results / target).is_file() and (results / target).stat().st_size > 0, target
+    evals = sorted(results.glob("ch4/*/seed*/eval.json"))
+    assert len(evals) == N_VARIANTS * N_SEEDS
+    for path in evals:
+        record = json.loads(path.read_text())
+        assert record["episodes"] == len(record["successes"]) > 0
+        assert 0.0 <= record["success_rate"] <= 1.0
+    rows = (results / "ch4" / "table_4_2.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + N_VARIANTS
+    assert (results / "mlflow.db").is_file()
+    assert "## Chapter 4" in (results / "report.md").read_text()
+    for target in CH5_OUTPUTS:
+        assert (results / target).is_file() and (results / target).stat().st_size > 0, target
+    ch5_evals = sorted(results.glob("ch5/*/seed*/eval.json"))
+    assert len(ch5_evals) == len(CH5_ARCHS) * N_SEEDS
+    trials = {json.loads(p.read_text())["eval_seed"] for p in ch5_evals}
+    assert len(trials) == 1  # every model met the same trials
+    rows = (results / "ch5" / "table_5_1.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 1 + len(CH5_ARCHS)  # header, the expert, the architectures
+    assert rows[1].startswith("Expert,")
+    scaling = yaml.safe_load(PROFILES["smoke"].read_text())["ch5"]["scaling"]
+    rows = (results / "ch5" / "scaling.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + len(scaling["variants"]) * len(scaling["demonstrations"])
+    assert (results / "ch5" / "fig_5_scaling.png").stat().st_size > 1000
+    n = {json.loads(p.read_text())["n_demonstrations"] for p in results.glob("ch5/scaling/*/n*/seed*/eval.json")}
+    assert n == set(scaling["demonstrations"])
+    assert "## Chapter 5" in (results / "report.md").read_text()
+    for target in CH6_OUTPUTS:
+        assert (results / target).is_file() and (results / target).stat().st_size > 0, target
+    ch6_evals = [json.loads(p.read_text()) for p in sorted(results.glob("ch6/*/seed*/eval.json"))]
+    assert len(ch6_evals) == len(CH6_APPROACHES) * N_SEEDS
+    assert len({r["eval_seed"] for r in ch6_evals}) == 1
+    rows = (results / "ch6" / "table_6_2.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + len(CH6_APPROACHES)
+    assert "## Chapter 6" in (results / "report.md").read_text()
+
+
+def _strip_timings(tree):
+    if isinstance(tree, dict):
+        return {k: _strip_timings(v) for k, v in tree.items() if not TIMING_KEYS.search(k)}
+    if isinstance(tree, list):
+        return [_strip_timings(v) for v in tree]
+    return tree
+
+
+@pytest.mark.e2e
+def test_rerun_gives_identical_metrics(e2e_run):
+    root, args, result = e2e_run
+    assert result.returncode == 0, result.stdout[-8000:]
+    run_dir = root / "results" / "ch4" / "random_expert-full-gray" / "seed1"
+    before = {n: json.loads((run_dir / n).read_text()) for n in ("eval.json", "train_metrics.json")}
+    model = str((run_dir / "model.pt").relative_to(root))
+    target = str((run_dir / "eval.json").relative_to(root))
+    rerun = run_snakemake(*args, "--forcerun", model, "--", target, cwd=root, timeout=1800)
+    assert rerun.returncode == 0, rerun.stdout[-8000:]
+    assert "ch4_train" in job_counts(rerun.stdout)
+    after = {n: json.loads((run_dir / n).read_text()) for n in before}
+    assert _strip_timings(after) == _strip_timings(before)
