@@ -27,4 +27,5 @@ rule all:
         CH5_FIGURES,
         CH6_TABLES,
         CH6_FIGURES,
+        FINDINGS,
         REPORT,

@@ -14,10 +14,15 @@ from pathlib import Path
 
 from reap.core import config as core_config
 from reap.core import report as core_report
+from reap.core.findings import Pending, write_findings
 
 CHAPTERS = ("ch4", "ch5", "ch6")
 # Chapters of the thesis that the workflow does not build yet; the report lists them as pending.
 PENDING = {"ch7": ("Chapter 7: interpretable representations", "")}
+PENDING_FINDINGS = [
+    Pending("5", "ch7", "7.1", "The interpretable RepL costs only a few points of success, its slots on task regions"),
+    Pending("6", "ch7", "7.2", "With pixel coordinates, ModifiedDP far outperforms DP"),
+]
 
 
 def chapter(name: str):
@@ -63,3 +68,13 @@ def report_captions() -> dict[str, str]:
 def build_report(inputs: Sequence[str | Path], out: str | Path) -> str:
     """results/report.md with every chapter's section (see reap.core.report)."""
     return core_report.build_report(inputs, out, chapters=report_chapters(), captions=report_captions())
+
+
+def findings() -> list:
+    """Every chapter's findings, then those of the chapters not built yet."""
+    return [f for name in CHAPTERS for f in submodule(name, "findings").FINDINGS] + PENDING_FINDINGS
+
+
+def build_findings(eval_paths: Sequence[str | Path], out_json: str | Path, out_md: str | Path) -> list[dict]:
+    """results/findings.{json,md}: every finding tested on ``eval_paths`` (see reap.core.findings)."""
+    return write_findings(findings(), eval_paths, out_json, out_md)

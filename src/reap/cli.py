@@ -13,6 +13,12 @@ def _report(args) -> None:
     chapters.build_report(args.inputs, args.out)
 
 
+def _findings(args) -> None:
+    rows = chapters.build_findings(args.evals, args.out_json, args.out_md)
+    counts = {v: sum(r["verdict"] == v for r in rows) for v in ("holds", "reversed", "unresolved", "not_run")}
+    print(f"findings: {counts} -> {args.out_json}", file=sys.stderr)
+
+
 def _benchmark(args) -> None:
     from reap.core.benchmark import run_benchmarks
 
@@ -30,6 +36,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--inputs", nargs="+", required=True)
     p.add_argument("--out", required=True)
     p.set_defaults(func=_report)
+
+    p = sub.add_parser("findings", help="test each thesis finding on the evaluations (paired tests)")
+    p.add_argument("--evals", nargs="+", required=True, help="eval.json files of every chapter")
+    p.add_argument("--out-json", required=True)
+    p.add_argument("--out-md", required=True)
+    p.set_defaults(func=_findings)
 
     p = sub.add_parser("benchmark", help="simulator, render, training and inference speed")
     p.add_argument("--seconds", type=float, default=3.0, help="time spent on each measurement")

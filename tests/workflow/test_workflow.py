@@ -75,7 +75,7 @@ def test_dry_run(profile, clean_copy):
     assert counts["ch4_generate"] == 2 * 2 * shards  # {partial, full} x {expert, random}
     assert counts["ch4_train"] == counts["ch4_evaluate"] == N_VARIANTS * N_SEEDS
     assert counts["ch4_tune"] == N_VARIANTS  # one study per variant
-    for rule in ("ch4_expert_trace", "ch4_table", "ch4_figure", "report", "all"):
+    for rule in ("ch4_expert_trace", "ch4_table", "ch4_figure", "findings", "report", "all"):
         assert counts[rule] == 1, (rule, counts)
     ch5 = yaml.safe_load(PROFILES[profile].read_text())["ch5"]
     assert counts["ch5_generate"] == ch5["data"]["shards"]
@@ -283,6 +283,10 @@ STUB = textwrap.dedent(
         for n in (8, 9, 10):
             for ext in ("png", "pdf"):
                 (Path(args.out_dir) / f"fig_6_{n}.{ext}").write_bytes(b"figure")
+    elif args.command == "findings":
+        assert {Path(f).parts[-4] for f in args.evals} == {"ch4", "ch5", "ch6"}
+        Path(args.out_json).write_text(json.dumps({"findings": []}))
+        Path(args.out_md).write_text("## Findings\\n\\nstub findings\\n")
     elif args.command == "report":
         from reap.chapters import build_report
         build_report(args.inputs, args.out)
@@ -332,11 +336,13 @@ def test_stub_dag_builds_every_output(stub_run):
         "ch5_expert_trace",
         "ch5_table",
         "ch5_figures",
+        "findings",
         "report",
     ):
         logs = list((results / "logs" / rule).glob("*.log"))
         assert logs and all("stub reap" in log.read_text() for log in logs), rule
     report = (results / "report.md").read_text()
+    assert report.index("## Findings") < report.index("## Chapters") < report.index("## Chapter 4")
     assert "![Fig 4.5" in report and "| Random + Expert | Full | Grayscale |" in report
     assert "## Hyperparameter search (Optuna)" in report
     assert "## Chapter 5" in report and "![Fig 5.9" in report and "| ConvVQDense |" in report

@@ -271,5 +271,6 @@ CH6_BENCHMARKS = (
 )
 
 REPORT = f"{RESULTS}/report.md"
+FINDINGS = [f"{RESULTS}/findings.json", f"{RESULTS}/findings.md"]
 # Config files in the order they were applied (the workflow's own first), for provenance.
 CONFIG_FILES = sorted(workflow.configfiles, key=lambda f: f != "config/config.yaml")

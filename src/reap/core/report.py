@@ -252,11 +252,14 @@ def build_report(
     benchmarks: list[Path] = []
     configs: list[Path] = []
     tune_summaries: list[Path] = []
+    findings: list[Path] = []
     for item in inputs:
         p = Path(item)
         if not p.exists():
             raise FileNotFoundError(f"build_report: input {p} does not exist")
-        if "benchmarks" in p.parts and p.suffix == ".tsv":
+        if p.name == "findings.md" and _chapter_of(p) is None:
+            findings.append(p)
+        elif "benchmarks" in p.parts and p.suffix == ".tsv":
             benchmarks.append(p)
         elif p.name == "summary.json" and p.parent.name == "tune":
             tune_summaries.append(p)
@@ -280,9 +283,10 @@ def build_report(
             "experiments are reproduced as simulated analogues."
         ),
         "",
-        "| Chapter | Status |",
-        "|---|---|",
     ]
+    for p in findings:  # the report opens with what the run found
+        lines += [p.read_text(encoding="utf-8").strip(), "", f"Files: [MD]({_rel(p, base)})", ""]
+    lines += ["## Chapters", "", "| Chapter | Status |", "|---|---|"]
     for ch, (title, _) in chapters_known.items():
         status = "reproduced below" if ch in chapters else "not yet part of the workflow"
         lines.append(f"| {title} | {status} |")
