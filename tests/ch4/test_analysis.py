@@ -170,3 +170,15 @@ def test_trajectory_figure_accepts_mappings_and_checks_keys(tmp_path):
     bad = {k: v for k, v in good.items() if k != "yaw"}
     with pytest.raises(ValueError, match="yaw"):
         make_trajectory_figure(bad, good, tmp_path / "b.png", tmp_path / "b.pdf")
+
+
+def test_table_refuses_records_whose_fields_disagree(tmp_path):
+    # The mean comes from the same per-episode successes as the interval; a success_rate
+    # that disagrees with them (a hand-edited or stale file) is an error naming the file.
+    bad = write_eval(tmp_path, "expert_only-full-gray", 0, [1, 0, 0, 0], success_rate=0.75)
+    with pytest.raises(ValueError, match=r"seed0/eval.json: success_rate 0.75 disagrees"):
+        make_table([bad], tmp_path / "x.csv", tmp_path / "x.md")
+    empty = write_eval(tmp_path / "e", "expert_only-full-gray", 1, [0])
+    empty.write_text(json.dumps({**json.loads(empty.read_text()), "successes": [], "success_rate": None}))
+    with pytest.raises(ValueError, match=r"seed1/eval.json: eval.json has no trials"):
+        make_table([empty], tmp_path / "y.csv", tmp_path / "y.md")

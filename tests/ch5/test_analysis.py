@@ -4,6 +4,7 @@ the ResNet18 footnote, Figs 5.7-5.9 written as PNG and PDF, and the CLI entry po
 import csv
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -232,3 +233,15 @@ def test_scaling_summary_figure_and_paired_test(tmp_path):
     assert mcnemar_exact([1, 0, 1], [0, 1, 1])[2] == pytest.approx(1.0)
     with pytest.raises(ValueError):
         mcnemar_exact([1], [1, 0])
+
+
+def test_a_seed_without_trials_is_an_error_not_a_nan(tmp_path):
+    # A seed whose evaluation recorded no trials used to become NaN in the mean while
+    # still counting as a seed; now the table names the file.
+    good = _eval(tmp_path, "ConvDense", 0, [1] * 10)
+    empty = Path(_eval(tmp_path, "ConvDense", 1, [1] * 10))
+    empty.write_text(
+        json.dumps({**json.loads(empty.read_text()), "successes": [], "mockup_ids": [], "success_rate": None})
+    )
+    with pytest.raises(ValueError, match=r"seed1/eval.json: eval.json has no trials"):
+        make_table([good, empty], tmp_path / "t.csv", tmp_path / "t.md")

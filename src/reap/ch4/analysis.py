@@ -75,12 +75,7 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
         approach = _approach_of(recs[0])
         randomisation, observation = recs[0]["randomisation"], recs[0]["observation"]
 
-        per_seed = (
-            np.array(
-                [float(r["success_rate"]) if "success_rate" in r else float(np.mean(r["successes"])) for r in recs]
-            )
-            * 100.0
-        )
+        per_seed = np.array([float(np.mean(r["successes"])) for r in recs]) * 100.0
         episodes = [len(r["successes"]) for r in recs]
         k = int(sum(int(s) for r in recs for s in r["successes"]))
         n = int(sum(episodes))

@@ -86,7 +86,7 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> tuple[list[dict], list
     """(Table 6.2 rows, failure-cause rows), one per approach."""
     rows, cause_rows = [], []
     for variant, recs in _group(eval_paths).items():
-        per_seed = [float(np.mean(r["successes"])) if r["successes"] else math.nan for r in recs]
+        per_seed = [float(np.mean(r["successes"])) for r in recs]  # load_eval refuses a seed without trials
         trials = [len(r["successes"]) for r in recs]
         k, n = int(sum(sum(r["successes"]) for r in recs)), int(sum(trials))
         low, high = wilson_interval(k, n)

@@ -51,12 +51,28 @@ def csv_text(rows: Sequence[Mapping], columns: Sequence[str], digits: Callable[[
 
 
 def load_eval(path: str | os.PathLike, required: Sequence[str]) -> dict:
-    """One eval.json, checked to hold the ``required`` keys; its path is kept as ``_path``."""
+    """One eval.json, checked to hold the ``required`` keys; its path is kept as ``_path``.
+
+    Its per-trial ``successes`` are what every table and test reads; a record without
+    trials, or whose ``success_rate`` disagrees with them, is an error naming the file.
+    """
     with open(path, encoding="utf-8") as fh:
         record = json.load(fh)
     missing = [k for k in required if k not in record]
     if missing:
         raise ValueError(f"{path}: eval.json lacks {', '.join(missing)}")
+    if "successes" in record:
+        successes = record["successes"]
+        if not isinstance(successes, list) or not successes:
+            raise ValueError(f"{path}: eval.json has no trials (successes is {successes!r})")
+        if any(s not in (0, 1) for s in successes):
+            raise ValueError(f"{path}: successes must be 0/1 or true/false")
+        rate = record.get("success_rate")
+        if rate is not None and not math.isclose(float(rate), float(np.mean(successes)), abs_tol=1e-9):
+            raise ValueError(
+                f"{path}: success_rate {rate} disagrees with its {len(successes)} successes "
+                f"(mean {float(np.mean(successes)):.6g})"
+            )
     record["_path"] = str(path)
     return record
 
