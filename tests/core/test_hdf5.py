@@ -83,3 +83,21 @@ def test_generated_shards_are_reproducible_and_complete(tmp_path):
     episode = read_episodes(random)[0]
     assert episode["actions"].shape == (40, 8)
     assert episode["actions"][:, :6].std(axis=0).min() > 0  # every velocity channel moves
+
+
+def test_a_corrupt_compressed_chunk_names_the_file(tmp_path):
+    # The file's structure is intact, so the shard check passes; the damage shows only when
+    # the chunk is decompressed, and must then name the file, not surface as a bare OSError.
+    path = tmp_path / "shard.hdf5"
+    rng = np.random.default_rng(0)
+    episode = _episode(6, 10)
+    episode["obs"]["gray"] = rng.integers(0, 256, (6, 61, 89), dtype=np.uint8)  # incompressible: a long chunk
+    write_shard(path, [episode], {"env_name": "MushroomPick"}, "expert")
+    with h5py.File(path) as handle:
+        chunk = handle["data/demo_0/obs/gray"].id.get_chunk_info(0)
+    with open(path, "r+b") as fh:
+        fh.seek(chunk.byte_offset + chunk.size // 2)
+        fh.write(b"\xff" * 64)
+    check_shard(path)
+    with pytest.raises(DatasetError, match=r"shard.hdf5.*demo_0"):
+        read_episodes(path)

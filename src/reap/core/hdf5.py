@@ -143,16 +143,21 @@ def read_episodes(
         data = handle["data"]
         for name in sorted(data, key=lambda n: int(n.split("_")[1])):
             demo = data[name]
-            episodes.append(
-                {
-                    "obs": {k: demo[f"obs/{k}"][()] for k in keys if f"obs/{k}" in demo},
-                    "actions": demo["actions"][()],
-                    "success": bool(demo.attrs["success"]),
-                    "episode_seed": json.loads(demo.attrs["episode_seed"]),
-                    "attrs": {k: _plain(v) for k, v in demo.attrs.items()},
-                    **({"datasets": {k: demo[k][()] for k in datasets}} if datasets else {}),
-                }
-            )
+            # The check reads the structure only; a damaged compressed chunk shows when it is
+            # decompressed here, and is reported with the file and the demo it is in.
+            try:
+                episodes.append(
+                    {
+                        "obs": {k: demo[f"obs/{k}"][()] for k in keys if f"obs/{k}" in demo},
+                        "actions": demo["actions"][()],
+                        "success": bool(demo.attrs["success"]),
+                        "episode_seed": json.loads(demo.attrs["episode_seed"]),
+                        "attrs": {k: _plain(v) for k, v in demo.attrs.items()},
+                        **({"datasets": {k: demo[k][()] for k in datasets}} if datasets else {}),
+                    }
+                )
+            except (OSError, KeyError, ValueError) as error:
+                raise DatasetError(path, f"data/{name} is unreadable ({error})") from error
     return episodes
 
 
