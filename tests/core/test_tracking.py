@@ -167,3 +167,31 @@ def test_parallel_jobs_share_one_fresh_database(tmp_path):
     for r in runs:
         assert r.info.status == "FINISHED"
         assert len(c.get_metric_history(r.info.run_id, "loss")) == 15
+
+
+def test_a_job_stopped_by_sigterm_ends_its_run_killed(uri, tmp_path):
+    # Snakemake cancels a job with SIGTERM; by default that ends the process on the spot
+    # and leaves its MLflow run RUNNING for ever.
+    import signal
+    import time
+
+    ready = tmp_path / "ready"
+    script = textwrap.dedent(f"""
+        import sys, time
+        sys.path.insert(0, {SRC!r})
+        from reap.cli import stop_on_sigterm
+        from reap.core.tracking import tracked_run
+        stop_on_sigterm()
+        with tracked_run(chapter="ch4", variant="v", seed=0, job="train", params={{}}):
+            open({str(ready)!r}, "w").close()
+            time.sleep(60)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], env={**os.environ, "MLFLOW_TRACKING_URI": uri})
+    deadline = time.time() + 60
+    while not ready.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.1)
+    assert ready.exists(), "the job never opened its run"
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) != 0
+    _, _, runs = _runs(uri)
+    assert [r.info.status for r in runs] == ["KILLED"]
