@@ -4,6 +4,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 
 import optuna
 import pytest
@@ -190,3 +191,83 @@ def test_study_name_changes_with_what_the_trials_train_on(tmp_path):
     )
     assert name != study_name("ch5", "v", SPACE, "val_loss", {**same, "data": [file_digest(b)]})  # new data
     assert name != study_name("ch5", "v", SPACE, "val_loss", {**same, "spec": {"train": {"epochs": 4}}})
+
+
+LIVE_WORKER = textwrap.dedent("""
+    import sys, time
+    sys.path.insert(0, {src!r})
+    from reap.core.tune.study import run_study
+    def objective(trial, params):
+        open({ready!r}, "w").close()
+        time.sleep(120)  # a long trial, alive and beating all along
+        return 1.0
+    run_study(name="s", storage={storage!r}, space={space!r}, n_trials=1, seed=3, direction="minimize",
+              pruner="none", objective=objective)
+""")
+
+
+def test_a_live_trial_of_another_worker_is_never_failed(tmp_path):
+    # Resuming a study used to mark every RUNNING trial failed, another machine's live one included.
+    src = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", "src"))
+    storage, ready = f"sqlite:///{tmp_path / 'shared.db'}", tmp_path / "ready"
+    worker = subprocess.Popen(
+        [sys.executable, "-c", LIVE_WORKER.format(src=src, ready=str(ready), storage=storage, space=SPACE)]
+    )
+    try:
+        deadline = time.time() + 60
+        while not ready.exists() and time.time() < deadline:
+            time.sleep(0.2)
+        assert ready.exists()
+        run_study(
+            name="s",
+            storage=storage,
+            space=SPACE,
+            n_trials=1,
+            seed=3,
+            direction="minimize",
+            pruner="none",
+            objective=_quadratic,
+        )
+        states = [t.state.name for t in optuna.load_study(study_name="s", storage=storage).trials]
+        assert states[0] == "RUNNING" and "FAIL" not in states, states
+    finally:
+        worker.kill()
+        worker.wait()
+
+
+def test_a_changed_spec_seed_or_data_starts_a_new_study(tmp_path, monkeypatch):
+    # A study resumed by name alone reran zero trials after an edit and wrote tuned.yaml
+    # from trials scored on the old spec; every input of the objective names it now.
+    from reap.core.tune.stage import run_variant_study
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    data = tmp_path / "shard.bin"
+    data.write_bytes(b"first")
+    calls = []
+
+    def study(spec, seed, tag):
+        def make_objective(parent, trial_seed):
+            return lambda trial, params: calls.append(tag) or _quadratic(trial, params)
+
+        cfg = {"n_trials": 2, "seed": seed, "pruner": "none", "storage": f"sqlite:///{tmp_path / 'o.db'}"}
+        return run_variant_study(
+            chapter="chx",
+            variant="v",
+            spec=spec,
+            space=SPACE,
+            objective_name="val_loss",
+            direction="minimize",
+            tune_cfg=cfg,
+            out_yaml=str(tmp_path / f"{tag}.yaml"),
+            summary_dir=str(tmp_path / tag),
+            data_paths=[data],
+            make_objective=make_objective,
+        )
+
+    names = [study({"train": {"epochs": 1}}, 0, "a")["study"], study({"train": {"epochs": 1}}, 0, "again")["study"]]
+    assert names[0] == names[1] and calls.count("again") == 0  # the same inputs resume: no new trials
+    names.append(study({"train": {"epochs": 2}}, 0, "spec")["study"])
+    names.append(study({"train": {"epochs": 1}}, 1, "seed")["study"])
+    data.write_bytes(b"regenerated")
+    names.append(study({"train": {"epochs": 1}}, 0, "data")["study"])
+    assert len(set(names)) == 4 and all(calls.count(tag) == 2 for tag in ("spec", "seed", "data"))

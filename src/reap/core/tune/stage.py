@@ -102,7 +102,14 @@ def run_variant_study(
     """
     from reap.core.tracking import tracked_run
 
-    identity = {"spec": spec, "data": [file_digest(p) for p in data_paths]}
+    # Everything that changes what a trial scores or proposes names the study, so a rerun
+    # with any of it changed starts afresh instead of resuming trials scored on the old one.
+    identity = {
+        "spec": spec,
+        "data": [file_digest(p) for p in data_paths],
+        "seed": int(tune_cfg["seed"]),
+        "pruner": tune_cfg.get("pruner", "median"),
+    }
     name = study_name(chapter, variant, space, objective_name, identity)
     storage = tune_cfg.get("storage") or default_storage(tune_cfg.get("results_dir", "results"))
     seed = int(tune_cfg["seed"])

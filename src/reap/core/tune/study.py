@@ -10,8 +10,11 @@
   seeded with (seed, k), so the sequence of proposals is a function of the seed and the
   stored history alone — the same whether the study ran in one go or was killed and
   resumed.
-* A trial left RUNNING by a killed process is marked FAIL and its parameters are
-  enqueued again, so the interrupted trial is redone first.
+* Heartbeats: every running trial beats every HEARTBEAT_INTERVAL seconds in the storage.
+  A trial whose heartbeat stopped for GRACE_PERIOD (its process was killed, its machine
+  lost) is marked FAIL and tried again with the same parameters (Optuna's
+  RetryHeartbeatStaleTrialCallback); a live trial, here or on another machine sharing the
+  storage, is never touched.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -30,6 +34,8 @@ from reap.core.tune.space import decode_params, suggest
 
 log = logging.getLogger(__name__)
 DONE = (TrialState.COMPLETE, TrialState.PRUNED)
+HEARTBEAT_INTERVAL = 10  # s between a running trial's heartbeats
+GRACE_PERIOD = 30  # s without a heartbeat after which a running trial is taken for dead
 
 
 def default_storage(results_dir: str | Path = "results") -> str:
@@ -42,10 +48,15 @@ def open_storage(url: str) -> optuna.storages.BaseStorage:
     Several tune jobs of one workflow share one SQLite file; SQLite serialises their
     writes, and a generous busy timeout makes a waiting writer wait, not raise.
     """
+    heartbeat = {
+        "heartbeat_interval": HEARTBEAT_INTERVAL,
+        "grace_period": GRACE_PERIOD,
+        "heartbeat_stale_trial_callback": optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=3),
+    }
     if url.startswith("sqlite:///"):
         Path(url[len("sqlite:///") :]).parent.mkdir(parents=True, exist_ok=True)
-        return optuna.storages.RDBStorage(url, engine_kwargs={"connect_args": {"timeout": 300}})
-    return optuna.storages.RDBStorage(url)
+        return optuna.storages.RDBStorage(url, engine_kwargs={"connect_args": {"timeout": 300}}, **heartbeat)
+    return optuna.storages.RDBStorage(url, **heartbeat)
 
 
 def study_name(chapter: str, variant: str, space: dict, objective: str, identity: dict | None = None) -> str:
@@ -71,14 +82,22 @@ def _trial_sampler(seed: int, trials_done: int, n_startup_trials: int) -> optuna
     )
 
 
-def _recover_interrupted(study: optuna.Study) -> None:
-    for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING, TrialState.WAITING)):
-        if trial.state == TrialState.RUNNING:
-            log.warning(
-                "trial %d was left running by an interrupted study: marking it failed and redoing it", trial.number
-            )
-            study._storage.set_trial_state_values(trial._trial_id, TrialState.FAIL)  # noqa: SLF001
-            study.enqueue_trial(trial.params, skip_if_exists=False)
+def _settle_running_trials(study: optuna.Study) -> None:
+    """Give trials left RUNNING the grace period to prove they are alive.
+
+    A trial whose process died stops beating; once GRACE_PERIOD has passed it is marked
+    FAIL and re-enqueued (see open_storage), so a rerun right after a kill redoes the
+    interrupted trial first and proposes the same sequence as a study that never died.
+    A trial that keeps beating is another live worker's: it is left alone.
+    """
+    waited = 0.0
+    while waited <= GRACE_PERIOD + HEARTBEAT_INTERVAL:
+        optuna.storages.fail_stale_trials(study)
+        if not study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+            return
+        time.sleep(HEARTBEAT_INTERVAL / 2)
+        waited += HEARTBEAT_INTERVAL / 2
+    log.info("study %s: trials still running elsewhere are left to their workers", study.study_name)
 
 
 def run_study(
@@ -106,7 +125,7 @@ def run_study(
         pruner=make_pruner(pruner),
         load_if_exists=True,
     )
-    _recover_interrupted(study)
+    _settle_running_trials(study)
     while True:
         done = len(study.get_trials(deepcopy=False, states=DONE))
         if done >= n_trials:
