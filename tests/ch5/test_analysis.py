@@ -245,3 +245,17 @@ def test_a_seed_without_trials_is_an_error_not_a_nan(tmp_path):
     )
     with pytest.raises(ValueError, match=r"seed1/eval.json: eval.json has no trials"):
         make_table([good, empty], tmp_path / "t.csv", tmp_path / "t.md")
+
+
+def test_table_notes_come_from_the_evaluations(tmp_path):
+    # The notes used to say "plans 16 actions and 8 are executed" and "within 30 s" whatever ran.
+    paths = [
+        _eval(
+            tmp_path, "ConvDP", 0, [1] * 10, num_inference_steps=10, pred_horizon=12, exec_horizon=6, max_seconds=20.0
+        ),
+        _eval(tmp_path, "ConvDense", 0, [0] * 10, pred_horizon=1, exec_horizon=1, max_seconds=20.0),
+    ]
+    make_table(paths, tmp_path / "t.csv", tmp_path / "t.md")
+    md = (tmp_path / "t.md").read_text()
+    assert "plans 12 actions and 6 are executed" in md and "16 actions" not in md
+    assert "within 20 s" in md and "within 30 s" not in md

@@ -163,6 +163,14 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
             "eval_seeds": sorted({int(r["eval_seed"]) for r in recs if r.get("eval_seed") is not None}),
             "threads": sorted({int(r["threads"]) for r in recs if r.get("threads") is not None}),
             "max_seconds": sorted({float(r["max_seconds"]) for r in recs if r.get("max_seconds") is not None}),
+            # (planned, executed) actions per policy call, as the evaluation recorded them
+            "horizons": sorted(
+                {
+                    (int(r["pred_horizon"]), int(r["exec_horizon"]))
+                    for r in recs
+                    if r.get("pred_horizon") is not None and r.get("exec_horizon") is not None
+                }
+            ),
         }
         seen, held = split_rates(recs)
         row["success_seen_mean"], row["success_seen_std"] = mean_std(seen)
@@ -244,12 +252,14 @@ def _md_text(rows: Sequence[Mapping]) -> str:
     eval_seeds = sorted({s for r in rows for s in r["eval_seeds"]})
     threads = sorted({t for r in rows for t in r["threads"]})
     dp_steps = sorted({s for r in rows for s in str(r["num_inference_steps"]).split(";") if s})
-    limits = sorted({t for r in rows for t in r.get("max_seconds", [])}) or [30.0]
-    within = " or ".join(f"{t:g}" for t in limits)
+    limits = sorted({t for r in rows for t in r.get("max_seconds", [])})
+    within = f" within {' or '.join(f'{t:g}' for t in limits)} s" if limits else ""
+    chunks = sorted({h for r in rows if r["num_inference_steps"] for h in r.get("horizons", []) if h[0] > h[1]})
+    chunking = "".join(f"; a Diffusion Policy call plans {p} actions and {e} are executed" for p, e in chunks)
     notes = [
         (
             "Success: mean ± sample standard deviation (ddof = 1) over training seeds of each seed's "
-            f"success rate (success = gripper above 260 mm holding the mock-up within {within} s, 30 s in the thesis; trials are "
+            f"success rate (success = gripper above 260 mm holding the mock-up{within}, 30 s in the thesis; trials are "
             "spread evenly over the five mock-ups, 10 each of 50 in the thesis, and mock-up 5 is held out "
             "of the training data). 95% CI: Wilson score interval over all trials of all seeds pooled (it "
             "ignores the spread between seeds). Thesis: Table 5.1, mean ± std over 3 seeds of 50 "
@@ -258,7 +268,7 @@ def _md_text(rows: Sequence[Mapping]) -> str:
         "Parameters: every parameter of the policy (encoder, bottleneck, head; a frozen encoder "
         "included). Inference: median wall time of one batch-1 policy call on the evaluating machine's CPU"
         + (f" with {', '.join(map(str, threads))} torch thread(s)" if threads else "")
-        + "; a Diffusion Policy call plans 16 actions and 8 are executed"
+        + chunking
         + (f", with {', '.join(dp_steps)} denoising step(s)" if dp_steps else "")
         + ". Thesis: ~2 ms for ConvVQDense on a laptop GPU, > 300 ms for DP.",
     ]

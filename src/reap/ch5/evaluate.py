@@ -199,6 +199,7 @@ def evaluate_ch5(
                 "control_hz": EVAL_CONTROL_HZ,
                 "num_inference_steps": steps_used,
                 "exec_horizon": int(policy.exec_horizon),
+                "pred_horizon": int(getattr(policy.head, "pred_horizon", policy.exec_horizon)),
                 "successes": successes,
                 "mockup_ids": [r["mockup_id"] for r in results],
                 "trial_results": results,

@@ -68,7 +68,7 @@ def _objective(variant, spec, data_paths, seed, tune_cfg, parent_run_id):
             str(Path(scratch) / "trace.npz"),
             str(Path(scratch) / "emb.npz"),
             seed,
-            max_seconds=float(tune_cfg.get("max_seconds", 30.0)),
+            max_seconds=float(tune_cfg["max_seconds"]),
             num_inference_steps=tune_cfg.get("num_inference_steps"),
             embedding_trials=0,
             latency_repeats=1,
@@ -102,6 +102,8 @@ def tune_ch5_variant(
         raise ValueError(f"tune objective must be one of {sorted(DIRECTIONS)}, got {objective_name!r}")
     if objective_name == "rollout" and tune_cfg.get("rollout_eval_seed") is None:
         raise ValueError("the rollout objective needs rollout_eval_seed (a validation seed, not the test one)")
+    if objective_name == "rollout" and tune_cfg.get("max_seconds") is None:
+        raise ValueError("the rollout objective needs max_seconds (the trials' time limit, ch5.eval.max_seconds)")
     space = full_space(space)
     if objective_name == "val_loss" and "model.head.n_bins" in space:
         log.warning(

@@ -98,12 +98,12 @@ def _tuning_section(summaries: list[Path], base: Path) -> list[str]:
         "## Hyperparameter search (Optuna)",
         "",
         (
-            "One study per chapter and variant (seeded TPE sampler, median pruning on the "
-            "per-epoch validation loss). Training uses each study's best parameters."
+            "One study per chapter and variant (seeded TPE sampler; the pruner, where there is one, "
+            "reads the per-epoch validation figure). Training uses each study's best parameters."
         ),
         "",
-        "| chapter | variant | objective | best | best parameters | importance | trials (complete / pruned) | history |",
-        "|---|---|---|---|---|---|---|---|",
+        "| chapter | variant | objective | pruner | best | best parameters | importance | trials (complete / pruned) | history |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for path in summaries:
         data = json.loads(path.read_text())
@@ -123,7 +123,8 @@ def _tuning_section(summaries: list[Path], base: Path) -> list[str]:
         history = path.with_name("history.png")
         link = f"[plot]({_rel(history, base)})" if history.exists() else "—"
         lines.append(
-            f"| {chapter} | {variant} | {data['direction']} | {data['best_value']:.4g} | {params} | "
+            f"| {chapter} | {variant} | {data.get('objective', '')} ({data['direction']}) | {data.get('pruner', '—')} | "
+            f"{data['best_value']:.4g} | {params} | "
             f"{importance} | {states.count('COMPLETE')} / {states.count('PRUNED')} | {link} |"
         )
     return lines + [""]

@@ -108,7 +108,7 @@ def run_variant_study(
         "spec": spec,
         "data": [file_digest(p) for p in data_paths],
         "seed": int(tune_cfg["seed"]),
-        "pruner": tune_cfg.get("pruner", "median"),
+        "pruner": tune_cfg["pruner"],
     }
     name = study_name(chapter, variant, space, objective_name, identity)
     storage = tune_cfg.get("storage") or default_storage(tune_cfg.get("results_dir", "results"))
@@ -141,7 +141,7 @@ def run_variant_study(
             pruner=tune_cfg["pruner"],
             objective=make_objective(run.run_id, seed),
         )
-        result = summary(study)
+        result = {**summary(study), "objective": objective_name, "pruner": tune_cfg["pruner"]}
         summary_path = summary_dir / "summary.json"
         history_path = summary_dir / "history.png"
         atomic_write_text(summary_path, json.dumps(result, indent=2, sort_keys=True))
