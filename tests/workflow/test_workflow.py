@@ -519,6 +519,39 @@ def test_smoke_dag_end_to_end(e2e_run):
     rows = (results / "ch6" / "table_6_2.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + len(CH6_APPROACHES)
     assert "## Chapter 6" in (results / "report.md").read_text()
+    findings = json.loads((results / "findings.json").read_text())["findings"]
+    from reap.chapters import findings as thesis_findings
+
+    assert [f["id"] for f in findings] == [f.id for f in thesis_findings()]
+    assert all(f["verdict"] in ("holds", "reversed", "unresolved", "not_run") for f in findings)
+    assert {f["id"] for f in findings if f["chapter"] == "ch7"} == {"5", "6"}
+    assert all(f["verdict"] == "not_run" for f in findings if f["chapter"] == "ch7")
+    built = [f for f in findings if f["chapter"] != "ch7" and f.get("note") != "no failures to classify"]
+    assert built and all(f["verdict"] != "not_run" for f in built)
+    report = (results / "report.md").read_text()
+    assert report.index("## Findings") < report.index("## Chapter 4")
+
+
+@pytest.mark.e2e
+def test_snakemake_report_files_every_table_and_figure(e2e_run):
+    root, args, result = e2e_run
+    assert result.returncode == 0, result.stdout[-8000:]
+    built = run_snakemake(*args, "--report", "report.zip", cwd=root, timeout=600)
+    assert built.returncode == 0, built.stdout[-4000:]
+    import zipfile
+
+    with zipfile.ZipFile(root / "report.zip") as archive:
+        names = "\n".join(archive.namelist())
+    for stem in (
+        "table_4_2.csv",
+        "fig_4_5.png",
+        "table_5_1.csv",
+        "fig_5_9.png",
+        "table_6_2.csv",
+        "fig_6_10.png",
+        "findings.md",
+    ):
+        assert stem in names, stem
 
 
 def _strip_timings(tree):
