@@ -195,3 +195,20 @@ def test_a_job_stopped_by_sigterm_ends_its_run_killed(uri, tmp_path):
     assert proc.wait(timeout=60) != 0
     _, _, runs = _runs(uri)
     assert [r.info.status for r in runs] == ["KILLED"]
+
+
+def test_checkpoints_are_kept_for_trained_models_not_for_tuning_trials(uri, tmp_path):
+    from reap.core.tracking import nested_under
+
+    model = tmp_path / "model.pt"
+    model.write_bytes(b"weights" * 1000)
+    with tracked_run(chapter="ch4", variant="v", seed=0, job="tune", params={}) as study:
+        with nested_under(study.run_id, {"job": "tune-trial", "trial": "0"}):
+            with tracked_run(chapter="ch4", variant="v", seed=0, job="train", params={}) as trial:
+                trial.log_checkpoint(model)
+                trial.log_artifact(tmp_path / "model.pt", "kept-on-purpose")
+    with tracked_run(chapter="ch4", variant="v", seed=0, job="train", params={}) as final:
+        final.log_checkpoint(model)
+    client = _client(uri)
+    assert [a.path for a in client.list_artifacts(trial.run_id)] == ["kept-on-purpose"]
+    assert [a.path for a in client.list_artifacts(final.run_id)] == ["model.pt"]

@@ -226,7 +226,7 @@ def train_variant(
         )
         atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
         run.log_metrics({"val_bc_loss": metrics["val_bc_loss"], "best_val_bc_loss": metrics["best_val_bc_loss"]})
-        run.log_artifact(model_path)
+        run.log_checkpoint(model_path)
         run.log_artifact(metrics_path)
         run.log_dict(resolved, "spec.json")
 

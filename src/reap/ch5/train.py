@@ -269,7 +269,7 @@ def train_ch5_variant(
         )
         atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
         run.log_metrics({k: metrics[k] for k in ("val_loss", "val_action_mse", "best_val_loss", "best_val_action_mse")})
-        run.log_artifact(model_path)
+        run.log_checkpoint(model_path)
         run.log_artifact(metrics_path)
         run.log_dict(resolved, "spec.json")
 

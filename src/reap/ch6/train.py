@@ -212,7 +212,7 @@ def train_ch6_variant(
         save_checkpoint(model_path, model, meta={"chapter": "ch6", "variant": variant, "seed": seed, "spec": resolved})
         atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
         run.log_metrics({k: metrics[k] for k in ("val_loss", "val_tp_error_mm", "best_val_tp_error_mm")})
-        run.log_artifact(model_path)
+        run.log_checkpoint(model_path)
         run.log_artifact(metrics_path)
         run.log_dict(resolved, "spec.json")
     return {

@@ -156,7 +156,7 @@ def train_ch6_detector(spec: dict, data_path, seed: int, out_dir, *, track: bool
                 if isinstance(v, (int, float)) and not (isinstance(v, float) and math.isnan(v))
             }
         )
-        run.log_artifact(model_path)
+        run.log_checkpoint(model_path)
         run.log_artifact(metrics_path)
     return {
         **metrics,

@@ -105,12 +105,16 @@ def _chunks(items: list, n: int = _BATCH_MAX):
 class RunHandle:
     """Thin, lock-aware wrapper over MlflowClient calls for a single run."""
 
-    def __init__(self, client, run_id: str, experiment_id: str, uri: str, lock_path):
+    def __init__(
+        self, client, run_id: str, experiment_id: str, uri: str, lock_path, *, artifact_uri: str = "", job: str = ""
+    ):
         self.client = client
         self.run_id = run_id
         self.experiment_id = experiment_id
         self.tracking_uri = uri
         self._lock = lock_path
+        self._artifact_uri = artifact_uri
+        self.job = job
 
     def log_metrics(self, metrics: dict[str, float], step: int | None = None) -> None:
         from mlflow.entities import Metric
@@ -137,8 +141,22 @@ class RunHandle:
             self.client.log_batch(self.run_id, tags=entries)
 
     def log_artifact(self, path: str | os.PathLike, artifact_path: str | None = None) -> None:
+        """Copy a file into the run's artifact store.  The copy touches no database, so it
+        runs outside the lock: a large file does not hold up every other job's logging."""
+        if self._artifact_uri:
+            from mlflow.store.artifact.artifact_repository_registry import get_artifact_repository
+
+            get_artifact_repository(self._artifact_uri).log_artifact(str(path), artifact_path)
+            return
         with file_lock(self._lock):
             self.client.log_artifact(self.run_id, str(path), artifact_path)
+
+    def log_checkpoint(self, path: str | os.PathLike) -> None:
+        """A trained model's checkpoint as an artifact, except in a tuning trial: there it is
+        scratch (the study keeps each trial's parameters and score), and copying every
+        trial's weights would grow the artifact store without bound."""
+        if self.job != "tune-trial":
+            self.log_artifact(path)
 
     def log_dict(self, dictionary: dict, name: str) -> None:
         with file_lock(self._lock):
@@ -207,7 +225,7 @@ def tracked_run(
         entries = [Param(k, v) for k, v in flatten_params(params).items()]
         for chunk in _chunks(entries):
             client.log_batch(run.info.run_id, params=chunk)
-    handle = RunHandle(client, run.info.run_id, exp_id, uri, lock)
+    handle = RunHandle(client, run.info.run_id, exp_id, uri, lock, artifact_uri=run.info.artifact_uri, job=tags["job"])
     status = RunStatus.to_string(RunStatus.FINISHED)
     try:
         yield handle
@@ -228,6 +246,7 @@ class NoRun:
     def log_metrics(self, *a, **k): ...
     def log_params(self, *a, **k): ...
     def log_artifact(self, *a, **k): ...
+    def log_checkpoint(self, *a, **k): ...
     def log_dict(self, *a, **k): ...
     def set_tags(self, *a, **k): ...
 
