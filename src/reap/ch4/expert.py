@@ -4,6 +4,14 @@ It reads the privileged state (mushroom pose, its own pose and finger force), as
 thesis's expert does, and outputs the same 8-D velocity action the agent learns.
 `twist_angle=0` gives the "pull alone" behaviour used to show that the mushroom then
 slips out of a force-limited grasp.
+
+The twist ends at a fixed world yaw (`twist_to_yaw`), not a fixed angle past the start.
+The agent sees one image and nothing else (the thesis's observation), and the image shows
+where the gripper points now (the casing soil is fixed around the mushroom) but not where
+it started; with a random start yaw, "stop after 90 degrees" would be a label the image
+cannot explain, and an image-only agent would stop its twist at the wrong moment.  The
+fixed end yaw is far enough round that every start in the env's range turns at least
+`twist_angle`.
 """
 
 from __future__ import annotations
@@ -27,7 +35,10 @@ class ScriptedExpert:
     max_linear_speed: float = 0.12
     gain: float = 3.0  # 1/s, proportional gain of the approach
     grasp_force: float = 1.0  # N
-    twist_angle: float = math.pi / 2  # rad; enough to exceed yield at the softest E, nu
+    twist_angle: float = math.pi / 2  # rad, the least twist; enough to exceed yield at the softest E, nu
+    # World yaw the twist ends at: past the start range's clockwise end by `twist_angle`
+    # (EnvConfig.start_yaw_range is 0.6 rad).  None: end `twist_angle` past the start.
+    twist_to_yaw: float | None = -(math.pi / 2 + 0.6)
     twist_speed: float = 1.2  # rad/s
     pull_speed: float = 0.08  # m/s
     close_steps: int = 6  # control steps to let the squeeze build up
@@ -75,10 +86,13 @@ class ScriptedExpert:
             if self._counter >= self.close_steps and state["finger_force"] > 0.5 * self.grasp_force:
                 self.phase = "twist" if self.twist_angle > 0 else "pull"
                 self._twist_start = yaw
+                end = yaw - self.twist_angle  # clockwise seen from above
+                if self.twist_to_yaw is not None and _wrap(self.twist_to_yaw - end) <= 0:
+                    end = self.twist_to_yaw
+                self._twist_end = end
         elif self.phase == "twist":
             action[6], action[7] = 1.0, self.grasp_force
-            turned = abs(_wrap(yaw - self._twist_start))
-            remaining = self.twist_angle - turned
+            remaining = _wrap(yaw - self._twist_end)
             action[5] = -min(self.twist_speed, 4.0 * remaining + 0.2)  # twist clockwise seen from above
             if remaining <= 0.02:
                 self.phase = "pull"
