@@ -22,6 +22,7 @@ EVAL_KEYS = {
     "control_hz",
     "num_inference_steps",
     "exec_horizon",
+    "pred_horizon",
     "successes",
     "mockup_ids",
     "trial_results",
