@@ -16,7 +16,9 @@ def _report(args) -> None:
 
 def _findings(args) -> None:
     rows = chapters.build_findings(args.evals, args.out_json, args.out_md)
-    counts = {v: sum(r["verdict"] == v for r in rows) for v in ("holds", "reversed", "unresolved", "not_run")}
+    from reap.core.findings import VERDICTS
+
+    counts = {v: sum(r["verdict"] == v for r in rows) for v in VERDICTS}
     print(f"findings: {counts} -> {args.out_json}", file=sys.stderr)
 
 

@@ -6,8 +6,9 @@ import numpy as np
 from tqdm import tqdm
 
 from reap.ch4.expert import ScriptedExpert
-from reap.ch4.rollout import episode_trace, make_env, run_episode, shared_episode_rngs
+from reap.ch4.rollout import episode_trace, make_env, run_episode
 from reap.core.io import write_json_atomic, write_trace_atomic
+from reap.core.rollout import shared_episode_rngs
 from reap.core.seeding import seed_everything
 
 

@@ -6,7 +6,7 @@ import numpy as np
 
 from reap.ch4.env import EnvConfig, MushroomPickEnv
 from reap.core import rollout
-from reap.core.rollout import Controller, shared_episode_rngs  # noqa: F401  (chapter 4's evaluation uses both)
+from reap.core.rollout import Controller
 
 # Recorded from the observation (the images) and from the privileged state (the trace).
 OBS_KEYS = ("gray", "depth")

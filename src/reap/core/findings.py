@@ -160,10 +160,10 @@ def _most_failures(finding: MostFailures, outcomes: Mapping) -> dict:
     if not records:
         return _not_run(finding, f"not evaluated: {', '.join(finding.variants)}", SHARE_TEST)
     failed = [t for r in records for t in r.get("trial_results", []) if not t.get("success")]
+    if not failed:
+        return _not_run(finding, "no failures to classify", SHARE_TEST)
     of_cause = sum(1 for t in failed if t.get("cause") == finding.cause)
     share = stats.proportion_test(of_cause, len(failed), 0.5)
-    if not failed:
-        return {**_not_run(finding, "no failures to classify", SHARE_TEST), "n": 0}
     return {
         **_base(finding),
         "compared": [", ".join(finding.variants)],
