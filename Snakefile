@@ -28,4 +28,5 @@ rule all:
         CH6_TABLES,
         CH6_FIGURES,
         FINDINGS,
+        TABLE_PROVENANCE,
         REPORT,

@@ -96,22 +96,32 @@ ch4:
       approach: random_expert
       randomisation: full
       observation: gray
+    # The depth variants train the joint stage three times longer.  At 8 epochs a depth
+    # agent's held-out BC loss is still 1.3 (gray: 0.27) and it misses the cap by 10-26 mm
+    # (0 of 8 validation episodes); at 24 it is 0.35 and 4 of 8 succeed.  The noisy depth
+    # image does determine the offset (a small CNN regresses it to 0.7 mm, gray 0.4 mm): the
+    # VAE-BC model is slower to learn it, not blind.  Gray stays at 8: at 24 its held-out
+    # loss falls further but its rollouts hesitate to close (5 of 8 against 8 of 8).
     expert_only-partial-depth:
       approach: expert_only
       randomisation: partial
       observation: depth
+      train: {epochs: {joint: 24}}   # see the note above the depth variants
     expert_only-full-depth:
       approach: expert_only
       randomisation: full
       observation: depth
+      train: {epochs: {joint: 24}}   # see the note above the depth variants
     random_expert-partial-depth:
       approach: random_expert
       randomisation: partial
       observation: depth
+      train: {epochs: {joint: 24}}   # see the note above the depth variants
     random_expert-full-depth:
       approach: random_expert
       randomisation: full
       observation: depth
+      train: {epochs: {joint: 24}}   # see the note above the depth variants
 
 # Chapter 5: the eight architectures of Table 5.1 on the simulated xArm6 and its mock-ups.
 ch5:

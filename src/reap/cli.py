@@ -22,6 +22,14 @@ def _findings(args) -> None:
     print(f"findings: {counts} -> {args.out_json}", file=sys.stderr)
 
 
+def _provenance(args) -> None:
+    from reap.core.provenance import write_table_provenance
+
+    prov = write_table_provenance(args.table, args.chapter, args.evals, args.out)
+    state = "one commit and code hash" if prov["one_commit_and_code"] else f"commits {prov['commits']}"
+    print(f"provenance of {args.table}: {len(args.evals)} evaluations, {state} -> {args.out}", file=sys.stderr)
+
+
 def _benchmark(args) -> None:
     from reap.core.benchmark import run_benchmarks
 
@@ -45,6 +53,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out-json", required=True)
     p.add_argument("--out-md", required=True)
     p.set_defaults(func=_findings)
+
+    p = sub.add_parser("provenance", help="a table's <table>.provenance.json: the runs behind each row")
+    p.add_argument("--chapter", required=True, help="chapter package of the table (ch4, ch5, ...)")
+    p.add_argument("--table", required=True, help="the table's name, e.g. table_4_2")
+    p.add_argument("--evals", nargs="+", required=True, help="the table's eval.json files")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_provenance)
 
     p = sub.add_parser("benchmark", help="simulator, render, training and inference speed")
     p.add_argument("--seconds", type=float, default=3.0, help="time spent on each measurement")

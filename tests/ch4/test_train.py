@@ -131,7 +131,7 @@ def run_a(shards, mlflow_uri, tmp_path_factory):
 
 
 def _deterministic(metrics):
-    return {k: v for k, v in metrics.items() if k not in ("timing", "model_path", "metrics_path", "run_id")}
+    return {k: v for k, v in metrics.items() if k not in ("timing", "model_path", "metrics_path", "run_id", "provenance")}
 
 
 def test_outputs_and_schedule(run_a):

@@ -38,6 +38,7 @@ from reap.ch6.config import (  # noqa: E402
     ch6_tuned_approaches,
 )
 from reap.chapters import load_and_validate  # noqa: E402
+from reap.core.provenance import code_hash  # noqa: E402
 from reap.core.config import ConfigError  # noqa: E402
 
 try:
@@ -269,6 +270,16 @@ CH6_BENCHMARKS = (
     + ch6_runs(f"{BENCH}/ch6_evaluate/{{approach}}-seed{{seed}}.tsv")
     + expand(f"{BENCH}/ch6_tune/{{learner}}.tsv", learner=CH6_TUNED)
 )
+
+# Each table's <table>.provenance.json and the evaluations behind it.  Its rule carries the
+# chapter's current code hash as a param, so editing the code reruns it (and the report),
+# which then flags the results made by other code instead of retraining them.
+TABLE_EVALS = {
+    ("ch4", "table_4_2"): CH4_EVALS,
+    ("ch5", "table_5_1"): CH5_EVALS + [CH5_EXPERT_EVAL],
+    ("ch6", "table_6_2"): CH6_EVALS,
+}
+TABLE_PROVENANCE = [f"{RESULTS}/{ch}/{table}.provenance.json" for ch, table in TABLE_EVALS]
 
 REPORT = f"{RESULTS}/report.md"
 FINDINGS = [f"{RESULTS}/findings.json", f"{RESULTS}/findings.md"]

@@ -5,6 +5,29 @@
 localrules:
     findings,
     report,
+    table_provenance,
+
+
+rule table_provenance:
+    input:
+        lambda wc: TABLE_EVALS[(wc.chapter, wc.table)],
+    output:
+        f"{RESULTS}/{{chapter}}/{{table}}.provenance.json",
+    log:
+        f"{LOGS}/table_provenance/{{chapter}}-{{table}}.log",
+    wildcard_constraints:
+        chapter=r"ch\d+",
+        table=r"table_[0-9_]+",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=500,
+    params:
+        code=lambda wc: code_hash(wc.chapter),  # a code edit reruns this, not the training
+    shell:
+        "reap provenance --chapter {wildcards.chapter} --table {wildcards.table}"
+        " --evals {input} --out {output} > {log} 2>&1"
 
 
 rule findings:
@@ -27,6 +50,7 @@ rule findings:
 rule report:
     input:
         FINDINGS[1],
+        TABLE_PROVENANCE,
         CH4_TABLES,
         CH4_FIGURES,
         CH4_TUNE_SUMMARIES,
@@ -49,5 +73,7 @@ rule report:
     threads: 1
     resources:
         mem_mb=500,
+    params:
+        code=lambda wc: {ch: code_hash(ch) for ch, _ in TABLE_EVALS},  # its staleness flags
     shell:
         "reap report --out {output} --inputs {input} > {log} 2>&1"

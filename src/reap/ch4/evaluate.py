@@ -8,6 +8,7 @@ from tqdm import tqdm
 from reap.ch4.expert import ScriptedExpert
 from reap.ch4.rollout import episode_trace, make_env, run_episode
 from reap.core.io import write_json_atomic, write_trace_atomic
+from reap.core.provenance import evaluation_provenance
 from reap.core.rollout import shared_episode_rngs
 from reap.core.seeding import seed_everything
 
@@ -57,7 +58,9 @@ def evaluate_policy(
         "max_steps": max_steps,
         "observation": policy.obs_key,
     }
-    with tracked_run(chapter="ch4", variant=variant, seed=seed, job="eval", params=params) as run:
+    with tracked_run(
+        chapter="ch4", variant=variant, seed=seed, job="eval", params=params, inputs={"model": [model_path]}
+    ) as run:
         for rng in tqdm(shared_episode_rngs(episode_seed, episodes), desc=f"eval {variant} s{seed}", unit="episode"):
             episode = run_episode(env, controller, rng, record_images=False)
             first = first or episode
@@ -78,6 +81,7 @@ def evaluate_policy(
             "steps": steps,
             "inference_ms_mean": float(np.mean(act_ms)),
             "inference_ms_p95": float(np.percentile(act_ms, 95)),
+            **evaluation_provenance(run, checkpoint.get("meta")),
         }
         run.log_metrics(
             {

@@ -179,9 +179,11 @@ def train_variant(
         "timing": {},
     }
 
+    inputs = {"train": expert_paths, "pretrain": random_paths if pretrain else []}
     with maybe_tracked_run(
-        track, chapter="ch4", variant=variant, seed=seed, job=job, params=resolved, run_name=run_name
+        track, chapter="ch4", variant=variant, seed=seed, job=job, params=resolved, run_name=run_name, inputs=inputs
     ) as run:
+        metrics["provenance"] = run.provenance
         run.log_params(
             {
                 "data": {
@@ -222,7 +224,7 @@ def train_variant(
             obs_key,
             mean,
             std,
-            meta={"chapter": "ch4", "variant": variant, "seed": seed, "spec": resolved},
+            meta={"chapter": "ch4", "variant": variant, "seed": seed, "spec": resolved, "provenance": run.provenance},
         )
         atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
         run.log_metrics({"val_bc_loss": metrics["val_bc_loss"], "best_val_bc_loss": metrics["best_val_bc_loss"]})

@@ -31,6 +31,7 @@ from reap.ch5.models import (
 )
 from reap.ch5.rollout import EVAL_CONTROL_HZ, EXPERT_RECORD_HZ, evaluation_trials, expert_trace_ch5, rollout_ch5
 from reap.core.io import write_json_atomic, write_trace_atomic
+from reap.core.provenance import evaluation_provenance, run_provenance
 from reap.core.seeding import seed_everything
 from reap.core.tracking import maybe_tracked_run
 from reap.sims.xarm.mockups import HELD_OUT_MOCKUP, MOCKUPS
@@ -165,7 +166,9 @@ def evaluate_ch5(
     env = XArmPickEnv(_with_seconds(config, max_seconds), render_images=True)
     results, act_ms, first_trace, embedded = [], [], None, []
 
-    ctx = maybe_tracked_run(track, chapter="ch5", variant=variant, seed=int(seed), job=job, params=params)
+    ctx = maybe_tracked_run(
+        track, chapter="ch5", variant=variant, seed=int(seed), job=job, params=params, inputs={"model": [model_path]}
+    )
     try:
         with ctx as run:
             run.set_tags(tags)
@@ -213,6 +216,7 @@ def evaluate_ch5(
                 "encoder_weights": tags["encoder_weights"],
                 "tags": tags,
                 "threads": int(threads),
+                **evaluation_provenance(run, ckpt.get("meta")),
             }
             write_trace_atomic(trace_path, first_trace or {})
             write_trace_atomic(embeddings_path, _embeddings(policy, embedded))
@@ -295,6 +299,9 @@ def evaluate_expert(trials: int, eval_seed: int, out_json: str, trace_path: str,
         "encoder_pretrained": "n/a",
         "tags": {},
         "wall_seconds": time.perf_counter() - wall0,
+        # The expert trains nothing and reads no file: its record is the code and settings.
+        "provenance": run_provenance("ch5", {"trials": trials, "eval_seed": eval_seed, "max_seconds": max_seconds}),
+        "train_provenance": None,
     }
     write_trace_atomic(trace_path, first or {})
     write_json_atomic(out_json, result)

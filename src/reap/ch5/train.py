@@ -171,8 +171,16 @@ def train_ch5_variant(
     del data  # the frames live on in `source` (or are no longer needed at all)
 
     with maybe_tracked_run(
-        track, chapter="ch5", variant=variant, seed=seed, job=job, params=resolved, run_name=run_name
+        track,
+        chapter="ch5",
+        variant=variant,
+        seed=seed,
+        job=job,
+        params=resolved,
+        run_name=run_name,
+        inputs={"train": shard_paths},
     ) as run:
+        metrics["provenance"] = run.provenance
         run.set_tags(tags)
         run.log_params(
             {
@@ -265,6 +273,7 @@ def train_ch5_variant(
                 "seed": seed,
                 "spec": resolved,
                 "n_demonstrations": metrics["data"]["n_demonstrations"],
+                "provenance": run.provenance,
             },
         )
         atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")

@@ -35,9 +35,11 @@ from reap.ch6.data import load_expert_demo
 from reap.ch6.env import GantryPickEnv
 from reap.ch6.expert import expert_demo_rng
 from reap.ch6.models import count_parameters, load_model
+from reap.ch6.models.builder import load_checkpoint
 from reap.ch6.predictors import make_predictor
 from reap.ch6.servoing import CAUSES, CLUSTER_SIZES, HISTORY, MAX_SERVO_SECONDS, run_trials, servo_rollout
 from reap.core.io import write_json_atomic, write_trace_atomic
+from reap.core.provenance import evaluation_provenance
 from reap.core.seeding import seed_everything
 from reap.core.tracking import maybe_tracked_run
 
@@ -204,7 +206,10 @@ def evaluate_ch6(
     env = GantryPickEnv()
     results, act_ms = [], []
     try:
-        with maybe_tracked_run(track, chapter="ch6", variant=variant, seed=int(seed), job=job, params=params) as run:
+        inputs = {"model": [model_path], "demonstration": [demo_path]}
+        with maybe_tracked_run(
+            track, chapter="ch6", variant=variant, seed=int(seed), job=job, params=params, inputs=inputs
+        ) as run:
             run.set_tags({"ch6_kind": model.spec["kind"]})
             for i in tqdm(
                 range(int(trials)), desc=f"eval {variant} s{seed}", unit="trial", file=sys.stderr, mininterval=1.0
@@ -260,6 +265,7 @@ def evaluate_ch6(
                 },
                 "threads": int(threads),
                 "torch_threads": torch.get_num_threads(),
+                **evaluation_provenance(run, load_checkpoint(model_path).get("meta")),
             }
             result["wall_seconds"] = time.perf_counter() - wall0
             write_json_atomic(out_json, result)

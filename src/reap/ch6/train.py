@@ -149,8 +149,16 @@ def train_ch6_variant(
         "ch6_vq": str(resolved["model"]["kind"] == "vq").lower(),
     }
     with maybe_tracked_run(
-        track, chapter="ch6", variant=variant, seed=seed, job=job, params=resolved, run_name=run_name
+        track,
+        chapter="ch6",
+        variant=variant,
+        seed=seed,
+        job=job,
+        params=resolved,
+        run_name=run_name,
+        inputs={"train": [str(p) for p in shard_paths]},
     ) as run:
+        metrics["provenance"] = run.provenance
         run.set_tags(tags)
         run.log_params(
             {
@@ -209,7 +217,11 @@ def train_ch6_variant(
             "total_seconds": time.perf_counter() - wall0,
         }
         model_path, metrics_path = out_dir / "model.pt", out_dir / "train_metrics.json"
-        save_checkpoint(model_path, model, meta={"chapter": "ch6", "variant": variant, "seed": seed, "spec": resolved})
+        save_checkpoint(
+            model_path,
+            model,
+            meta={"chapter": "ch6", "variant": variant, "seed": seed, "spec": resolved, "provenance": run.provenance},
+        )
         atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
         run.log_metrics({k: metrics[k] for k in ("val_loss", "val_tp_error_mm", "best_val_tp_error_mm")})
         run.log_checkpoint(model_path)

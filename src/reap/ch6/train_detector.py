@@ -96,7 +96,10 @@ def train_ch6_detector(spec: dict, data_path, seed: int, out_dir, *, track: bool
         "parameters": count_parameters(model),
         "epochs": [],
     }
-    with maybe_tracked_run(track, chapter="ch6", variant="yolo-vs", seed=seed, job="train", params=resolved) as run:
+    with maybe_tracked_run(
+        track, chapter="ch6", variant="yolo-vs", seed=seed, job="train", params=resolved, inputs={"train": [data_path]}
+    ) as run:
+        metrics["provenance"] = run.provenance
         run.set_tags({"ch6_kind": "detector"})
         optimizer = torch.optim.AdamW(model.parameters(), lr=float(t["lr"]), weight_decay=float(t["weight_decay"]))
         epochs, bs = int(t["epochs"]), int(t["batch_size"])
@@ -146,7 +149,9 @@ def train_ch6_detector(spec: dict, data_path, seed: int, out_dir, *, track: bool
         }
         model_path, metrics_path = out_dir / "model.pt", out_dir / "train_metrics.json"
         save_checkpoint(
-            model_path, model, meta={"chapter": "ch6", "variant": "yolo-vs", "seed": seed, "spec": resolved}
+            model_path,
+            model,
+            meta={"chapter": "ch6", "variant": "yolo-vs", "seed": seed, "spec": resolved, "provenance": run.provenance},
         )
         atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
         run.log_metrics(

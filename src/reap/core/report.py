@@ -13,6 +13,7 @@ import csv
 import datetime as _dt
 import hashlib
 import importlib.metadata
+import json
 import math
 import os
 import platform
@@ -232,6 +233,64 @@ def _provenance_section(configs: list[Path], base: Path) -> list[str]:
     return lines
 
 
+def _table_checks(paths: list[Path]) -> list[tuple[Path, dict, dict]]:
+    from reap.core.provenance import check_table
+
+    out = []
+    for p in paths:
+        prov = json.loads(p.read_text(encoding="utf-8"))
+        out.append((p, prov, check_table(prov)))
+    return out
+
+
+def _short(values: Sequence[str], n: int = 12) -> str:
+    return ", ".join(f"`{v[:n]}`" for v in values) or "none recorded"
+
+
+def _traceability_section(checks: list[tuple[Path, dict, dict]], base: Path) -> list[str]:
+    """Per table: the commits and code behind its runs, and what differs from the current tree."""
+    lines = [
+        "## Where the numbers came from",
+        "",
+        (
+            "Each table's `<table>.provenance.json` lists, per row and seed, the evaluation and training "
+            "runs behind it: commit, code hash, config hash, sha256 of every data file read and the MLflow "
+            "run id. Snakemake does not rerun jobs when code inside `src/reap` changes; results made by "
+            "code that differs from the current tree are flagged here, with the command that reruns them."
+        ),
+        "",
+    ]
+    for path, prov, check in checks:
+        runs = sum(len(v) for v in prov["rows"].values())
+        same = "one commit and one code hash" if prov["one_commit_and_code"] else "more than one commit or code hash"
+        dirty = " (some with uncommitted changes)" if prov.get("any_dirty") else ""
+        lines += [
+            f"### {prov['table']} ([provenance]({_rel(path, base)}))",
+            "",
+            (
+                f"- {runs} evaluations; their runs come from {same}{dirty}: commits {_short(prov['commits'])}, "
+                f"code {_short(prov['code_hashes'])}."
+            ),
+        ]
+        if check["stale"]:
+            parts = ", ".join(f"`{p}`" for p in check["differing_parts"])
+            lines += [
+                (
+                    f"- **Stale:** {len(check['stale'])} of them were made by code that differs from the current "
+                    f"tree (in {parts}). Rerun exactly those: `{check['rerun']}`"
+                ),
+            ]
+        else:
+            lines.append("- Every result was made by the code of the current tree.")
+        if check["missing_checkpoints"]:
+            lines.append(
+                f"- **Missing checkpoints:** {len(check['missing_checkpoints'])} models behind this table are gone "
+                f"({', '.join(f'`{m}`' for m in check['missing_checkpoints'])}). Restore them: `{check['restore']}`"
+            )
+        lines.append("")
+    return lines
+
+
 def build_report(
     inputs: Sequence[str | os.PathLike],
     out: str | os.PathLike,
@@ -254,12 +313,15 @@ def build_report(
     configs: list[Path] = []
     tune_summaries: list[Path] = []
     findings: list[Path] = []
+    provenance: list[Path] = []
     for item in inputs:
         p = Path(item)
         if not p.exists():
             raise FileNotFoundError(f"build_report: input {p} does not exist")
         if p.name == "findings.md" and _chapter_of(p) is None:
             findings.append(p)
+        elif p.name.endswith(".provenance.json"):
+            provenance.append(p)
         elif "benchmarks" in p.parts and p.suffix == ".tsv":
             benchmarks.append(p)
         elif p.name == "summary.json" and p.parent.name == "tune":
@@ -285,8 +347,20 @@ def build_report(
         ),
         "",
     ]
+    checks = _table_checks(sorted(provenance))
     for p in findings:  # the report opens with what the run found
         lines += [p.read_text(encoding="utf-8").strip(), "", f"Files: [MD]({_rel(p, base)})", ""]
+    n_stale = sum(len(c["stale"]) for _, _, c in checks)
+    n_missing = sum(len(c["missing_checkpoints"]) for _, _, c in checks)
+    if n_stale or n_missing:
+        lines += [
+            (
+                f"> **Warning:** {n_stale} results were made by code that differs from the current tree and "
+                f"{n_missing} checkpoints are missing; see *Where the numbers came from* for the commands "
+                "that redo them."
+            ),
+            "",
+        ]
     lines += ["## Chapters", "", "| Chapter | Status |", "|---|---|"]
     for ch, (title, _) in chapters_known.items():
         status = "reproduced below" if ch in chapters else "not yet part of the workflow"
@@ -298,6 +372,8 @@ def build_report(
             lines += [f"- [{_rel(p, base)}]({_rel(p, base)})" for p in sorted(chapters[ch])] + [""]
         else:
             lines += _chapter_section(ch, sorted(chapters[ch]), base, chapters_known, captions)
+    if checks:
+        lines += _traceability_section(checks, base)
     if tune_summaries:
         lines += _tuning_section(sorted(tune_summaries), base)
     lines += _runtime_section(sorted(benchmarks))

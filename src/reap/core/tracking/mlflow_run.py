@@ -5,25 +5,24 @@ For any SQLite backend the artifacts live beside the database in ``mlartifacts/<
 (so the default is ``results/mlartifacts``) instead of MLflow's ``./mlruns`` fallback, and
 every DB access is serialised by a flock on ``<db>.lock``.  One experiment per chapter,
 named ``reap-<chapter>``.  Every run carries the tags chapter, variant, seed, job,
-git_commit and config_hash, so runs can be grouped across seeds (same config_hash) and
-traced to the code that produced them.
+git_commit, git_dirty, code_hash and config_hash, so runs can be grouped across seeds (same
+config_hash) and traced to the code that produced them, and logs the files it read as
+dataset inputs.
 """
 
 from __future__ import annotations
 
 import contextlib
 import contextvars
-import hashlib
 import json
 import logging
 import os
-import subprocess
 import time
 import types
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
-from typing import Any
 
+from reap.core.provenance import run_provenance
 from reap.core.tracking.dblock import file_lock
 
 # No telemetry (the machines running this are often offline) and no INFO chatter on DB
@@ -56,27 +55,6 @@ def sqlite_path(uri: str) -> Path | None:
     if not uri.startswith(prefix):
         return None
     return Path(uri[len(prefix) :].split("?", 1)[0]).resolve()
-
-
-def canonical_json(obj: Any) -> str:
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
-
-
-def config_hash(params: dict) -> str:
-    """First 12 hex digits of sha256 over the canonical JSON of ``params``."""
-    return hashlib.sha256(canonical_json(params).encode("utf-8")).hexdigest()[:12]
-
-
-def git_commit(cwd: str | os.PathLike | None = None) -> str:
-    """HEAD of the repository containing ``cwd``; "unknown" outside git or before a commit."""
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=10, check=False
-        )
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    sha = out.stdout.strip()
-    return sha if out.returncode == 0 and sha else "unknown"
 
 
 def flatten_params(d: dict, prefix: str = "") -> dict[str, str]:
@@ -115,6 +93,7 @@ class RunHandle:
         self._lock = lock_path
         self._artifact_uri = artifact_uri
         self.job = job
+        self.provenance: dict | None = None  # set by tracked_run (reap.core.provenance)
 
     def log_metrics(self, metrics: dict[str, float], step: int | None = None) -> None:
         from mlflow.entities import Metric
@@ -190,10 +169,20 @@ def nested_under(parent_run_id: str | None, tags: dict | None = None) -> Iterato
 
 @contextlib.contextmanager
 def tracked_run(
-    *, chapter: str, variant: str, seed: int, job: str, params: dict, run_name: str | None = None
+    *,
+    chapter: str,
+    variant: str,
+    seed: int,
+    job: str,
+    params: dict,
+    run_name: str | None = None,
+    inputs: Mapping[str, Iterable[str | os.PathLike]] | None = None,
 ) -> Iterator[RunHandle]:
     """Open one MLflow run, log ``params`` (flattened) and the standard tags, yield a handle.
 
+    ``inputs`` maps a context ("train", "model", ...) to the files the job reads: their
+    sha256 goes into ``handle.provenance`` (see reap.core.provenance) and each file is
+    logged as an MLflow dataset input, so the UI's Datasets column shows what a run read.
     The run ends FINISHED on success, KILLED on interruption or an Optuna prune
     (``TrialPruned``), FAILED on any other exception, which is re-raised.
     """
@@ -207,13 +196,16 @@ def tracked_run(
     if db is not None:
         db.parent.mkdir(parents=True, exist_ok=True)
         lock = db.with_name(db.name + ".lock")
+    provenance = run_provenance(chapter, params, inputs)
     tags = {
         "chapter": chapter,
         "variant": variant,
         "seed": str(seed),
         "job": job,
-        "git_commit": git_commit(),
-        "config_hash": config_hash(params),
+        "git_commit": provenance["git_commit"],
+        "git_dirty": str(provenance["git_dirty"]),
+        "code_hash": provenance["code_hash"],
+        "config_hash": provenance["config_hash"],
     }
     if tags["git_commit"] != "unknown":
         tags["mlflow.source.git.commit"] = tags["git_commit"]
@@ -225,7 +217,10 @@ def tracked_run(
         entries = [Param(k, v) for k, v in flatten_params(params).items()]
         for chunk in _chunks(entries):
             client.log_batch(run.info.run_id, params=chunk)
+        if provenance["inputs"]:
+            client.log_inputs(run.info.run_id, datasets=_dataset_inputs(provenance["inputs"]))
     handle = RunHandle(client, run.info.run_id, exp_id, uri, lock, artifact_uri=run.info.artifact_uri, job=tags["job"])
+    handle.provenance = {**provenance, "mlflow_run_id": run.info.run_id}
     status = RunStatus.to_string(RunStatus.FINISHED)
     try:
         yield handle
@@ -238,10 +233,33 @@ def tracked_run(
             client.set_terminated(run.info.run_id, status=status)
 
 
+def _dataset_inputs(inputs: Mapping[str, Mapping[str, str]]) -> list:
+    """MLflow dataset inputs for files: named by file, identified by their sha256, tagged
+    with the context they were read in."""
+    from mlflow.entities import Dataset, DatasetInput, InputTag
+
+    out = []
+    for context, files in inputs.items():
+        for path, sha in files.items():
+            dataset = Dataset(
+                name=Path(path).name,
+                digest=sha[:32],  # MLflow stores at most 36 characters of a digest
+                source_type="local",
+                source=json.dumps({"uri": Path(path).resolve().as_uri()}),
+                profile=json.dumps({"sha256": sha, "bytes": os.path.getsize(path)}),
+            )
+            out.append(DatasetInput(dataset, tags=[InputTag("mlflow.data.context", context)]))
+    return out
+
+
 class NoRun:
-    """Stands in for a run handle when tracking is switched off: records nothing."""
+    """Stands in for a run handle when tracking is switched off: records nothing, but still
+    knows the provenance of what it stands in for."""
 
     run_id = None
+
+    def __init__(self, provenance: dict | None = None):
+        self.provenance = provenance
 
     def log_metrics(self, *a, **k): ...
     def log_params(self, *a, **k): ...
@@ -254,5 +272,6 @@ class NoRun:
 def maybe_tracked_run(track: bool, **kwargs):
     """``tracked_run(**kwargs)`` when ``track``, else a context yielding a ``NoRun``."""
     if not track:
-        return contextlib.nullcontext(NoRun())
+        prov = run_provenance(kwargs["chapter"], kwargs.get("params") or {}, kwargs.get("inputs"))
+        return contextlib.nullcontext(NoRun(prov))
     return tracked_run(**kwargs)
