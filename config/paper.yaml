@@ -100,18 +100,22 @@ ch4:
       approach: expert_only
       randomisation: partial
       observation: depth
+      train: {epochs: {joint: 40}}   # at this data size the shared count is kept (the 3x of config.yaml is not measured here)
     expert_only-full-depth:
       approach: expert_only
       randomisation: full
       observation: depth
+      train: {epochs: {joint: 40}}
     random_expert-partial-depth:
       approach: random_expert
       randomisation: partial
       observation: depth
+      train: {epochs: {joint: 40}}
     random_expert-full-depth:
       approach: random_expert
       randomisation: full
       observation: depth
+      train: {epochs: {joint: 40}}
 
 # Chapter 5: the eight architectures of Table 5.1 on the simulated xArm6 and its mock-ups.
 ch5:

@@ -99,18 +99,22 @@ ch4:
       approach: expert_only
       randomisation: partial
       observation: depth
+      train: {epochs: {joint: 6}}   # three times the gray variants' joint epochs, as in config.yaml
     expert_only-full-depth:
       approach: expert_only
       randomisation: full
       observation: depth
+      train: {epochs: {joint: 6}}
     random_expert-partial-depth:
       approach: random_expert
       randomisation: partial
       observation: depth
+      train: {epochs: {joint: 6}}
     random_expert-full-depth:
       approach: random_expert
       randomisation: full
       observation: depth
+      train: {epochs: {joint: 6}}
 
 # Chapter 5: the eight architectures of Table 5.1 on the simulated xArm6 and its mock-ups.
 ch5:

@@ -55,7 +55,9 @@ def test_same_seed_gives_identical_metrics_weights_and_rollouts(shards, tmp_path
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
     first = _pipeline(shards, tmp_path / "a", seed=5)
     second = _pipeline(shards, tmp_path / "b", seed=5)
-    strip = lambda m: {k: v for k, v in m.items() if k not in ("timing", "model_path", "metrics_path", "run_id", "provenance")}  # noqa: E731
+    strip = lambda m: {
+        k: v for k, v in m.items() if k not in ("timing", "model_path", "metrics_path", "run_id", "provenance")
+    }  # noqa: E731
     assert json.dumps(strip(first[0]), sort_keys=True) == json.dumps(strip(second[0]), sort_keys=True)
     weights_a = torch.load(tmp_path / "a" / "model.pt", weights_only=True)["state_dict"]
     weights_b = torch.load(tmp_path / "b" / "model.pt", weights_only=True)["state_dict"]

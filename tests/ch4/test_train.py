@@ -83,9 +83,9 @@ class Recorder:
     def __init__(self):
         self.calls = []
 
-    def __call__(self, paths, obs_key):
+    def __call__(self, paths, obs_key, **kwargs):
         self.calls.append((list(paths), obs_key))
-        return LOAD(paths, obs_key)
+        return LOAD(paths, obs_key, **kwargs)
 
 
 SPEC = {
@@ -131,7 +131,9 @@ def run_a(shards, mlflow_uri, tmp_path_factory):
 
 
 def _deterministic(metrics):
-    return {k: v for k, v in metrics.items() if k not in ("timing", "model_path", "metrics_path", "run_id", "provenance")}
+    return {
+        k: v for k, v in metrics.items() if k not in ("timing", "model_path", "metrics_path", "run_id", "provenance")
+    }
 
 
 def test_outputs_and_schedule(run_a):

@@ -55,7 +55,9 @@ def dense_run(shard, mlflow_uri, tmp_path_factory):
 
 
 def _deterministic(metrics):
-    return {k: v for k, v in metrics.items() if k not in ("timing", "model_path", "metrics_path", "run_id", "provenance")}
+    return {
+        k: v for k, v in metrics.items() if k not in ("timing", "model_path", "metrics_path", "run_id", "provenance")
+    }
 
 
 def test_windows_follow_each_head():

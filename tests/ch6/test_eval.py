@@ -133,6 +133,13 @@ def test_end_to_end_cli(tmp_path, mlflow_uri, capsys):
     md = (d / "t.md").read_text()
     for variant, thesis in (("yolo-vs", "0.78"), ("cnn-c2f", "0.84"), ("vq-norec", "0.90"), ("vq-rec", "1.00")):
         assert f"| {variant} |" in md and thesis in md
+    for variant, flags in (
+        ("yolo-vs", "N/A | N/A"),
+        ("cnn-c2f", "No | No"),
+        ("vq-norec", "Yes | No"),
+        ("vq-rec", "Yes | Yes"),
+    ):
+        assert f"| {variant} | {flags} |" in md, variant
     csv_rows = (d / "t.csv").read_text().splitlines()
     assert len(csv_rows) == 5 and csv_rows[0].startswith("approach,")
     main(
@@ -181,6 +188,8 @@ def test_table_statistics(tmp_path):
             "trial_results": trials,
             "inference_ms_batch1": 1.0,
             "parameters": {"total": 10},
+            # a vq-rec trained without reconstruction: the columns follow the model, not the thesis
+            "architecture": {"kind": "vq", "vq": True, "reconstruction": False},
         }
         paths.append(tmp_path / f"e{seed}.json")
         paths[-1].write_text(json.dumps(rec))
@@ -193,3 +202,4 @@ def test_table_statistics(tmp_path):
     assert rows[0]["ci95_low"] < 0.625 < rows[0]["ci95_high"]
     assert causes[0]["share_z"] == 1.0 and causes[0]["failed_too_high"] == 3
     assert math.isclose(rows[0]["success_n4"], 0.0)
+    assert (rows[0]["vq"], rows[0]["reconstruction"]) == ("Yes", "No")

@@ -44,6 +44,47 @@ def test_round_trip_keeps_the_robomimic_layout(tmp_path):
     assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary file left
 
 
+def test_failed_demonstrations_are_marked_and_left_out_of_training(tmp_path):
+    path = tmp_path / "shard.hdf5"
+    failed = {**_episode(4, 30), "success": False}
+    write_shard(path, [_episode(5, 10), failed, _episode(3, 20)], {}, "expert")
+    with h5py.File(path) as handle:  # robomimic's filter keys
+        assert [n.decode() for n in handle["mask/successful"][()]] == ["demo_0", "demo_2"]
+        assert [n.decode() for n in handle["mask/failed"][()]] == ["demo_1"]
+    assert [e["episode_seed"] for e in read_episodes(path, filter_key="successful")] == [[1, 10], [1, 20]]
+    assert len(read_episodes(path)) == 3
+    loaded = load_images_actions([str(path)], "gray", filter_key="successful")
+    assert loaded["excluded"] == 1 and loaded["images"].shape[0] == 8
+    with pytest.raises(DatasetError, match="mask/nonsense"):
+        read_episodes(path, filter_key="nonsense")
+    with h5py.File(path, "a") as handle:  # a shard written before masks: the success attribute decides
+        del handle["mask"]
+    assert len(read_episodes(path, filter_key="successful")) == 2
+
+
+def test_chapter4_training_reads_only_successful_demonstrations(tmp_path):
+    from reap.ch4.train import train_variant
+
+    path = tmp_path / "expert.hdf5"
+    episodes = [_episode(6, 10 + i) for i in range(4)] + [{**_episode(6, 90), "success": False}]
+    write_shard(path, episodes, {}, "expert")
+    spec = {
+        "observation": "gray",
+        "pretrain_random": False,
+        "train": {
+            "epochs": {"random_vae": 0, "expert_vae": 1, "joint": 1},
+            "batch_size": 8,
+            "val_fraction": 0.25,
+            "latent_dim": 4,
+            "hidden": [8],
+            "channels": [4, 4, 4],
+        },
+    }
+    out = train_variant("expert_only-partial-gray", spec, [], [str(path)], 0, tmp_path / "run", track=False)
+    assert out["data"]["n_failed_expert_episodes_excluded"] == 1
+    assert out["data"]["n_train_frames"] + out["data"]["n_val_frames"] == 24
+
+
 def test_a_corrupt_file_is_named(tmp_path):
     path = tmp_path / "broken.hdf5"
     path.write_bytes(b"this is not hdf5")

@@ -63,6 +63,11 @@ SIZE_KEYS = {
     "ch6.approaches.cnn-c2f.model.cnn.channels",
     "ch6.approaches.cnn-c2f.model.cnn.hidden",
     "ch6.approaches.yolo-vs.train.epochs",
+    *(
+        f"ch4.variants.{approach}-{randomisation}-depth.train.epochs.joint"
+        for approach in ("expert_only", "random_expert")
+        for randomisation in ("partial", "full")
+    ),
 }
 
 
@@ -290,13 +295,19 @@ def test_validation_does_not_mutate_input():
 
 def test_variant_spec():
     config = load_and_validate(load("smoke"), SCHEMA)
-    spec = ch4_variant_spec(config, "expert_only-full-depth")
+    spec = ch4_variant_spec(config, "expert_only-full-gray")
     assert spec == {
         "approach": "expert_only",
-        "observation": "depth",
+        "observation": "gray",
         "pretrain_random": False,
         "randomisation": "full",
         "train": config["ch4"]["train"],
+    }
+    # a variant's own train entry overrides the shared one, key by key
+    depth = ch4_variant_spec(config, "expert_only-full-depth")
+    assert depth["train"]["epochs"] == {**config["ch4"]["train"]["epochs"], "joint": 6}
+    assert {k: v for k, v in depth["train"].items() if k != "epochs"} == {
+        k: v for k, v in config["ch4"]["train"].items() if k != "epochs"
     }
     assert ch4_variant_spec(config, "random_expert-partial-gray")["pretrain_random"] is True
 

@@ -287,6 +287,10 @@ STUB = textwrap.dedent(
         assert {Path(f).parts[-4] for f in args.evals} == {"ch4", "ch5", "ch6"}
         Path(args.out_json).write_text(json.dumps({"findings": []}))
         Path(args.out_md).write_text("## Findings\\n\\nstub findings\\n")
+    elif args.command == "provenance":
+        assert {Path(f).parts[1] for f in args.evals} == {args.chapter}, (args.chapter, args.evals)
+        from reap.core.provenance import write_table_provenance
+        write_table_provenance(args.table, args.chapter, args.evals, args.out)
     elif args.command == "report":
         from reap.chapters import build_report
         build_report(args.inputs, args.out)
@@ -377,6 +381,26 @@ def test_stub_dag_is_up_to_date_after_a_run(stub_run):
     assert again.returncode == 0 and "Nothing to be done" in again.stdout, again.stdout[-3000:]
 
 
+def test_a_code_edit_refreshes_provenance_and_report_but_retrains_nothing(stub_run):
+    root, bindir, result = stub_run
+    assert result.returncode == 0
+    for table in ("ch4/table_4_2", "ch5/table_5_1", "ch6/table_6_2"):
+        prov = json.loads((root / "results" / f"{table}.provenance.json").read_text())
+        assert prov["rows"] and prov["table"] == table.split("/")[1]
+    assert "## Where the numbers came from" in (root / "results" / "report.md").read_text()
+    source = root / "src" / "reap" / "ch4" / "expert.py"
+    original = source.read_text()
+    try:
+        source.write_text(original + "\n# an edit\n")
+        dry = _dry_run(root, bindir)
+    finally:
+        source.write_text(original)
+    assert dry.returncode == 0, dry.stdout[-3000:]
+    counts = {k: v for k, v in job_counts(dry.stdout).items() if k not in ("all", "total")}
+    assert counts == {"table_provenance": 1, "report": 1}, counts
+    assert "--chapter ch4 --table table_4_2" in dry.stdout
+
+
 def test_changing_one_variant_reruns_only_that_variant(stub_run, tmp_path):
     root, bindir, result = stub_run
     assert result.returncode == 0
@@ -464,7 +488,8 @@ def test_targeted_rerun_of_one_eval(stub_run):
 # ----------------------------------------------------------------------------------------
 
 TINY = "ch4={data: {expert_episodes: 2, random_episodes: 2, shards: 2}, eval: {episodes: 2}}"
-TIMING_KEYS = re.compile(r"(time|_ms|_s$|seconds|duration|wall)")
+# Keys that differ between two runs of the same job: timings and the MLflow run id.
+TIMING_KEYS = re.compile(r"(time|_ms|_s$|seconds|duration|wall|mlflow_run_id)")
 
 
 @pytest.fixture(scope="module")
@@ -530,6 +555,44 @@ def test_smoke_dag_end_to_end(e2e_run):
     assert built and all(f["verdict"] != "not_run" for f in built)
     report = (results / "report.md").read_text()
     assert report.index("## Findings") < report.index("## Chapter 4")
+
+
+@pytest.mark.e2e
+def test_every_number_traces_to_its_runs(e2e_run):
+    root, args, result = e2e_run
+    assert result.returncode == 0, result.stdout[-8000:]
+    from reap.core.provenance import code_hash
+
+    results = root / "results"
+    for chapter, table in (("ch4", "table_4_2"), ("ch5", "table_5_1"), ("ch6", "table_6_2")):
+        prov = json.loads((results / chapter / f"{table}.provenance.json").read_text())
+        assert prov["one_commit_and_code"] and prov["code_hashes"] == [code_hash(chapter)], (table, prov["code_hashes"])
+        for entries in prov["rows"].values():
+            for entry in entries:
+                assert entry["eval_run"]["mlflow_run_id"] and entry["eval_run"]["config_hash"]
+                for path, sha in entry["eval_run"]["inputs"].get("model", {}).items():
+                    assert len(sha) == 64 and (root / path).is_file()
+                if entry["models"]:  # a trained model: its training's data is hashed too
+                    assert entry["train_run"]["inputs"]["train"], entry
+    report = (results / "report.md").read_text()
+    assert report.count("Every result was made by the code of the current tree.") == 3
+    assert "Warning" not in report.split("## Chapters")[0]
+
+
+@pytest.mark.e2e
+def test_a_missing_checkpoint_is_named_with_the_command_that_restores_it(e2e_run):
+    root, args, result = e2e_run
+    assert result.returncode == 0, result.stdout[-8000:]
+    model = root / "results" / "ch4" / "expert_only-partial-gray" / "seed0" / "model.pt"
+    model.unlink()  # what a killed forced retrain leaves behind
+    refreshed = run_snakemake(*args, "--forcerun", "results/report.md", "--", "results/report.md", cwd=root)
+    assert refreshed.returncode == 0, refreshed.stdout[-4000:]
+    report = (root / "results" / "report.md").read_text()
+    assert "**Missing checkpoints:** 1 models" in report and "Warning" in report
+    restore = re.search(r"Restore them: `snakemake ([^`]+)`", report).group(1).split()
+    rerun = run_snakemake(*restore[:2], *args[2:], *restore[2:], cwd=root, timeout=1800)
+    assert rerun.returncode == 0, rerun.stdout[-4000:]
+    assert model.is_file() and "Missing checkpoints" not in (root / "results" / "report.md").read_text()
 
 
 @pytest.mark.e2e

@@ -26,6 +26,7 @@ class Frames:
     actions: np.ndarray
     episode: np.ndarray
     sources: list = field(default_factory=list)
+    excluded: int = 0  # episodes the loader left out (failed demonstrations)
 
     def __len__(self) -> int:
         return int(self.images.shape[0])
@@ -35,12 +36,16 @@ class Frames:
         return Frames(self.images[mask], self.actions[mask], self.episode[mask], [self.sources[i] for i in ids])
 
 
-def load_frames(paths, obs_key: str, load_fn) -> Frames:
-    """Load each file with ``load_fn([path], obs_key)`` and renumber episodes globally."""
+def load_frames(paths, obs_key: str, load_fn, filter_key: str | None = None) -> Frames:
+    """Load each file with ``load_fn([path], obs_key)`` and renumber episodes globally.
+
+    ``filter_key`` (e.g. "successful") is passed on so that only those demos are read.
+    """
     images, actions, episodes, sources = [], [], [], []
-    offset = 0
+    offset = excluded = 0
     for path in paths:
-        d = load_fn([str(path)], obs_key)
+        d = load_fn([str(path)], obs_key, **({"filter_key": filter_key} if filter_key else {}))
+        excluded += int(d.get("excluded", 0))
         img = np.asarray(d["images"], dtype=np.float32)
         act = np.asarray(d["actions"], dtype=np.float32)
         ep = np.asarray(d["episode"], dtype=np.int64)
@@ -56,7 +61,7 @@ def load_frames(paths, obs_key: str, load_fn) -> Frames:
         offset += len(local_ids)
     if not images or sum(len(i) for i in images) == 0:
         raise ValueError(f"no frames in {list(map(str, paths))}")
-    return Frames(np.concatenate(images), np.concatenate(actions), np.concatenate(episodes), sources)
+    return Frames(np.concatenate(images), np.concatenate(actions), np.concatenate(episodes), sources, excluded)
 
 
 def split_episodes(episode: np.ndarray, val_fraction: float, rng: np.random.Generator):

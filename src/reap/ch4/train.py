@@ -146,7 +146,9 @@ def train_variant(
         raise ValueError(f"{variant}: pretrain_random is true but no random-trajectory data was given")
 
     seed_everything(seed, torch_threads=t["threads"])
-    expert = load_frames(expert_paths, obs_key, load_fn)
+    # A failed expert demonstration is no example to imitate: only mask/successful is read.
+    expert = load_frames(expert_paths, obs_key, load_fn, filter_key="successful")
+    n_failed = expert.excluded
     train_mask, val_mask = split_episodes(
         expert.episode, float(t["val_fraction"]), np.random.default_rng(derived_seed(seed, _SPLIT_TAG))
     )
@@ -167,6 +169,7 @@ def train_variant(
         "data": {
             "random_paths": random_paths if pretrain else [],
             "expert_paths": expert_paths,
+            "n_failed_expert_episodes_excluded": n_failed,
             "n_random_frames": 0,
             "n_train_frames": len(tr),
             "n_val_frames": len(va),
@@ -188,7 +191,13 @@ def train_variant(
             {
                 "data": {
                     k: metrics["data"][k]
-                    for k in ("n_train_frames", "n_val_frames", "n_train_episodes", "n_val_episodes")
+                    for k in (
+                        "n_train_frames",
+                        "n_val_frames",
+                        "n_train_episodes",
+                        "n_val_episodes",
+                        "n_failed_expert_episodes_excluded",
+                    )
                 }
             }
         )

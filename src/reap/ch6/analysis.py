@@ -26,6 +26,8 @@ AGENT_COLOUR = "#5fb4e6"  # sky blue, as in chapter 5's figures
 CLUSTER_SIZES = (2, 3, 4, 5)
 CAUSES = ("xy", "z", "other")
 # Thesis Table 6.2: (vector quantisation, image reconstruction, success rate over 50 real trials).
+# The table's VQ and reconstruction columns come from the evaluated models (eval.json "architecture"),
+# not from here: a variant whose config changes shows what it now is.
 THESIS_TABLE_6_2 = {
     "yolo-vs": ("N/A", "N/A", 0.78),
     "cnn-c2f": ("No", "No", 0.84),
@@ -78,6 +80,21 @@ def _group(eval_paths) -> dict[str, list[dict]]:
     )
 
 
+def _model_flag(recs, key: str) -> str:
+    """ "Yes"/"No" for a learned model's ``vq`` or ``reconstruction`` (eval.json "architecture"), "N/A"
+    for the detector pipeline, "" for records made before eval.json held them; seeds that
+    disagree are an error naming the files."""
+    values = {
+        ("N/A" if r["architecture"]["kind"] == "detector" else ("Yes" if r["architecture"][key] else "No"))
+        if "architecture" in r
+        else ""
+        for r in recs
+    }
+    if len(values) > 1:
+        raise ValueError(f"seeds of one approach disagree on {key}: {[r['_path'] for r in recs]}")
+    return values.pop()
+
+
 def _trials(recs) -> list[dict]:
     return [t for r in recs for t in r["trial_results"]]
 
@@ -97,8 +114,8 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> tuple[list[dict], list
         counts = {c: sum(1 for t in failed if t["cause"] == c) for c in CAUSES}
         row = {
             "approach": variant,
-            "vq": thesis[0] if thesis else "",
-            "reconstruction": thesis[1] if thesis else "",
+            "vq": _model_flag(recs, "vq"),
+            "reconstruction": _model_flag(recs, "reconstruction"),
             "seeds": ";".join(str(int(r["seed"])) for r in recs),
             "n_seeds": len(recs),
             "trials_per_seed": str(trials[0]) if len(set(trials)) == 1 else f"{min(trials)}-{max(trials)}",

@@ -255,6 +255,12 @@ def evaluate_ch6(
                 "act_ms_mean": float(np.mean(act_ms)) if act_ms else None,
                 "parameters": count_parameters(model),
                 "kind": model.spec["kind"],
+                # Table 6.2's VQ and reconstruction columns, read from the model itself.
+                "architecture": {
+                    "kind": model.spec["kind"],
+                    "vq": model.spec["kind"] == "vq",
+                    "reconstruction": bool(model.spec.get("reconstruction", False)),
+                },
                 "detector": _detector_metrics(model_path) if model.spec["kind"] == "detector" else None,
                 "demo_rollout": {
                     "success": bool(demo_run["success"]),

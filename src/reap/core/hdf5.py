@@ -4,6 +4,9 @@
       demo_0/                  attrs: num_samples, success, episode_seed (+ a chapter's own)
         obs/<key>              (T, ...) one array per observation key
         actions (T, A)  rewards (T,)  dones (T,)      A = 8 in chapter 4, 5 in chapter 5
+    mask/successful, mask/failed   demo names (bytes), robomimic's filter keys: a failed
+                               demonstration stays in the file, and training reads
+                               ``mask/successful`` only
 
 Shards are written to a temporary file beside the target and renamed into place, so an
 interrupted job never leaves a file that looks complete.  Readers validate every shard
@@ -51,8 +54,10 @@ def write_shard(
         with h5py.File(tmp, "w") as handle:
             data = handle.create_group("data")
             total = 0
+            outcome: dict[bool, list[str]] = {True: [], False: []}
             for index, episode in enumerate(episodes):
                 demo = data.create_group(f"demo_{index}")
+                outcome[bool(episode["success"])].append(demo.name.split("/")[-1])
                 obs = demo.create_group("obs")
                 for key, value in episode["obs"].items():
                     obs.create_dataset(key, data=np.asarray(value), compression="gzip", compression_opts=4)
@@ -73,8 +78,27 @@ def write_shard(
             data.attrs["kind"] = kind
             for key, value in (attrs or {}).items():
                 data.attrs[key] = value
+            mask = handle.create_group("mask")
+            for key, success in (("successful", True), ("failed", False)):
+                mask.create_dataset(key, data=np.array(outcome[success], dtype="S"))
 
     atomic_write(path, write)
+
+
+FILTER_KEYS = ("successful", "failed")
+
+
+def _filtered_names(path, handle, filter_key: str | None) -> set[str] | None:
+    """The demo names under ``mask/<filter_key>``; a shard written before masks existed
+    falls back to each demo's ``success`` attribute."""
+    if filter_key is None:
+        return None
+    if f"mask/{filter_key}" in handle:
+        return {n.decode() if isinstance(n, bytes) else str(n) for n in handle[f"mask/{filter_key}"][()]}
+    if filter_key in FILTER_KEYS:
+        want = filter_key == "successful"
+        return {name for name, demo in handle["data"].items() if bool(demo.attrs["success"]) == want}
+    raise DatasetError(path, f"no filter key mask/{filter_key}")
 
 
 def check_shard(
@@ -131,8 +155,10 @@ def read_episodes(
     required_obs: tuple[str, ...] = REQUIRED_OBS,
     action_dim: int = 8,
     datasets: tuple[str, ...] = (),
+    filter_key: str | None = None,
 ) -> list[dict]:
-    """All episodes of one shard: obs arrays for `keys`, actions and attributes.
+    """The episodes of one shard (those under ``mask/<filter_key>`` when given): obs arrays
+    for `keys`, actions and attributes.
 
     "attrs" holds every attribute of the demo group (those named above included);
     "datasets" the arrays named in `datasets` (which the check then requires).
@@ -141,7 +167,10 @@ def read_episodes(
     episodes = []
     with h5py.File(path, "r") as handle:
         data = handle["data"]
+        keep = _filtered_names(path, handle, filter_key)
         for name in sorted(data, key=lambda n: int(n.split("_")[1])):
+            if keep is not None and name not in keep:
+                continue
             demo = data[name]
             # The check reads the structure only; a damaged compressed chunk shows when it is
             # decompressed here, and is reported with the file and the demo it is in.
@@ -166,14 +195,25 @@ def _plain(value):
     return value.item() if isinstance(value, np.generic) else value
 
 
-def load_images_actions(paths: list[str], obs_key: str) -> dict:
-    """Stack every step of every shard: images (N,1,H,W) float32 in [0,1], actions, episode ids."""
+def count_demos(path: str | os.PathLike) -> int:
+    with h5py.File(path, "r") as handle:
+        return len(handle["data"])
+
+
+def load_images_actions(paths: list[str], obs_key: str, filter_key: str | None = None) -> dict:
+    """Stack every step of every shard: images (N,1,H,W) float32 in [0,1], actions, episode ids.
+
+    With ``filter_key`` only the demos under ``mask/<filter_key>`` are read; ``excluded``
+    counts the others.
+    """
     if obs_key not in REQUIRED_OBS:
         raise ValueError(f"obs_key must be one of {REQUIRED_OBS}, got {obs_key!r}")
     images, actions, episode_ids = [], [], []
-    episode_counter = 0
+    episode_counter = excluded = 0
     for path in paths:
-        for episode in read_episodes(path, keys=(obs_key,)):
+        episodes = read_episodes(path, keys=(obs_key,), filter_key=filter_key)
+        excluded += count_demos(path) - len(episodes) if filter_key else 0
+        for episode in episodes:
             n = len(episode["actions"])
             images.append(episode["obs"][obs_key])
             actions.append(episode["actions"])
@@ -186,4 +226,5 @@ def load_images_actions(paths: list[str], obs_key: str) -> dict:
         "images": stacked,
         "actions": np.concatenate(actions).astype(np.float32),
         "episode": np.concatenate(episode_ids),
+        "excluded": excluded,
     }
