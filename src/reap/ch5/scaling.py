@@ -114,6 +114,7 @@ def summarise_scaling(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
 def make_scaling_figure(eval_paths, out_png, out_pdf, out_csv) -> list[dict]:
     """Fig 5.scaling and its CSV (each written atomically)."""
     from matplotlib.figure import Figure
+    from matplotlib.ticker import NullFormatter
 
     rows = summarise_scaling(eval_paths)
     if not rows:
@@ -131,6 +132,7 @@ def make_scaling_figure(eval_paths, out_png, out_pdf, out_csv) -> list[dict]:
         ax.set_xscale("log")
         ax.set_xticks(sorted({r["n_demonstrations"] for r in rows}))
         ax.set_xticklabels([str(v) for v in sorted({r["n_demonstrations"] for r in rows})])
+        ax.xaxis.set_minor_formatter(NullFormatter())  # only the data sizes are labelled
         ax.set_xlabel("recorded demonstrations (training + validation)")
         ax.set_title(title)
         ax.set_ylim(-0.05, 1.05)
