@@ -3,12 +3,14 @@ trials, the Diffusion Policy step override, the expert's trace and the MLflow ru
 Untrained tiny policies (a checkpoint is all evaluation needs), two trials each."""
 
 import json
+import os
 
 import numpy as np
 import pytest
 
 from reap.ch5.evaluate import evaluate_ch5, evaluate_expert, expert_trace
 from reap.ch5.models import build_policy, save_checkpoint, variant_spec
+from reap.core.io import file_digest
 
 EVAL_KEYS = {
     "chapter",
@@ -23,6 +25,8 @@ EVAL_KEYS = {
     "num_inference_steps",
     "exec_horizon",
     "pred_horizon",
+    "provenance",
+    "train_provenance",
     "successes",
     "mockup_ids",
     "trial_results",
@@ -93,6 +97,11 @@ def test_eval_json_is_as_documented(dense):
     assert written["success_rate"] == np.mean(written["successes"])
     assert written["inference_ms_batch1"] > 0 and written["num_inference_steps"] is None
     assert written["parameters"]["total"] > 0 and written["encoder_pretrained"] == "n/a"
+    # provenance: the evaluated model by sha256; this checkpoint was saved by hand, not by a
+    # training run, so it carries no training record
+    model = os.path.join(os.path.dirname(paths["eval"]), "model.pt")
+    assert written["provenance"]["inputs"]["model"] == {model: file_digest(model)}
+    assert written["provenance"]["code_hash"] and written["train_provenance"] is None
 
 
 def test_trace_and_embeddings(dense):

@@ -140,7 +140,9 @@ def evaluate_ch5(
     success_rate, held_out}, inference_ms_batch1 (median act() at batch 1, one plan),
     inference_ms_per_step (that, amortised over the executed actions), act_ms_mean (per
     control step during the rollouts), parameters (count_parameters), encoder_pretrained,
-    encoder_weights, tags, threads, wall_seconds.
+    encoder_weights, tags, threads, wall_seconds, provenance (this run's: commit, code,
+    config and input hashes, MLflow run id) and train_provenance (the model's training run's,
+    from its checkpoint).
     The trace (.npz) is trial 0: t, x, y, z, yaw, close, success, mockup_id, trial.
     The embeddings (.npz): embeddings (T, D) float32, step (T,), trial (T,), mockup_id (T,).
     """
