@@ -569,7 +569,9 @@ def test_every_number_traces_to_its_runs(e2e_run):
         assert prov["one_commit_and_code"] and prov["code_hashes"] == [code_hash(chapter)], (table, prov["code_hashes"])
         for entries in prov["rows"].values():
             for entry in entries:
-                assert entry["eval_run"]["mlflow_run_id"] and entry["eval_run"]["config_hash"]
+                assert entry["eval_run"]["config_hash"]
+                # every evaluation of a trained model is an MLflow run (the scripted expert's is not)
+                assert entry["eval_run"]["mlflow_run_id"] or not entry["models"], entry
                 for path, sha in entry["eval_run"]["inputs"].get("model", {}).items():
                     assert len(sha) == 64 and (root / path).is_file()
                 if entry["models"]:  # a trained model: its training's data is hashed too
