@@ -12,6 +12,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+import torch
 import yaml
 
 from conftest import PROFILES, REPO, run_snakemake
@@ -633,10 +634,18 @@ def test_rerun_gives_identical_metrics(e2e_run):
     assert result.returncode == 0, result.stdout[-8000:]
     run_dir = root / "results" / "ch4" / "random_expert-full-gray" / "seed1"
     before = {n: json.loads((run_dir / n).read_text()) for n in ("eval.json", "train_metrics.json")}
+    weights_before = torch.load(run_dir / "model.pt", weights_only=True)["state_dict"]
     model = str((run_dir / "model.pt").relative_to(root))
     target = str((run_dir / "eval.json").relative_to(root))
     rerun = run_snakemake(*args, "--forcerun", model, "--", target, cwd=root, timeout=1800)
     assert rerun.returncode == 0, rerun.stdout[-8000:]
     assert "ch4_train" in job_counts(rerun.stdout)
     after = {n: json.loads((run_dir / n).read_text()) for n in before}
+    # The checkpoint keeps its training run's record, MLflow run id included, so its bytes
+    # (and the sha256 the evaluation records) differ between two trainings; the weights,
+    # metrics and outcomes must not.
+    for record in (before, after):
+        assert record["eval.json"]["provenance"]["inputs"]["model"].pop(model)
     assert _strip_timings(after) == _strip_timings(before)
+    weights_after = torch.load(run_dir / "model.pt", weights_only=True)["state_dict"]
+    assert all(torch.equal(weights_before[k], weights_after[k]) for k in weights_before)
