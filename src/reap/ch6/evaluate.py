@@ -34,8 +34,8 @@ from tqdm import tqdm
 from reap.ch6.data import load_expert_demo
 from reap.ch6.env import GantryPickEnv
 from reap.ch6.expert import expert_demo_rng
-from reap.ch6.models import count_parameters, load_model
-from reap.ch6.models.builder import load_checkpoint
+from reap.ch6.models import count_parameters
+from reap.ch6.models.builder import load_checkpoint, model_from_checkpoint
 from reap.ch6.predictors import make_predictor
 from reap.ch6.servoing import CAUSES, CLUSTER_SIZES, HISTORY, MAX_SERVO_SECONDS, run_trials, servo_rollout
 from reap.core.io import write_json_atomic, write_trace_atomic
@@ -190,7 +190,8 @@ def evaluate_ch6(
     """
     wall0 = time.perf_counter()
     seed_everything(seed, torch_threads=threads)
-    model = load_model(model_path)
+    checkpoint = load_checkpoint(model_path)  # read once: the model and its training record
+    model = model_from_checkpoint(checkpoint)
     predictor = make_predictor(model)
     demo = load_expert_demo(demo_path)
     segment = demo["segment"]
@@ -271,7 +272,7 @@ def evaluate_ch6(
                 },
                 "threads": int(threads),
                 "torch_threads": torch.get_num_threads(),
-                **evaluation_provenance(run, load_checkpoint(model_path).get("meta")),
+                **evaluation_provenance(run, checkpoint.get("meta")),
             }
             result["wall_seconds"] = time.perf_counter() - wall0
             write_json_atomic(out_json, result)

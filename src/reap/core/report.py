@@ -11,18 +11,17 @@ from __future__ import annotations
 
 import csv
 import datetime as _dt
-import hashlib
 import importlib.metadata
 import json
 import math
 import os
 import platform
 import re
-import subprocess
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from reap.core.io import atomic_write_text
+from reap.core.io import atomic_write_text, file_digest
+from reap.core.provenance import git_commit, git_dirty
 
 PACKAGES = ("reap", "torch", "numpy", "pybullet", "gymnasium", "mujoco", "robosuite", "snakemake", "mlflow")
 
@@ -184,20 +183,11 @@ def _runtime_section(paths: list[Path]) -> list[str]:
     return lines
 
 
-def _git(*args: str) -> str | None:
-    try:
-        out = subprocess.run(["git", *args], capture_output=True, text=True, timeout=10, check=True).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out
-
-
 def _commit() -> str:
-    sha = _git("rev-parse", "HEAD")
-    if not sha:
+    sha = git_commit()
+    if sha == "unknown":
         return "unknown (not a git checkout, or no commit yet)"
-    dirty = _git("status", "--porcelain", "--untracked-files=no")
-    return f"{sha}{' (with uncommitted changes)' if dirty else ''}"
+    return f"{sha}{' (with uncommitted changes)' if git_dirty() else ''}"
 
 
 def _version(name: str) -> str:
@@ -205,10 +195,6 @@ def _version(name: str) -> str:
         return importlib.metadata.version(name)
     except importlib.metadata.PackageNotFoundError:
         return "not installed"
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def _provenance_section(configs: list[Path], base: Path) -> list[str]:
@@ -224,7 +210,7 @@ def _provenance_section(configs: list[Path], base: Path) -> list[str]:
     if configs:
         lines.append("- Config files (later ones override earlier ones):")
         for c in configs:
-            lines.append(f"  - `{_rel(c, Path.cwd())}` sha256 `{_sha256(c)[:16]}`")
+            lines.append(f"  - `{_rel(c, Path.cwd())}` sha256 `{file_digest(c)[:16]}`")
     uri = os.environ.get("MLFLOW_TRACKING_URI", "sqlite:///results/mlflow.db")
     lines += [
         f"- MLflow runs (one per training and evaluation job): `mlflow ui --backend-store-uri {uri}`",

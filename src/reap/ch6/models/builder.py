@@ -158,7 +158,11 @@ def load_checkpoint(path) -> dict:
 
 def load_model(path):
     """The model in `path`, in eval mode."""
-    ckpt = load_checkpoint(path)
+    return model_from_checkpoint(load_checkpoint(path))
+
+
+def model_from_checkpoint(ckpt: dict):
+    """The model a loaded checkpoint holds, in eval mode."""
     model = build_model(ckpt["spec"])
     model.load_state_dict(ckpt["state_dict"])
     return model.eval()
