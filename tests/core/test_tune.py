@@ -1,6 +1,7 @@
 """The tune stage: reproducible proposals, resumable studies, tuned parameters applied."""
 
 import os
+import sqlite3
 import subprocess
 import sys
 import textwrap
@@ -108,6 +109,10 @@ def test_killed_study_resumes_from_stored_trials_with_the_same_proposals(tmp_pat
     assert died.returncode == 9
     partial = optuna.load_study(study_name="s", storage=storage)
     assert [t.state.name for t in partial.trials] == ["COMPLETE", "COMPLETE", "RUNNING"]
+    # The dead trial beat at least once before its objective ran, or it would never be taken for stale.
+    with sqlite3.connect(tmp_path / "killed.db") as db:
+        beats = db.execute("SELECT COUNT(*) FROM trial_heartbeats WHERE trial_id = ?", (partial.trials[2]._trial_id,))
+        assert beats.fetchone()[0] == 1
     resumed = subprocess.run([sys.executable, "-c", script.replace("== 2", "== -1")], capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr
     study = optuna.load_study(study_name="s", storage=storage)

@@ -100,6 +100,18 @@ def _settle_running_trials(study: optuna.Study) -> None:
     log.info("study %s: trials still running elsewhere are left to their workers", study.study_name)
 
 
+def _beating(objective: Callable[[optuna.Trial, dict], float], trial: optuna.Trial, space: dict) -> float:
+    """Run `objective` once the trial's first heartbeat is stored.
+
+    Optuna records heartbeats from a thread that may not have run yet when the objective
+    starts; a process killed in that window leaves a RUNNING trial with no heartbeat,
+    which is never taken for stale and blocks the interrupted trial from being redone.
+    Recording one beat here, synchronously, closes that window.
+    """
+    trial.study._storage.record_heartbeat(trial._trial_id)
+    return objective(trial, suggest(trial, space))
+
+
 def run_study(
     *,
     name: str,
@@ -131,7 +143,7 @@ def run_study(
         if done >= n_trials:
             break
         study.sampler = _trial_sampler(seed, done, n_startup_trials)
-        study.optimize(lambda trial: objective(trial, suggest(trial, space)), n_trials=1, catch=(), gc_after_trial=True)
+        study.optimize(lambda trial: _beating(objective, trial, space), n_trials=1, catch=(), gc_after_trial=True)
         log.info("study %s: %d/%d trials done", name, done + 1, n_trials)
     return study
 
