@@ -15,6 +15,7 @@ include: "workflow/rules/common.smk"
 include: "workflow/rules/ch4.smk"
 include: "workflow/rules/ch5.smk"
 include: "workflow/rules/ch6.smk"
+include: "workflow/rules/ch7a.smk"
 include: "workflow/rules/report.smk"
 
 

@@ -190,3 +190,15 @@ ch6:
       model: {cnn: {channels: [32, 64, 64, 64], hidden: [256]}}
     yolo-vs:
       train: {epochs: 60}
+
+# Chapter 7a: robomimic Lift, Can and Square in robosuite (Table 7.1). The data stage so far:
+#   snakemake --cores all ch7a_data
+ch7a:
+  tasks: [lift, can, square]
+  data:
+    source: auto          # download (robomimic's ph datasets), generate (scripted, offline), auto: download if reachable
+    cache_dir: data/robomimic  # downloads kept here, outside results/
+    seed: 7000            # scripted demonstrations and the train/valid split
+    demos: 200            # per task (thesis, robomimic ph: 200)
+    image_size: 84        # agentview and eye-in-hand, square (thesis: 84)
+    valid_fraction: 0.1   # robomimic's mask/valid

@@ -55,6 +55,8 @@ SIZE_KEYS = {
     "ch6.train.max_train_windows",
     "ch6.eval.trials",
     "ch6.eval.max_servo_seconds",
+    "ch7a.data.demos",
+    "ch7a.data.image_size",
     # Network sizes: the thesis's at the paper profile, smaller where a CPU must train them.
     "ch6.approaches.vq-rec.model.decoder.hidden",
     "ch6.approaches.vq-rec.model.vq.codebook_size",
@@ -257,6 +259,19 @@ def test_minimums():
     errors = errors_of(config)
     assert any(e.startswith("ch4.eval.episodes: 0 is less than the minimum") for e in errors)
     assert any(e.startswith("ch4.train.lr:") for e in errors)
+
+
+def test_ch7a_keys_are_checked_by_name():
+    config = load("smoke")
+    config["ch7a"]["data"]["source"] = "ftp"
+    config["ch7a"]["tasks"] = ["lift", "transport"]
+    errors = errors_of(config)
+    assert any(e.startswith("ch7a.data.source: 'ftp' is not one of") for e in errors)
+    assert any(e.startswith("ch7a.tasks[1]: 'transport' is not one of") for e in errors)
+    config = load("smoke")
+    config["ch7a"]["tasks"] = ["lift"]
+    config["ch7a"]["data"]["expected_sha256"] = {"square": "0" * 64}
+    assert "ch7a.data.expected_sha256.square: 'square' is not in ch7a.tasks" in errors_of(config)
 
 
 def test_variant_override_is_checked_too():

@@ -37,6 +37,7 @@ from reap.ch6.config import (  # noqa: E402
     ch6_tune_spec,
     ch6_tuned_approaches,
 )
+from reap.ch7a.config import ch7a_expected_sha256, ch7a_tasks  # noqa: E402
 from reap.chapters import load_and_validate  # noqa: E402
 from reap.core.provenance import code_hash  # noqa: E402
 from reap.core.config import ConfigError  # noqa: E402
@@ -270,6 +271,18 @@ CH6_BENCHMARKS = (
     + ch6_runs(f"{BENCH}/ch6_evaluate/{{approach}}-seed{{seed}}.tsv")
     + expand(f"{BENCH}/ch6_tune/{{learner}}.tsv", learner=CH6_TUNED)
 )
+
+# ---------------------------------------------------------------- chapter 7a -------
+CH7A = config["ch7a"]
+CH7A_DATA = f"{RESULTS}/ch7a/data"
+CH7A_TASKS = ch7a_tasks(config)
+
+
+wildcard_constraints:
+    task="|".join(re.escape(t) for t in CH7A_TASKS),  # {task}: a robomimic task of Table 7.1
+
+
+CH7A_OBS = expand(f"{CH7A_DATA}/{{task}}/obs.hdf5", task=CH7A_TASKS)
 
 # Each table's <table>.provenance.json and the evaluations behind it.  Its rule carries the
 # chapter's current code hash as a param, so editing the code reruns it (and the report),

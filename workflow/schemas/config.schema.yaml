@@ -4,7 +4,7 @@ description: >
   config/paper.yaml) share every key and differ only in sizes. Unknown keys are errors.
 type: object
 additionalProperties: false
-required: [mlflow, seeds, tune, ch4, ch5, ch6]
+required: [mlflow, seeds, tune, ch4, ch5, ch6, ch7a]
 
 $defs:
   posint:
@@ -572,3 +572,54 @@ properties:
           vq-norec: {$ref: "#/$defs/ch6_approach"}
           cnn-c2f: {$ref: "#/$defs/ch6_approach"}
           yolo-vs: {$ref: "#/$defs/ch6_approach"}
+
+  ch7a:
+    description: >
+      Chapter 7a (robomimic Lift, Can, Square in robosuite). So far its data stage:
+      `snakemake --cores all ch7a_data`.
+    type: object
+    additionalProperties: false
+    required: [tasks, data]
+    properties:
+      tasks:
+        description: The robomimic tasks of Table 7.1 to build.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {enum: [lift, can, square]}
+      data:
+        type: object
+        additionalProperties: false
+        required: [source, cache_dir, seed, demos, image_size, valid_fraction]
+        properties:
+          source:
+            description: >
+              download: robomimic's proficient-human raw datasets (its registry's URLs),
+              failing with a clear message offline; generate: scripted robosuite demonstrations
+              in the same layout; auto: download where robomimic's host answers, else generate.
+            enum: [auto, download, generate]
+          cache_dir:
+            description: Where downloads are kept, outside results/ so that removing results does not download again.
+            type: string
+            minLength: 1
+          seed:
+            description: Base seed of the scripted demonstrations and of the train/valid split.
+            type: integer
+            minimum: 0
+          demos:
+            description: Demonstrations per task, the first N of the source (thesis, robomimic ph - 200).
+            $ref: "#/$defs/posint"
+          image_size:
+            description: Side of the square agentview and eye-in-hand images, pixels (thesis - 84).
+            type: integer
+            minimum: 16
+            maximum: 256
+          valid_fraction:
+            description: Share of the demonstrations in robomimic's mask/valid filter key.
+            type: number
+            minimum: 0
+            exclusiveMaximum: 1
+          expected_sha256:
+            description: Optional SHA-256 per task that a downloaded file must have (robomimic's registry lists none).
+            type: object
+            additionalProperties: {type: string, pattern: "^[0-9a-f]{64}$"}

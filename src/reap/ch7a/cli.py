@@ -1,0 +1,94 @@
+"""`reap ch7a-*`: chapter 7a's data stage (robomimic Lift, Can, Square in robosuite).
+
+Every subcommand ends with one summary line on stderr, so a Snakemake log shows at a
+glance what a job did.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from pathlib import Path
+
+from reap.core.cli import say
+from reap.core.io import atomic_write
+
+
+def _link_or_copy(src: Path, out: Path) -> None:
+    """``out`` as a hard link to the cached ``src`` (no second copy), a copy across file systems."""
+
+    def write(tmp: str) -> None:
+        os.unlink(tmp)
+        try:
+            os.link(src, tmp)
+        except OSError:
+            shutil.copyfile(src, tmp)
+
+    atomic_write(out, write)
+
+
+def _ch7a_source(args) -> None:
+    from reap.ch7a.download import fetch, is_reachable, registry_url
+    from reap.ch7a.generate import generate_raw
+
+    t0 = time.perf_counter()
+    source = args.source
+    if source == "auto":
+        url = args.url or registry_url(args.task)
+        source = "download" if is_reachable(url) else "generate"
+        say(
+            f"ch7a-source {args.task}: source auto -> {source} ({url} {'answers' if source == 'download' else 'is unreachable'})"
+        )
+    if source == "download":
+        cached = fetch(args.task, args.cache_dir, url=args.url, expected_sha256=args.expected_sha256)
+        _link_or_copy(cached, Path(args.out))
+        say(f"ch7a-source {args.task}: robomimic ph dataset {cached}, {time.perf_counter() - t0:.1f} s -> {args.out}")
+    else:
+        s = generate_raw(args.task, args.demos, args.seed, args.out)
+        say(
+            f"ch7a-source {args.task}: {s['demos']} scripted demonstrations in {s['attempts']} attempts "
+            f"(mean {s['mean_length']:.0f} steps), seed {args.seed}, {time.perf_counter() - t0:.1f} s -> {args.out}"
+        )
+
+
+def _ch7a_obs(args) -> None:
+    from reap.ch7a.observations import states_to_obs
+
+    t0 = time.perf_counter()
+    s = states_to_obs(
+        args.raw,
+        args.out,
+        image_size=args.image_size,
+        demos=args.demos,
+        valid_fraction=args.valid_fraction,
+        seed=args.seed,
+    )
+    seconds = time.perf_counter() - t0
+    say(
+        f"ch7a-obs: {s['demos']} {s['source']} demonstrations ({s['train']} train, {s['valid']} valid), "
+        f"{s['frames']} frames at {args.image_size} px, {s['frames'] / seconds:.1f} frames/s -> {args.out}"
+    )
+
+
+def register(sub) -> None:
+    """Add the chapter-7a subcommands to the `reap` parser."""
+    p = sub.add_parser("ch7a-source", help="one task's raw robomimic dataset: downloaded (cached) or generated")
+    p.add_argument("--task", required=True, choices=("lift", "can", "square"))
+    p.add_argument("--source", required=True, choices=("auto", "download", "generate"))
+    p.add_argument("--cache-dir", required=True, help="where downloads are kept (outside results/)")
+    p.add_argument("--url", default=None, help="instead of robomimic's registry URL (e.g. a file:// mirror)")
+    p.add_argument("--expected-sha256", default=None)
+    p.add_argument("--demos", type=int, required=True, help="scripted demonstrations to record (generate)")
+    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_ch7a_source)
+
+    p = sub.add_parser("ch7a-obs", help="render a raw dataset's states into robomimic's image dataset")
+    p.add_argument("--raw", required=True)
+    p.add_argument("--image-size", type=int, required=True)
+    p.add_argument("--demos", type=int, default=None, help="convert the first N demonstrations only")
+    p.add_argument("--valid-fraction", type=float, required=True)
+    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_ch7a_obs)

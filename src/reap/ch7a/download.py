@@ -1,0 +1,145 @@
+"""robomimic's proficient-human datasets, downloaded once into a cache (the online source).
+
+URLs come from robomimic's own registry (``robomimic.DATASET_REGISTRY``) and the transfer
+from its own ``file_utils.download_url``; reap adds what a pipeline needs around them:
+
+* a cache directory outside ``results/`` (``ch7a.data.cache_dir``), so ``rm -r results``
+  does not download again;
+* the download lands in a temporary directory beside the cache entry and is moved into
+  place only after it has been checked: it opens as HDF5 and has robomimic's raw layout
+  (``data/demo_N/{states, actions}``, ``model_file``, ``env_args``), and its SHA-256
+  matches ``expected_sha256`` where one is configured (robomimic's registry lists none);
+* its SHA-256 is written beside it, and a cached file whose bytes no longer match is
+  reported by name rather than used;
+* offline, the error names the URL, the file it wanted and the two ways out.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import tempfile
+import urllib.error
+import urllib.parse
+import urllib.request
+from pathlib import Path
+
+import h5py
+
+from reap.ch7a.tasks import task as get_task
+from reap.core.hdf5 import DatasetError
+
+DATASET_TYPE, HDF5_TYPE = "ph", "raw"
+
+
+class DownloadError(RuntimeError):
+    """A dataset could not be fetched; the message says what to do instead."""
+
+
+def registry_url(task: str, dataset_type: str = DATASET_TYPE, hdf5_type: str = HDF5_TYPE) -> str:
+    import robomimic
+
+    entry = robomimic.DATASET_REGISTRY[get_task(task).registry][dataset_type][hdf5_type]
+    if not entry.get("url"):
+        raise DownloadError(f"robomimic's registry has no {dataset_type}/{hdf5_type} download for {task!r}")
+    return entry["url"]
+
+
+def cache_path(cache_dir: str | Path, task: str, url: str) -> Path:
+    return Path(cache_dir) / task / DATASET_TYPE / Path(urllib.parse.urlparse(url).path).name
+
+
+def sha256(path: str | Path, chunk: int = 1 << 20) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while block := f.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def check_raw_dataset(path: str | Path) -> int:
+    """The number of demonstrations in a robomimic raw file; DatasetError naming it if it is not one."""
+    path = Path(path)
+    try:
+        f = h5py.File(path, "r")
+    except OSError as error:
+        raise DatasetError(path, f"not a readable HDF5 file ({error})") from None
+    with f:
+        if "data" not in f:
+            raise DatasetError(path, "no data/ group: not a robomimic dataset")
+        if "env_args" not in f["data"].attrs:
+            raise DatasetError(path, "data/ has no env_args attribute: not a robomimic dataset")
+        demos = [k for k in f["data"] if k.startswith("demo_")]
+        if not demos:
+            raise DatasetError(path, "no data/demo_N groups")
+        for name in demos:
+            g = f["data"][name]
+            missing = [k for k in ("states", "actions") if k not in g]
+            if missing or "model_file" not in g.attrs:
+                raise DatasetError(path, f"data/{name} lacks {', '.join(missing or ['the model_file attribute'])}")
+        return len(demos)
+
+
+def is_reachable(url: str, timeout: float = 5.0) -> bool:
+    """Whether ``url``'s host answers (a HEAD request), within ``timeout`` seconds."""
+    request = urllib.request.Request(url, method="HEAD")
+    try:
+        with urllib.request.urlopen(request, timeout=timeout):
+            return True
+    except (urllib.error.URLError, OSError, ValueError):  # TimeoutError is an OSError
+        return False
+
+
+def _offline_message(url: str, target: Path, reason: str) -> str:
+    return (
+        f"cannot download {url} ({reason}).\n"
+        f"  reap wanted it at {target}. Two ways out:\n"
+        f"  - place the file there by hand (it is robomimic's raw proficient-human dataset), or\n"
+        f"  - set ch7a.data.source: generate to record scripted demonstrations of the same task instead."
+    )
+
+
+def fetch(task: str, cache_dir: str | Path, *, url: str | None = None, expected_sha256: str | None = None) -> Path:
+    """The cached raw dataset of ``task``, downloaded first if it is not there yet."""
+    url = url or registry_url(task)
+    target = cache_path(cache_dir, task, url)
+    digest_file = target.with_name(target.name + ".sha256")
+    if target.exists():
+        digest = sha256(target)
+        recorded = digest_file.read_text().split()[0] if digest_file.exists() else None
+        if expected_sha256 and digest != expected_sha256:
+            raise DatasetError(target, f"cached file's SHA-256 {digest} is not the expected {expected_sha256}")
+        if recorded and digest != recorded:
+            raise DatasetError(
+                target, f"cached file changed since it was downloaded (SHA-256 {digest}, was {recorded})"
+            )
+        check_raw_dataset(target)
+        return target
+
+    from robomimic.utils.file_utils import download_url
+
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmpdir = Path(tempfile.mkdtemp(prefix=".download-", dir=target.parent))
+    try:
+        try:
+            download_url(url, str(tmpdir), check_overwrite=False)
+        except AssertionError:  # robomimic's "unreachable url" check
+            raise DownloadError(_offline_message(url, target, "unreachable")) from None
+        except (urllib.error.URLError, OSError) as error:
+            raise DownloadError(_offline_message(url, target, str(getattr(error, "reason", error)))) from None
+        downloaded = tmpdir / target.name
+        try:
+            check_raw_dataset(downloaded)
+        except DatasetError as error:
+            raise DatasetError(
+                target, f"the download from {url} is unusable, nothing was cached: {error.reason}"
+            ) from None
+        digest = sha256(downloaded)
+        if expected_sha256 and digest != expected_sha256:
+            raise DatasetError(downloaded, f"SHA-256 {digest} is not the expected {expected_sha256} (from {url})")
+        os.replace(downloaded, target)
+        digest_file.write_text(f"{digest}  {target.name}\n")
+        return target
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)
