@@ -65,6 +65,10 @@ class ConvResidualEncoder(nn.Module):
         self.out_channels = c
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
+        # NCHW on purpose.  channels_last input would double CPU training throughput here,
+        # but with torch 2.14.1 its convolution backward corrupts the heap for some small
+        # layer widths and batches (e.g. channels (4, 2) at batch 16: "corrupted size vs.
+        # prev_size"), so the speed is not worth the risk.
         return self.blocks(images)
 
 
