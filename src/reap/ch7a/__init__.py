@@ -12,11 +12,13 @@ What exists so far is the data stage, the part every later step stands on:
 * ``observations`` -- states to observations, as robomimic's ``dataset_states_to_obs``:
   both cameras, proprioception and the train/valid filter keys, readable by robomimic's
   ``SequenceDataset``;
+* ``models`` -- the RepL module (patch embedding, FiLM-conditioned ConvMixer, MESH over
+  Sinkhorn, slot embeddings) and the ResNet18 encoders of BeT and Diffusion Policy;
 * ``cli`` (``reap ch7a-*``), ``config`` (what the rules derive from ``config["ch7a"]``) and
   ``benchmark`` (robosuite's step rate with and without the cameras).
 
-The RepL module, BeT and Diffusion Policy on these observations, the rollouts and Table
-7.1 build on this; until they exist the report lists chapter 7 as pending.
+BeT and Diffusion Policy with either encoder on these observations, their training, the
+rollouts and Table 7.1 build on this; until they exist the report lists chapter 7 as pending.
 """
 
 TITLE = "Chapter 7a: interpretable representations on robomimic (data stage)"

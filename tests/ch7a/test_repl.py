@@ -1,0 +1,64 @@
+"""The RepL module: Sinkhorn's marginals, MESH's entropy, gradients to every parameter."""
+
+from __future__ import annotations
+
+import torch
+
+from reap.ch7a.models.repl import RePLModule, mesh, plan_entropy, sinkhorn
+
+
+def _problem(seed: int = 0, batch: int = 3, m: int = 36, n: int = 4):
+    g = torch.Generator().manual_seed(seed)
+    cost = torch.randn(batch, m, n, generator=g)
+    a = torch.softmax(torch.randn(batch, m, generator=g), dim=1)
+    b = torch.softmax(torch.randn(batch, n, generator=g), dim=1)
+    return cost, a, b
+
+
+def test_sinkhorn_matches_both_marginals():
+    cost, a, b = _problem()
+    plan, _, _ = sinkhorn(cost, a, b, iters=200)
+    torch.testing.assert_close(plan.sum(dim=2), a, atol=1e-5, rtol=0)
+    torch.testing.assert_close(plan.sum(dim=1), b, atol=1e-5, rtol=0)
+    assert (plan >= 0).all()
+
+
+def test_mesh_lowers_the_entropy_of_the_plan_and_keeps_the_marginals():
+    cost, a, b = _problem(1)
+    cost = 0.1 * cost  # near-uniform costs: the plain Sinkhorn plan is spread out
+    plain, _, _ = sinkhorn(cost, a, b, iters=50)
+    sharp = mesh(cost, a, b, steps=8, lr=1.0, sinkhorn_iters=50, generator=torch.Generator().manual_seed(0))
+    assert (plan_entropy(sharp) < plan_entropy(plain)).all()
+    torch.testing.assert_close(sharp.sum(dim=1), b, atol=1e-4, rtol=0)
+
+
+def test_mesh_noise_breaks_ties_between_identical_slots():
+    cost, a, b = _problem(2, n=4)
+    tied = cost[:, :, :1].expand(-1, -1, 4).contiguous()  # four slots with the same costs
+    plain, _, _ = sinkhorn(tied, a, b.new_full(b.shape, 0.25), iters=50)
+    sharp = mesh(tied, a, b.new_full(b.shape, 0.25), steps=8, generator=torch.Generator().manual_seed(0))
+    assert torch.allclose(plain[..., 0], plain[..., 1])  # Sinkhorn alone cannot tell them apart
+    assert not torch.allclose(sharp[..., 0], sharp[..., 1], atol=1e-4)
+
+
+def test_the_module_gives_slot_embeddings_and_a_plan_and_its_gradients_reach_every_parameter():
+    torch.manual_seed(0)
+    repl = RePLModule(image_size=42, layers=2, slots=4)
+    repl.generator = torch.Generator().manual_seed(0)
+    images = torch.rand(2, 3, 42, 42)
+    emb, plan, grid = repl.encode(images)
+    assert emb.shape == (2, 4 * (64 + 2)) and grid == (6, 6) and plan.shape == (2, 36, 4)
+    torch.testing.assert_close(plan.sum(dim=(1, 2)), torch.ones(2), atol=1e-3, rtol=0)
+    (emb**2).sum().backward()
+    silent = [n for n, p in repl.named_parameters() if p.grad is None or not torch.any(p.grad != 0)]
+    assert not silent, f"no gradient reaches {silent}"
+
+
+def test_the_same_seed_gives_the_same_embedding():
+    outs = []
+    for _ in range(2):
+        torch.manual_seed(3)
+        repl = RePLModule(image_size=28, layers=1).eval()
+        repl.generator = torch.Generator().manual_seed(5)
+        outs.append(repl(torch.rand(1, 3, 28, 28, generator=torch.Generator().manual_seed(1))))
+    torch.testing.assert_close(outs[0], outs[1], rtol=0, atol=0)
