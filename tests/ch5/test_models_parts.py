@@ -13,8 +13,8 @@ from reap.ch5.models.bottlenecks import (
     gaussian_kl,
 )
 from reap.ch5.models.encoders import ConvResidualEncoder
-from reap.ch5.models.heads.bet import BeTHead, fit_kmeans_centres, focal_loss
-from reap.ch5.models.heads.diffusion import ConditionalUnet1D, DiffusionHead
+from reap.core.nn.heads.bet import BeTHead, fit_kmeans_centres, focal_loss
+from reap.core.nn.heads.diffusion import ConditionalUnet1D, DiffusionHead
 
 
 @pytest.fixture(autouse=True, scope="module")

@@ -13,12 +13,14 @@ What exists so far is the data stage, the part every later step stands on:
   both cameras, proprioception and the train/valid filter keys, readable by robomimic's
   ``SequenceDataset``;
 * ``models`` -- the RepL module (patch embedding, FiLM-conditioned ConvMixer, MESH over
-  Sinkhorn, slot embeddings) and the ResNet18 encoders of BeT and Diffusion Policy;
+  Sinkhorn, slot embeddings), the ResNet18 encoders of BeT and Diffusion Policy, and the
+  four pipelines as specs (``policy``: either encoder per camera, proprioception, the
+  shared BeT or Diffusion Policy head of ``reap.core.nn.heads``);
+* ``dataset`` -- training windows (two frames, padded as robomimic's ``SequenceDataset``);
 * ``cli`` (``reap ch7a-*``), ``config`` (what the rules derive from ``config["ch7a"]``) and
   ``benchmark`` (robosuite's step rate with and without the cameras).
 
-BeT and Diffusion Policy with either encoder on these observations, their training, the
-rollouts and Table 7.1 build on this; until they exist the report lists chapter 7 as pending.
+The training loop, the rollouts in robosuite, Table 7.1 and the slot figures build on this; until they exist the report lists chapter 7 as pending.
 """
 
 TITLE = "Chapter 7a: interpretable representations on robomimic (data stage)"

@@ -24,6 +24,12 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+# torchvision's models pull in triton, whose LLVM must be loaded before robosuite's numba
+# JIT has initialised llvmlite's: in the other order a process that runs robosuite and then
+# builds a ResNet18 segfaults while loading libtriton (seen with torch 2.14.1, numba, robosuite
+# 1.5.2).  Importing it here, before any robosuite import, fixes the order for every caller.
+import torchvision.models  # noqa: E402, F401
+
 ROBOSUITE_ENV_TYPE = 1  # robomimic.envs.env_base.EnvType.ROBOSUITE_TYPE
 CAMERAS = ("agentview", "robot0_eye_in_hand")
 CONTROL_FREQ = 20

@@ -33,12 +33,12 @@ import torch
 
 from reap.ch5.models.bottlenecks import build_bottleneck
 from reap.ch5.models.encoders import IMAGE_SHAPE, build_encoder
-from reap.ch5.models.heads import build_head
 from reap.ch5.models.policy import Ch5Policy
 from reap.ch5.models.proprio import DEFAULT_PROPRIO, check_proprio_keys, proprio_dim
 from reap.core import checkpoint
 from reap.core.checkpoint import atomic_torch_save
 from reap.core.mappings import deep_merge
+from reap.core.nn.heads import build_head
 
 CHECKPOINT_FORMAT = "reap.ch5_policy"
 CHECKPOINT_VERSION = 2  # 2: proprioceptive inputs (spec "proprio", proprio_mean/std buffers)

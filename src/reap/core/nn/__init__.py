@@ -1,1 +1,1 @@
-"""Network parts that more than one chapter uses."""
+"""Network parts that more than one chapter uses: the EMA vector quantiser (``vq``) and the action heads (``heads``)."""

@@ -11,7 +11,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from reap.ch5.models.heads.base import ActionHead
+from reap.core.nn.heads.base import ActionHead
 
 
 class DenseHead(ActionHead):

@@ -26,7 +26,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from reap.ch5.models.heads.base import ActionHead
+from reap.core.nn.heads.base import ActionHead
 
 
 # --------------------------------------------------------------------------- k-means bins

@@ -1,4 +1,4 @@
-"""What every chapter-5 action decoder provides, so the policy can treat them alike.
+"""What every action decoder provides, so the policy can treat them alike.
 
 A head sees embeddings, never images: ``emb`` is (B, T_obs, D), the flattened bottleneck
 output of the last T_obs frames, oldest first.  Actions are in normalised units.

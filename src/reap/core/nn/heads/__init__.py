@@ -1,9 +1,13 @@
-"""Action decoders of chapter 5: Dense (FC), BeT (bins + offsets + small GPT), Diffusion (1-D U-Net)."""
+"""Action decoders: Dense (FC), BeT (bins + offsets + small GPT), Diffusion Policy (1-D U-Net).
 
-from reap.ch5.models.heads.base import ActionHead
-from reap.ch5.models.heads.bet import BeTHead
-from reap.ch5.models.heads.dense import DenseHead
-from reap.ch5.models.heads.diffusion import DiffusionHead
+Chapter 5 puts them behind its lean conv encoders; chapter 7a behind ResNet18 or the RepL
+module.  A head sees embeddings, never images (``base``).
+"""
+
+from reap.core.nn.heads.base import ActionHead
+from reap.core.nn.heads.bet import BeTHead
+from reap.core.nn.heads.dense import DenseHead
+from reap.core.nn.heads.diffusion import DiffusionHead
 
 __all__ = ["ActionHead", "BeTHead", "DenseHead", "DiffusionHead", "build_head"]
 

@@ -1,0 +1,72 @@
+"""Chapter 7a's pipelines on a rendered observation file: windows, one training step, actions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from reap.ch7a.dataset import Demonstrations, WindowBatches, load_demonstrations, window_indices
+from reap.ch7a.generate import generate_raw
+from reap.ch7a.models.policy import CAMERA_KEYS, Ch7aPolicy
+from reap.ch7a.observations import states_to_obs
+
+SIZE = 28
+PIPELINES = {
+    "BeT": {
+        "encoder": {"type": "resnet18", "norm": "batch"},
+        "head": {"type": "bet", "n_bins": 4, "window": 2, "n_layer": 1, "n_head": 2, "n_embd": 16, "dropout": 0.0},
+    },
+    "ModifiedDP": {
+        "encoder": {"type": "repl", "layers": 1, "slots": 4},
+        "head": {
+            "type": "diffusion",
+            "obs_horizon": 2,
+            "pred_horizon": 4,
+            "action_steps": 2,
+            "num_train_timesteps": 10,
+            "obs_feature_dim": 16,
+            "down_dims": [16, 32],
+            "step_embed_dim": 16,
+            "n_groups": 4,
+        },
+    },
+}
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ch7a")
+    generate_raw("lift", 2, seed=21, out=d / "raw.hdf5")
+    states_to_obs(d / "raw.hdf5", d / "obs.hdf5", image_size=SIZE, valid_fraction=0.5, seed=0)
+    return load_demonstrations(d / "obs.hdf5", "train")
+
+
+def test_windows_pad_at_both_ends_and_stay_inside_their_demo():
+    demos = Demonstrations({}, np.zeros((7, 9)), np.zeros((7, 7)), np.array([0, 3]), np.array([3, 7]), ["a", "b"])
+    obs, act = window_indices(demos, obs_horizon=2, action_horizon=3)
+    assert obs.tolist()[:3] == [[0, 0], [0, 1], [1, 2]] and obs.tolist()[3] == [3, 3]
+    assert act.tolist()[2] == [1, 2, 2] and act.tolist()[-1] == [5, 6, 6]
+
+
+@pytest.mark.parametrize("name", sorted(PIPELINES))
+def test_a_pipeline_trains_a_step_and_acts_within_the_action_range(demos, name):
+    torch.manual_seed(0)
+    policy = Ch7aPolicy(PIPELINES[name], image_size=SIZE)
+    policy.seed_mesh(0)
+    policy.fit_statistics(demos.actions, demos.proprio)
+    batches = WindowBatches(demos, policy.obs_horizon, policy.action_horizon)
+    assert len(batches) == len(demos.actions)
+    batch = batches.batch(np.arange(8))
+    assert batch["images"][CAMERA_KEYS[0]].shape == (8, 2, 3, SIZE, SIZE)
+    optimiser = torch.optim.Adam(policy.parameters(), 1e-3)
+    loss, _ = policy.loss(batch)
+    optimiser.zero_grad()
+    loss.backward()
+    for cam in CAMERA_KEYS:
+        assert any(p.grad is not None and torch.any(p.grad != 0) for p in policy.encoders[cam].parameters())
+    optimiser.step()
+    policy.eval()
+    frames = {cam: demos.images[cam][:2] for cam in CAMERA_KEYS}
+    actions = policy.act(frames, demos.proprio[:2], torch.Generator().manual_seed(0))
+    assert actions.shape == (policy.exec_horizon, 7) and np.all(np.abs(actions) <= 1.0)
