@@ -211,3 +211,15 @@ ch7a:
     demos: 20             # per task (thesis, robomimic ph: 200)
     image_size: 84        # agentview and eye-in-hand, square (thesis: 84)
     valid_fraction: 0.1   # robomimic's mask/valid
+  train:                  # every pipeline (thesis: robomimic's BeT / diffusion_policy recipes)
+    epochs: 10
+    batch_size: 32
+    lr: 1.0e-4
+    weight_decay: 1.0e-6
+    grad_clip: 1.0
+    threads: 1
+  pipelines:              # the rows of Table 7.1: encoder x head (reap.ch7a.models.policy)
+    BeT: {encoder: {type: resnet18, norm: batch}, head: {type: bet, window: 2}}
+    ModifiedBeT: {encoder: {type: repl, layers: 4, slots: 4}, head: {type: bet, window: 2}}
+    DP: {encoder: {type: resnet18, norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
+    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 4, resnet_norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}

@@ -35,11 +35,16 @@ PIPELINES = {
 
 
 @pytest.fixture(scope="module")
-def demos(tmp_path_factory):
+def obs_file(tmp_path_factory):
     d = tmp_path_factory.mktemp("ch7a")
     generate_raw("lift", 2, seed=21, out=d / "raw.hdf5")
     states_to_obs(d / "raw.hdf5", d / "obs.hdf5", image_size=SIZE, valid_fraction=0.5, seed=0)
-    return load_demonstrations(d / "obs.hdf5", "train")
+    return d / "obs.hdf5"
+
+
+@pytest.fixture(scope="module")
+def demos(obs_file):
+    return load_demonstrations(obs_file, "train")
 
 
 def test_windows_pad_at_both_ends_and_stay_inside_their_demo():
@@ -70,3 +75,38 @@ def test_a_pipeline_trains_a_step_and_acts_within_the_action_range(demos, name):
     frames = {cam: demos.images[cam][:2] for cam in CAMERA_KEYS}
     actions = policy.act(frames, demos.proprio[:2], torch.Generator().manual_seed(0))
     assert actions.shape == (policy.exec_horizon, 7) and np.all(np.abs(actions) <= 1.0)
+
+
+TRAIN = {"epochs": 1, "batch_size": 16, "lr": 1e-3, "weight_decay": 1e-6, "grad_clip": 1.0, "threads": 1}
+
+
+def test_training_writes_a_checkpoint_that_reloads_and_repeats_with_its_seed(obs_file, demos, tmp_path):
+    from reap.ch7a.train import load_policy, train_ch7a_pipeline
+
+    obs = obs_file
+    spec = {"model": PIPELINES["ModifiedDP"], "train": TRAIN}
+    first = train_ch7a_pipeline("lift", "ModifiedDP", spec, obs, 0, tmp_path / "a", track=False)
+    again = train_ch7a_pipeline("lift", "ModifiedDP", spec, obs, 0, tmp_path / "b", track=False)
+    assert first["epochs"] == again["epochs"] and "val_loss" in first["epochs"][0]
+    policy, meta = load_policy(tmp_path / "a" / "model.pt")
+    assert meta["pipeline"] == "ModifiedDP" and meta["provenance"]["inputs"]
+    frames = {cam: demos.images[cam][:2] for cam in CAMERA_KEYS}
+    a = policy.act(frames, demos.proprio[:2], torch.Generator().manual_seed(0))
+    b = load_policy(tmp_path / "b" / "model.pt")[0].act(frames, demos.proprio[:2], torch.Generator().manual_seed(0))
+    np.testing.assert_array_equal(a, b)
+
+
+def test_every_configured_pipeline_builds_at_the_default_image_size():
+    import yaml
+
+    from conftest import PROFILES
+
+    config = yaml.safe_load(PROFILES["default"].read_text())
+    size = config["ch7a"]["data"]["image_size"]
+    images = {cam: torch.zeros(1, 2, 3, size, size) for cam in CAMERA_KEYS}
+    for name, spec in config["ch7a"]["pipelines"].items():
+        policy = Ch7aPolicy(spec, image_size=size).eval()
+        policy.seed_mesh(0)
+        with torch.no_grad():
+            emb = policy.embed(images, torch.zeros(1, 2, 9))
+        assert emb.shape[:2] == (1, 2) and policy.obs_horizon == 2, name

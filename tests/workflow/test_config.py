@@ -57,6 +57,7 @@ SIZE_KEYS = {
     "ch6.eval.max_servo_seconds",
     "ch7a.data.demos",
     "ch7a.data.image_size",
+    "ch7a.train.epochs",
     # Network sizes: the thesis's at the paper profile, smaller where a CPU must train them.
     "ch6.approaches.vq-rec.model.decoder.hidden",
     "ch6.approaches.vq-rec.model.vq.codebook_size",
@@ -272,6 +273,13 @@ def test_ch7a_keys_are_checked_by_name():
     config["ch7a"]["tasks"] = ["lift"]
     config["ch7a"]["data"]["expected_sha256"] = {"square": "0" * 64}
     assert "ch7a.data.expected_sha256.square: 'square' is not in ch7a.tasks" in errors_of(config)
+    config = load("smoke")
+    config["ch7a"]["pipelines"]["BeT"]["encoder"]["type"] = "vit"
+    assert any(e.startswith("ch7a.pipelines.BeT.encoder.type: 'vit' is not one of") for e in errors_of(config))
+    config = load("smoke")
+    config["ch7a"]["pipelines"]["DP"]["head"]["pred_horizonn"] = 16
+    errors = errors_of(config)
+    assert any(e.startswith("ch7a.pipelines.DP.head.pred_horizonn: not a parameter of diffusion") for e in errors)
 
 
 def test_variant_override_is_checked_too():

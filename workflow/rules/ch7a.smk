@@ -1,9 +1,11 @@
 # Chapter 7a: robomimic Lift, Can and Square in robosuite (Table 7.1). Code: src/reap/ch7a.
-# So far the data stage: `snakemake --cores all ch7a_data`.  Paths: rules/common.smk.
+# So far the data stage and training: `snakemake --cores all ch7a_data` / `ch7a_models`.
+# Paths: rules/common.smk.
 
 
 localrules:
     ch7a_data,
+    ch7a_models,
 
 
 # One task's raw robomimic file: robomimic's proficient-human dataset (downloaded once into
@@ -63,3 +65,32 @@ rule ch7a_obs:
 rule ch7a_data:
     input:
         CH7A_OBS,
+
+
+# One pipeline (Table 7.1's rows: BeT, ModifiedBeT, DP, ModifiedDP) on one task, one seed.
+rule ch7a_train:
+    input:
+        f"{CH7A_DATA}/{{task}}/obs.hdf5",
+    output:
+        model=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/seed{{seed}}/model.pt",
+        metrics=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/seed{{seed}}/train_metrics.json",
+    log:
+        f"{LOGS}/ch7a_train/{{task}}-{{pipeline}}-seed{{seed}}.log",
+    benchmark:
+        f"{BENCH}/ch7a_train/{{task}}-{{pipeline}}-seed{{seed}}.tsv"
+    conda:
+        REAP_ENV
+    threads: CH7A["train"]["threads"]
+    resources:
+        mem_mb=6000,
+    params:
+        spec=ch7a_spec_json,
+        out_dir=lambda wc, output: os.path.dirname(output.model),
+    shell:
+        "reap ch7a-train --task {wildcards.task} --pipeline {wildcards.pipeline} --spec {params.spec:q}"
+        " --obs {input} --seed {wildcards.seed} --out-dir {params.out_dir} > {log} 2>&1"
+
+
+rule ch7a_models:
+    input:
+        CH7A_MODELS,

@@ -37,7 +37,12 @@ from reap.ch6.config import (  # noqa: E402
     ch6_tune_spec,
     ch6_tuned_approaches,
 )
-from reap.ch7a.config import ch7a_expected_sha256, ch7a_tasks  # noqa: E402
+from reap.ch7a.config import (  # noqa: E402
+    ch7a_expected_sha256,
+    ch7a_pipeline_spec,
+    ch7a_pipelines,
+    ch7a_tasks,
+)
 from reap.chapters import load_and_validate  # noqa: E402
 from reap.core.provenance import code_hash  # noqa: E402
 from reap.core.config import ConfigError  # noqa: E402
@@ -276,13 +281,25 @@ CH6_BENCHMARKS = (
 CH7A = config["ch7a"]
 CH7A_DATA = f"{RESULTS}/ch7a/data"
 CH7A_TASKS = ch7a_tasks(config)
+CH7A_PIPELINES = ch7a_pipelines(config)
 
 
 wildcard_constraints:
     task="|".join(re.escape(t) for t in CH7A_TASKS),  # {task}: a robomimic task of Table 7.1
+    pipeline="|".join(re.escape(p) for p in CH7A_PIPELINES),  # {pipeline}: a row of Table 7.1
+
+
+def ch7a_spec_json(wildcards):
+    return json.dumps(ch7a_pipeline_spec(config, wildcards.pipeline), sort_keys=True)
 
 
 CH7A_OBS = expand(f"{CH7A_DATA}/{{task}}/obs.hdf5", task=CH7A_TASKS)
+CH7A_MODELS = expand(
+    f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/seed{{seed}}/model.pt",
+    task=CH7A_TASKS,
+    pipeline=CH7A_PIPELINES,
+    seed=SEEDS,
+)
 
 # Each table's <table>.provenance.json and the evaluations behind it.  Its rule carries the
 # chapter's current code hash as a param, so editing the code reruns it (and the report),

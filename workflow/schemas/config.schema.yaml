@@ -579,8 +579,42 @@ properties:
       `snakemake --cores all ch7a_data`.
     type: object
     additionalProperties: false
-    required: [tasks, data]
+    required: [tasks, data, train, pipelines]
     properties:
+      train:
+        description: Behavioural cloning of every pipeline (AdamW, cosine schedule).
+        type: object
+        additionalProperties: false
+        required: [epochs, batch_size, lr, weight_decay, grad_clip, threads]
+        properties:
+          epochs: {$ref: "#/$defs/posint"}
+          batch_size: {$ref: "#/$defs/posint"}
+          lr: {type: number, exclusiveMinimum: 0}
+          weight_decay: {type: number, minimum: 0}
+          grad_clip: {type: number, exclusiveMinimum: 0}
+          threads: {$ref: "#/$defs/posint"}
+      pipelines:
+        description: >
+          The rows of Table 7.1, each an encoder (resnet18 with batch or group norm, or repl)
+          and a head (bet or diffusion) with their parameters (reap.ch7a.models.policy).
+        type: object
+        minProperties: 1
+        propertyNames: {$ref: "#/$defs/name"}
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          required: [encoder, head]
+          properties:
+            encoder:
+              type: object
+              required: [type]
+              properties:
+                type: {enum: [resnet18, repl]}
+            head:
+              type: object
+              required: [type]
+              properties:
+                type: {enum: [bet, diffusion]}
       tasks:
         description: The robomimic tasks of Table 7.1 to build.
         type: array

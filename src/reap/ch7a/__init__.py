@@ -17,13 +17,14 @@ What exists so far is the data stage, the part every later step stands on:
   four pipelines as specs (``policy``: either encoder per camera, proprioception, the
   shared BeT or Diffusion Policy head of ``reap.core.nn.heads``);
 * ``dataset`` -- training windows (two frames, padded as robomimic's ``SequenceDataset``);
+* ``train`` -- behavioural cloning of one pipeline on one task, one seed (``model.pt``);
 * ``cli`` (``reap ch7a-*``), ``config`` (what the rules derive from ``config["ch7a"]``) and
   ``benchmark`` (robosuite's step rate with and without the cameras).
 
-The training loop, the rollouts in robosuite, Table 7.1 and the slot figures build on this; until they exist the report lists chapter 7 as pending.
+The rollouts in robosuite, Table 7.1 and the slot figures build on this; until they exist the report lists chapter 7 as pending.
 """
 
-TITLE = "Chapter 7a: interpretable representations on robomimic (data stage)"
+TITLE = "Chapter 7a: interpretable representations on robomimic (data and training)"
 SUMMARY = (
     "robomimic's Lift, Can and Square in robosuite: proficient-human datasets from robomimic's "
     "registry where the machine is online, scripted OSC demonstrations in the same raw layout "

@@ -6,6 +6,7 @@ glance what a job did.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import time
@@ -71,6 +72,18 @@ def _ch7a_obs(args) -> None:
     )
 
 
+def _ch7a_train(args) -> None:
+    from reap.ch7a.train import train_ch7a_pipeline
+
+    m = train_ch7a_pipeline(args.task, args.pipeline, json.loads(args.spec), args.obs, args.seed, args.out_dir)
+    last = m["epochs"][-1] if m["epochs"] else {}
+    say(
+        f"ch7a-train {args.task} {args.pipeline} seed {args.seed}: {len(m['epochs'])} epoch(s), "
+        f"train loss {last.get('train_loss', float('nan')):.4g}, val loss {last.get('val_loss', float('nan')):.4g}, "
+        f"{m['data']['train_windows']} windows, {m['parameters']:,} parameters, {m['seconds']:.0f} s -> {m['model_path']}"
+    )
+
+
 def register(sub) -> None:
     """Add the chapter-7a subcommands to the `reap` parser."""
     p = sub.add_parser("ch7a-source", help="one task's raw robomimic dataset: downloaded (cached) or generated")
@@ -92,3 +105,12 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, required=True)
     p.add_argument("--out", required=True)
     p.set_defaults(func=_ch7a_obs)
+
+    p = sub.add_parser("ch7a-train", help="behavioural cloning of one Table 7.1 pipeline on one task, one seed")
+    p.add_argument("--task", required=True, choices=("lift", "can", "square"))
+    p.add_argument("--pipeline", required=True)
+    p.add_argument("--spec", required=True, help='{"model": {encoder, head}, "train": {...}}, as JSON')
+    p.add_argument("--obs", required=True, help="the task's observation file (ch7a-obs)")
+    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--out-dir", required=True)
+    p.set_defaults(func=_ch7a_train)

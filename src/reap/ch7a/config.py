@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 
 from reap.ch7a.tasks import TASKS
@@ -9,6 +10,16 @@ from reap.ch7a.tasks import TASKS
 
 def ch7a_tasks(config: Mapping) -> list[str]:
     return list(config["ch7a"]["tasks"])
+
+
+def ch7a_pipelines(config: Mapping) -> list[str]:
+    return list(config["ch7a"]["pipelines"])
+
+
+def ch7a_pipeline_spec(config: Mapping, pipeline: str) -> dict:
+    """The JSON spec ``reap ch7a-train`` receives: the pipeline's networks and the shared training settings."""
+    ch7a = config["ch7a"]
+    return {"model": copy.deepcopy(ch7a["pipelines"][pipeline]), "train": dict(ch7a["train"])}
 
 
 def ch7a_expected_sha256(config: Mapping, task: str) -> str | None:
@@ -25,4 +36,33 @@ def semantic_errors(config: Mapping) -> list[str]:
             errors.append(f"ch7a.data.expected_sha256.{task}: not a chapter-7a task ({', '.join(TASKS)})")
         elif task not in (ch7a.get("tasks") or []):
             errors.append(f"ch7a.data.expected_sha256.{task}: {task!r} is not in ch7a.tasks")
+    for name, entry in (ch7a.get("pipelines") or {}).items():
+        errors += _pipeline_errors(name, entry)
+    return errors
+
+
+def _pipeline_errors(name: str, entry: Mapping) -> list[str]:
+    """Parameters a pipeline's encoder or head does not take, named by key (the schema checks the types)."""
+    import inspect
+
+    from reap.ch7a.models.repl import RePLModule
+    from reap.ch7a.models.resnet import ResNet18Encoder
+    from reap.core.nn.heads import BeTHead, DiffusionHead
+
+    classes = {
+        "encoder": {"resnet18": ResNet18Encoder, "repl": RePLModule},
+        "head": {"bet": BeTHead, "diffusion": DiffusionHead},
+    }
+    fixed = {"image_size", "in_dim", "action_dim", "seed", "self"}  # set by the pipeline, not the config
+    errors = []
+    for part, kinds in classes.items():
+        spec = (entry or {}).get(part) or {}
+        cls = kinds.get(spec.get("type"))
+        if cls is None:
+            continue  # the schema has named the bad type
+        accepted = set(inspect.signature(cls.__init__).parameters) - fixed
+        for key in sorted(set(spec) - {"type"} - accepted):
+            errors.append(
+                f"ch7a.pipelines.{name}.{part}.{key}: not a parameter of {spec['type']} ({', '.join(sorted(accepted))})"
+            )
     return errors

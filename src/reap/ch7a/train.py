@@ -1,0 +1,136 @@
+"""Training one chapter-7a pipeline (BeT, DP, ModifiedBeT or ModifiedDP) on one task's observations.
+
+Behavioural cloning on robomimic's ``mask/train`` demonstrations with the head's own loss
+(BeT: focal loss on k-means bins plus offsets; DP: the noise-prediction MSE), AdamW with a
+cosine schedule, the validation loss on ``mask/valid`` after every epoch.  Seeds reach
+torch, the batch order and MESH's tie-breaking noise, so a seed gives the same weights on
+the CPU.  Writes ``model.pt`` (weights, spec, statistics; ``weights_only`` loadable) and
+``train_metrics.json``, and logs one MLflow run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from reap.ch7a.dataset import WindowBatches, load_demonstrations
+from reap.ch7a.models.policy import Ch7aPolicy
+from reap.core.checkpoint import atomic_torch_save, load_checkpoint
+from reap.core.hdf5 import DatasetError
+from reap.core.io import atomic_write_text
+from reap.core.seeding import make_generator, seed_everything
+from reap.core.tracking import maybe_tracked_run
+
+CHECKPOINT_FORMAT, CHECKPOINT_VERSION = "reap.ch7a_policy", 1
+_ORDER_TAG, _MESH_TAG = 0x7A0D, 0x7A3E
+
+
+def load_policy(path: str | Path) -> tuple[Ch7aPolicy, dict]:
+    """A trained pipeline in eval mode, and its checkpoint's meta."""
+    ckpt = load_checkpoint(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION)
+    policy = Ch7aPolicy(ckpt["spec"], ckpt["image_size"], seed=ckpt["meta"]["seed"])
+    policy.load_state_dict(ckpt["state_dict"])
+    policy.seed_mesh(ckpt["meta"]["seed"])
+    return policy.eval(), ckpt["meta"]
+
+
+def _mean_loss(policy: Ch7aPolicy, batches: WindowBatches, batch_size: int, seed: int) -> float:
+    policy.eval()
+    total, n = 0.0, 0
+    with torch.no_grad(), torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)  # DP draws noise and timesteps: the same ones every epoch
+        for i in range(0, len(batches), batch_size):
+            rows = np.arange(i, min(i + batch_size, len(batches)))
+            loss, _ = policy.loss(batches.batch(rows))
+            total, n = total + float(loss.detach()) * len(rows), n + len(rows)
+    policy.train()
+    return total / max(n, 1)
+
+
+def train_ch7a_pipeline(
+    task: str, pipeline: str, spec: dict, obs_path: str | Path, seed: int, out_dir: str | Path, *, track: bool = True
+) -> dict:
+    """``spec`` = {"model": {encoder, head}, "train": {epochs, batch_size, lr, weight_decay, grad_clip}}."""
+    t, wall0 = spec["train"], time.perf_counter()
+    seed_everything(seed, torch_threads=int(t.get("threads", 1)))
+    train = load_demonstrations(obs_path, "train")
+    try:
+        valid = load_demonstrations(obs_path, "valid")
+    except DatasetError:
+        valid = None  # a dataset too small to hold any out
+    image_size = int(train.images["agentview_image"].shape[1])
+    policy = Ch7aPolicy(spec["model"], image_size, seed=seed)
+    policy.seed_mesh(seed)
+    policy.fit_statistics(train.actions, train.proprio)
+    train_b = WindowBatches(train, policy.obs_horizon, policy.action_horizon)
+    valid_b = WindowBatches(valid, policy.obs_horizon, policy.action_horizon) if valid else None
+    out_dir = Path(out_dir)
+    metrics = {
+        "chapter": "ch7a",
+        "task": task,
+        "pipeline": pipeline,
+        "seed": seed,
+        "spec": spec,
+        "data": {
+            "train_demonstrations": len(train.names),
+            "valid_demonstrations": len(valid.names) if valid else 0,
+            "train_windows": len(train_b),
+            "image_size": image_size,
+        },
+        "parameters": int(sum(p.numel() for p in policy.parameters())),
+        "epochs": [],
+    }
+    params = {"task": task, "pipeline": pipeline, **spec}
+    with maybe_tracked_run(
+        track, chapter="ch7a", variant=f"{task}-{pipeline}", seed=seed, job="train", params=params,
+        inputs={"train": [obs_path]},
+    ) as run:  # fmt: skip
+        metrics["provenance"] = run.provenance
+        optimizer = torch.optim.AdamW(policy.parameters(), lr=float(t["lr"]), weight_decay=float(t["weight_decay"]))
+        epochs, bs = int(t["epochs"]), int(t["batch_size"])
+        steps = epochs * math.ceil(len(train_b) / bs)
+        scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=max(steps, 1))
+        order = make_generator(seed, _ORDER_TAG)
+        policy.train()
+        with tqdm(total=steps, desc=f"{task} {pipeline} s{seed}", file=sys.stderr, mininterval=1.0, leave=False) as bar:
+            for epoch in range(1, epochs + 1):
+                total, n = 0.0, 0
+                for rows in torch.randperm(len(train_b), generator=order).split(bs):
+                    loss, _ = policy.loss(train_b.batch(rows.numpy()))
+                    optimizer.zero_grad(set_to_none=True)
+                    loss.backward()
+                    torch.nn.utils.clip_grad_norm_(policy.parameters(), float(t["grad_clip"]))
+                    optimizer.step()
+                    scheduler.step()
+                    total, n = total + float(loss.detach()) * len(rows), n + len(rows)
+                    bar.update(1)
+                row = {"epoch": epoch, "train_loss": total / max(n, 1)}
+                if valid_b is not None:
+                    row["val_loss"] = _mean_loss(policy, valid_b, bs, seed)
+                metrics["epochs"].append(row)
+                run.log_metrics({k: v for k, v in row.items() if k != "epoch"}, step=epoch)
+        metrics["seconds"] = time.perf_counter() - wall0
+        model_path, metrics_path = out_dir / "model.pt", out_dir / "train_metrics.json"
+        meta = {"chapter": "ch7a", "task": task, "pipeline": pipeline, "seed": seed, "provenance": run.provenance}
+        atomic_torch_save(
+            {
+                "format": CHECKPOINT_FORMAT,
+                "format_version": CHECKPOINT_VERSION,
+                "spec": spec["model"],
+                "image_size": image_size,
+                "state_dict": policy.state_dict(),
+                "meta": meta,
+            },
+            model_path,
+        )
+        atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+        run.log_checkpoint(model_path)
+        run.log_artifact(metrics_path)
+    return {**metrics, "model_path": str(model_path)}
