@@ -1,6 +1,6 @@
 """Chapter 7a: the interpretable RepL module on robomimic Lift, Can and Square (Table 7.1).
 
-What exists so far is the data stage, the part every later step stands on:
+What exists so far is the data stage and training, the parts every later step stands on:
 
 * ``tasks`` -- the three tasks, their robosuite environments and robomimic registry keys;
 * ``env`` -- robosuite environments made from robomimic's ``env_args``, seeded resets,
