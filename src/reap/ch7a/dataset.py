@@ -13,13 +13,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
 import numpy as np
 import torch
 
 from reap.ch7a.models.policy import CAMERA_KEYS, PROPRIO_KEYS
-from reap.ch7a.observations import demo_names
-from reap.core.hdf5 import DatasetError
+from reap.ch7a.raw import demo_names
+from reap.core.hdf5 import DatasetError, open_readable
 
 
 @dataclass
@@ -35,11 +34,7 @@ class Demonstrations:
 def load_demonstrations(path: str | Path, filter_key: str | None = "train") -> Demonstrations:
     """The demonstrations of ``mask/<filter_key>`` (all when None), concatenated."""
     path = Path(path)
-    try:
-        f = h5py.File(path, "r")
-    except OSError as error:
-        raise DatasetError(path, f"cannot open as HDF5 ({error})") from None
-    with f:
+    with open_readable(path) as f:
         names = demo_names(f["data"]) if "data" in f else []
         if filter_key is not None:
             if f"mask/{filter_key}" not in f:

@@ -25,10 +25,9 @@ import urllib.parse
 import urllib.request
 from pathlib import Path
 
-import h5py
-
+from reap.ch7a.raw import raw_demo_names
 from reap.ch7a.tasks import task as get_task
-from reap.core.hdf5 import DatasetError
+from reap.core.hdf5 import DatasetError, open_readable
 
 DATASET_TYPE, HDF5_TYPE = "ph", "raw"
 
@@ -60,25 +59,8 @@ def sha256(path: str | Path, chunk: int = 1 << 20) -> str:
 
 def check_raw_dataset(path: str | Path) -> int:
     """The number of demonstrations in a robomimic raw file; DatasetError naming it if it is not one."""
-    path = Path(path)
-    try:
-        f = h5py.File(path, "r")
-    except OSError as error:
-        raise DatasetError(path, f"not a readable HDF5 file ({error})") from None
-    with f:
-        if "data" not in f:
-            raise DatasetError(path, "no data/ group: not a robomimic dataset")
-        if "env_args" not in f["data"].attrs:
-            raise DatasetError(path, "data/ has no env_args attribute: not a robomimic dataset")
-        demos = [k for k in f["data"] if k.startswith("demo_")]
-        if not demos:
-            raise DatasetError(path, "no data/demo_N groups")
-        for name in demos:
-            g = f["data"][name]
-            missing = [k for k in ("states", "actions") if k not in g]
-            if missing or "model_file" not in g.attrs:
-                raise DatasetError(path, f"data/{name} lacks {', '.join(missing or ['the model_file attribute'])}")
-        return len(demos)
+    with open_readable(path) as f:
+        return len(raw_demo_names(path, f))
 
 
 def is_reachable(url: str, timeout: float = 5.0) -> bool:

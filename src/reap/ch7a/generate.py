@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from reap.ch7a.env import env_args, flat_state, make_env, seed_reset
 from reap.ch7a.experts import make_expert
+from reap.ch7a.raw import terminal_dones
 from reap.ch7a.tasks import task as get_task
 from reap.core.io import atomic_write
 from reap.core.seeding import derived_seed
@@ -92,9 +93,7 @@ def generate_raw(task: str, n_demos: int, seed: int, out: str | Path, max_attemp
                 g.create_dataset("states", data=ep["states"])
                 g.create_dataset("actions", data=ep["actions"])
                 g.create_dataset("rewards", data=ep["rewards"])
-                dones = np.zeros(len(ep["actions"]), dtype=np.int64)
-                dones[-1] = 1
-                g.create_dataset("dones", data=dones)
+                g.create_dataset("dones", data=terminal_dones(len(ep["actions"])))
                 g.attrs["model_file"] = ep["model_file"]
                 g.attrs["num_samples"] = len(ep["actions"])
                 g.attrs["episode_seed"] = int(episode_seed)

@@ -26,7 +26,8 @@ import numpy as np
 from tqdm import tqdm
 
 from reap.ch7a.env import CAMERAS, make_env, reset_to
-from reap.core.hdf5 import DatasetError
+from reap.ch7a.raw import raw_demo_names, terminal_dones
+from reap.core.hdf5 import DatasetError, open_readable
 from reap.core.io import atomic_write
 from reap.core.seeding import derived_seed
 
@@ -47,15 +48,8 @@ def observation(raw_obs: dict, cameras=CAMERAS) -> dict:
     return out
 
 
-def demo_names(data: h5py.Group) -> list[str]:
-    """demo_N names in numeric order (robomimic sorts them the same way)."""
-    return sorted((k for k in data.keys() if k.startswith("demo_")), key=lambda k: int(k.split("_")[1]))
-
-
 def _source_demos(path: Path, f: h5py.File, demos: int | None) -> list[str]:
-    if "data" not in f or "env_args" not in f["data"].attrs:
-        raise DatasetError(path, "not a robomimic dataset: no data/ group with an env_args attribute")
-    names = demo_names(f["data"])
+    names = raw_demo_names(path, f)
     if "mask/successful" in f:  # a generated file: only the successful demos
         keep = {n.decode() if isinstance(n, bytes) else str(n) for n in f["mask/successful"][()]}
         names = [n for n in names if n in keep]
@@ -63,13 +57,6 @@ def _source_demos(path: Path, f: h5py.File, demos: int | None) -> list[str]:
         if len(names) < demos:
             raise DatasetError(path, f"{len(names)} demonstrations, {demos} asked for")
         names = names[:demos]
-    for n in names:
-        g = f["data"][n]
-        for key in ("states", "actions"):
-            if key not in g:
-                raise DatasetError(path, f"data/{n} has no {key}")
-        if "model_file" not in g.attrs:
-            raise DatasetError(path, f"data/{n} has no model_file attribute")
     return names
 
 
@@ -93,11 +80,7 @@ def states_to_obs(
 ) -> dict:
     """Render ``source``'s states into the training file ``out``; returns a summary."""
     source = Path(source)
-    try:
-        f = h5py.File(source, "r")
-    except OSError as error:
-        raise DatasetError(source, f"cannot open as HDF5 ({error})") from None
-    with f:
+    with open_readable(source) as f:
         names = _source_demos(source, f, demos)
         env_args = json.loads(f["data"].attrs["env_args"])
         env = make_env(env_args, cameras=CAMERAS, image_size=image_size)
@@ -114,7 +97,7 @@ def states_to_obs(
                 "states": states,
                 "actions": g["actions"][()],
                 "rewards": g["rewards"][()] if "rewards" in g else np.zeros(len(states)),
-                "dones": g["dones"][()] if "dones" in g else np.eye(1, len(states), len(states) - 1, dtype=np.int64)[0],
+                "dones": g["dones"][()] if "dones" in g else terminal_dones(len(states)),
                 "model_file": g.attrs["model_file"],
             }
         env.close()

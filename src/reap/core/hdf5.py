@@ -37,6 +37,14 @@ class DatasetError(RuntimeError):
         self.reason = reason
 
 
+def open_readable(path: str | os.PathLike) -> h5py.File:
+    """``path`` opened read-only; a file that is not HDF5 (or is truncated) is a DatasetError naming it."""
+    try:
+        return h5py.File(path, "r")
+    except OSError as error:
+        raise DatasetError(path, f"not a readable HDF5 file ({error})") from None
+
+
 def write_shard(
     path: str | os.PathLike, episodes: Iterable[dict], env_args: dict, kind: str, attrs: dict | None = None
 ) -> None:
