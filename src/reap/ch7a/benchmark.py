@@ -2,32 +2,41 @@
 
 from __future__ import annotations
 
-import time
+from collections.abc import Callable
 
 import numpy as np
 
+from reap.core.benchmark import measure_rate
+
+
+def _expert_step(env) -> Callable[[], int]:
+    """One control step of Lift's scripted expert per call, a new seeded episode when one ends."""
+    from reap.ch7a.env import seed_reset
+    from reap.ch7a.experts import make_expert
+
+    state = {"episodes": 0, "expert": None}
+
+    def step() -> int:
+        if state["expert"] is None or state["expert"].done:
+            seed_reset(env, state["episodes"])
+            state["expert"] = make_expert("lift", env, np.random.default_rng(state["episodes"]))
+            state["episodes"] += 1
+        env.step(state["expert"].act(env))
+        return 1
+
+    return step
+
 
 def robosuite_figures(seconds: float, threads: int, image_size: int = 84) -> dict:
-    """Lift's control rate (20 Hz OSC steps of the simulator) with no camera and with
-    agentview + eye-in-hand rendered at ``image_size`` squared (MuJoCo EGL on this machine)."""
-    from reap.ch7a.env import CAMERAS, env_args, make_env, seed_reset
-    from reap.ch7a.experts import make_expert
+    """Lift's control rate (20 Hz OSC steps of the simulator, its scripted expert acting) with no
+    camera and with agentview + eye-in-hand rendered at ``image_size`` squared (MuJoCo EGL here)."""
+    from reap.ch7a.env import CAMERAS, env_args, make_env
 
     figures = {}
     for label, cameras in (("no_camera", ()), ("two_cameras", CAMERAS)):
         env = make_env(env_args("Lift"), cameras=cameras, image_size=image_size)
-        seed_reset(env, 0)
-        expert = make_expert("lift", env, np.random.default_rng(0))
-        steps, start = 0, time.perf_counter()
-        while time.perf_counter() - start < seconds or steps < 5:
-            env.step(expert.act(env))
-            steps += 1
-            if expert.done:
-                seed_reset(env, steps)
-                expert = make_expert("lift", env, np.random.default_rng(steps))
-        figures[f"ch7a_lift_steps_per_s_{label}" + (f"_{image_size}px" if cameras else "")] = steps / (
-            time.perf_counter() - start
-        )
+        name = f"ch7a_lift_steps_per_s_{label}" + (f"_{image_size}px" if cameras else "")
+        figures[name] = measure_rate(_expert_step(env), seconds)
         env.close()
     return figures
 
