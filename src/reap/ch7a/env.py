@@ -127,7 +127,9 @@ def reset_to(env, model_xml: str | None, state: np.ndarray) -> dict:
     set and the simulator forwarded, and the observations of that state are returned.
     """
     if model_xml is not None:
-        env.reset()
+        # reset_from_xml_string builds the sim from the XML and resets it deterministically
+        # itself; a hard env.reset() before it (as robomimic's reset_to does) only built and
+        # threw away a random scene, about half of each demonstration's load time.
         env.reset_from_xml_string(model_xml)  # robosuite applies its own edit_model_xml, then ours
         env.sim.reset()
     env.sim.set_state_from_flattened(np.asarray(state, dtype=np.float64))
