@@ -135,7 +135,7 @@ ch5:
   train:
     batch_size: 64
     lr: 1.0e-3
-    epochs: 15            # Dense variants; BeT and DP entries set their own (below)
+    epochs: 12            # Dense variants; BeT and DP entries set their own (below)
     threads: 1
     val_action_windows: 64   # validation windows scored by val_action_mse
   eval:
@@ -150,14 +150,14 @@ ch5:
     vq_variant: ConvVQDense
     plain_variant: ConvDense
   # encoder x bottleneck x head (parameters: reap.ch5.models.builder).  BeT and DP train for
-  # 4 epochs, Dense for 15: an epoch of BeT (3 frames a window) or DP (2 frames, a U-Net)
+  # 3 epochs, Dense for 12: an epoch of BeT (3 frames a window) or DP (2 frames, a U-Net)
   # costs about 4 Dense epochs on a CPU, so each variant gets about the same training time.
   variants:
-    VanillaBeT: {encoder: resnet18_frozen, bottleneck: none, head: bet, train: {epochs: 4}}
-    ConvBeT: {encoder: conv_residual, bottleneck: none, head: bet, train: {epochs: 4}}
-    ConvVQBeT: {encoder: conv_residual, bottleneck: vq, head: bet, train: {epochs: 4}}
-    ConvDP: {encoder: conv_residual, bottleneck: none, head: diffusion, train: {epochs: 4}}
-    ConvVQDP: {encoder: conv_residual, bottleneck: vq, head: diffusion, train: {epochs: 4}}
+    VanillaBeT: {encoder: resnet18_frozen, bottleneck: none, head: bet, train: {epochs: 3}}
+    ConvBeT: {encoder: conv_residual, bottleneck: none, head: bet, train: {epochs: 3}}
+    ConvVQBeT: {encoder: conv_residual, bottleneck: vq, head: bet, train: {epochs: 3}}
+    ConvDP: {encoder: conv_residual, bottleneck: none, head: diffusion, train: {epochs: 3}}
+    ConvVQDP: {encoder: conv_residual, bottleneck: vq, head: diffusion, train: {epochs: 3}}
     ConvDense: {encoder: conv_residual, bottleneck: none, head: dense}
     ConvVEDense: {encoder: conv_residual, bottleneck: variational, head: dense}
     ConvVQDense: {encoder: conv_residual, bottleneck: vq, head: dense}
