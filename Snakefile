@@ -28,6 +28,8 @@ rule all:
         CH5_FIGURES,
         CH6_TABLES,
         CH6_FIGURES,
+        CH7A_TABLES,
+        CH7A_FIGURES,
         FINDINGS,
         TABLE_PROVENANCE,
         REPORT,

@@ -200,24 +200,38 @@ ch6:
     yolo-vs:
       train: {epochs: 40}
 
-# Chapter 7a: robomimic Lift, Can and Square in robosuite (Table 7.1). The data stage so far:
-#   snakemake --cores all ch7a_data
+# Chapter 7a: robomimic Lift, Can and Square in robosuite (Table 7.1, Figs 7.6-7.9):
+#   snakemake --cores all ch7a
 ch7a:
-  tasks: [lift, can, square]
+  # Lift only at this size: on a 2-core CPU one pipeline epoch on 20 Lift demonstrations takes
+  # ~30-60 CPU-s and a rollout step ~0.1 s, so all three tasks would take many hours (README).
+  tasks: [lift]           # paper: [lift, can, square]
   data:
     source: auto          # download (robomimic's ph datasets), generate (scripted, offline), auto: download if reachable
     cache_dir: data/robomimic  # downloads kept here, outside results/
     seed: 7000            # scripted demonstrations and the train/valid split
     demos: 20             # per task (thesis, robomimic ph: 200)
-    image_size: 84        # agentview and eye-in-hand, square (thesis: 84)
+    image_size: 32        # agentview and eye-in-hand, square (thesis: 84)
     valid_fraction: 0.1   # robomimic's mask/valid
   train:                  # every pipeline (thesis: robomimic's BeT / diffusion_policy recipes)
-    epochs: 10
+    epochs: 6
     batch_size: 32
     lr: 1.0e-4
     weight_decay: 1.0e-6
     grad_clip: 1.0
     threads: 1
+  eval:                   # rollouts from initial states shared by every pipeline and seed of a task
+    episodes: 5           # per task, pipeline and seed (thesis: 50)
+    episode_seed: 7100    # the same initial states for every pipeline
+    horizon: 400          # steps within which the task's success check must hold (robomimic: 400)
+    num_inference_steps: 16  # Diffusion Policy denoising steps per plan (null: as trained, 100)
+  figure:                 # Figs 7.6-7.9: a RepL pipeline's first evaluation episode
+    pipeline: ModifiedDP
+    seed: 0
+    sequence_task: lift   # Fig 7.9: one slot across an episode of this task (thesis: square)
+    slot: 1               # 0-based: the thesis shows the second slot
+    frames: 8
+    top_k: 3              # highest-scoring patches drawn per slot
   pipelines:              # the rows of Table 7.1: encoder x head (reap.ch7a.models.policy)
     BeT: {encoder: {type: resnet18, norm: batch}, head: {type: bet, window: 2}}
     ModifiedBeT: {encoder: {type: repl, layers: 4, slots: 4}, head: {type: bet, window: 2}}

@@ -191,8 +191,8 @@ ch6:
     yolo-vs:
       train: {epochs: 60}
 
-# Chapter 7a: robomimic Lift, Can and Square in robosuite (Table 7.1). The data stage so far:
-#   snakemake --cores all ch7a_data
+# Chapter 7a: robomimic Lift, Can and Square in robosuite (Table 7.1, Figs 7.6-7.9):
+#   snakemake --cores all ch7a
 ch7a:
   tasks: [lift, can, square]
   data:
@@ -209,6 +209,18 @@ ch7a:
     weight_decay: 1.0e-6
     grad_clip: 1.0
     threads: 1
+  eval:                   # rollouts from initial states shared by every pipeline and seed of a task
+    episodes: 50          # per task, pipeline and seed (thesis: 50)
+    episode_seed: 7100    # the same initial states for every pipeline
+    horizon: 400          # steps within which the task's success check must hold (robomimic: 400)
+    num_inference_steps: null  # Diffusion Policy denoising steps per plan (null: as trained, 100)
+  figure:                 # Figs 7.6-7.9: a RepL pipeline's first evaluation episode
+    pipeline: ModifiedDP
+    seed: 0
+    sequence_task: square # Fig 7.9: one slot across an episode of this task
+    slot: 1               # 0-based: the thesis shows the second slot
+    frames: 8
+    top_k: 3              # highest-scoring patches drawn per slot
   pipelines:              # the rows of Table 7.1: encoder x head (reap.ch7a.models.policy)
     BeT: {encoder: {type: resnet18, norm: batch}, head: {type: bet, window: 2}}
     ModifiedBeT: {encoder: {type: repl, layers: 4, slots: 4}, head: {type: bet, window: 2}}

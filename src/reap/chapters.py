@@ -16,15 +16,11 @@ from reap.core import config as core_config
 from reap.core import report as core_report
 from reap.core.findings import Pending, write_findings
 
-CHAPTERS = ("ch4", "ch5", "ch6")  # built end to end: tables, findings, report sections
-# Every chapter package with subcommands, config checks and benchmark cases; chapter 7a has
-# its data stage so far, and joins CHAPTERS once its table exists.
-PACKAGES = CHAPTERS + ("ch7a",)
+CHAPTERS = ("ch4", "ch5", "ch6", "ch7a")  # each: subcommands, config checks, benchmarks, tables, findings, report
 # Chapters of the thesis that the workflow does not build yet; the report lists them as pending.
-PENDING = {"ch7": ("Chapter 7: interpretable representations", "")}
+PENDING = {"ch7b": ("Chapter 7b: goal-conditioned mushroom picking", "")}
 PENDING_FINDINGS = [
-    Pending("5", "ch7", "7.1", "The interpretable RepL costs only a few points of success, its slots on task regions"),
-    Pending("6", "ch7", "7.2", "With pixel coordinates, ModifiedDP far outperforms DP"),
+    Pending("6", "ch7b", "7.2", "With pixel coordinates, ModifiedDP far outperforms DP"),
 ]
 
 
@@ -38,7 +34,7 @@ def submodule(name: str, part: str):
 
 
 def semantic_checks() -> list:
-    return [submodule(name, "config").semantic_errors for name in PACKAGES]
+    return [submodule(name, "config").semantic_errors for name in CHAPTERS]
 
 
 def load_and_validate(config: Mapping, schema_path: str | Path) -> dict:
@@ -51,12 +47,12 @@ def load_config_file(path: str | Path, schema_path: str | Path) -> dict:
 
 
 def register_cli(subparsers) -> None:
-    for name in PACKAGES:
+    for name in CHAPTERS:
         submodule(name, "cli").register(subparsers)
 
 
 def benchmark_cases() -> list:
-    return [case for name in PACKAGES for case in submodule(name, "benchmark").CASES]
+    return [case for name in CHAPTERS for case in submodule(name, "benchmark").CASES]
 
 
 def report_chapters() -> dict[str, tuple[str, str]]:

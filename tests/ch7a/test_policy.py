@@ -7,39 +7,9 @@ import pytest
 import torch
 
 from reap.ch7a.dataset import Demonstrations, WindowBatches, load_demonstrations, window_indices
-from reap.ch7a.generate import generate_raw
 from reap.ch7a.models.policy import CAMERA_KEYS, Ch7aPolicy
-from reap.ch7a.observations import states_to_obs
 
-SIZE = 28
-PIPELINES = {
-    "BeT": {
-        "encoder": {"type": "resnet18", "norm": "batch"},
-        "head": {"type": "bet", "n_bins": 4, "window": 2, "n_layer": 1, "n_head": 2, "n_embd": 16, "dropout": 0.0},
-    },
-    "ModifiedDP": {
-        "encoder": {"type": "repl", "layers": 1, "slots": 4},
-        "head": {
-            "type": "diffusion",
-            "obs_horizon": 2,
-            "pred_horizon": 4,
-            "action_steps": 2,
-            "num_train_timesteps": 10,
-            "obs_feature_dim": 16,
-            "down_dims": [16, 32],
-            "step_embed_dim": 16,
-            "n_groups": 4,
-        },
-    },
-}
-
-
-@pytest.fixture(scope="module")
-def obs_file(tmp_path_factory):
-    d = tmp_path_factory.mktemp("ch7a")
-    generate_raw("lift", 2, seed=21, out=d / "raw.hdf5")
-    states_to_obs(d / "raw.hdf5", d / "obs.hdf5", image_size=SIZE, valid_fraction=0.5, seed=0)
-    return d / "obs.hdf5"
+from .specs import PIPELINES, SIZE, TRAIN
 
 
 @pytest.fixture(scope="module")
@@ -75,9 +45,6 @@ def test_a_pipeline_trains_a_step_and_acts_within_the_action_range(demos, name):
     frames = {cam: demos.images[cam][:2] for cam in CAMERA_KEYS}
     actions = policy.act(frames, demos.proprio[:2], torch.Generator().manual_seed(0))
     assert actions.shape == (policy.exec_horizon, 7) and np.all(np.abs(actions) <= 1.0)
-
-
-TRAIN = {"epochs": 1, "batch_size": 16, "lr": 1e-3, "weight_decay": 1e-6, "grad_clip": 1.0, "threads": 1}
 
 
 def test_training_writes_a_checkpoint_that_reloads_and_repeats_with_its_seed(obs_file, demos, tmp_path):

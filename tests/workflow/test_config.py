@@ -58,6 +58,12 @@ SIZE_KEYS = {
     "ch7a.data.demos",
     "ch7a.data.image_size",
     "ch7a.train.epochs",
+    "ch7a.eval.episodes",
+    "ch7a.eval.horizon",
+    "ch7a.eval.num_inference_steps",
+    # fewer tasks is less data: the default profile builds Lift only, Fig 7.9 on it
+    "ch7a.tasks",
+    "ch7a.figure.sequence_task",
     # Network sizes: the thesis's at the paper profile, smaller where a CPU must train them.
     "ch6.approaches.vq-rec.model.decoder.hidden",
     "ch6.approaches.vq-rec.model.vq.codebook_size",
@@ -280,6 +286,29 @@ def test_ch7a_keys_are_checked_by_name():
     config["ch7a"]["pipelines"]["DP"]["head"]["pred_horizonn"] = 16
     errors = errors_of(config)
     assert any(e.startswith("ch7a.pipelines.DP.head.pred_horizonn: not a parameter of diffusion") for e in errors)
+
+
+def test_ch7a_figure_keys_are_checked_against_the_pipelines_and_tasks():
+    config = load("smoke")
+    config["ch7a"]["figure"]["pipeline"] = "BeT"  # a ResNet18 pipeline has no slots
+    assert "ch7a.figure.pipeline: 'BeT' has no RepL encoder, so no slots to draw" in errors_of(config)
+    config = load("smoke")
+    config["ch7a"]["figure"]["slot"] = 4
+    assert "ch7a.figure.slot: 4 but ModifiedDP has 4 slots" in errors_of(config)
+    config = load("smoke")
+    config["ch7a"]["tasks"] = ["lift"]
+    assert "ch7a.figure.sequence_task: 'square' is not in ch7a.tasks" in errors_of(config)
+    config = load("smoke")
+    config["ch7a"]["figure"]["seed"] = 7
+    assert "ch7a.figure.seed: 7 is not in seeds" in errors_of(config)
+
+
+def test_ch7a_profile_sizes_grow():
+    smoke, default, paper = (load(n)["ch7a"] for n in ("smoke", "default", "paper"))
+    for section, key in (("data", "demos"), ("train", "epochs"), ("eval", "episodes")):
+        assert smoke[section][key] < default[section][key] < paper[section][key], key
+    assert paper["data"]["demos"] == 200 and paper["eval"]["episodes"] == 50 and paper["data"]["image_size"] == 84
+    assert paper["tasks"] == ["lift", "can", "square"] and paper["eval"]["horizon"] == 400
 
 
 def test_variant_override_is_checked_too():

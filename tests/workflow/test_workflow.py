@@ -28,6 +28,11 @@ CH6_APPROACHES = CH6_LEARNED + ["yolo-vs"]
 CH6_OUTPUTS = ["ch6/table_6_2.csv", "ch6/table_6_2.md", "ch6/table_6_2_causes.csv"] + [
     f"ch6/fig_6_{n}.{ext}" for n in (8, 9, 10) for ext in ("png", "pdf")
 ]
+CH7A_TASKS = ["lift", "can", "square"]
+CH7A_PIPELINES = ["BeT", "ModifiedBeT", "DP", "ModifiedDP"]
+CH7A_OUTPUTS = ["ch7a/table_7_1.csv", "ch7a/table_7_1.md"] + [
+    f"ch7a/fig_7_{n}.{ext}" for n in (6, 7, 8, 9) for ext in ("png", "pdf")
+]
 
 
 def job_counts(output: str) -> dict[str, int]:
@@ -284,8 +289,38 @@ STUB = textwrap.dedent(
         for n in (8, 9, 10):
             for ext in ("png", "pdf"):
                 (Path(args.out_dir) / f"fig_6_{n}.{ext}").write_bytes(b"figure")
+    elif args.command == "ch7a-source":
+        Path(args.out).write_text(json.dumps({"task": args.task, "source": args.source, "demos": args.demos}))
+    elif args.command == "ch7a-obs":
+        raw = json.loads(Path(args.raw).read_text())
+        Path(args.out).write_text(json.dumps({**raw, "image_size": args.image_size}))
+    elif args.command == "ch7a-train":
+        spec = json.loads(args.spec)
+        assert set(spec) == {"model", "train"} and {"encoder", "head"} <= set(spec["model"]), spec
+        assert json.loads(Path(args.obs).read_text())["task"] == args.task
+        out = Path(args.out_dir)
+        (out / "model.pt").write_text(json.dumps({"task": args.task, "pipeline": args.pipeline, "seed": args.seed}))
+        (out / "train_metrics.json").write_text(json.dumps({"val_loss": 0.5}))
+    elif args.command == "ch7a-evaluate":
+        model = json.loads(Path(args.model).read_text())
+        assert json.loads(Path(args.obs).read_text())["task"] == model["task"]
+        succ = [int((i + model["seed"]) % 2 == 0) for i in range(args.episodes)]
+        Path(args.out).write_text(json.dumps({
+            "chapter": "ch7a", "task": model["task"], "pipeline": model["pipeline"], "seed": model["seed"],
+            "variant": model["task"] + "/" + model["pipeline"], "episode_seed": args.episode_seed,
+            "successes": succ, "initial_state_sha256": [str(i) for i in range(args.episodes)]}))
+        np.savez(args.trace, x=np.zeros(3))
+    elif args.command == "ch7a-table":
+        from reap.ch7a.analysis import make_table
+        make_table(args.evals, args.out_csv, args.out_md, tasks=args.tasks)
+    elif args.command == "ch7a-figures":
+        assert len(args.traces) == len(args.tasks) and args.sequence_task in args.tasks
+        from reap.ch7a.tasks import SEQUENCE_FIGURE, task
+        for stem in [task(t).figure for t in args.tasks] + [SEQUENCE_FIGURE]:
+            for ext in ("png", "pdf"):
+                (Path(args.out_dir) / f"{stem}.{ext}").write_bytes(b"figure")
     elif args.command == "findings":
-        assert {Path(f).parts[-4] for f in args.evals} == {"ch4", "ch5", "ch6"}
+        assert {Path(f).parts[1] for f in args.evals} == {"ch4", "ch5", "ch6", "ch7a"}
         Path(args.out_json).write_text(json.dumps({"findings": []}))
         Path(args.out_md).write_text("## Findings\\n\\nstub findings\\n")
     elif args.command == "provenance":
@@ -369,6 +404,13 @@ def test_stub_dag_builds_every_output(stub_run):
         logs = list((results / "logs" / rule).glob("*.log"))
         assert logs and all("stub reap" in log.read_text() for log in logs), rule
     assert "## Chapter 6" in report and "![Fig 6.10" in report and "| vq-rec |" in report
+    for target in CH7A_OUTPUTS:
+        assert (results / target).is_file(), target
+    assert len(list(results.glob("ch7a/*/*/seed*/eval.json"))) == len(CH7A_TASKS) * len(CH7A_PIPELINES) * N_SEEDS
+    for rule in ("ch7a_source", "ch7a_obs", "ch7a_train", "ch7a_evaluate", "ch7a_table", "ch7a_figures"):
+        logs = list((results / "logs" / rule).glob("*.log"))
+        assert logs and all("stub reap" in log.read_text() for log in logs), rule
+    assert "## Chapter 7a" in report and "![Fig 7.9" in report and "| ModifiedDP |" in report
 
 
 def _dry_run(root, bindir, *args):
@@ -545,14 +587,24 @@ def test_smoke_dag_end_to_end(e2e_run):
     rows = (results / "ch6" / "table_6_2.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + len(CH6_APPROACHES)
     assert "## Chapter 6" in (results / "report.md").read_text()
+    for target in CH7A_OUTPUTS:
+        assert (results / target).is_file() and (results / target).stat().st_size > 0, target
+    ch7a_evals = [json.loads(p.read_text()) for p in sorted(results.glob("ch7a/*/*/seed*/eval.json"))]
+    assert len(ch7a_evals) == len(CH7A_TASKS) * len(CH7A_PIPELINES) * N_SEEDS
+    for task in CH7A_TASKS:  # every pipeline and seed of a task started from the same states
+        assert len({tuple(r["initial_state_sha256"]) for r in ch7a_evals if r["task"] == task}) == 1
+    rows = (results / "ch7a" / "table_7_1.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + len(CH7A_TASKS) * len(CH7A_PIPELINES)
+    assert "## Chapter 7a" in (results / "report.md").read_text()
     findings = json.loads((results / "findings.json").read_text())["findings"]
     from reap.chapters import findings as thesis_findings
 
     assert [f["id"] for f in findings] == [f.id for f in thesis_findings()]
     assert all(f["verdict"] in ("holds", "reversed", "unresolved", "not_run") for f in findings)
-    assert {f["id"] for f in findings if f["chapter"] == "ch7"} == {"5", "6"}
-    assert all(f["verdict"] == "not_run" for f in findings if f["chapter"] == "ch7")
-    built = [f for f in findings if f["chapter"] != "ch7" and f.get("note") != "no failures to classify"]
+    assert {f["id"] for f in findings if f["chapter"] == "ch7b"} == {"6"}
+    assert all(f["verdict"] == "not_run" for f in findings if f["chapter"] == "ch7b")
+    assert {f["id"].split(".")[0] for f in findings if f["chapter"] == "ch7a"} == {"5"}
+    built = [f for f in findings if f["chapter"] != "ch7b" and f.get("note") != "no failures to classify"]
     assert built and all(f["verdict"] != "not_run" for f in built)
     report = (results / "report.md").read_text()
     assert report.index("## Findings") < report.index("## Chapter 4")
@@ -565,7 +617,7 @@ def test_every_number_traces_to_its_runs(e2e_run):
     from reap.core.provenance import code_hash
 
     results = root / "results"
-    for chapter, table in (("ch4", "table_4_2"), ("ch5", "table_5_1"), ("ch6", "table_6_2")):
+    for chapter, table in (("ch4", "table_4_2"), ("ch5", "table_5_1"), ("ch6", "table_6_2"), ("ch7a", "table_7_1")):
         prov = json.loads((results / chapter / f"{table}.provenance.json").read_text())
         assert prov["one_commit_and_code"] and prov["code_hashes"] == [code_hash(chapter)], (table, prov["code_hashes"])
         for entries in prov["rows"].values():
@@ -578,7 +630,7 @@ def test_every_number_traces_to_its_runs(e2e_run):
                 if entry["models"]:  # a trained model: its training's data is hashed too
                     assert entry["train_run"]["inputs"]["train"], entry
     report = (results / "report.md").read_text()
-    assert report.count("Every result was made by the code of the current tree.") == 3
+    assert report.count("Every result was made by the code of the current tree.") == 4
     assert "Warning" not in report.split("## Chapters")[0]
 
 
@@ -615,6 +667,8 @@ def test_snakemake_report_files_every_table_and_figure(e2e_run):
         "fig_5_9.png",
         "table_6_2.csv",
         "fig_6_10.png",
+        "table_7_1.csv",
+        "fig_7_9.png",
         "findings.md",
     ):
         assert stem in names, stem

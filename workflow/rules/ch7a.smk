@@ -1,9 +1,10 @@
-# Chapter 7a: robomimic Lift, Can and Square in robosuite (Table 7.1). Code: src/reap/ch7a.
-# So far the data stage and training: `snakemake --cores all ch7a_data` / `ch7a_models`.
+# Chapter 7a: robomimic Lift, Can and Square in robosuite (Table 7.1, Figs 7.6-7.9).
+# Code: src/reap/ch7a.  `snakemake --cores all ch7a` (or its stages: ch7a_data, ch7a_models).
 # Paths: rules/common.smk.
 
 
 localrules:
+    ch7a,
     ch7a_data,
     ch7a_models,
 
@@ -94,3 +95,89 @@ rule ch7a_train:
 rule ch7a_models:
     input:
         CH7A_MODELS,
+
+
+# One trained pipeline rolled out from its task's shared initial states; episode 0's frames
+# and slot plans are kept for the figures.
+rule ch7a_evaluate:
+    input:
+        model=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/seed{{seed}}/model.pt",
+        obs=f"{CH7A_DATA}/{{task}}/obs.hdf5",
+    output:
+        eval=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/seed{{seed}}/eval.json",
+        trace=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/seed{{seed}}/trace.npz",
+    log:
+        f"{LOGS}/ch7a_evaluate/{{task}}-{{pipeline}}-seed{{seed}}.log",
+    benchmark:
+        f"{BENCH}/ch7a_evaluate/{{task}}-{{pipeline}}-seed{{seed}}.tsv"
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=4000,
+    params:
+        episodes=CH7A["eval"]["episodes"],
+        episode_seed=CH7A["eval"]["episode_seed"],
+        horizon=CH7A["eval"]["horizon"],
+        steps=(
+            f"--num-inference-steps {CH7A['eval']['num_inference_steps']}"
+            if CH7A["eval"]["num_inference_steps"]
+            else ""
+        ),
+    shell:
+        "reap ch7a-evaluate --model {input.model} --obs {input.obs} --episodes {params.episodes}"
+        " --episode-seed {params.episode_seed} --horizon {params.horizon} {params.steps}"
+        " --out {output.eval} --trace {output.trace} > {log} 2>&1"
+
+
+# ---------------------------------------------------------------- tables and figures ----
+
+
+rule ch7a_table:
+    input:
+        CH7A_EVALS,
+    output:
+        csv=reported(CH7A_TABLES[0], "7a"),
+        md=CH7A_TABLES[1],
+    log:
+        f"{LOGS}/ch7a_table/table_7_1.log",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=500,
+    params:
+        tasks=" ".join(CH7A_TASKS),
+    shell:
+        "reap ch7a-table --evals {input} --tasks {params.tasks} --out-csv {output.csv} --out-md {output.md} > {log} 2>&1"
+
+
+rule ch7a_figures:
+    input:
+        CH7A_FIGURE_TRACES,
+    output:
+        [reported(f, "7a") if f.endswith(".png") else f for f in CH7A_FIGURES],
+    log:
+        f"{LOGS}/ch7a_figures/figures.log",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=1000,
+    params:
+        tasks=" ".join(CH7A_TASKS),
+        sequence_task=CH7A["figure"]["sequence_task"],
+        slot=CH7A["figure"]["slot"],
+        frames=CH7A["figure"]["frames"],
+        top_k=CH7A["figure"]["top_k"],
+        out_dir=lambda wc, output: os.path.dirname(output[0]),
+    shell:
+        "reap ch7a-figures --traces {input} --tasks {params.tasks} --sequence-task {params.sequence_task}"
+        " --slot {params.slot} --frames {params.frames} --top-k {params.top_k} --out-dir {params.out_dir}"
+        " > {log} 2>&1"
+
+
+rule ch7a:
+    input:
+        CH7A_TABLES,
+        CH7A_FIGURES,

@@ -39,6 +39,8 @@ from reap.ch6.config import (  # noqa: E402
 )
 from reap.ch7a.config import (  # noqa: E402
     ch7a_expected_sha256,
+    ch7a_figure_stems,
+    ch7a_figure_trace,
     ch7a_pipeline_spec,
     ch7a_pipelines,
     ch7a_tasks,
@@ -300,6 +302,17 @@ CH7A_MODELS = expand(
     pipeline=CH7A_PIPELINES,
     seed=SEEDS,
 )
+CH7A_EVALS = [m.replace("model.pt", "eval.json") for m in CH7A_MODELS]
+CH7A_TABLES = [f"{RESULTS}/ch7a/table_7_1.csv", f"{RESULTS}/ch7a/table_7_1.md"]
+CH7A_FIGURES = [f"{RESULTS}/ch7a/{stem}.{ext}" for stem in ch7a_figure_stems(config) for ext in ("png", "pdf")]
+CH7A_FIGURE_TRACES = [ch7a_figure_trace(config, RESULTS, t) for t in CH7A_TASKS]
+CH7A_BENCHMARKS = expand(f"{BENCH}/ch7a_{{stage}}/{{task}}.tsv", stage=("source", "obs"), task=CH7A_TASKS) + expand(
+    f"{BENCH}/ch7a_{{stage}}/{{task}}-{{pipeline}}-seed{{seed}}.tsv",
+    stage=("train", "evaluate"),
+    task=CH7A_TASKS,
+    pipeline=CH7A_PIPELINES,
+    seed=SEEDS,
+)
 
 # Each table's <table>.provenance.json and the evaluations behind it.  Its rule carries the
 # chapter's current code hash as a param, so editing the code reruns it (and the report),
@@ -308,6 +321,7 @@ TABLE_EVALS = {
     ("ch4", "table_4_2"): CH4_EVALS,
     ("ch5", "table_5_1"): CH5_EVALS + [CH5_EXPERT_EVAL],
     ("ch6", "table_6_2"): CH6_EVALS,
+    ("ch7a", "table_7_1"): CH7A_EVALS,
 }
 TABLE_PROVENANCE = [f"{RESULTS}/{ch}/{table}.provenance.json" for ch, table in TABLE_EVALS]
 

@@ -16,7 +16,7 @@ rule table_provenance:
     log:
         f"{LOGS}/table_provenance/{{chapter}}-{{table}}.log",
     wildcard_constraints:
-        chapter=r"ch\d+",
+        chapter=r"ch\d+[a-z]?",
         table=r"table_[0-9_]+",
     conda:
         REAP_ENV
@@ -32,7 +32,7 @@ rule table_provenance:
 
 rule findings:
     input:
-        CH4_EVALS + CH5_EVALS + CH6_EVALS,
+        CH4_EVALS + CH5_EVALS + CH6_EVALS + CH7A_EVALS,
     output:
         json=FINDINGS[0],
         md=report(FINDINGS[1], caption="../report/findings.rst", category="Findings"),
@@ -63,6 +63,9 @@ rule report:
         CH6_FIGURES,
         CH6_TUNE_SUMMARIES,
         CH6_BENCHMARKS,
+        CH7A_TABLES,
+        CH7A_FIGURES,
+        CH7A_BENCHMARKS,
         CONFIG_FILES,
     output:
         REPORT,

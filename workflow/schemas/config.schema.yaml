@@ -575,12 +575,53 @@ properties:
 
   ch7a:
     description: >
-      Chapter 7a (robomimic Lift, Can, Square in robosuite). So far its data stage:
-      `snakemake --cores all ch7a_data`.
+      Chapter 7a (robomimic Lift, Can, Square in robosuite): Table 7.1 and the slot
+      figures, `snakemake --cores all ch7a`.
     type: object
     additionalProperties: false
-    required: [tasks, data, train, pipelines]
+    required: [tasks, data, train, eval, figure, pipelines]
     properties:
+      eval:
+        description: Rollouts in robosuite from seeded initial states shared by every pipeline and seed of a task.
+        type: object
+        additionalProperties: false
+        required: [episodes, episode_seed, horizon, num_inference_steps]
+        properties:
+          episodes:
+            description: Rollouts per task, pipeline and seed (thesis - 50).
+            $ref: "#/$defs/posint"
+          episode_seed:
+            description: Base seed of the shared initial states.
+            type: integer
+            minimum: 0
+          horizon:
+            description: Steps within which the task's success check must hold (robomimic - 400).
+            $ref: "#/$defs/posint"
+          num_inference_steps:
+            description: Diffusion Policy denoising steps per plan (null - as trained, 100).
+            type: [integer, "null"]
+            minimum: 1
+      figure:
+        description: The RepL pipeline and seed whose first evaluation episode Figs 7.6-7.9 draw.
+        type: object
+        additionalProperties: false
+        required: [pipeline, seed, sequence_task, slot, frames, top_k]
+        properties:
+          pipeline: {$ref: "#/$defs/name"}
+          seed: {type: integer, minimum: 0}
+          sequence_task:
+            description: Fig 7.9's task (thesis - square).
+            enum: [lift, can, square]
+          slot:
+            description: Fig 7.9's slot, 0-based (thesis - the second).
+            type: integer
+            minimum: 0
+          frames:
+            description: Fig 7.9's evenly spaced episode steps.
+            $ref: "#/$defs/posint"
+          top_k:
+            description: Highest-scoring patches drawn per slot (thesis - 3).
+            $ref: "#/$defs/posint"
       train:
         description: Behavioural cloning of every pipeline (AdamW, cosine schedule).
         type: object

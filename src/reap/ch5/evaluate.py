@@ -31,6 +31,7 @@ from reap.ch5.models import (
 )
 from reap.ch5.rollout import EVAL_CONTROL_HZ, EXPERT_RECORD_HZ, evaluation_trials, expert_trace_ch5, rollout_ch5
 from reap.core.io import write_json_atomic, write_trace_atomic
+from reap.core.nn.heads import set_inference_steps as set_head_inference_steps
 from reap.core.provenance import evaluation_provenance, run_provenance
 from reap.core.seeding import seed_everything
 from reap.core.tracking import maybe_tracked_run
@@ -99,16 +100,10 @@ def _trace_record(out: dict, mockup_id: int, trial: int) -> dict:
 
 def set_inference_steps(policy, steps: int | None) -> int | None:
     """Denoising steps a Diffusion Policy runs per plan (None leaves the trained setting)."""
-    head = policy.head
-    if not hasattr(head, "num_inference_steps"):
-        if steps is not None:
-            log.info("num_inference_steps ignored: %s is not a diffusion policy", policy.name)
-        return None
-    if steps is not None:
-        if not 1 <= int(steps) <= head.num_train_timesteps:
-            raise ValueError(f"num_inference_steps must be in 1..{head.num_train_timesteps}, got {steps}")
-        head.num_inference_steps = int(steps)
-    return int(head.num_inference_steps)
+    used = set_head_inference_steps(policy.head, steps)
+    if used is None and steps is not None:
+        log.info("num_inference_steps ignored: %s is not a diffusion policy", policy.name)
+    return used
 
 
 def evaluate_ch5(

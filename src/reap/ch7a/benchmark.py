@@ -1,8 +1,10 @@
-"""Chapter 7a's speed figures: robosuite control steps per second, without and with the two cameras."""
+"""Chapter 7a's speed figures: robosuite control steps per second, without and with the two
+cameras, and the four Table 7.1 pipelines' training throughput and batch-1 latency."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -41,4 +43,59 @@ def robosuite_figures(seconds: float, threads: int, image_size: int = 84) -> dic
     return figures
 
 
-CASES = (robosuite_figures,)
+DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / "config" / "config.yaml"
+
+
+def _synthetic_batch(policy, batch: int, image_size: int, rng: np.random.Generator) -> dict:
+    """A training batch of the pipeline's shapes: two frames of both cameras, proprioception, actions."""
+    import torch
+
+    from reap.ch7a.models.policy import ACTION_DIM, CAMERA_KEYS, PROPRIO_DIM
+
+    t, a = policy.obs_horizon, policy.action_horizon
+    images = {cam: torch.rand(batch, t, 3, image_size, image_size) for cam in CAMERA_KEYS}
+    proprio = torch.from_numpy(rng.normal(size=(batch, t, PROPRIO_DIM)).astype(np.float32))
+    actions = torch.from_numpy(rng.uniform(-1, 1, size=(batch, a, ACTION_DIM)).astype(np.float32))
+    return {"images": images, "proprio": proprio, "actions": actions}
+
+
+def pipeline_figures(seconds: float, threads: int, config_path: Path = DEFAULT_CONFIG) -> dict:
+    """Per pipeline of the default config, at its image size: training samples/s (AdamW steps on
+    batches of the configured size) and the median batch-1 latency of one ``act`` call (a Diffusion
+    Policy plans its chunk with the configured denoising steps)."""
+    import torch
+    import yaml
+
+    from reap.ch7a.models.policy import CAMERA_KEYS, Ch7aPolicy
+    from reap.core.benchmark import latency_ms
+    from reap.core.nn.heads import set_inference_steps
+
+    config = yaml.safe_load(config_path.read_text())["ch7a"]
+    size, batch = int(config["data"]["image_size"]), int(config["train"]["batch_size"])
+    rng = np.random.default_rng(0)
+    figures = {}
+    for name, spec in config["pipelines"].items():
+        policy = Ch7aPolicy(spec, size, seed=0)
+        policy.fit_statistics(rng.uniform(-1, 1, (256, 7)), rng.normal(size=(256, 9)))
+        data = _synthetic_batch(policy, batch, size, rng)
+        optimizer = torch.optim.AdamW(policy.parameters(), lr=1e-4)
+
+        def train_step(policy=policy, data=data, optimizer=optimizer) -> int:
+            loss, _ = policy.loss(data)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            return batch
+
+        figures[f"ch7a_{name}_train_samples_per_s_{size}px"] = measure_rate(train_step, seconds)
+        policy.eval()
+        set_inference_steps(policy.head, config["eval"]["num_inference_steps"])
+        frames = {cam: rng.integers(0, 255, (policy.obs_horizon, size, size, 3), dtype=np.uint8) for cam in CAMERA_KEYS}
+        proprio = rng.normal(size=(policy.obs_horizon, 9)).astype(np.float32)
+        latency = latency_ms(lambda p=policy, f=frames, q=proprio: p.act(f, q), seconds, warmup=2)
+        figures[f"ch7a_{name}_inference_ms_batch1_{size}px"] = latency["median"]
+        figures[f"ch7a_{name}_parameters"] = int(sum(p.numel() for p in policy.parameters()))
+    return figures
+
+
+CASES = (robosuite_figures, pipeline_figures)

@@ -1,4 +1,5 @@
-"""`reap ch7a-*`: chapter 7a's data stage (robomimic Lift, Can, Square in robosuite).
+"""`reap ch7a-*`: chapter 7a (robomimic Lift, Can, Square in robosuite): data, training,
+rollouts, Table 7.1 and the slot figures.
 
 Every subcommand ends with one summary line on stderr, so a Snakemake log shows at a
 glance what a job did.
@@ -84,6 +85,46 @@ def _ch7a_train(args) -> None:
     )
 
 
+def _ch7a_evaluate(args) -> None:
+    from reap.ch7a.evaluate import evaluate_ch7a
+
+    r = evaluate_ch7a(
+        args.model, args.obs, args.out, args.trace, episodes=args.episodes, episode_seed=args.episode_seed,
+        horizon=args.horizon, num_inference_steps=args.num_inference_steps,
+    )  # fmt: skip
+    say(
+        f"ch7a-evaluate {r['task']} {r['pipeline']} seed {r['seed']}: {sum(r['successes'])}/{r['episodes']} "
+        f"succeeded (horizon {r['horizon']}), {r['inference_ms_mean'] or 0:.1f} ms per policy call, "
+        f"{r['seconds']:.0f} s -> {args.out}"
+    )
+
+
+def _ch7a_table(args) -> None:
+    from reap.ch7a.analysis import make_table
+
+    rows = make_table(args.evals, args.out_csv, args.out_md, tasks=args.tasks)
+    say(f"ch7a-table: {len(rows)} rows from {len(args.evals)} evaluations -> {args.out_md}")
+
+
+def _ch7a_figures(args) -> None:
+    from reap.ch7a.analysis import make_slot_figure, make_slot_sequence_figure
+    from reap.ch7a.tasks import SEQUENCE_FIGURE
+    from reap.ch7a.tasks import task as task_of
+
+    out = Path(args.out_dir)
+    if len(args.traces) != len(args.tasks) or args.sequence_task not in args.tasks:
+        raise SystemExit("ch7a-figures: one trace per task, and --sequence-task among --tasks")
+    for task, trace in zip(args.tasks, args.traces, strict=True):
+        stem = task_of(task).figure
+        make_slot_figure(trace, out / f"{stem}.png", out / f"{stem}.pdf", task=task, top_k=args.top_k)
+    task = args.sequence_task
+    make_slot_sequence_figure(
+        args.traces[args.tasks.index(task)], out / f"{SEQUENCE_FIGURE}.png", out / f"{SEQUENCE_FIGURE}.pdf",
+        slot=args.slot, frames=args.frames, top_k=args.top_k, task=task,
+    )  # fmt: skip
+    say(f"ch7a-figures: slot figures of {', '.join(args.tasks)} and one {task} slot across an episode -> {out}")
+
+
 def register(sub) -> None:
     """Add the chapter-7a subcommands to the `reap` parser."""
     p = sub.add_parser("ch7a-source", help="one task's raw robomimic dataset: downloaded (cached) or generated")
@@ -114,3 +155,31 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, required=True)
     p.add_argument("--out-dir", required=True)
     p.set_defaults(func=_ch7a_train)
+
+    p = sub.add_parser("ch7a-evaluate", help="roll a trained pipeline out on its task's shared episodes")
+    p.add_argument("--model", required=True)
+    p.add_argument("--obs", required=True, help="the task's observation file: the environment it was recorded in")
+    p.add_argument("--episodes", type=int, required=True)
+    p.add_argument("--episode-seed", type=int, required=True, help="initial states shared by every pipeline")
+    p.add_argument("--horizon", type=int, required=True, help="steps before an episode counts as failed")
+    p.add_argument("--num-inference-steps", type=int, default=None, help="Diffusion Policy denoising steps")
+    p.add_argument("--out", required=True, help="eval.json")
+    p.add_argument("--trace", required=True, help="episode 0's frames and slot plans (.npz)")
+    p.set_defaults(func=_ch7a_evaluate)
+
+    p = sub.add_parser("ch7a-table", help="Table 7.1 from the evaluations")
+    p.add_argument("--evals", nargs="+", required=True)
+    p.add_argument("--tasks", nargs="+", required=True, help="column order")
+    p.add_argument("--out-csv", required=True)
+    p.add_argument("--out-md", required=True)
+    p.set_defaults(func=_ch7a_table)
+
+    p = sub.add_parser("ch7a-figures", help="Figs 7.6-7.9: the top-scoring patches of the RepL slots")
+    p.add_argument("--traces", nargs="+", required=True, help="a RepL pipeline's evaluation trace per task")
+    p.add_argument("--tasks", nargs="+", required=True, choices=("lift", "can", "square"))
+    p.add_argument("--sequence-task", default="square", help="Fig 7.9's task")
+    p.add_argument("--slot", type=int, default=1, help="Fig 7.9's slot (0-based; the thesis shows the second)")
+    p.add_argument("--frames", type=int, default=8)
+    p.add_argument("--top-k", type=int, default=3)
+    p.add_argument("--out-dir", required=True)
+    p.set_defaults(func=_ch7a_figures)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import copy
 from collections.abc import Mapping
 
-from reap.ch7a.tasks import TASKS
+from reap.ch7a.tasks import SEQUENCE_FIGURE, TASKS
+from reap.ch7a.tasks import task as task_of
 
 
 def ch7a_tasks(config: Mapping) -> list[str]:
@@ -20,6 +21,17 @@ def ch7a_pipeline_spec(config: Mapping, pipeline: str) -> dict:
     """The JSON spec ``reap ch7a-train`` receives: the pipeline's networks and the shared training settings."""
     ch7a = config["ch7a"]
     return {"model": copy.deepcopy(ch7a["pipelines"][pipeline]), "train": dict(ch7a["train"])}
+
+
+def ch7a_figure_stems(config: Mapping) -> list[str]:
+    """Figs 7.6-7.8 of the configured tasks, then Fig 7.9."""
+    return [task_of(t).figure for t in ch7a_tasks(config)] + [SEQUENCE_FIGURE]
+
+
+def ch7a_figure_trace(config: Mapping, results: str, task_name: str) -> str:
+    """The evaluation trace (episode 0) of the figures' RepL pipeline and seed on a task."""
+    fig = config["ch7a"]["figure"]
+    return f"{results}/ch7a/{task_name}/{fig['pipeline']}/seed{fig['seed']}/trace.npz"
 
 
 def ch7a_expected_sha256(config: Mapping, task: str) -> str | None:
@@ -38,6 +50,25 @@ def semantic_errors(config: Mapping) -> list[str]:
             errors.append(f"ch7a.data.expected_sha256.{task}: {task!r} is not in ch7a.tasks")
     for name, entry in (ch7a.get("pipelines") or {}).items():
         errors += _pipeline_errors(name, entry)
+    return errors + _figure_errors(config, ch7a)
+
+
+def _figure_errors(config: Mapping, ch7a: Mapping) -> list[str]:
+    """The figures draw a RepL pipeline's slots on a configured task, from a trained seed."""
+    fig = ch7a.get("figure") or {}
+    pipelines, errors = ch7a.get("pipelines") or {}, []
+    if "pipeline" in fig:
+        encoder = (pipelines.get(fig["pipeline"]) or {}).get("encoder") or {}
+        if fig["pipeline"] not in pipelines:
+            errors.append(f"ch7a.figure.pipeline: {fig['pipeline']!r} is not in ch7a.pipelines")
+        elif encoder.get("type") != "repl":
+            errors.append(f"ch7a.figure.pipeline: {fig['pipeline']!r} has no RepL encoder, so no slots to draw")
+        elif "slot" in fig and fig["slot"] >= int(encoder.get("slots", 4)):
+            errors.append(f"ch7a.figure.slot: {fig['slot']} but {fig['pipeline']} has {encoder.get('slots', 4)} slots")
+    if "sequence_task" in fig and fig["sequence_task"] not in (ch7a.get("tasks") or []):
+        errors.append(f"ch7a.figure.sequence_task: {fig['sequence_task']!r} is not in ch7a.tasks")
+    if "seed" in fig and fig["seed"] not in (config.get("seeds") or []):
+        errors.append(f"ch7a.figure.seed: {fig['seed']} is not in seeds")
     return errors
 
 

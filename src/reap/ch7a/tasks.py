@@ -2,7 +2,8 @@
 
 ``registry`` is the task's key in robomimic's dataset registry (``robomimic.DATASET_REGISTRY``),
 ``env_name`` the robosuite environment its demonstrations were recorded in, ``horizon`` the
-rollout horizon robomimic evaluates it with (400 steps at 20 Hz for all three).
+rollout horizon robomimic evaluates it with (400 steps at 20 Hz for all three), ``figure`` the
+thesis figure that draws its slots (Figs 7.6-7.8).
 """
 
 from __future__ import annotations
@@ -16,12 +17,13 @@ class Task:
     env_name: str
     registry: str
     horizon: int
+    figure: str
 
 
 TASKS = {
-    "lift": Task("lift", "Lift", "lift", 400),
-    "can": Task("can", "PickPlaceCan", "can", 400),
-    "square": Task("square", "NutAssemblySquare", "square", 400),
+    "lift": Task("lift", "Lift", "lift", 400, "fig_7_6"),
+    "can": Task("can", "PickPlaceCan", "can", 400, "fig_7_7"),
+    "square": Task("square", "NutAssemblySquare", "square", 400, "fig_7_8"),
 }
 
 
@@ -30,3 +32,6 @@ def task(name: str) -> Task:
         return TASKS[name]
     except KeyError:
         raise ValueError(f"unknown chapter-7a task {name!r} (one of {', '.join(TASKS)})") from None
+
+
+SEQUENCE_FIGURE = "fig_7_9"  # one slot across an episode (of Square in the thesis)

@@ -1,13 +1,15 @@
 """The thesis's findings, each tested on the reproduced evaluations: results/findings.{json,md}.
 
-A finding is a claim of the thesis that one variant does better than another (or that
-failures are mostly of one kind).  Each is tested on the per-episode outcomes that
+A finding is a claim of the thesis that one variant does better than another, that one
+costs at most a margin of success against another (non-inferiority), or that failures are
+mostly of one kind.  Each is tested on the per-episode outcomes that
 evaluation recorded, paired where the episodes are shared (see ``reap.core.stats``), and
 given a verdict:
 
-* ``holds``: the 95 % interval of the reproduced effect lies on the thesis's side of zero;
+* ``holds``: the 95 % interval of the reproduced effect lies on the thesis's side of zero
+  (of minus the margin, for a non-inferiority claim);
 * ``reversed``: it lies on the other side;
-* ``unresolved``: it spans zero (``n_needed`` says how many evaluation episodes per seed
+* ``unresolved``: it spans that bound (``n_needed`` says how many evaluation episodes per seed
   would resolve the thesis's effect at 80 % power);
 * ``not_run``: the variants (or the chapter) are not part of the run.
 """
@@ -17,6 +19,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,6 +52,21 @@ class Comparison:
 
 
 @dataclass(frozen=True)
+class Within:
+    """The thesis: ``variant`` succeeds at most ``margin`` less often than ``reference`` (fractions)."""
+
+    id: str
+    chapter: str
+    table: str
+    claim: str
+    variant: str
+    reference: str
+    margin: float
+    thesis_variant: float
+    thesis_reference: float
+
+
+@dataclass(frozen=True)
 class MostFailures:
     """The thesis: most failures of ``variants`` have the cause ``cause`` (share > 1/2)."""
 
@@ -70,12 +88,12 @@ class Pending:
     claim: str
 
 
-Finding = Comparison | MostFailures | Pending
+Finding = Comparison | Within | MostFailures | Pending
 
 
 def _chapter_of(path: str | os.PathLike, record: Mapping) -> str:
     for part in Path(path).parts:
-        if part.startswith("ch") and part[2:].isdigit():
+        if re.fullmatch(r"ch\d+[a-z]?", part):  # ch4 ... ch7a
             return part
     return str(record.get("chapter", ""))
 
@@ -121,24 +139,27 @@ def _not_run(finding: Finding, why: str, test: str = "") -> dict:
     }
 
 
-def _comparison(finding: Comparison, outcomes: Mapping) -> dict:
-    better, worse = outcomes.get((finding.chapter, finding.better)), outcomes.get((finding.chapter, finding.worse))
-    missing = [v for v, o in ((finding.better, better), (finding.worse, worse)) if not o]
+def _paired(finding, first: str, second: str, thesis: tuple[float, float], outcomes: Mapping, margin: float = 0.0):
+    """The paired comparison success(first) - success(second); its verdict against -margin."""
+    one, two = outcomes.get((finding.chapter, first)), outcomes.get((finding.chapter, second))
+    missing = [v for v, o in ((first, one), (second, two)) if not o]
     if missing:
         return _not_run(finding, f"not evaluated: {', '.join(missing)}", PAIRED_TEST)
     a, b, seeds = stats.paired_outcomes(
-        {s: r["successes"] for s, r in better.items()}, {s: r["successes"] for s, r in worse.items()}
+        {s: r["successes"] for s, r in one.items()}, {s: r["successes"] for s, r in two.items()}
     )
     effect = float(a.mean() - b.mean())
     ci_low, ci_high = stats.hierarchical_bootstrap(a, b, seed=BOOTSTRAP_SEED)
     mcnemar = stats.mcnemar_exact(a, b)
     pairs = a.size
-    thesis_effect = finding.thesis_better - finding.thesis_worse
-    needed = stats.mcnemar_pairs_needed(thesis_effect, (mcnemar["only_a"] + mcnemar["only_b"]) / pairs)
+    thesis_effect = thesis[0] - thesis[1]
+    needed = (
+        None if margin else stats.mcnemar_pairs_needed(thesis_effect, (mcnemar["only_a"] + mcnemar["only_b"]) / pairs)
+    )
     return {
         **_base(finding),
-        "compared": [finding.better, finding.worse],
-        "verdict": _verdict(ci_low, ci_high),
+        "compared": [first, second],
+        "verdict": _verdict(ci_low + margin, ci_high + margin),
         "effect": effect,
         "thesis_effect": thesis_effect,
         "ci_low": ci_low,
@@ -148,11 +169,22 @@ def _comparison(finding: Comparison, outcomes: Mapping) -> dict:
         "n_seeds": len(seeds),
         "episodes_per_seed": a.shape[1],
         "n_needed": None if needed is None else int(math.ceil(needed / len(seeds))),
-        "success": {finding.better: float(a.mean()), finding.worse: float(b.mean())},
-        "thesis_success": {finding.better: finding.thesis_better, finding.worse: finding.thesis_worse},
-        "discordant": {f"only_{finding.better}": mcnemar["only_a"], f"only_{finding.worse}": mcnemar["only_b"]},
-        "test": PAIRED_TEST,
+        "success": {first: float(a.mean()), second: float(b.mean())},
+        "thesis_success": {first: thesis[0], second: thesis[1]},
+        "discordant": {f"only_{first}": mcnemar["only_a"], f"only_{second}": mcnemar["only_b"]},
+        "test": PAIRED_TEST
+        + (f"; non-inferiority: holds when the interval lies above -{100 * margin:.0f} pp" if margin else ""),
+        **({"margin": margin} if margin else {}),
     }
+
+
+def _comparison(finding: Comparison, outcomes: Mapping) -> dict:
+    return _paired(finding, finding.better, finding.worse, (finding.thesis_better, finding.thesis_worse), outcomes)
+
+
+def _within(finding: Within, outcomes: Mapping) -> dict:
+    thesis = (finding.thesis_variant, finding.thesis_reference)
+    return _paired(finding, finding.variant, finding.reference, thesis, outcomes, margin=finding.margin)
 
 
 def _most_failures(finding: MostFailures, outcomes: Mapping) -> dict:
@@ -188,6 +220,8 @@ def evaluate_findings(findings: Sequence[Finding], eval_paths: Iterable[str | os
     for finding in findings:
         if isinstance(finding, Comparison):
             rows.append(_comparison(finding, outcomes))
+        elif isinstance(finding, Within):
+            rows.append(_within(finding, outcomes))
         elif isinstance(finding, MostFailures):
             rows.append(_most_failures(finding, outcomes))
         else:
@@ -233,7 +267,8 @@ def findings_markdown(rows: Sequence[Mapping]) -> str:
         "Verdicts: " + ", ".join(f"{n} {v}" for v, n in counts.items()) + ".",
         "",
         f"Tests. Comparisons: {PAIRED_TEST}; the evaluation episodes are the same for every variant, "
-        "so outcomes pair episode by episode. Failure causes: " + SHARE_TEST + ".",
+        "so outcomes pair episode by episode. A claim that one variant costs at most a margin of success "
+        "(non-inferiority) holds when the interval lies above minus that margin. Failure causes: " + SHARE_TEST + ".",
         "",
     ]
     return "\n".join(lines)

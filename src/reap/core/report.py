@@ -25,7 +25,7 @@ from reap.core.provenance import git_commit, git_dirty
 
 PACKAGES = ("reap", "torch", "numpy", "pybullet", "gymnasium", "mujoco", "robosuite", "snakemake", "mlflow")
 
-_CHAPTER_RE = re.compile(r"^ch\d+$")
+_CHAPTER_RE = re.compile(r"^ch\d+[a-z]?$")  # ch4 ... ch7a
 
 
 def _chapter_of(path: Path) -> str | None:
@@ -318,8 +318,8 @@ def build_report(
             chapter = _chapter_of(p)
             chapters.setdefault(chapter or "other", []).append(p)
 
-    def chapter_key(ch: str) -> tuple:
-        return (0, int(ch[2:])) if _CHAPTER_RE.match(ch) else (1, 0)
+    def chapter_key(ch: str) -> tuple:  # ch4 < ch5 < ... < ch7a < ch7b < other
+        return (0, int(ch[2:].rstrip("abcdefghijklmnopqrstuvwxyz")), ch) if _CHAPTER_RE.match(ch) else (1, 0, ch)
 
     present = sorted(chapters, key=chapter_key)
     lines = [

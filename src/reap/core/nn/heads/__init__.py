@@ -9,7 +9,7 @@ from reap.core.nn.heads.bet import BeTHead
 from reap.core.nn.heads.dense import DenseHead
 from reap.core.nn.heads.diffusion import DiffusionHead
 
-__all__ = ["ActionHead", "BeTHead", "DenseHead", "DiffusionHead", "build_head"]
+__all__ = ["ActionHead", "BeTHead", "DenseHead", "DiffusionHead", "build_head", "set_inference_steps"]
 
 
 def build_head(cfg: dict, in_dim: int, action_dim: int, seed: int = 0) -> ActionHead:
@@ -23,3 +23,15 @@ def build_head(cfg: dict, in_dim: int, action_dim: int, seed: int = 0) -> Action
     if kind == "diffusion":
         return DiffusionHead(in_dim, action_dim, **kw)
     raise ValueError(f"unknown head type {kind!r}")
+
+
+def set_inference_steps(head: ActionHead, steps: int | None) -> int | None:
+    """Denoising steps a Diffusion Policy head runs per plan (None leaves the trained setting);
+    None for a head that does not denoise."""
+    if not hasattr(head, "num_inference_steps"):
+        return None
+    if steps is not None:
+        if not 1 <= int(steps) <= head.num_train_timesteps:
+            raise ValueError(f"num_inference_steps must be in 1..{head.num_train_timesteps}, got {steps}")
+        head.num_inference_steps = int(steps)
+    return int(head.num_inference_steps)

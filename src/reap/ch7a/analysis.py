@@ -1,0 +1,315 @@
+"""Chapter 7a outputs: Table 7.1 and the slot figures (Figs 7.6-7.9).
+
+Table 7.1: each pipeline's success rate on each task, mean ± std over training seeds
+beside the thesis's, a Wilson interval over all episodes, and each RepL pipeline paired
+with its ResNet18 twin on the shared episodes (exact McNemar test, since both were
+rolled out from the same initial states; a hierarchical bootstrap interval of the
+difference over seeds and episodes).
+
+Figs 7.6-7.8: for one timestep of one task, the three highest-scoring patches of each of
+the four slots on both cameras; Fig 7.9: one slot's top patches across an episode of
+Square on the eye-in-hand camera.  "Score" is the slot's share of the MESH transport
+plan over the patches: what the slot's embedding is the weighted mean of.
+
+Inputs are what evaluation writes (``reap.ch7a.evaluate``); nothing here rolls out.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from reap.core.figures import save_figure
+from reap.core.io import atomic_write_text
+from reap.core.stats import hierarchical_bootstrap, mcnemar_exact, paired_outcomes
+from reap.core.tables import csv_text, load_eval, mean_std, success_rate, wilson_interval
+
+# Thesis Table 7.1 (success over 50 rollouts; robomimic's proficient-human data).
+THESIS_TABLE_7_1 = {
+    "BeT": {"lift": 1.00, "can": 0.88, "square": 0.62},
+    "ModifiedBeT": {"lift": 0.94, "can": 0.82, "square": 0.58},
+    "DP": {"lift": 1.00, "can": 0.98, "square": 0.90},
+    "ModifiedDP": {"lift": 0.98, "can": 0.98, "square": 0.86},
+}
+TWINS = {"ModifiedBeT": "BeT", "ModifiedDP": "DP"}  # RepL pipeline -> the ResNet18 pipeline it modifies
+TASK_LABEL = {"lift": "Lift", "can": "Can", "square": "Square"}
+CAMERA_LABEL = {"agentview_image": "agentview", "robot0_eye_in_hand_image": "eye-in-hand"}
+EVAL_KEYS = ("task", "pipeline", "seed", "successes", "episode_seed", "initial_state_sha256")
+
+CSV_COLUMNS = [
+    "task",
+    "pipeline",
+    "n_seeds",
+    "episodes_per_seed",
+    "success_mean",
+    "success_std",
+    "ci95_low",
+    "ci95_high",
+    "thesis_success",
+    "difference",
+    "twin",
+    "twin_difference",
+    "twin_difference_ci_low",
+    "twin_difference_ci_high",
+    "mcnemar_only_this",
+    "mcnemar_only_twin",
+    "mcnemar_p",
+    "inference_ms_mean",
+]
+
+
+def _group(eval_paths) -> dict[tuple[str, str], dict[int, dict]]:
+    groups: dict[tuple[str, str], dict[int, dict]] = {}
+    for path in eval_paths:
+        rec = load_eval(path, EVAL_KEYS)
+        seeds = groups.setdefault((rec["task"], rec["pipeline"]), {})
+        if int(rec["seed"]) in seeds:
+            raise ValueError(f"{path}: a second eval.json for {rec['task']} {rec['pipeline']} seed {rec['seed']}")
+        seeds[int(rec["seed"])] = rec
+    return groups
+
+
+def _check_shared_episodes(groups: Mapping) -> None:
+    """Every pipeline and seed of a task must have started from the same initial states."""
+    for task in {t for t, _ in groups}:
+        starts = {
+            (p, s): tuple(r["initial_state_sha256"]) for (t, p), seeds in groups.items() if t == task
+            for s, r in seeds.items()
+        }  # fmt: skip
+        if len(set(starts.values())) > 1:
+            raise ValueError(f"{task}: the evaluations did not start from the same initial states: {sorted(starts)}")
+
+
+def _order(groups: Mapping, tasks: Sequence[str]) -> list[tuple[str, str]]:
+    pipelines = list(THESIS_TABLE_7_1) + sorted({p for _, p in groups} - set(THESIS_TABLE_7_1))
+    task_order = list(tasks) + sorted({t for t, _ in groups} - set(tasks))
+    return [(t, p) for t in task_order for p in pipelines if (t, p) in groups]
+
+
+def summarise(eval_paths: Sequence[str | os.PathLike], tasks: Sequence[str] = tuple(TASK_LABEL)) -> list[dict]:
+    groups = _group(eval_paths)
+    _check_shared_episodes(groups)
+    rows = []
+    for task, pipeline in _order(groups, tasks):
+        seeds = groups[(task, pipeline)]
+        rates = [success_rate(r["successes"]) for r in seeds.values()]
+        mean, std = mean_std(rates)
+        k = sum(sum(r["successes"]) for r in seeds.values())
+        n = sum(len(r["successes"]) for r in seeds.values())
+        lo, hi = wilson_interval(k, n)
+        thesis = THESIS_TABLE_7_1.get(pipeline, {}).get(task)
+        latency = [r["inference_ms_mean"] for r in seeds.values() if r.get("inference_ms_mean") is not None]
+        row = {
+            "task": task,
+            "pipeline": pipeline,
+            "n_seeds": len(seeds),
+            "episodes_per_seed": ";".join(sorted({str(len(r["successes"])) for r in seeds.values()})),
+            "success_mean": mean,
+            "success_std": std,
+            "ci95_low": lo,
+            "ci95_high": hi,
+            "thesis_success": thesis,
+            "difference": None if thesis is None else mean - thesis,
+            "inference_ms_mean": float(np.mean(latency)) if latency else None,
+            "twin": TWINS.get(pipeline, ""),
+            "twin_difference": None,
+            "twin_difference_ci_low": None,
+            "twin_difference_ci_high": None,
+            "mcnemar_only_this": None,
+            "mcnemar_only_twin": None,
+            "mcnemar_p": None,
+        }
+        twin = groups.get((task, row["twin"]))
+        if twin:
+            a, b, _ = paired_outcomes(
+                {s: r["successes"] for s, r in seeds.items()}, {s: r["successes"] for s, r in twin.items()}
+            )
+            test = mcnemar_exact(a, b)
+            ci = hierarchical_bootstrap(a, b)
+            row.update(
+                twin_difference=float(a.mean() - b.mean()),
+                twin_difference_ci_low=ci[0],
+                twin_difference_ci_high=ci[1],
+                mcnemar_only_this=test["only_a"],
+                mcnemar_only_twin=test["only_b"],
+                mcnemar_p=test["p_value"],
+            )
+        rows.append(row)
+    return rows
+
+
+def _pct(value) -> str:
+    return "—" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{100 * value:.0f}%"
+
+
+def _cell(row: Mapping) -> str:
+    spread = "" if math.isnan(row["success_std"]) else f" ± {100 * row['success_std']:.0f}"
+    return f"{100 * row['success_mean']:.0f}{spread}% ({_pct(row['ci95_low'])}–{_pct(row['ci95_high'])})"
+
+
+def _md_text(rows: Sequence[Mapping]) -> str:
+    tasks = list(dict.fromkeys(r["task"] for r in rows))
+    pipelines = list(dict.fromkeys(r["pipeline"] for r in rows))
+    by = {(r["task"], r["pipeline"]): r for r in rows}
+    head = " | ".join(f"{TASK_LABEL.get(t, t)} (reproduced) | {TASK_LABEL.get(t, t)} (thesis)" for t in tasks)
+    lines = [
+        (
+            "**Table 7.1** Success rates of the original (ResNet18 encoder) and modified (RepL module) "
+            "BeT and Diffusion Policy pipelines on robomimic's Lift, Can and Square in robosuite, beside the thesis's."
+        ),
+        "",
+        f"| Pipeline | {head} |",
+        "|---|" + "---:|---:|" * len(tasks),
+    ]
+    for p in pipelines:
+        cells = []
+        for t in tasks:
+            r = by.get((t, p))
+            cells += [_cell(r) if r else "—", _pct(THESIS_TABLE_7_1.get(p, {}).get(t))]
+        lines.append(f"| {p} | " + " | ".join(cells) + " |")
+    lines += ["", "**RepL against the encoder it replaces**, on the same episodes:", ""]
+    lines += ["| Task | Pair | Δ success (bootstrap 95% CI) | Only RepL / only ResNet18 succeeded | McNemar p |"]
+    lines += ["|---|---|---:|---:|---:|"]
+    for r in rows:
+        if r["twin_difference"] is None:
+            continue
+        ci = f"{100 * r['twin_difference_ci_low']:+.0f} to {100 * r['twin_difference_ci_high']:+.0f}"
+        lines.append(
+            f"| {TASK_LABEL.get(r['task'], r['task'])} | {r['pipeline']} − {r['twin']} | "
+            f"{100 * r['twin_difference']:+.0f} pp ({ci}) | {r['mcnemar_only_this']} / {r['mcnemar_only_twin']} | "
+            f"{r['mcnemar_p']:.3g} |"
+        )
+    seeds = sorted({r["n_seeds"] for r in rows})
+    episodes = sorted({e for r in rows for e in str(r["episodes_per_seed"]).split(";")})
+    lines += [
+        "",
+        (
+            f"Reproduced: mean ± sample standard deviation (ddof = 1) over {'/'.join(map(str, seeds))} training "
+            f"seed(s) of each seed's success rate over {'/'.join(episodes)} rollouts; in brackets the Wilson 95% "
+            "interval over all rollouts of all seeds pooled. A rollout succeeds when the task's own success check "
+            "holds within the horizon. Thesis: Table 7.1 (50 rollouts, robomimic's proficient-human data)."
+        ),
+        "",
+        (
+            "Every pipeline and seed of a task starts its rollouts from the same seeded initial states (checked "
+            "by their state hashes), so a RepL pipeline and its ResNet18 twin pair up episode by episode: "
+            "McNemar's exact test on the discordant episodes pooled over seeds; the interval resamples seeds, "
+            "then episodes within them (pairs kept)."
+        ),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def make_table(eval_paths: Sequence[str | os.PathLike], out_csv, out_md, tasks: Sequence[str] = tuple(TASK_LABEL)):
+    """Table 7.1 from per-seed eval.json files, as CSV and Markdown (each written atomically)."""
+    if not eval_paths:
+        raise ValueError("make_table: no eval.json files given")
+    rows = summarise(eval_paths, tasks)
+    atomic_write_text(out_csv, csv_text(rows, CSV_COLUMNS, lambda col: 2 if col.startswith("inference") else 4))
+    atomic_write_text(out_md, _md_text(rows))
+    return rows
+
+
+# --------------------------------------------------------------------------------------
+# Slot figures
+# --------------------------------------------------------------------------------------
+
+
+def load_slot_trace(path: str | os.PathLike) -> dict:
+    """An evaluation trace with the plans of a RepL pipeline; a clear error for a ResNet18 one."""
+    with np.load(path) as data:
+        trace = {k: data[k] for k in data.files}
+    if not any(k.startswith("plan_") for k in trace):
+        raise ValueError(f"{path}: no slot plans (the figure needs a RepL pipeline's evaluation trace)")
+    return trace
+
+
+def top_patches(plan: np.ndarray, slot: int, k: int = 3) -> np.ndarray:
+    """Indices of the ``k`` patches with the highest transport mass for ``slot``, best first."""
+    return np.argsort(-plan[:, slot], kind="stable")[:k]
+
+
+def _draw_patches(ax, image: np.ndarray, patches: np.ndarray, grid, size: int, colour: str) -> None:
+    import matplotlib.patches as mpatches
+
+    ax.imshow(image, interpolation="nearest")
+    cols = int(grid[1])
+    for rank, idx in enumerate(patches):
+        r, c = divmod(int(idx), cols)
+        ax.add_patch(
+            mpatches.Rectangle(
+                (c * size - 0.5, r * size - 0.5), size, size, fill=False, edgecolor=colour,
+                linewidth=2.0 if rank == 0 else 1.2,
+            )
+        )  # fmt: skip
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+SLOT_COLOURS = ("tab:red", "tab:cyan", "tab:orange", "tab:green", "tab:purple", "tab:pink")
+
+
+def make_slot_figure(trace_path, out_png, out_pdf, *, task: str, step: int | None = None, top_k: int = 3) -> dict:
+    """Figs 7.6-7.8: each slot's ``top_k`` patches at one timestep (default: mid-episode), both cameras."""
+    import matplotlib.pyplot as plt
+
+    trace = load_slot_trace(trace_path)
+    cameras = [k.removeprefix("plan_") for k in trace if k.startswith("plan_")]
+    steps = len(trace[f"plan_{cameras[0]}"])
+    step = steps // 2 if step is None else min(int(step), steps - 1)
+    slots = trace[f"plan_{cameras[0]}"].shape[2]
+    fig, axes = plt.subplots(len(cameras), slots, figsize=(2.4 * slots, 2.5 * len(cameras)), squeeze=False)
+    chosen = {}
+    for i, cam in enumerate(cameras):
+        plan = trace[f"plan_{cam}"][step]
+        for s in range(slots):
+            idx = top_patches(plan, s, top_k)
+            chosen[f"{cam}/slot{s}"] = idx.tolist()
+            ax = axes[i][s]
+            _draw_patches(ax, trace[f"frames_{cam}"][step], idx, trace["patch_grid"], int(trace["patch_size"]),
+                          SLOT_COLOURS[s % len(SLOT_COLOURS)])  # fmt: skip
+            if i == 0:
+                ax.set_title(f"slot {s + 1}")
+            if s == 0:
+                ax.set_ylabel(CAMERA_LABEL.get(cam, cam))
+    fig.suptitle(
+        f"{TASK_LABEL.get(task, task)}: the {top_k} highest-scoring patches of each slot, step {step} of "
+        f"{steps} (boxes; thickest = highest)"
+    )
+    fig.tight_layout()
+    save_figure(fig, out_png, out_pdf)
+    plt.close(fig)
+    return {"step": step, "patches": chosen}
+
+
+def make_slot_sequence_figure(
+    trace_path, out_png, out_pdf, *, camera: str = "robot0_eye_in_hand_image", slot: int = 1, frames: int = 8,
+    top_k: int = 3, task: str = "square",
+) -> dict:  # fmt: skip
+    """Fig 7.9: one slot's ``top_k`` patches on ``frames`` evenly spaced steps of the episode."""
+    import matplotlib.pyplot as plt
+
+    trace = load_slot_trace(trace_path)
+    if f"plan_{camera}" not in trace:
+        raise ValueError(f"{trace_path}: no slot plans for camera {camera}")
+    plans = trace[f"plan_{camera}"]
+    if not 0 <= slot < plans.shape[2]:
+        raise ValueError(f"slot {slot} out of range: the pipeline has {plans.shape[2]} slots")
+    steps = np.unique(np.linspace(0, len(plans) - 1, num=min(frames, len(plans))).round().astype(int))
+    fig, axes = plt.subplots(1, len(steps), figsize=(2.2 * len(steps), 2.6), squeeze=False)
+    for ax, t in zip(axes[0], steps, strict=True):
+        _draw_patches(ax, trace[f"frames_{camera}"][t], top_patches(plans[t], slot, top_k), trace["patch_grid"],
+                      int(trace["patch_size"]), SLOT_COLOURS[slot % len(SLOT_COLOURS)])  # fmt: skip
+        ax.set_title(f"step {t}")
+    fig.suptitle(
+        f"{TASK_LABEL.get(task, task)}, {CAMERA_LABEL.get(camera, camera)} camera: slot {slot + 1}'s "
+        f"{top_k} highest-scoring patches across an episode"
+    )
+    fig.tight_layout()
+    save_figure(fig, out_png, out_pdf)
+    plt.close(fig)
+    return {"steps": steps.tolist()}
