@@ -54,6 +54,16 @@ tune:
       cnn-c2f:
         train.lr: {type: float, low: 3.0e-4, high: 3.0e-3, log: true}
 
+  ch7a:
+    n_trials: 10
+    trial_epochs: 10      # null: the full ch7a.train.epochs
+    objective: val_action_mse   # comparable across BeT bin counts (val_loss is not)
+    space:                # per pipeline, studied on every task: BeT's bins, as in chapter 5
+      BeT:
+        head.n_bins: {type: int, low: 8, high: 48, step: 8}
+      ModifiedBeT:
+        head.n_bins: {type: int, low: 8, high: 48, step: 8}
+
 ch4:
   data:
     seed: 1000            # base seed of data generation; shard seeds derive from it
@@ -209,6 +219,7 @@ ch7a:
     weight_decay: 1.0e-6
     grad_clip: 1.0
     threads: 1
+    val_action_windows: 256   # validation windows scored by val_action_mse
   eval:                   # rollouts from initial states shared by every pipeline and seed of a task
     episodes: 50          # per task, pipeline and seed (thesis: 50)
     episode_seed: 7100    # the same initial states for every pipeline

@@ -53,6 +53,16 @@ tune:
       cnn-c2f:
         train.lr: {type: float, low: 3.0e-4, high: 3.0e-3, log: true}
 
+  ch7a:
+    n_trials: 2
+    trial_epochs: 1       # null: the full ch7a.train.epochs
+    objective: val_action_mse   # comparable across BeT bin counts (val_loss is not)
+    space:                # per pipeline, studied on every task: BeT's bins, as in chapter 5
+      BeT:
+        head.n_bins: {type: int, low: 8, high: 48, step: 8}
+      ModifiedBeT:
+        head.n_bins: {type: int, low: 8, high: 48, step: 8}
+
 ch4:
   data:
     seed: 1000            # base seed of data generation; shard seeds derive from it
@@ -193,7 +203,7 @@ ch6:
 # Chapter 7a: robomimic Lift, Can and Square in robosuite (Table 7.1, Figs 7.6-7.9):
 #   snakemake --cores all ch7a
 ch7a:
-  tasks: [lift, can, square]
+  tasks: [lift]           # paper: [lift, can, square]; each task's code runs in the unit tests
   data:
     source: auto          # download (robomimic's ph datasets), generate (scripted, offline), auto: download if reachable
     cache_dir: data/robomimic  # downloads kept here, outside results/
@@ -208,6 +218,7 @@ ch7a:
     weight_decay: 1.0e-6
     grad_clip: 1.0
     threads: 1
+    val_action_windows: 16   # validation windows scored by val_action_mse
   eval:                   # rollouts from initial states shared by every pipeline and seed of a task
     episodes: 1           # per task, pipeline and seed (thesis: 50)
     episode_seed: 7100    # the same initial states for every pipeline
@@ -216,7 +227,7 @@ ch7a:
   figure:                 # Figs 7.6-7.9: a RepL pipeline's first evaluation episode
     pipeline: ModifiedDP
     seed: 0
-    sequence_task: square # Fig 7.9: one slot across an episode of this task
+    sequence_task: lift   # Fig 7.9: one slot across an episode of this task (thesis: square)
     slot: 1               # 0-based: the thesis shows the second slot
     frames: 8
     top_k: 3              # highest-scoring patches drawn per slot

@@ -1,7 +1,15 @@
 """Small chapter-7a pipelines for the tests: a BeT behind ResNet18 and a Diffusion Policy behind RepL."""
 
 SIZE = 28  # camera side of the test observation file (4 x 4 RepL patches)
-TRAIN = {"epochs": 1, "batch_size": 16, "lr": 1e-3, "weight_decay": 1e-6, "grad_clip": 1.0, "threads": 1}
+TRAIN = {
+    "epochs": 1,
+    "batch_size": 16,
+    "lr": 1e-3,
+    "weight_decay": 1e-6,
+    "grad_clip": 1.0,
+    "threads": 1,
+    "val_action_windows": 8,
+}
 PIPELINES = {
     "BeT": {
         "encoder": {"type": "resnet18", "norm": "batch"},

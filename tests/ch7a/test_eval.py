@@ -160,3 +160,24 @@ def test_the_non_inferiority_finding_judges_against_the_margin(tmp_path, modifie
     finding = Within("5", "ch7a", "7.1", "claim", "lift/ModifiedBeT", "lift/BeT", 0.10, 0.94, 1.0)
     (row,) = evaluate_findings([finding], paths)
     assert row["verdict"] == verdict and row["margin"] == 0.10
+
+
+def test_tuning_bet_bins_writes_tuned_yaml_that_training_applies(obs_file, tmp_path, mlflow_uri):
+    from reap.ch7a.tune import apply_ch7a_params, tune_ch7a_pipeline
+
+    spec = {"model": PIPELINES["BeT"], "train": TRAIN}
+    tuned = tune_ch7a_pipeline(
+        variant="BeT",
+        spec=spec,
+        space={"head.n_bins": {"type": "int", "low": 2, "high": 6, "step": 2}},
+        tune_cfg={"n_trials": 2, "seed": 0, "pruner": "none", "storage": f"sqlite:///{tmp_path / 'optuna.db'}"},
+        out_yaml=str(tmp_path / "tuned.yaml"),
+        summary_dir=str(tmp_path / "s"),
+        task="lift",
+        obs_path=obs_file,
+    )
+    assert tuned["objective"] == "val_action_mse" and set(tuned["params"]) == {"model.head.n_bins"}
+    assert tuned["variant"] == "lift-BeT" and tuned["best_value"] > 0
+    assert (tmp_path / "s" / "summary.json").is_file() and (tmp_path / "s" / "history.png").is_file()
+    bins = apply_ch7a_params(spec, tuned["params"])["model"]["head"]["n_bins"]
+    assert bins == tuned["params"]["model.head.n_bins"] in (2, 4, 6)

@@ -59,6 +59,9 @@ SIZE_KEYS = {
     "ch7a.data.image_size",
     "ch7a.train.epochs",
     "ch7a.eval.episodes",
+    "ch7a.train.val_action_windows",
+    "tune.ch7a.n_trials",
+    "tune.ch7a.trial_epochs",
     "ch7a.eval.horizon",
     "ch7a.eval.num_inference_steps",
     # fewer tasks is less data: the default profile builds Lift only, Fig 7.9 on it
@@ -296,7 +299,7 @@ def test_ch7a_figure_keys_are_checked_against_the_pipelines_and_tasks():
     config["ch7a"]["figure"]["slot"] = 4
     assert "ch7a.figure.slot: 4 but ModifiedDP has 4 slots" in errors_of(config)
     config = load("smoke")
-    config["ch7a"]["tasks"] = ["lift"]
+    config["ch7a"]["tasks"], config["ch7a"]["figure"]["sequence_task"] = ["lift"], "square"
     assert "ch7a.figure.sequence_task: 'square' is not in ch7a.tasks" in errors_of(config)
     config = load("smoke")
     config["ch7a"]["figure"]["seed"] = 7

@@ -28,10 +28,10 @@ CH6_APPROACHES = CH6_LEARNED + ["yolo-vs"]
 CH6_OUTPUTS = ["ch6/table_6_2.csv", "ch6/table_6_2.md", "ch6/table_6_2_causes.csv"] + [
     f"ch6/fig_6_{n}.{ext}" for n in (8, 9, 10) for ext in ("png", "pdf")
 ]
-CH7A_TASKS = ["lift", "can", "square"]
+CH7A_TASKS = ["lift"]  # the smoke profile's
 CH7A_PIPELINES = ["BeT", "ModifiedBeT", "DP", "ModifiedDP"]
 CH7A_OUTPUTS = ["ch7a/table_7_1.csv", "ch7a/table_7_1.md"] + [
-    f"ch7a/fig_7_{n}.{ext}" for n in (6, 7, 8, 9) for ext in ("png", "pdf")
+    f"ch7a/fig_7_{n}.{ext}" for n in (6, 9) for ext in ("png", "pdf")
 ]
 
 
@@ -294,10 +294,19 @@ STUB = textwrap.dedent(
     elif args.command == "ch7a-obs":
         raw = json.loads(Path(args.raw).read_text())
         Path(args.out).write_text(json.dumps({**raw, "image_size": args.image_size}))
+    elif args.command == "ch7a-tune":
+        assert json.loads(Path(args.obs).read_text())["task"] == args.task
+        best = {f"model.{k}": v["low"] for k, v in json.loads(args.space).items()}
+        from reap.ch7a.tune import apply_ch7a_params
+        apply_ch7a_params(json.loads(args.spec), best)
+        write_study(best)
     elif args.command == "ch7a-train":
         spec = json.loads(args.spec)
         assert set(spec) == {"model", "train"} and {"encoder", "head"} <= set(spec["model"]), spec
         assert json.loads(Path(args.obs).read_text())["task"] == args.task
+        tuned = yaml.safe_load(Path(args.tuned).read_text()) if args.tuned else None
+        assert (tuned is not None) == (args.pipeline in ("BeT", "ModifiedBeT")), (args.pipeline, tuned)
+        assert tuned is None or (tuned["variant"] == args.pipeline and f"/{args.task}/" in args.tuned)
         out = Path(args.out_dir)
         (out / "model.pt").write_text(json.dumps({"task": args.task, "pipeline": args.pipeline, "seed": args.seed}))
         (out / "train_metrics.json").write_text(json.dumps({"val_loss": 0.5}))
@@ -343,7 +352,10 @@ def stub_run(tmp_path_factory):
     stub = bindir / "reap"
     stub.write_text(f"#!{sys.executable}\n" + STUB)
     stub.chmod(0o755)
-    result = run_snakemake("--cores", "2", "--configfile", "config/smoke.yaml", cwd=root, path_prefix=bindir)
+    # ~250 jobs, each a Python process: minutes, more on a loaded machine
+    result = run_snakemake(
+        "--cores", "2", "--configfile", "config/smoke.yaml", cwd=root, path_prefix=bindir, timeout=1800
+    )  # fmt: skip
     return root, bindir, result
 
 
@@ -407,7 +419,10 @@ def test_stub_dag_builds_every_output(stub_run):
     for target in CH7A_OUTPUTS:
         assert (results / target).is_file(), target
     assert len(list(results.glob("ch7a/*/*/seed*/eval.json"))) == len(CH7A_TASKS) * len(CH7A_PIPELINES) * N_SEEDS
-    for rule in ("ch7a_source", "ch7a_obs", "ch7a_train", "ch7a_evaluate", "ch7a_table", "ch7a_figures"):
+    assert sorted(str(p.relative_to(results)) for p in results.glob("ch7a/*/*/tuned.yaml")) == sorted(
+        f"ch7a/{t}/{p}/tuned.yaml" for t in CH7A_TASKS for p in ("BeT", "ModifiedBeT")
+    )
+    for rule in ("ch7a_source", "ch7a_obs", "ch7a_tune", "ch7a_train", "ch7a_evaluate", "ch7a_table", "ch7a_figures"):
         logs = list((results / "logs" / rule).glob("*.log"))
         assert logs and all("stub reap" in log.read_text() for log in logs), rule
     assert "## Chapter 7a" in report and "![Fig 7.9" in report and "| ModifiedDP |" in report
@@ -491,6 +506,19 @@ def test_changing_the_search_space_reruns_tuning_and_what_follows_only(stub_run,
     counts = job_counts(dry.stdout)
     assert counts["ch4_tune"] == N_VARIANTS and counts["ch4_train"] == N_VARIANTS * N_SEEDS, counts
     assert "ch4_generate" not in counts and "ch4_expert_trace" not in counts, counts
+
+
+def test_changing_one_ch7a_pipeline_reruns_only_its_jobs(stub_run, tmp_path):
+    root, bindir, result = stub_run
+    assert result.returncode == 0
+    override = tmp_path / "dp.yaml"
+    override.write_text(yaml.safe_dump({"ch7a": {"pipelines": {"DP": {"encoder": {"norm": "batch"}}}}}))
+    dry = _dry_run(root, bindir, "--configfile", "config/smoke.yaml", str(override))
+    assert dry.returncode == 0, dry.stdout[-3000:]
+    counts = job_counts(dry.stdout)
+    runs = len(CH7A_TASKS) * N_SEEDS
+    assert counts["ch7a_train"] == counts["ch7a_evaluate"] == runs, counts
+    assert "ch7a_figures" not in counts and "ch7a_tune" not in counts and "ch7a_obs" not in counts, counts
 
 
 def test_tuning_disabled_means_no_tune_jobs(stub_run):

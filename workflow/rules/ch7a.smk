@@ -68,10 +68,39 @@ rule ch7a_data:
         CH7A_OBS,
 
 
+# Optuna study of one pipeline on one task (BeT's bins, as in chapter 5), resumable.
+rule ch7a_tune:
+    input:
+        obs=f"{CH7A_DATA}/{{task}}/obs.hdf5",
+    output:
+        tuned=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/tuned.yaml",
+        summary=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/tune/summary.json",
+        history=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/tune/history.png",
+    log:
+        f"{LOGS}/ch7a_tune/{{task}}-{{pipeline}}.log",
+    benchmark:
+        f"{BENCH}/ch7a_tune/{{task}}-{{pipeline}}.tsv"
+    conda:
+        REAP_ENV
+    threads: CH7A["train"]["threads"]
+    resources:
+        mem_mb=6000,
+    params:
+        spec=ch7a_tune_spec_json,
+        space=ch7a_tune_space_json,
+        settings=CH7A_TUNE_SETTINGS_JSON,
+        summary_dir=lambda wc, output: os.path.dirname(output.summary),
+    shell:
+        "reap ch7a-tune --task {wildcards.task} --variant {wildcards.pipeline} --spec {params.spec:q}"
+        " --space {params.space:q} --tune {params.settings:q} --obs {input.obs}"
+        " --out {output.tuned} --summary-dir {params.summary_dir} > {log} 2>&1"
+
+
 # One pipeline (Table 7.1's rows: BeT, ModifiedBeT, DP, ModifiedDP) on one task, one seed.
 rule ch7a_train:
     input:
-        f"{CH7A_DATA}/{{task}}/obs.hdf5",
+        obs=f"{CH7A_DATA}/{{task}}/obs.hdf5",
+        tuned=ch7a_tuned_input,
     output:
         model=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/seed{{seed}}/model.pt",
         metrics=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/seed{{seed}}/train_metrics.json",
@@ -87,9 +116,10 @@ rule ch7a_train:
     params:
         spec=ch7a_spec_json,
         out_dir=lambda wc, output: os.path.dirname(output.model),
+        tuned=tuned_flag,
     shell:
         "reap ch7a-train --task {wildcards.task} --pipeline {wildcards.pipeline} --spec {params.spec:q}"
-        " --obs {input} --seed {wildcards.seed} --out-dir {params.out_dir} > {log} 2>&1"
+        " --obs {input.obs} --seed {wildcards.seed} --out-dir {params.out_dir} {params.tuned} > {log} 2>&1"
 
 
 rule ch7a_models:

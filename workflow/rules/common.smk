@@ -44,6 +44,9 @@ from reap.ch7a.config import (  # noqa: E402
     ch7a_pipeline_spec,
     ch7a_pipelines,
     ch7a_tasks,
+    ch7a_tune_settings,
+    ch7a_tune_spec,
+    ch7a_tuned_pipelines,
 )
 from reap.chapters import load_and_validate  # noqa: E402
 from reap.core.provenance import code_hash  # noqa: E402
@@ -295,6 +298,27 @@ def ch7a_spec_json(wildcards):
     return json.dumps(ch7a_pipeline_spec(config, wildcards.pipeline), sort_keys=True)
 
 
+CH7A_TUNED = ch7a_tuned_pipelines(config)
+
+
+def ch7a_tune_spec_json(wildcards):
+    return json.dumps(ch7a_tune_spec(config, wildcards.pipeline), sort_keys=True)
+
+
+def ch7a_tune_space_json(wildcards):
+    return json.dumps(TUNE["ch7a"]["space"][wildcards.pipeline], sort_keys=True)
+
+
+CH7A_TUNE_SETTINGS_JSON = json.dumps(ch7a_tune_settings(config), sort_keys=True)
+
+
+def ch7a_tuned_input(wildcards):
+    """The task's tuned.yaml of a pipeline with a study; nothing (so no tune job) otherwise."""
+    if wildcards.pipeline not in CH7A_TUNED:
+        return []
+    return [f"{RESULTS}/ch7a/{wildcards.task}/{wildcards.pipeline}/tuned.yaml"]
+
+
 CH7A_OBS = expand(f"{CH7A_DATA}/{{task}}/obs.hdf5", task=CH7A_TASKS)
 CH7A_MODELS = expand(
     f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/seed{{seed}}/model.pt",
@@ -306,12 +330,19 @@ CH7A_EVALS = [m.replace("model.pt", "eval.json") for m in CH7A_MODELS]
 CH7A_TABLES = [f"{RESULTS}/ch7a/table_7_1.csv", f"{RESULTS}/ch7a/table_7_1.md"]
 CH7A_FIGURES = [f"{RESULTS}/ch7a/{stem}.{ext}" for stem in ch7a_figure_stems(config) for ext in ("png", "pdf")]
 CH7A_FIGURE_TRACES = [ch7a_figure_trace(config, RESULTS, t) for t in CH7A_TASKS]
-CH7A_BENCHMARKS = expand(f"{BENCH}/ch7a_{{stage}}/{{task}}.tsv", stage=("source", "obs"), task=CH7A_TASKS) + expand(
-    f"{BENCH}/ch7a_{{stage}}/{{task}}-{{pipeline}}-seed{{seed}}.tsv",
-    stage=("train", "evaluate"),
-    task=CH7A_TASKS,
-    pipeline=CH7A_PIPELINES,
-    seed=SEEDS,
+CH7A_BENCHMARKS = (
+    expand(f"{BENCH}/ch7a_{{stage}}/{{task}}.tsv", stage=("source", "obs"), task=CH7A_TASKS)
+    + expand(
+        f"{BENCH}/ch7a_{{stage}}/{{task}}-{{pipeline}}-seed{{seed}}.tsv",
+        stage=("train", "evaluate"),
+        task=CH7A_TASKS,
+        pipeline=CH7A_PIPELINES,
+        seed=SEEDS,
+    )
+    + expand(f"{BENCH}/ch7a_tune/{{task}}-{{pipeline}}.tsv", task=CH7A_TASKS, pipeline=CH7A_TUNED)
+)
+CH7A_TUNE_SUMMARIES = expand(
+    f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/tune/summary.json", task=CH7A_TASKS, pipeline=CH7A_TUNED
 )
 
 # Each table's <table>.provenance.json and the evaluations behind it.  Its rule carries the

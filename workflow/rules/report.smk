@@ -65,6 +65,7 @@ rule report:
         CH6_BENCHMARKS,
         CH7A_TABLES,
         CH7A_FIGURES,
+        CH7A_TUNE_SUMMARIES,
         CH7A_BENCHMARKS,
         CONFIG_FILES,
     output:

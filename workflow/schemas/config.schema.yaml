@@ -245,7 +245,7 @@ properties:
       tune jobs and training uses the config's own values.
     type: object
     additionalProperties: false
-    required: [enabled, storage, seed, pruner, objective, rollout, ch4, ch5, ch6]
+    required: [enabled, storage, seed, pruner, objective, rollout, ch4, ch5, ch6, ch7a]
     properties:
       enabled: {type: boolean}
       storage:
@@ -308,6 +308,28 @@ properties:
             propertyNames: {$ref: "#/$defs/name"}
             additionalProperties: {$ref: "#/$defs/search_space"}
 
+      ch7a:
+        description: One study per (task, pipeline) named in space, on the task's observation file.
+        type: object
+        additionalProperties: false
+        required: [n_trials, trial_epochs, objective, space]
+        properties:
+          n_trials: {$ref: "#/$defs/posint"}
+          trial_epochs:
+            description: Epochs of each trial's training; null = ch7a.train.epochs.
+            oneOf:
+              - {type: "null"}
+              - {type: integer, minimum: 1}
+          objective:
+            description: >
+              val_action_mse = held-out error of the executed actions (comparable across bin
+              counts); val_loss = the head's held-out loss.
+            enum: [val_action_mse, val_loss]
+          space:
+            description: Pipelines that get a study, each with its search space (e.g. head.n_bins).
+            type: object
+            propertyNames: {$ref: "#/$defs/name"}
+            additionalProperties: {$ref: "#/$defs/search_space"}
       ch6:
         type: object
         additionalProperties: false
@@ -626,7 +648,7 @@ properties:
         description: Behavioural cloning of every pipeline (AdamW, cosine schedule).
         type: object
         additionalProperties: false
-        required: [epochs, batch_size, lr, weight_decay, grad_clip, threads]
+        required: [epochs, batch_size, lr, weight_decay, grad_clip, threads, val_action_windows]
         properties:
           epochs: {$ref: "#/$defs/posint"}
           batch_size: {$ref: "#/$defs/posint"}
@@ -634,6 +656,9 @@ properties:
           weight_decay: {type: number, minimum: 0}
           grad_clip: {type: number, exclusiveMinimum: 0}
           threads: {$ref: "#/$defs/posint"}
+          val_action_windows:
+            description: Validation windows whose executed actions val_action_mse scores (the tuning objective).
+            $ref: "#/$defs/posint"
       pipelines:
         description: >
           The rows of Table 7.1, each an encoder (resnet18 with batch or group norm, or repl)

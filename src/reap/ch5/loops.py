@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from reap.core.nn.heads import executed_action_error, most_likely_bins
 from reap.core.seeding import derived_seed
 
 _VAL_LOSS_TAG, _VAL_ACT_TAG = 0x7A11, 0x7A12
@@ -188,23 +189,15 @@ def validation_action_mse(policy, batches: WindowBatches, rows: np.ndarray, seed
         return float("nan")
     was = policy.training
     policy.eval()
-    head = policy.head
-    sample = getattr(head, "sample", None)
-    if sample is not None:
-        head.sample = False  # BeT: the most likely bin, not a draw
-    start, steps = policy.obs_horizon - 1, policy.exec_horizon
     g = torch.Generator().manual_seed(derived_seed(seed, _VAL_ACT_TAG))
     total, n = 0.0, 0
     try:
         rows = torch.as_tensor(rows, dtype=torch.long)
-        for i in range(0, len(rows), batch_size):
-            batch = batches.batch(rows[i : i + batch_size])
-            pred = head.predict(_embed_windows(policy, batch), g)
-            target = batch["actions"][:, start : start + steps]
-            total += float(((pred - target) ** 2).mean(dim=(1, 2)).sum())
-            n += int(target.shape[0])
+        with most_likely_bins(policy.head) as head:  # BeT: the most likely bin, not a draw
+            for i in range(0, len(rows), batch_size):
+                batch = batches.batch(rows[i : i + batch_size])
+                total += float(executed_action_error(head, _embed_windows(policy, batch), batch["actions"], g).sum())
+                n += int(batch["actions"].shape[0])
     finally:
-        if sample is not None:
-            head.sample = sample
         policy.train(was)
     return total / max(n, 1)

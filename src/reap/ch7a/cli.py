@@ -13,7 +13,7 @@ import shutil
 import time
 from pathlib import Path
 
-from reap.core.cli import say
+from reap.core.cli import add_tune_arguments, run_tune, say
 from reap.core.io import atomic_write
 
 
@@ -75,14 +75,23 @@ def _ch7a_obs(args) -> None:
 
 def _ch7a_train(args) -> None:
     from reap.ch7a.train import train_ch7a_pipeline
+    from reap.ch7a.tune import apply_ch7a_params
+    from reap.core.tune.stage import load_tuned
 
-    m = train_ch7a_pipeline(args.task, args.pipeline, json.loads(args.spec), args.obs, args.seed, args.out_dir)
+    spec = apply_ch7a_params(json.loads(args.spec), load_tuned(args.tuned))
+    m = train_ch7a_pipeline(args.task, args.pipeline, spec, args.obs, args.seed, args.out_dir)
     last = m["epochs"][-1] if m["epochs"] else {}
     say(
         f"ch7a-train {args.task} {args.pipeline} seed {args.seed}: {len(m['epochs'])} epoch(s), "
         f"train loss {last.get('train_loss', float('nan')):.4g}, val loss {last.get('val_loss', float('nan')):.4g}, "
         f"{m['data']['train_windows']} windows, {m['parameters']:,} parameters, {m['seconds']:.0f} s -> {m['model_path']}"
     )
+
+
+def _ch7a_tune(args) -> None:
+    from reap.ch7a.tune import tune_ch7a_pipeline
+
+    run_tune(args, tune_ch7a_pipeline, f"ch7a-tune {args.task}", task=args.task, obs_path=args.obs)
 
 
 def _ch7a_evaluate(args) -> None:
@@ -154,7 +163,19 @@ def register(sub) -> None:
     p.add_argument("--obs", required=True, help="the task's observation file (ch7a-obs)")
     p.add_argument("--seed", type=int, required=True)
     p.add_argument("--out-dir", required=True)
+    p.add_argument("--tuned", default=None, help="tuned.yaml whose best parameters override the spec")
     p.set_defaults(func=_ch7a_train)
+
+    p = sub.add_parser("ch7a-tune", help="Optuna study of one pipeline on one task; writes tuned.yaml")
+    add_tune_arguments(
+        p,
+        spec_help="the pipeline's spec, as JSON",
+        space_help="search space, as JSON (keys like head.n_bins, train.lr)",
+        tune_help="n_trials, seed, pruner, objective (val_action_mse | val_loss), storage, as JSON",
+    )
+    p.add_argument("--task", required=True, choices=("lift", "can", "square"))
+    p.add_argument("--obs", required=True, help="the task's observation file (ch7a-obs)")
+    p.set_defaults(func=_ch7a_tune)
 
     p = sub.add_parser("ch7a-evaluate", help="roll a trained pipeline out on its task's shared episodes")
     p.add_argument("--model", required=True)

@@ -23,6 +23,33 @@ def ch7a_pipeline_spec(config: Mapping, pipeline: str) -> dict:
     return {"model": copy.deepcopy(ch7a["pipelines"][pipeline]), "train": dict(ch7a["train"])}
 
 
+def ch7a_tune_spec(config: Mapping, pipeline: str) -> dict:
+    """A trial's spec: the pipeline's, trained for ``tune.ch7a.trial_epochs`` (when set)."""
+    spec = ch7a_pipeline_spec(config, pipeline)
+    if config["tune"]["ch7a"]["trial_epochs"] is not None:
+        spec["train"]["epochs"] = int(config["tune"]["ch7a"]["trial_epochs"])
+    return spec
+
+
+def ch7a_tune_settings(config: Mapping) -> dict:
+    """What ``reap ch7a-tune --tune`` receives."""
+    tune = config["tune"]
+    return {
+        "n_trials": tune["ch7a"]["n_trials"],
+        "seed": tune["seed"],
+        "pruner": tune["pruner"],
+        "objective": tune["ch7a"]["objective"],
+        "storage": tune["storage"],
+    }
+
+
+def ch7a_tuned_pipelines(config: Mapping) -> list[str]:
+    """Pipelines with a study on every task (named in tune.ch7a.space), when tuning is on."""
+    if not config["tune"]["enabled"]:
+        return []
+    return [p for p in ch7a_pipelines(config) if p in config["tune"]["ch7a"]["space"]]
+
+
 def ch7a_figure_stems(config: Mapping) -> list[str]:
     """Figs 7.6-7.8 of the configured tasks, then Fig 7.9."""
     return [task_of(t).figure for t in ch7a_tasks(config)] + [SEQUENCE_FIGURE]
@@ -50,6 +77,9 @@ def semantic_errors(config: Mapping) -> list[str]:
             errors.append(f"ch7a.data.expected_sha256.{task}: {task!r} is not in ch7a.tasks")
     for name, entry in (ch7a.get("pipelines") or {}).items():
         errors += _pipeline_errors(name, entry)
+    for name in ((config.get("tune") or {}).get("ch7a") or {}).get("space") or {}:
+        if name not in (ch7a.get("pipelines") or {}):
+            errors.append(f"tune.ch7a.space.{name}: not a pipeline of ch7a.pipelines")
     return errors + _figure_errors(config, ch7a)
 
 

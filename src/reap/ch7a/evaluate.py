@@ -40,6 +40,7 @@ from reap.ch7a.train import load_policy
 from reap.core.hdf5 import open_readable
 from reap.core.io import atomic_write, atomic_write_text
 from reap.core.nn.heads import set_inference_steps
+from reap.core.provenance import evaluation_provenance
 from reap.core.seeding import derived_seed, make_generator, seed_everything
 from reap.core.tracking import maybe_tracked_run
 
@@ -175,8 +176,7 @@ def evaluate_ch7a(
             "initial_state_sha256": [r["initial_state_sha256"] for r in results],
             "inference_ms_mean": float(act.mean() * 1e3) if act.size else None,
             "seconds": time.perf_counter() - wall0,
-            "provenance": run.provenance,
-            "train_provenance": meta.get("provenance"),
+            **evaluation_provenance(run, meta),
         }
         run.log_metrics(
             {"success_rate": record["success_rate"], "inference_ms_mean": record["inference_ms_mean"] or 0.0}

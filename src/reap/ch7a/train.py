@@ -2,7 +2,9 @@
 
 Behavioural cloning on robomimic's ``mask/train`` demonstrations with the head's own loss
 (BeT: focal loss on k-means bins plus offsets; DP: the noise-prediction MSE), AdamW with a
-cosine schedule, the validation loss on ``mask/valid`` after every epoch.  Seeds reach
+cosine schedule, after every epoch the validation loss on ``mask/valid`` and the executed
+actions' error there (``val_action_mse``, comparable across heads and BeT bin counts: the
+tuning objective).  Seeds reach
 torch, the batch order and MESH's tie-breaking noise, so a seed gives the same weights on
 the CPU.  Writes ``model.pt`` (weights, spec, statistics; ``weights_only`` loadable) and
 ``train_metrics.json``, and logs one MLflow run.
@@ -14,6 +16,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -25,11 +28,12 @@ from reap.ch7a.models.policy import Ch7aPolicy
 from reap.core.checkpoint import atomic_torch_save, load_checkpoint
 from reap.core.hdf5 import DatasetError
 from reap.core.io import atomic_write_text
+from reap.core.nn.heads import executed_action_error, most_likely_bins
 from reap.core.seeding import make_generator, seed_everything
 from reap.core.tracking import maybe_tracked_run
 
 CHECKPOINT_FORMAT, CHECKPOINT_VERSION = "reap.ch7a_policy", 1
-_ORDER_TAG, _MESH_TAG = 0x7A0D, 0x7A3E
+_ORDER_TAG, _MESH_TAG, _VAL_ACT_TAG = 0x7A0D, 0x7A3E, 0x7AAC
 
 
 def load_policy(path: str | Path) -> tuple[Ch7aPolicy, dict]:
@@ -54,10 +58,42 @@ def _mean_loss(policy: Ch7aPolicy, batches: WindowBatches, batch_size: int, seed
     return total / max(n, 1)
 
 
+def _val_action_mse(policy: Ch7aPolicy, batches: WindowBatches, windows: int, seed: int, batch_size: int) -> float:
+    """Executed-action error on ``windows`` evenly spaced validation windows (normalised units)."""
+    rows = np.unique(np.linspace(0, len(batches) - 1, num=min(int(windows), len(batches))).round().astype(int))
+    generator = make_generator(seed, _VAL_ACT_TAG)
+    total = 0.0
+    policy.eval()
+    with torch.no_grad(), most_likely_bins(policy.head) as head:
+        for i in range(0, len(rows), batch_size):
+            batch = batches.batch(rows[i : i + batch_size])
+            emb = policy.embed(batch["images"], batch["proprio"])
+            total += float(
+                executed_action_error(head, emb, policy.normalise_actions(batch["actions"]), generator).sum()
+            )
+    policy.train()
+    return total / max(len(rows), 1)
+
+
 def train_ch7a_pipeline(
-    task: str, pipeline: str, spec: dict, obs_path: str | Path, seed: int, out_dir: str | Path, *, track: bool = True
+    task: str,
+    pipeline: str,
+    spec: dict,
+    obs_path: str | Path,
+    seed: int,
+    out_dir: str | Path,
+    *,
+    track: bool = True,
+    callback: Callable[[int, dict], None] | None = None,
+    job: str = "train",
+    run_name: str | None = None,
 ) -> dict:
-    """``spec`` = {"model": {encoder, head}, "train": {epochs, batch_size, lr, weight_decay, grad_clip}}."""
+    """``spec`` = {"model": {encoder, head}, "train": {epochs, batch_size, lr, weight_decay, grad_clip,
+    val_action_windows}}.
+
+    ``callback(epoch, row)`` runs after every epoch with its metrics; raising from it stops the
+    training (Optuna pruning).  ``job`` and ``run_name`` label the MLflow run (tuning trials).
+    """
     t, wall0 = spec["train"], time.perf_counter()
     seed_everything(seed, torch_threads=int(t.get("threads", 1)))
     train = load_demonstrations(obs_path, "train")
@@ -89,8 +125,8 @@ def train_ch7a_pipeline(
     }
     params = {"task": task, "pipeline": pipeline, **spec}
     with maybe_tracked_run(
-        track, chapter="ch7a", variant=f"{task}-{pipeline}", seed=seed, job="train", params=params,
-        inputs={"train": [obs_path]},
+        track, chapter="ch7a", variant=f"{task}-{pipeline}", seed=seed, job=job, params=params,
+        inputs={"train": [obs_path]}, run_name=run_name,
     ) as run:  # fmt: skip
         metrics["provenance"] = run.provenance
         optimizer = torch.optim.AdamW(policy.parameters(), lr=float(t["lr"]), weight_decay=float(t["weight_decay"]))
@@ -114,8 +150,13 @@ def train_ch7a_pipeline(
                 row = {"epoch": epoch, "train_loss": total / max(n, 1)}
                 if valid_b is not None:
                     row["val_loss"] = _mean_loss(policy, valid_b, bs, seed)
+                    row["val_action_mse"] = _val_action_mse(policy, valid_b, int(t["val_action_windows"]), seed, bs)
                 metrics["epochs"].append(row)
                 run.log_metrics({k: v for k, v in row.items() if k != "epoch"}, step=epoch)
+                if callback is not None:
+                    callback(epoch, row)  # may raise (optuna.TrialPruned) to stop early
+        last = metrics["epochs"][-1] if metrics["epochs"] else {}
+        metrics.update({k: last[k] for k in ("val_loss", "val_action_mse") if k in last})
         metrics["seconds"] = time.perf_counter() - wall0
         model_path, metrics_path = out_dir / "model.pt", out_dir / "train_metrics.json"
         meta = {"chapter": "ch7a", "task": task, "pipeline": pipeline, "seed": seed, "provenance": run.provenance}

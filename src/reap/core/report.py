@@ -108,7 +108,9 @@ def _tuning_section(summaries: list[Path], base: Path) -> list[str]:
     for path in summaries:
         data = json.loads(path.read_text())
         chapter = _chapter_of(path) or ""
-        variant = path.parent.parent.name
+        # results/<chapter>/[<task>/]<variant>/tune/summary.json: the task, where there is one, names it too
+        parts = path.parts
+        variant = "/".join(parts[parts.index(chapter) + 1 : -2]) if chapter in parts else path.parent.parent.name
         params = ", ".join(f"{k.split('.')[-1]}={_format_value(v)}" for k, v in sorted(data["best_params"].items()))
         importances = data.get("importances") or {}
         importance = (
