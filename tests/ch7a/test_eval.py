@@ -147,11 +147,15 @@ def test_the_slot_figures_draw_each_slots_top_patches(tmp_path):
 
 
 @pytest.mark.parametrize(
-    ("modified", "verdict"),
-    [([1] * 40, "holds"), ([0] * 40, "reversed"), ([1] * 37 + [0] * 3, "unresolved")],
+    ("modified", "twin", "verdict"),
+    [
+        ([1] * 40, [1] * 40, "holds"),
+        ([0] * 40, [1] * 40, "reversed"),
+        ([1] * 37 + [0] * 3, [1] * 40, "unresolved"),
+        ([0] * 40, [0] * 40, "unresolved"),
+    ],
 )
-def test_the_non_inferiority_finding_judges_against_the_margin(tmp_path, modified, verdict):
-    twin = [1] * 40
+def test_the_non_inferiority_finding_judges_against_the_margin(tmp_path, modified, twin, verdict):
     paths = [
         _eval(tmp_path / f"ch7a/lift/{p}/seed{s}/eval.json", "lift", p, s, o)
         for s in (0, 1, 2)

@@ -632,7 +632,17 @@ def test_smoke_dag_end_to_end(e2e_run):
     assert {f["id"] for f in findings if f["chapter"] == "ch7b"} == {"6"}
     assert all(f["verdict"] == "not_run" for f in findings if f["chapter"] == "ch7b")
     assert {f["id"].split(".")[0] for f in findings if f["chapter"] == "ch7a"} == {"5"}
-    built = [f for f in findings if f["chapter"] != "ch7b" and f.get("note") != "no failures to classify"]
+    # chapter 7a's findings of tasks the smoke profile does not build are not_run, rightly
+    unbuilt_task = lambda f: f["chapter"] == "ch7a" and f["id"].split(".")[1] not in CH7A_TASKS  # noqa: E731
+    assert all(f["verdict"] == "not_run" for f in findings if unbuilt_task(f))
+    built = [
+        f
+        for f in findings
+        if f["chapter"] != "ch7b" and f.get("note") != "no failures to classify" and not unbuilt_task(f)
+    ]
+    assert {f["id"] for f in built if f["chapter"] == "ch7a"} == {
+        f"5.{t}.{p}" for t in CH7A_TASKS for p in ("bet", "dp")
+    }
     assert built and all(f["verdict"] != "not_run" for f in built)
     report = (results / "report.md").read_text()
     assert report.index("## Findings") < report.index("## Chapter 4")

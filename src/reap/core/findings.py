@@ -159,7 +159,8 @@ def _paired(finding, first: str, second: str, thesis: tuple[float, float], outco
     return {
         **_base(finding),
         "compared": [first, second],
-        "verdict": _verdict(ci_low + margin, ci_high + margin),
+        # non-inferiority between two policies that never succeed says nothing: unresolved
+        "verdict": "unresolved" if margin and not (a.any() or b.any()) else _verdict(ci_low + margin, ci_high + margin),
         "effect": effect,
         "thesis_effect": thesis_effect,
         "ci_low": ci_low,
