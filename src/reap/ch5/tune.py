@@ -23,7 +23,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from reap.core.tune.space import apply_params, spell_out
+from reap.core.tune.space import apply_params, model_or_train_key, spell_out
 from reap.core.tune.stage import run_variant_study, training_objective
 
 log = logging.getLogger(__name__)
@@ -31,13 +31,7 @@ DIRECTIONS = {"val_loss": "minimize", "val_action_mse": "minimize", "rollout": "
 DEFAULT_OBJECTIVE = "val_action_mse"
 
 
-def spec_key(key: str) -> str:
-    """The full dotted spec key a search-space key stands for (see the module docstring)."""
-    if "." not in key:
-        return f"train.{key}"
-    if key.split(".", 1)[0] in ("train", "model"):
-        return key
-    return f"model.{key}"
+spec_key = model_or_train_key  # the full dotted spec key a search-space key stands for
 
 
 def full_space(space: dict) -> dict:

@@ -13,17 +13,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from reap.core.tune.space import apply_params, spell_out
+from reap.core.tune.space import apply_params, model_or_train_key, spell_out
 from reap.core.tune.stage import run_variant_study, training_objective
 
 DIRECTIONS = {"val_action_mse": "minimize", "val_loss": "minimize"}
 
 
-def spec_key(key: str) -> str:
-    """The full dotted spec key a search-space key stands for (see the module docstring)."""
-    if "." not in key:
-        return f"train.{key}"
-    return key if key.split(".", 1)[0] in ("train", "model") else f"model.{key}"
+spec_key = model_or_train_key  # the full dotted spec key a search-space key stands for
 
 
 def apply_ch7a_params(spec: dict, params: dict) -> dict:

@@ -20,6 +20,14 @@ def _full_key(key: str) -> str:
     return key if "." in key else f"train.{key}"
 
 
+def model_or_train_key(key: str) -> str:
+    """A search-space key of a spec {"model": ..., "train": ...} spelled out: ``lr`` is
+    ``train.lr``, ``head.n_bins`` is ``model.head.n_bins``, ``train.``/``model.`` keys stay."""
+    if "." not in key:
+        return f"train.{key}"
+    return key if key.split(".", 1)[0] in ("train", "model") else f"model.{key}"
+
+
 def spell_out(space: dict, full_key=_full_key) -> dict:
     """The space with every key as ``full_key`` spells it (the study's parameter names);
     two keys that name the same spec entry are an error."""
