@@ -111,8 +111,8 @@ def test_twist_then_pull_outroots_under_full_randomisation():
 def test_observations_have_the_thesis_shapes():
     env = MushroomPickEnv(EnvConfig())
     obs, _ = env.reset(options={"rng": episode_rng(0, 0)})
-    assert obs["gray"].shape == (61, 89) and obs["gray"].dtype == np.uint8
-    assert obs["depth"].shape == (61, 89) and obs["depth"].dtype == np.uint8
+    assert obs["gray"].shape == (61, 89, 1) and obs["gray"].dtype == np.uint8
+    assert obs["depth"].shape == (61, 89, 1) and obs["depth"].dtype == np.uint8
     assert env.action_space.shape == (8,)
     assert obs["gray"].std() > 5  # a real picture, not a blank
     env.close()

@@ -125,7 +125,7 @@ def test_action_stats_leaves_constant_dims_unscaled():
 
 
 def _images(n, seed=0):
-    return np.random.default_rng(seed).integers(0, 256, size=(n, 61, 89), dtype=np.uint8)
+    return np.random.default_rng(seed).integers(0, 256, size=(n, 61, 89, 1), dtype=np.uint8)
 
 
 def test_policy_act_shape_dtype_and_denormalisation():
@@ -137,13 +137,13 @@ def test_policy_act_shape_dtype_and_denormalisation():
     a = p.act(img)
     assert a.shape == (8,) and a.dtype == np.float32
     with torch.no_grad():
-        raw = m(torch.from_numpy(img).float().div(255).view(1, 1, 61, 89))[0].numpy()
+        raw = m(torch.from_numpy(img[:, :, 0]).float().div(255).view(1, 1, 61, 89))[0].numpy()
     np.testing.assert_allclose(a, raw * std + mean, rtol=1e-6, atol=1e-6)
     assert p.obs_key == "depth"
     with pytest.raises(ValueError):
-        p.act(np.zeros((89, 61), np.uint8))
+        p.act(np.zeros((61, 89), np.uint8))  # no channel axis
     with pytest.raises(TypeError):
-        p.act(np.zeros((61, 89), np.float32))
+        p.act(np.zeros((61, 89, 1), np.float32))
 
 
 def test_checkpoint_round_trip_gives_identical_actions(tmp_path):

@@ -46,7 +46,7 @@ def _write_shard(path, n_episodes, steps, kind, seed):
             g.attrs["success"] = kind == "expert"
             g.attrs["episode_seed"] = json.dumps(int(seed * 1000 + i))  # JSON, as write_shard stores it
             obs = g.create_group("obs")
-            obs["gray"], obs["depth"] = gray, depth
+            obs["gray"], obs["depth"] = gray[..., None], depth[..., None]  # (T, H, W, C)
             obs["ee_pos"] = np.zeros((steps, 3), np.float32)
             obs["ee_yaw"] = np.zeros(steps, np.float32)
             obs["finger_force"] = np.zeros(steps, np.float32)
@@ -165,7 +165,7 @@ def test_outputs_and_schedule(run_a):
 
     policy = load_policy(out["model_path"])
     assert policy.obs_key == "gray"
-    a = policy.act(np.zeros((61, 89), np.uint8))
+    a = policy.act(np.zeros((61, 89, 1), np.uint8))
     assert a.shape == (8,) and a.dtype == np.float32
     ckpt = load_checkpoint(out["model_path"])
     assert ckpt["meta"]["spec"] == resolve_spec(SPEC)

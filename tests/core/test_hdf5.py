@@ -13,8 +13,8 @@ from reap.core.hdf5 import DatasetError, check_shard, load_images_actions, read_
 def _episode(steps: int, value: int) -> dict:
     return {
         "obs": {
-            "gray": np.full((steps, 61, 89), value, np.uint8),
-            "depth": np.full((steps, 61, 89), 255 - value, np.uint8),
+            "gray": np.full((steps, 61, 89, 1), value, np.uint8),
+            "depth": np.full((steps, 61, 89, 1), 255 - value, np.uint8),
             "ee_pos": np.zeros((steps, 3), np.float32),
         },
         "actions": np.full((steps, 8), value / 100, np.float32),
@@ -31,7 +31,7 @@ def test_round_trip_keeps_the_robomimic_layout(tmp_path):
     with h5py.File(path) as handle:
         assert handle["data"].attrs["total"] == 8
         assert json.loads(handle["data"].attrs["env_args"])["env_name"] == "MushroomPick"
-        assert handle["data/demo_1/obs/gray"].shape == (3, 61, 89)
+        assert handle["data/demo_1/obs/gray"].shape == (3, 61, 89, 1)  # (T, H, W, C), as robomimic
         assert handle["data/demo_0/actions"].shape == (5, 8)
         assert set(handle["data/demo_0"]) == {"obs", "actions", "rewards", "dones"}
     loaded = load_images_actions([str(path)], "gray")
@@ -99,9 +99,19 @@ def test_an_inconsistent_file_is_named(tmp_path):
     write_shard(path, [_episode(4, 1)], {}, "expert")
     with h5py.File(path, "a") as handle:
         del handle["data/demo_0/obs/depth"]
-        handle["data/demo_0/obs/depth"] = np.zeros((2, 61, 89), np.uint8)
+        handle["data/demo_0/obs/depth"] = np.zeros((2, 61, 89, 1), np.uint8)
     with pytest.raises(DatasetError, match="short.hdf5.*obs/depth has 2 rows"):
         check_shard(path)
+
+
+def test_images_without_a_channel_axis_are_refused_naming_the_file(tmp_path):
+    path = tmp_path / "old.hdf5"
+    write_shard(path, [_episode(4, 1)], {}, "expert")
+    with h5py.File(path, "a") as handle:
+        del handle["data/demo_0/obs/gray"]
+        handle["data/demo_0/obs/gray"] = np.zeros((4, 61, 89), np.uint8)  # the layout before (T, H, W, C)
+    with pytest.raises(DatasetError, match=r"old.hdf5.*obs/gray has shape \(4, 61, 89\), expected \(T, H, W, C\)"):
+        load_images_actions([str(path)], "gray")
 
 
 def test_missing_file_is_named(tmp_path):
@@ -132,7 +142,7 @@ def test_a_corrupt_compressed_chunk_names_the_file(tmp_path):
     path = tmp_path / "shard.hdf5"
     rng = np.random.default_rng(0)
     episode = _episode(6, 10)
-    episode["obs"]["gray"] = rng.integers(0, 256, (6, 61, 89), dtype=np.uint8)  # incompressible: a long chunk
+    episode["obs"]["gray"] = rng.integers(0, 256, (6, 61, 89, 1), dtype=np.uint8)  # incompressible: a long chunk
     write_shard(path, [episode], {"env_name": "MushroomPick"}, "expert")
     with h5py.File(path) as handle:
         chunk = handle["data/demo_0/obs/gray"].id.get_chunk_info(0)

@@ -97,7 +97,7 @@ def model_figures(seconds: float, threads: int) -> dict:
     rng = np.random.default_rng(0)
     for obs_key in ("gray", "depth"):
         policy = Policy(VAEBC(ModelConfig()), obs_key, np.zeros(8), np.ones(8))
-        image = rng.integers(0, 256, size=(IMAGE_HEIGHT, IMAGE_WIDTH), dtype=np.uint8)
+        image = rng.integers(0, 256, size=(IMAGE_HEIGHT, IMAGE_WIDTH, 1), dtype=np.uint8)  # (H, W, C)
         timing = latency_ms(lambda policy=policy, image=image: policy.act(image), seconds)
         figures[f"ch4_inference_ms_batch1_{obs_key}_median"] = timing["median"]
         figures[f"ch4_inference_ms_batch1_{obs_key}_p95"] = timing["p95"]

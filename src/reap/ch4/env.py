@@ -231,8 +231,8 @@ class MushroomPickEnv(gym.Env):
         self.render_images = render_images
         self.observation_space = gym.spaces.Dict(
             {
-                "gray": gym.spaces.Box(0, 255, (IMAGE_HEIGHT, IMAGE_WIDTH), np.uint8),
-                "depth": gym.spaces.Box(0, 255, (IMAGE_HEIGHT, IMAGE_WIDTH), np.uint8),
+                "gray": gym.spaces.Box(0, 255, (IMAGE_HEIGHT, IMAGE_WIDTH, 1), np.uint8),
+                "depth": gym.spaces.Box(0, 255, (IMAGE_HEIGHT, IMAGE_WIDTH, 1), np.uint8),
                 "proprio": gym.spaces.Box(-np.inf, np.inf, (5,), np.float32),
             }
         )
@@ -379,9 +379,10 @@ class MushroomPickEnv(gym.Env):
         return c.computeViewMatrix(eye.tolist(), (eye + look).tolist(), up.tolist())
 
     def _render(self) -> tuple[np.ndarray, np.ndarray]:
+        """Grayscale and noisy depth, uint8 (H, W, 1): channel last, as robomimic stores images."""
         cam = self.layout.camera
         if not self.render_images:
-            blank = np.zeros((IMAGE_HEIGHT, IMAGE_WIDTH), np.uint8)
+            blank = np.zeros((IMAGE_HEIGHT, IMAGE_WIDTH, 1), np.uint8)
             return blank, blank
         _, _, rgb, zbuf, _ = self._client.getCameraImage(
             IMAGE_WIDTH,
@@ -396,7 +397,7 @@ class MushroomPickEnv(gym.Env):
         zbuf = np.asarray(zbuf, np.float32).reshape(IMAGE_HEIGHT, IMAGE_WIDTH)
         depth_m = cam.far * cam.near / (cam.far - (cam.far - cam.near) * zbuf)
         depth = noisy_depth(depth_m, cam.depth_range, self._rng, self.config.depth_noise_std, self.config.depth_dropout)
-        return gray, (depth * 255.0 + 0.5).astype(np.uint8)
+        return gray[:, :, None], (depth * 255.0 + 0.5).astype(np.uint8)[:, :, None]
 
     def _observation(self) -> dict:
         gray, depth = self._render()

@@ -26,6 +26,8 @@ import numpy as np
 from reap.core.io import atomic_write
 
 REQUIRED_OBS = ("gray", "depth")
+# Camera observations of every chapter: uint8 (T, H, W, C), channel last, as robomimic stores them.
+IMAGE_OBS = ("gray", "depth", "rgb")
 
 
 class DatasetError(RuntimeError):
@@ -139,6 +141,12 @@ def check_shard(
                         raise DatasetError(path, f"{name} has no obs/{key}")
                     if len(demo[f"obs/{key}"]) != n:
                         raise DatasetError(path, f"{name}: obs/{key} has {len(demo[f'obs/{key}'])} rows, actions {n}")
+                    if key in IMAGE_OBS and demo[f"obs/{key}"].ndim != 4:
+                        raise DatasetError(
+                            path,
+                            f"{name}: obs/{key} has shape {demo[f'obs/{key}'].shape}, expected (T, H, W, C) "
+                            "(a shard written before images had a channel axis: regenerate it)",
+                        )
                 for key in required_datasets:
                     if key not in demo:
                         raise DatasetError(path, f"{name} has no {key}")
@@ -209,7 +217,8 @@ def count_demos(path: str | os.PathLike) -> int:
 
 
 def load_images_actions(paths: list[str], obs_key: str, filter_key: str | None = None) -> dict:
-    """Stack every step of every shard: images (N,1,H,W) float32 in [0,1], actions, episode ids.
+    """Stack every step of every shard: images (N,C,H,W) float32 in [0,1] (the networks' layout;
+    the shards hold (T,H,W,C)), actions, episode ids.
 
     With ``filter_key`` only the demos under ``mask/<filter_key>`` are read; ``excluded``
     counts the others.
@@ -229,7 +238,7 @@ def load_images_actions(paths: list[str], obs_key: str, filter_key: str | None =
             episode_counter += 1
     if not images:
         raise DatasetError(", ".join(map(str, paths)) or "<no files>", "no episodes")
-    stacked = np.concatenate(images).astype(np.float32)[:, None] / 255.0
+    stacked = np.concatenate(images).transpose(0, 3, 1, 2).astype(np.float32) / 255.0
     return {
         "images": stacked,
         "actions": np.concatenate(actions).astype(np.float32),

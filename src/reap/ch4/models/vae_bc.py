@@ -140,13 +140,15 @@ class Policy:
         return cls(model, ckpt["obs_key"], ckpt["action_mean"], ckpt["action_std"])
 
     def _to_tensor(self, image: np.ndarray) -> torch.Tensor:
+        """A uint8 (H, W, C) observation, as the environment gives it, to the network's (1, C, H, W)."""
         image = np.asarray(image)
-        if image.shape != self._shape[1:]:
-            raise ValueError(f"expected an image of shape {self._shape[1:]}, got {image.shape}")
+        channels, height, width = self._shape
+        if image.shape != (height, width, channels):
+            raise ValueError(f"expected an image of shape {(height, width, channels)} (H, W, C), got {image.shape}")
         if image.dtype != np.uint8:
             raise TypeError(f"expected a uint8 image (0..255), got {image.dtype}")
         x = torch.from_numpy(np.ascontiguousarray(image)).to(torch.float32).div_(255.0)
-        return x.view(1, *self._shape)
+        return x.permute(2, 0, 1).unsqueeze(0)
 
     def act(self, image: np.ndarray) -> np.ndarray:
         """One observation -> de-normalised action of shape (action_dim,), float32."""
