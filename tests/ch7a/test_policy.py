@@ -67,12 +67,13 @@ def test_every_configured_pipeline_builds_at_the_default_image_size():
     import yaml
 
     from conftest import PROFILES
+    from reap.ch7a.config import pipeline_model
 
     config = yaml.safe_load(PROFILES["default"].read_text())
     size = config["ch7a"]["data"]["image_size"]
     images = {cam: torch.zeros(1, 2, 3, size, size) for cam in CAMERA_KEYS}
-    for name, spec in config["ch7a"]["pipelines"].items():
-        policy = Ch7aPolicy(spec, image_size=size).eval()
+    for name, entry in config["ch7a"]["pipelines"].items():
+        policy = Ch7aPolicy(pipeline_model(entry), image_size=size).eval()
         policy.seed_mesh(0)
         with torch.no_grad():
             emb = policy.embed(images, torch.zeros(1, 2, 9))

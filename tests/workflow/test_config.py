@@ -10,6 +10,7 @@ import yaml
 from reap.ch4.config import ch4_datasets, ch4_shard_episodes, ch4_shard_seed, ch4_variant_spec
 from reap.ch5.config import ch5_tune_spec, ch5_tuned_variants, ch5_variant_spec
 from reap.ch6.config import ch6_approach_spec, ch6_shard_spirals
+from reap.ch7a.config import ch7a_pipeline_spec
 from reap.chapters import load_and_validate
 from reap.core.config import ConfigError, split_evenly
 
@@ -289,6 +290,17 @@ def test_ch7a_keys_are_checked_by_name():
     config["ch7a"]["pipelines"]["DP"]["head"]["pred_horizonn"] = 16
     errors = errors_of(config)
     assert any(e.startswith("ch7a.pipelines.DP.head.pred_horizonn: not a parameter of diffusion") for e in errors)
+
+
+def test_a_ch7a_pipeline_trains_with_its_own_overrides_of_the_shared_settings():
+    config = load("smoke")
+    config["ch7a"]["pipelines"]["DP"]["train"] = {"epochs": 9, "lr": 3.0e-3}
+    dp, bet = ch7a_pipeline_spec(config, "DP"), ch7a_pipeline_spec(config, "BeT")
+    assert (dp["train"]["epochs"], dp["train"]["lr"]) == (9, 3.0e-3)
+    assert dp["train"]["batch_size"] == bet["train"]["batch_size"] == config["ch7a"]["train"]["batch_size"]
+    assert bet["train"] == config["ch7a"]["train"] and set(dp["model"]) == {"encoder", "head"}
+    config["ch7a"]["pipelines"]["DP"]["train"] = {"epoch": 9}
+    assert "ch7a.pipelines.DP.train.epoch: unknown key" in errors_of(config)
 
 
 def test_ch7a_figure_keys_are_checked_against_the_pipelines_and_tasks():

@@ -103,6 +103,19 @@ $defs:
         properties:
           type: {type: string}
 
+  ch7a_train:
+    type: object
+    additionalProperties: false
+    properties:
+      epochs: {$ref: "#/$defs/posint"}
+      batch_size: {$ref: "#/$defs/posint"}
+      lr: {type: number, exclusiveMinimum: 0}
+      weight_decay: {type: number, minimum: 0}
+      grad_clip: {type: number, exclusiveMinimum: 0}
+      threads: {$ref: "#/$defs/posint"}
+      val_action_windows:
+        description: Validation windows whose executed actions val_action_mse scores (the tuning objective).
+        $ref: "#/$defs/posint"
   ch5_train:
     type: object
     additionalProperties: false
@@ -645,20 +658,10 @@ properties:
             description: Highest-scoring patches drawn per slot (thesis - 3).
             $ref: "#/$defs/posint"
       train:
-        description: Behavioural cloning of every pipeline (AdamW, cosine schedule).
-        type: object
-        additionalProperties: false
-        required: [epochs, batch_size, lr, weight_decay, grad_clip, threads, val_action_windows]
-        properties:
-          epochs: {$ref: "#/$defs/posint"}
-          batch_size: {$ref: "#/$defs/posint"}
-          lr: {type: number, exclusiveMinimum: 0}
-          weight_decay: {type: number, minimum: 0}
-          grad_clip: {type: number, exclusiveMinimum: 0}
-          threads: {$ref: "#/$defs/posint"}
-          val_action_windows:
-            description: Validation windows whose executed actions val_action_mse scores (the tuning objective).
-            $ref: "#/$defs/posint"
+        description: Behavioural cloning of every pipeline (AdamW, cosine schedule); a pipeline's own `train` overrides it.
+        allOf:
+          - $ref: "#/$defs/ch7a_train"
+          - required: [epochs, batch_size, lr, weight_decay, grad_clip, threads, val_action_windows]
       pipelines:
         description: >
           The rows of Table 7.1, each an encoder (resnet18 with batch or group norm, or repl)
@@ -671,6 +674,9 @@ properties:
           additionalProperties: false
           required: [encoder, head]
           properties:
+            train:
+              description: This pipeline's training settings over ch7a.train (e.g. its own epochs or lr).
+              $ref: "#/$defs/ch7a_train"
             encoder:
               type: object
               required: [type]

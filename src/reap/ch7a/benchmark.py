@@ -67,6 +67,7 @@ def pipeline_figures(seconds: float, threads: int, config_path: Path = DEFAULT_C
     import yaml
 
     from reap.ch7a.models.policy import CAMERA_KEYS, Ch7aPolicy
+    from reap.ch7a.config import pipeline_model
     from reap.core.benchmark import latency_ms
     from reap.core.nn.heads import set_inference_steps
 
@@ -74,8 +75,8 @@ def pipeline_figures(seconds: float, threads: int, config_path: Path = DEFAULT_C
     size, batch = int(config["data"]["image_size"]), int(config["train"]["batch_size"])
     rng = np.random.default_rng(0)
     figures = {}
-    for name, spec in config["pipelines"].items():
-        policy = Ch7aPolicy(spec, size, seed=0)
+    for name, entry in config["pipelines"].items():
+        policy = Ch7aPolicy(pipeline_model(entry), size, seed=0)
         policy.fit_statistics(rng.uniform(-1, 1, (256, 7)), rng.normal(size=(256, 9)))
         data = _synthetic_batch(policy, batch, size, rng)
         optimizer = torch.optim.AdamW(policy.parameters(), lr=1e-4)

@@ -6,6 +6,7 @@ import copy
 from collections.abc import Mapping
 
 from reap.ch7a.tasks import SEQUENCE_FIGURE, TASKS
+from reap.core.mappings import deep_merge
 from reap.ch7a.tasks import task as task_of
 
 
@@ -17,10 +18,17 @@ def ch7a_pipelines(config: Mapping) -> list[str]:
     return list(config["ch7a"]["pipelines"])
 
 
+def pipeline_model(entry: Mapping) -> dict:
+    """A ``ch7a.pipelines`` entry's networks (encoder and head), without its training overrides."""
+    return {part: copy.deepcopy(entry[part]) for part in ("encoder", "head")}
+
+
 def ch7a_pipeline_spec(config: Mapping, pipeline: str) -> dict:
-    """The JSON spec ``reap ch7a-train`` receives: the pipeline's networks and the shared training settings."""
+    """The JSON spec ``reap ch7a-train`` receives: the pipeline's networks, and the shared
+    training settings with the pipeline's own ``train`` entries over them."""
     ch7a = config["ch7a"]
-    return {"model": copy.deepcopy(ch7a["pipelines"][pipeline]), "train": dict(ch7a["train"])}
+    entry = ch7a["pipelines"][pipeline]
+    return {"model": pipeline_model(entry), "train": deep_merge(ch7a["train"], entry.get("train", {}))}
 
 
 def ch7a_tune_spec(config: Mapping, pipeline: str) -> dict:
