@@ -224,9 +224,12 @@ ch7a:
     image_size: 32        # agentview and eye-in-hand, square (thesis: 84)
     valid_fraction: 0.1   # robomimic's mask/valid
   train:                  # every pipeline (thesis: robomimic's BeT / diffusion_policy recipes)
-    epochs: 6
+    epochs: 6             # BeT and ModifiedBeT; the DP pipelines set their own (below)
     batch_size: 32
-    lr: 1.0e-4
+    # 1e-3, not the recipes' 1e-4: this profile takes ~200 optimiser steps, not the recipes'
+    # tens of thousands.  Measured on Lift (seed 0, 6 epochs): DP's noise loss 0.50 -> 0.16 and
+    # its executed-action error 2.09 -> 1.05; BeT's 0.25 -> 0.26 and 4 of 5 rollouts either way.
+    lr: 1.0e-3
     weight_decay: 1.0e-6
     grad_clip: 1.0
     threads: 1
@@ -246,5 +249,7 @@ ch7a:
   pipelines:              # the rows of Table 7.1: encoder x head (reap.ch7a.models.policy)
     BeT: {encoder: {type: resnet18, norm: batch}, head: {type: bet, window: 2}}
     ModifiedBeT: {encoder: {type: repl, layers: 4, slots: 4}, head: {type: bet, window: 2}}
-    DP: {encoder: {type: resnet18, norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
-    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 4, resnet_norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
+    # The DP pipelines train twice as long: at 6 epochs neither ever lifted the cube (0 of 5);
+    # at 12, ModifiedDP seed 0 lifted it 2 of 5 times (DP still 0 of 5).
+    DP: {encoder: {type: resnet18, norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}, train: {epochs: 12}}
+    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 4, resnet_norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}, train: {epochs: 12}}
