@@ -470,6 +470,16 @@ class XArmPickEnv(gym.Env):
         proj = c.computeProjectionMatrixFOV(cam.fov_deg, IMAGE_WIDTH / IMAGE_HEIGHT, cam.near, cam.far)
         return view, proj
 
+    def project(self, point) -> np.ndarray:
+        """The eye-in-hand image position (u across, v down, in pixels) of a world point:
+        the ground truth that a tracked pixel is compared with."""
+        view, proj = self._camera()
+        # pybullet's matrices are column-major 4x4 lists.
+        world_to_clip = np.asarray(proj).reshape(4, 4).T @ np.asarray(view).reshape(4, 4).T
+        clip = world_to_clip @ np.append(np.asarray(point, np.float64), 1.0)
+        ndc = clip[:2] / clip[3]
+        return np.array([(ndc[0] + 1.0) / 2.0 * IMAGE_WIDTH, (1.0 - ndc[1]) / 2.0 * IMAGE_HEIGHT])
+
     def render_rgb(self) -> np.ndarray:
         """The eye-in-hand RGB image (tiny renderer, no shadows)."""
         if not self.render_images:
