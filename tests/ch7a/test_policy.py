@@ -66,8 +66,9 @@ def test_training_writes_a_checkpoint_that_reloads_and_repeats_with_its_seed(obs
 def test_every_configured_pipeline_builds_at_the_default_image_size():
     import yaml
 
-    from conftest import PROFILES
     from reap.ch7a.config import pipeline_model
+
+    from conftest import PROFILES
 
     config = yaml.safe_load(PROFILES["default"].read_text())
     size = config["ch7a"]["data"]["image_size"]

@@ -66,8 +66,8 @@ def pipeline_figures(seconds: float, threads: int, config_path: Path = DEFAULT_C
     import torch
     import yaml
 
-    from reap.ch7a.models.policy import CAMERA_KEYS, Ch7aPolicy
     from reap.ch7a.config import pipeline_model
+    from reap.ch7a.models.policy import CAMERA_KEYS, Ch7aPolicy
     from reap.core.benchmark import latency_ms
     from reap.core.nn.heads import set_inference_steps
 

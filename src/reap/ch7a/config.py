@@ -6,8 +6,8 @@ import copy
 from collections.abc import Mapping
 
 from reap.ch7a.tasks import SEQUENCE_FIGURE, TASKS
-from reap.core.mappings import deep_merge
 from reap.ch7a.tasks import task as task_of
+from reap.core.mappings import deep_merge
 
 
 def ch7a_tasks(config: Mapping) -> list[str]:
