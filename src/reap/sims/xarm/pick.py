@@ -35,8 +35,6 @@ The light (direction and strength) also changes between episodes, because the th
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -47,17 +45,8 @@ from pybullet_utils import bullet_client
 from reap.sims.pose import quat_yaw
 from reap.sims.soil import soil_texture_path
 from reap.sims.xarm import robot
-from reap.sims.xarm.mockups import (
-    BOND_BEND_X,
-    BOND_BEND_Y,
-    BOND_PULL,
-    BOND_TWIST,
-    MOCKUP_LINK,
-    MOCKUPS,
-    AdhesiveBond,
-    MockupGeometry,
-    mockup_urdf,
-)
+from reap.sims.xarm.bonded import BondedMockup
+from reap.sims.xarm.mockups import MOCKUPS, AdhesiveBond, MockupGeometry
 
 IMAGE_HEIGHT, IMAGE_WIDTH = 56, 84
 ACTION_DIM = 5
@@ -175,9 +164,22 @@ class XArmPickConfig:
             raise ValueError(f"control_hz must be in (0, sim_hz], got {self.control_hz}")
 
 
+@dataclass(frozen=True)
+class PlacedMockup:
+    """A mock-up standing beside the target (chapter 7b's scenes): which one, where, turned how."""
+
+    mockup_id: int
+    xy: tuple[float, float]
+    yaw: float
+
+
 @dataclass
 class TrialLayout:
-    """Everything drawn at reset: a pure function of the mock-up and the episode's generator."""
+    """Everything drawn at reset: a pure function of the mock-up and the episode's generator.
+
+    The target mock-up stands at ``target_xy`` (the config's ``mockup_xy`` when None, as
+    in chapter 5); ``neighbours`` stand beside it, each on its own root.
+    """
 
     mockup_id: int
     mockup_yaw: float
@@ -187,6 +189,8 @@ class TrialLayout:
     light_colour: tuple[float, float, float]
     ambient: float
     diffuse: float
+    target_xy: tuple[float, float] | None = None
+    neighbours: tuple[PlacedMockup, ...] = ()
 
 
 def sample_layout(config: XArmPickConfig, mockup_id: int, rng: np.random.Generator) -> TrialLayout:
@@ -203,7 +207,9 @@ class XArmPickEnv(gym.Env):
     """Gymnasium environment of the chapter-5 analogue (one mock-up, xArm6, eye-in-hand RGB).
 
     reset(options={"rng": generator, "mockup_id": 1..5, "control_hz": f}) picks the
-    episode; `mockup_id` defaults to 1 and `control_hz` to the config's.
+    episode; `mockup_id` defaults to 1 and `control_hz` to the config's.  A scene with
+    several mock-ups is given whole instead, as ``options={"layout": TrialLayout(...)}``
+    (chapter 7b); the target is the layout's ``mockup_id``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 3}
@@ -251,10 +257,15 @@ class XArmPickEnv(gym.Env):
         )
         c.changeVisualShape(self.table, -1, textureUniqueId=c.loadTexture(self._texture_path))
         self.geometry = self.mockups[layout.mockup_id]
-        self.mockup = self._load_mockup(rooted=True)
-        self.rooted = True
-        self.max_twist = 0.0
-        self.break_time: float | None = None
+        target_xy = layout.target_xy if layout.target_xy is not None else cfg.mockup_xy
+        # The target first: chapter 5's scene is this one body alone.
+        self.placed = [BondedMockup(c, self.table, self.geometry, cfg.bond, target_xy, layout.mockup_yaw)]
+        for other in layout.neighbours:
+            if other.mockup_id not in self.mockups:
+                raise ValueError(f"unknown neighbour mock-up {other.mockup_id}; have {sorted(self.mockups)}")
+            self.placed.append(
+                BondedMockup(c, self.table, self.mockups[other.mockup_id], cfg.bond, other.xy, other.yaw)
+            )
         self.robot = c.loadURDF(robot.robot_urdf_path(), useFixedBase=True)
         names = robot.joint_indices(c, self.robot)
         self.arm_joints = [names[n] for n in robot.ARM_JOINT_NAMES]
@@ -279,32 +290,6 @@ class XArmPickEnv(gym.Env):
         self.target_yaw = float(layout.start_yaw)
         self._place_arm(self.target_pos, self.target_yaw)
         self.closed = False
-
-    def _load_mockup(self, rooted: bool, pose=None) -> int:
-        """Load the mock-up; rooted ones stand on their bond at the layout's yaw."""
-        c, cfg = self._client, self.config
-        fd, path = tempfile.mkstemp(suffix=".urdf")
-        try:
-            with os.fdopen(fd, "w") as handle:
-                handle.write(mockup_urdf(self.geometry, rooted=rooted))
-            if rooted:
-                body = c.loadURDF(
-                    path,
-                    basePosition=[*cfg.mockup_xy, 0.0],
-                    baseOrientation=pb.getQuaternionFromEuler([0, 0, self.layout.mockup_yaw]),
-                    useFixedBase=True,
-                    flags=pb.URDF_USE_INERTIA_FROM_FILE,
-                )
-            else:
-                body = c.loadURDF(
-                    path, basePosition=list(pose[0]), baseOrientation=list(pose[1]), flags=pb.URDF_USE_INERTIA_FROM_FILE
-                )
-        finally:
-            os.unlink(path)
-        if rooted:
-            for link in range(-1, c.getNumJoints(body)):
-                c.setCollisionFilterPair(body, self.table, link, -1, 0)
-        return body
 
     def _place_arm(self, pos: np.ndarray, yaw: float) -> None:
         """Put the arm at the IK solution of a TCP pose, at rest (used at reset)."""
@@ -335,45 +320,31 @@ class XArmPickEnv(gym.Env):
         return q
 
     # ------------------------------------------------------------------ physics
-    def _update_bond(self) -> None:
-        """Rigid-plastic putty: bounded resistance on each joint, damage from twist."""
-        c, bond = self._client, self.config.bond
-        twist = c.getJointState(self.mockup, BOND_TWIST)[0]
-        stretch = c.getJointState(self.mockup, BOND_PULL)[0]
-        self.max_twist = max(self.max_twist, abs(twist))
-        damage = bond.damage(self.max_twist)
-        if damage >= 1.0 or stretch >= bond.pull_break_stretch:
-            self._break_bond()
-            return
-        for joint, limit in (
-            (BOND_TWIST, bond.twist_yield_torque),
-            (BOND_BEND_X, bond.bend_yield_torque),
-            (BOND_BEND_Y, bond.bend_yield_torque),
-        ):
-            c.setJointMotorControl2(self.mockup, joint, pb.VELOCITY_CONTROL, targetVelocity=0.0, force=limit)
-        c.setJointMotorControl2(
-            self.mockup,
-            BOND_PULL,
-            pb.POSITION_CONTROL,
-            targetPosition=0.0,
-            targetVelocity=0.0,
-            positionGain=1.0,
-            velocityGain=1.0,
-            force=bond.pull_hold(damage),
-        )
+    # The target's bond, as chapter 5 reads it.
+    @property
+    def target(self) -> BondedMockup:
+        return self.placed[0]
 
-    def _break_bond(self) -> None:
-        """Replace the rooted mock-up by a free body with the same pose and velocity."""
-        c = self._client
-        state = c.getLinkState(self.mockup, MOCKUP_LINK, computeLinkVelocity=1)
-        com_pos, com_orn, lin, ang = state[0], state[1], state[6], state[7]
-        link_pose = (state[4], state[5])
-        c.removeBody(self.mockup)
-        self.mockup = self._load_mockup(rooted=False, pose=link_pose)
-        c.resetBasePositionAndOrientation(self.mockup, com_pos, com_orn)  # base = centre-of-mass frame
-        c.resetBaseVelocity(self.mockup, lin, ang)
-        self.rooted = False
-        self.break_time = self.elapsed
+    @property
+    def mockup(self) -> int:
+        return self.target.body
+
+    @property
+    def rooted(self) -> bool:
+        return self.target.rooted
+
+    @property
+    def max_twist(self) -> float:
+        return self.target.max_twist
+
+    @property
+    def break_time(self) -> float | None:
+        return self.target.break_time
+
+    def _update_bonds(self) -> None:
+        for placed in self.placed:
+            if placed.rooted:
+                placed.update_bond(self.elapsed)
 
     def _drive(self, action: np.ndarray, dt: float) -> None:
         """Advance the commanded TCP pose by one physics step and servo the arm and pads to it."""
@@ -425,38 +396,19 @@ class XArmPickEnv(gym.Env):
         return float(np.clip(sum(q) / (2 * robot.FINGER_TRAVEL), 0.0, 1.0))
 
     def grip_force(self) -> float:
-        """Mean normal force (N) of the two pads on the mock-up."""
-        totals = []
-        for joint in self.pad_joints:
-            totals.append(sum(p[9] for p in self._client.getContactPoints(self.robot, self.mockup, linkIndexA=joint)))
-        return 0.5 * sum(totals)
+        """Mean normal force (N) of the two pads on the target mock-up."""
+        return 0.5 * sum(sum(p[9] for p in pad) for pad in self.target.pad_contacts(self.robot, self.pad_joints))
 
-    def held(self) -> bool:
-        """Both pads touch the mock-up."""
-        return all(self._client.getContactPoints(self.robot, self.mockup, linkIndexA=j) for j in self.pad_joints)
-
-    def _mockup_frame(self) -> tuple[np.ndarray, np.ndarray]:
-        """Centre of mass and rotation of the mock-up's principal frame (z along the stem)."""
-        if self.rooted:
-            pos, quat = self._client.getLinkState(self.mockup, MOCKUP_LINK, computeForwardKinematics=1)[0:2]
-        else:
-            pos, quat = self._client.getBasePositionAndOrientation(self.mockup)
-        return np.asarray(pos), np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
+    def held(self, index: int = 0) -> bool:
+        """Both pads touch mock-up ``index`` (0, the target)."""
+        return all(self.placed[index].pad_contacts(self.robot, self.pad_joints))
 
     def mockup_pose(self) -> dict:
-        """Cap centre, stem-base point and the yaw of the tilt direction, from the simulation."""
-        com, rot = self._mockup_frame()
-        axis = rot[:, 2]
-        g = self.geometry
-        cap = com + axis * (g.cap_centre_s - g.com_s)
-        base = com - axis * g.com_s
-        tilt_yaw = math.atan2(axis[1], axis[0]) if np.hypot(axis[0], axis[1]) > 1e-6 else self.layout.mockup_yaw
-        # The frame's x-axis is horizontal-ish; its yaw follows the twist.
-        body_yaw = math.atan2(rot[1, 0], rot[0, 0])
-        return {"cap_centre": cap, "base": base, "tilt_yaw": tilt_yaw, "body_yaw": body_yaw}
+        """The target's cap centre, stem-base point and the yaw of its tilt, from the simulation."""
+        return self.target.pose()
 
     def on_table(self) -> bool:
-        return bool(self._client.getContactPoints(self.mockup, self.table))
+        return self.target.on_table()
 
     def _camera(self) -> tuple[list, list]:
         cam, c = self.config.camera, self._client
@@ -523,7 +475,7 @@ class XArmPickEnv(gym.Env):
         """Privileged state: what the rule-based expert, the tests and the figures use."""
         pos, yaw = self.tcp_pose()
         pose = self.mockup_pose()
-        return {
+        state = {
             "time": self.elapsed,
             "ee_pos": pos,
             "ee_yaw": yaw,
@@ -542,6 +494,10 @@ class XArmPickEnv(gym.Env):
             "held": self.held(),
             "success": self.is_success(),
         }
+        if len(self.placed) > 1:  # chapter 7b: every mock-up's cap, and which one is up
+            state["caps"] = np.array([p.pose()["cap_centre"] for p in self.placed])
+            state["picked_mockup"] = self.picked_mockup()
+        return state
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -551,10 +507,11 @@ class XArmPickEnv(gym.Env):
         self.control_hz = float(options.get("control_hz", self.config.control_hz))
         if not 0 < self.control_hz <= self.config.sim_hz:
             raise ValueError(f"control_hz must be in (0, {self.config.sim_hz}], got {self.control_hz}")
-        mockup_id = int(options.get("mockup_id", 1))
+        layout = options.get("layout")
+        mockup_id = int(layout.mockup_id if layout is not None else options.get("mockup_id", 1))
         if mockup_id not in self.mockups:
             raise ValueError(f"unknown mock-up {mockup_id}; have {sorted(self.mockups)}")
-        self.layout = sample_layout(self.config, mockup_id, rng)
+        self.layout = layout if layout is not None else sample_layout(self.config, mockup_id, rng)
         self.elapsed = 0.0
         self.steps = 0
         self._build_scene(self.layout)
@@ -562,7 +519,7 @@ class XArmPickEnv(gym.Env):
         hold = np.zeros(ACTION_DIM)
         for _ in range(self.config.sim_hz // 10):
             self._drive(hold, 1.0 / self.config.sim_hz)
-            self._update_bond()
+            self._update_bonds()
             self._client.stepSimulation()
         return self._observation(), {"state": self.state()}
 
@@ -574,22 +531,32 @@ class XArmPickEnv(gym.Env):
         n = hold_physics_steps(self.steps, self.config.sim_hz, self.control_hz)
         for _ in range(n):
             self._drive(action, dt)
-            if self.rooted:
-                self._update_bond()
+            self._update_bonds()
             self._client.stepSimulation()
         self.steps += 1
         self.elapsed += n * dt
         success = self.is_success()
-        truncated = self.elapsed >= cfg.max_seconds - 1e-9 and not success
+        # With neighbours in the scene, picking one of them ends the trial too (a failure).
+        wrong = len(self.placed) > 1 and self.picked_mockup() not in (None, 0)
+        truncated = self.elapsed >= cfg.max_seconds - 1e-9 and not (success or wrong)
         obs = self._observation()
         info = {"state": self.state(), "success": success, "duration": n * dt}
-        return obs, float(success), success, truncated, info
+        return obs, float(success), success or wrong, truncated, info
 
     def is_success(self) -> bool:
         """TCP above `success_height`, the bond broken, both pads on the mock-up, off the table."""
-        if self.rooted:
+        return self.picked(0)
+
+    def picked(self, index: int) -> bool:
+        """Mock-up ``index`` (0, the target) pulled off its root and held up off the table."""
+        placed = self.placed[index]
+        if placed.rooted:
             return False
-        return self.tcp_pose()[0][2] > self.config.success_height and self.held() and not self.on_table()
+        return self.tcp_pose()[0][2] > self.config.success_height and self.held(index) and not placed.on_table()
+
+    def picked_mockup(self) -> int | None:
+        """The index of the mock-up held up off its root (0, the target), or None."""
+        return next((i for i in range(len(self.placed)) if self.picked(i)), None)
 
     def close(self) -> None:
         try:
