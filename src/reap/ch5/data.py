@@ -119,8 +119,15 @@ def subsample_offsets(stride: int, count: int | None) -> list[int]:
     return sorted({int(v) for v in np.linspace(0, stride - 1, int(count)).round()})
 
 
-def subsample(episode: dict, control_hz: float = CONTROL_HZ, offsets_per_demo: int | None = None) -> list[dict]:
-    """Split one recorded episode into its sub-sampled trajectories (offsets 0..k-1, or a spread subset)."""
+def subsample(
+    episode: dict,
+    control_hz: float = CONTROL_HZ,
+    offsets_per_demo: int | None = None,
+    obs_keys: tuple[str, ...] = OBS_KEYS,
+) -> list[dict]:
+    """Split one recorded episode into its sub-sampled trajectories (offsets 0..k-1, or a spread subset).
+
+    Each trajectory keeps the recorded ``obs_keys`` at its frames (chapter 7b adds its target pixels)."""
     k = subsample_stride(episode["record_hz"], control_hz)
     n = len(episode["actions"])
     durations = np.array([hold_physics_steps(i, episode["sim_hz"], episode["record_hz"]) for i in range(n)])
@@ -138,7 +145,7 @@ def subsample(episode: dict, control_hz: float = CONTROL_HZ, offsets_per_demo: i
                 for f in frames
             ]
         )
-        obs = {key: episode["obs"][key][frames] for key in OBS_KEYS if key in episode["obs"]}
+        obs = {key: episode["obs"][key][frames] for key in obs_keys if key in episode["obs"]}
         obs["mockup_id"] = np.full(steps, episode["mockup_id"], np.int32)
         rewards = np.zeros(steps, np.float32)
         rewards[-1] = float(episode["success"])
