@@ -122,7 +122,7 @@ def _pipeline_errors(name: str, entry: Mapping) -> list[str]:
         "encoder": {"resnet18": ResNet18Encoder, "repl": RePLModule},
         "head": {"bet": BeTHead, "diffusion": DiffusionHead},
     }
-    fixed = {"image_size", "in_dim", "action_dim", "seed", "self"}  # set by the pipeline, not the config
+    fixed = {"image_size", "in_channels", "in_dim", "action_dim", "seed", "self"}  # set by the pipeline, not the config
     errors = []
     for part, kinds in classes.items():
         spec = (entry or {}).get(part) or {}

@@ -107,7 +107,7 @@ class RePLModule(nn.Module):
 
     def __init__(
         self,
-        image_size: int = 84,
+        image_size: int | tuple[int, int] = 84,
         patch_size: int = 7,
         dim: int = 64,
         layers: int = 4,
@@ -116,14 +116,18 @@ class RePLModule(nn.Module):
         mesh_steps: int = 4,
         mesh_lr: float = 1.0,
         resnet_norm: str = "batch",
+        in_channels: int = 3,
     ):
         super().__init__()
-        if image_size < patch_size:
-            raise ValueError(f"RepL: image_size {image_size} is smaller than one {patch_size}-pixel patch")
+        height, width = (image_size, image_size) if isinstance(image_size, int) else tuple(image_size)
+        if min(height, width) < patch_size:
+            raise ValueError(f"RepL: image {height}x{width} is smaller than one {patch_size}-pixel patch")
         self.patch_size, self.dim, self.slots = int(patch_size), int(dim), int(slots)
         self.mesh_steps, self.mesh_lr = int(mesh_steps), float(mesh_lr)
-        self.condition = ResNet18Encoder(resnet_norm)
-        self.patches = nn.Sequential(nn.Conv2d(3, dim, patch_size, stride=patch_size), nn.GELU(), nn.BatchNorm2d(dim))
+        self.condition = ResNet18Encoder(resnet_norm, in_channels)
+        self.patches = nn.Sequential(
+            nn.Conv2d(int(in_channels), dim, patch_size, stride=patch_size), nn.GELU(), nn.BatchNorm2d(dim)
+        )
         self.mixer = nn.ModuleList(
             FiLMConvMixerLayer(dim, self.condition.out_features, kernel_size) for _ in range(layers)
         )
@@ -131,8 +135,7 @@ class RePLModule(nn.Module):
         self.patch_marginal = nn.Linear(dim, 1)
         self.slot_embeddings = nn.Parameter(torch.randn(slots, dim) * 0.02)
         self.slot_marginal = nn.Linear(dim, 1)
-        side = image_size // patch_size
-        self.grid = (side, side)
+        self.grid = (int(height) // self.patch_size, int(width) // self.patch_size)
         self.out_features = slots * (dim + 2)
         self.generator: torch.Generator | None = None  # MESH's tie-breaking noise; seeded by the trainer
 

@@ -20,15 +20,20 @@ def _group_norm(channels: int) -> nn.GroupNorm:
 
 
 class ResNet18Encoder(nn.Module):
-    """(B, 3, H, W) images in [0, 1] -> (B, 512): ResNet18 without its classifier, global-average pooled."""
+    """(B, C, H, W) images in [0, 1] -> (B, 512): ResNet18 without its classifier, global-average pooled.
 
-    def __init__(self, norm: str = "batch"):
+    ``in_channels`` other than 3 widens the first convolution (chapter 7b's fourth,
+    distance-map channel)."""
+
+    def __init__(self, norm: str = "batch", in_channels: int = 3):
         super().__init__()
         import torchvision
 
         if norm not in ("batch", "group"):
             raise ValueError(f"ResNet18 norm must be 'batch' or 'group', not {norm!r}")
         net = torchvision.models.resnet18(weights=None, norm_layer=_group_norm if norm == "group" else None)
+        if int(in_channels) != 3:
+            net.conv1 = nn.Conv2d(int(in_channels), 64, kernel_size=7, stride=2, padding=3, bias=False)
         net.fc = nn.Identity()
         self.net, self.norm = net, norm
         self.out_features = RESNET18_FEATURES

@@ -1,0 +1,92 @@
+"""Chapter 7b's pipelines: each goal mode reaches the head, and every parameter learns."""
+
+import numpy as np
+import pytest
+import torch
+
+from reap.ch7b.goal import RED
+from reap.ch7b.models import Ch7bPolicy, goal_frames
+
+HEAD = {"type": "diffusion", "obs_horizon": 2, "pred_horizon": 8, "action_steps": 4, "down_dims": [16, 32]}
+PIPELINES = {
+    "DP-drawn": {"encoder": {"type": "resnet18", "norm": "group"}, "goal": {"mode": "drawn"}, "head": HEAD},
+    "DP-map": {"encoder": {"type": "resnet18", "norm": "group"}, "goal": {"mode": "map"}, "head": HEAD},
+    "ModifiedDP-coords": {
+        "encoder": {"type": "repl", "slots": 3, "layers": 1, "resnet_norm": "group"},
+        "goal": {"mode": "coords"},
+        "head": HEAD,
+    },
+    "DP-no-frames": {"encoder": {"type": "none"}, "goal": {"mode": "coords"}, "head": HEAD},
+}
+
+
+def _batch(policy, b=3, seed=0):
+    rng = np.random.default_rng(seed)
+    t, a = policy.obs_horizon, policy.action_horizon
+    rgb = rng.integers(0, 255, (b, t, 56, 84, 3), dtype=np.uint8)
+    pixels = rng.uniform([5, 5], [79, 51], (b, t, 2)).astype(np.float32)
+    frames = [policy.frames_tensor(r, p) for r, p in zip(rgb, pixels)]
+    return {
+        "images": None if frames[0] is None else torch.stack(frames),
+        "pixels": torch.stack([policy.pixel_features(p) for p in pixels]),
+        "proprio": torch.randn(b, t, policy.proprio_dim),
+        "actions": torch.randn(b, a, 5),
+    }
+
+
+@pytest.mark.parametrize("name", sorted(PIPELINES))
+def test_every_pipeline_trains_every_parameter_and_acts(name):
+    torch.manual_seed(0)
+    policy = Ch7bPolicy(PIPELINES[name])
+    policy.seed_mesh(0)
+    loss, _ = policy.loss(_batch(policy))
+    loss.backward()
+    frozen = [n for n, p in policy.named_parameters() if p.grad is None or not p.grad.abs().sum() > 0]
+    assert not frozen, frozen
+    policy.eval()
+    rng = np.random.default_rng(1)
+    actions = policy.act(
+        rng.integers(0, 255, (2, 56, 84, 3), dtype=np.uint8),
+        np.array([[40.0, 30.0], [41.0, 29.0]], np.float32),
+        np.zeros((2, policy.proprio_dim), np.float32),
+        generator=torch.Generator().manual_seed(0),
+    )
+    assert actions.shape == (4, 5) and np.isfinite(actions).all()
+
+
+def test_the_pixel_reaches_the_head_in_every_mode():
+    """Moving the target pixel alone changes the head's input, whichever way it is given."""
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 255, (2, 56, 84, 3), dtype=np.uint8)
+    here, there = np.array([[20.0, 15.0]] * 2, np.float32), np.array([[60.0, 40.0]] * 2, np.float32)
+    for name, spec in PIPELINES.items():
+        policy = Ch7bPolicy(spec).eval()
+        policy.seed_mesh(0)
+
+        def emb(pixels, policy=policy):
+            frames = policy.frames_tensor(rgb, pixels)
+            return policy.embed(
+                None if frames is None else frames[None],
+                policy.pixel_features(pixels)[None],
+                torch.zeros(1, 2, policy.proprio_dim),
+            )
+
+        with torch.no_grad():
+            assert not torch.allclose(emb(here), emb(there)), name
+
+
+def test_goal_frames_draw_the_cross_or_add_the_map_channel():
+    rgb = np.zeros((1, 56, 84, 3), np.uint8)
+    pixels = np.array([[30.0, 20.0]], np.float32)
+    drawn = goal_frames(rgb, pixels, PIPELINES["DP-drawn"])
+    assert drawn.shape == (1, 56, 84, 3) and tuple(drawn[0, 20, 30]) == RED
+    mapped = goal_frames(rgb, pixels, PIPELINES["DP-map"])
+    assert mapped.shape == (1, 56, 84, 4) and mapped[0, 20, 30, 3] == 255 and mapped[0, 0, 83, 3] < 10
+    assert (goal_frames(rgb, pixels, PIPELINES["ModifiedDP-coords"]) == rgb).all()
+
+
+def test_a_pipeline_without_frames_must_be_given_coordinates():
+    with pytest.raises(ValueError, match="coords"):
+        Ch7bPolicy({"encoder": {"type": "none"}, "goal": {"mode": "drawn"}, "head": HEAD})
+    with pytest.raises(ValueError, match="goal mode"):
+        Ch7bPolicy({"encoder": {"type": "none"}, "goal": {"mode": "arrow"}, "head": HEAD})
