@@ -13,23 +13,17 @@ the CPU.  Writes ``model.pt`` (weights, spec, statistics; ``weights_only`` loada
 from __future__ import annotations
 
 import json
-import math
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-
-import numpy as np
-import torch
-from tqdm import tqdm
 
 from reap.ch7a.dataset import WindowBatches, load_demonstrations
 from reap.ch7a.models.policy import Ch7aPolicy
 from reap.core.checkpoint import atomic_torch_save, load_checkpoint
 from reap.core.hdf5 import DatasetError
 from reap.core.io import atomic_write_text
-from reap.core.nn.heads import executed_action_error, most_likely_bins
-from reap.core.seeding import make_generator, seed_everything
+from reap.core.nn.fit import fit_epochs
+from reap.core.seeding import seed_everything
 from reap.core.tracking import maybe_tracked_run
 
 CHECKPOINT_FORMAT, CHECKPOINT_VERSION = "reap.ch7a_policy", 1
@@ -43,36 +37,6 @@ def load_policy(path: str | Path) -> tuple[Ch7aPolicy, dict]:
     policy.load_state_dict(ckpt["state_dict"])
     policy.seed_mesh(ckpt["meta"]["seed"])
     return policy.eval(), ckpt["meta"]
-
-
-def _mean_loss(policy: Ch7aPolicy, batches: WindowBatches, batch_size: int, seed: int) -> float:
-    policy.eval()
-    total, n = 0.0, 0
-    with torch.no_grad(), torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)  # DP draws noise and timesteps: the same ones every epoch
-        for i in range(0, len(batches), batch_size):
-            rows = np.arange(i, min(i + batch_size, len(batches)))
-            loss, _ = policy.loss(batches.batch(rows))
-            total, n = total + float(loss.detach()) * len(rows), n + len(rows)
-    policy.train()
-    return total / max(n, 1)
-
-
-def _val_action_mse(policy: Ch7aPolicy, batches: WindowBatches, windows: int, seed: int, batch_size: int) -> float:
-    """Executed-action error on ``windows`` evenly spaced validation windows (normalised units)."""
-    rows = np.unique(np.linspace(0, len(batches) - 1, num=min(int(windows), len(batches))).round().astype(int))
-    generator = make_generator(seed, _VAL_ACT_TAG)
-    total = 0.0
-    policy.eval()
-    with torch.no_grad(), most_likely_bins(policy.head) as head:
-        for i in range(0, len(rows), batch_size):
-            batch = batches.batch(rows[i : i + batch_size])
-            emb = policy.embed(batch["images"], batch["proprio"])
-            total += float(
-                executed_action_error(head, emb, policy.normalise_actions(batch["actions"]), generator).sum()
-            )
-    policy.train()
-    return total / max(len(rows), 1)
 
 
 def train_ch7a_pipeline(
@@ -129,32 +93,18 @@ def train_ch7a_pipeline(
         inputs={"train": [obs_path]}, run_name=run_name,
     ) as run:  # fmt: skip
         metrics["provenance"] = run.provenance
-        optimizer = torch.optim.AdamW(policy.parameters(), lr=float(t["lr"]), weight_decay=float(t["weight_decay"]))
-        epochs, bs = int(t["epochs"]), int(t["batch_size"])
-        steps = epochs * math.ceil(len(train_b) / bs)
-        scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=max(steps, 1))
-        order = make_generator(seed, _ORDER_TAG)
-        policy.train()
-        with tqdm(total=steps, desc=f"{task} {pipeline} s{seed}", file=sys.stderr, mininterval=1.0, leave=False) as bar:
-            for epoch in range(1, epochs + 1):
-                total, n = 0.0, 0
-                for rows in torch.randperm(len(train_b), generator=order).split(bs):
-                    loss, _ = policy.loss(train_b.batch(rows.numpy()))
-                    optimizer.zero_grad(set_to_none=True)
-                    loss.backward()
-                    torch.nn.utils.clip_grad_norm_(policy.parameters(), float(t["grad_clip"]))
-                    optimizer.step()
-                    scheduler.step()
-                    total, n = total + float(loss.detach()) * len(rows), n + len(rows)
-                    bar.update(1)
-                row = {"epoch": epoch, "train_loss": total / max(n, 1)}
-                if valid_b is not None:
-                    row["val_loss"] = _mean_loss(policy, valid_b, bs, seed)
-                    row["val_action_mse"] = _val_action_mse(policy, valid_b, int(t["val_action_windows"]), seed, bs)
-                metrics["epochs"].append(row)
-                run.log_metrics({k: v for k, v in row.items() if k != "epoch"}, step=epoch)
-                if callback is not None:
-                    callback(epoch, row)  # may raise (optuna.TrialPruned) to stop early
+        metrics["epochs"] = fit_epochs(
+            policy,
+            train_b,
+            valid_b,
+            t,
+            seed,
+            order_tag=_ORDER_TAG,
+            val_action_tag=_VAL_ACT_TAG,
+            log_metrics=lambda row, step: run.log_metrics(row, step=step),
+            callback=callback,
+            desc=f"{task} {pipeline} s{seed}",
+        )
         last = metrics["epochs"][-1] if metrics["epochs"] else {}
         metrics.update({k: last[k] for k in ("val_loss", "val_action_mse") if k in last})
         metrics["seconds"] = time.perf_counter() - wall0

@@ -133,10 +133,12 @@ class Ch7bPolicy(nn.Module):
         parts.append((proprio - self.proprio_mean) / self.proprio_std)
         return torch.cat(parts, dim=-1)
 
+    def embed_batch(self, batch: dict) -> torch.Tensor:
+        return self.embed(batch.get("images"), batch["pixels"], batch["proprio"])
+
     def loss(self, batch: dict):
         """Head loss on {images, pixels, proprio, actions (raw, (B, action_horizon, 5))}."""
-        emb = self.embed(batch.get("images"), batch["pixels"], batch["proprio"])
-        return self.head.loss(emb, self.normalise_actions(batch["actions"]))
+        return self.head.loss(self.embed_batch(batch), self.normalise_actions(batch["actions"]))
 
     def frames_tensor(self, rgb: np.ndarray, pixels: np.ndarray) -> torch.Tensor | None:
         """(T, C, H, W) float frames in [0, 1] with the goal put in; None without an encoder."""

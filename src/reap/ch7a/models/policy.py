@@ -91,10 +91,12 @@ class Ch7aPolicy(nn.Module):
         parts.append((proprio - self.proprio_mean) / self.proprio_std)
         return torch.cat(parts, dim=-1)
 
+    def embed_batch(self, batch: dict) -> torch.Tensor:
+        return self.embed(batch["images"], batch["proprio"])
+
     def loss(self, batch: dict):
         """Head loss on a batch {images, proprio, actions (raw, (B, action_horizon, 7))}."""
-        emb = self.embed(batch["images"], batch["proprio"])
-        return self.head.loss(emb, self.normalise_actions(batch["actions"]))
+        return self.head.loss(self.embed_batch(batch), self.normalise_actions(batch["actions"]))
 
     @torch.no_grad()
     def act(self, images: dict, proprio: np.ndarray, generator: torch.Generator | None = None) -> np.ndarray:

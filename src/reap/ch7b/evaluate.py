@@ -1,0 +1,178 @@
+"""Rolling a chapter-7b pipeline out: shared scenes, the tracker online, picked / wrong / missed.
+
+Trial i's scene, and the pixel the target is clicked at, come from
+``episode_rng(episode_seed, i)`` (split into a scene and a click stream), the same for
+every pipeline and seed, so outcomes pair trial by trial.  As on the robot, the camera
+runs faster than the policy: the simulator steps at ``tracker_hz`` (30 Hz) holding each
+3 Hz action for its whole 1/3 s (``reap.sims.xarm.pick`` integrates the commanded pose
+at every physics step, so the motion is exactly the 3 Hz one), the tracker sees every
+frame, and the policy sees every ``tracker_hz / control_hz``-th with the tracked pixel of
+that moment.  A trial ends when a mock-up is picked (the target: success; another: "wrong
+mushroom") or after ``max_seconds`` ("missed").
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from reap.ch5.models.proprio import observation_proprio
+from reap.ch7b.data import GoalObserver, TrackerConfig, layout_json
+from reap.ch7b.models import Ch7bPolicy
+from reap.ch7b.scene import MISSED, PICKED, WRONG, GoalSceneConfig, goal_outcome, sample_goal_layout
+from reap.ch7b.train import load_policy
+from reap.core.io import atomic_write, atomic_write_text
+from reap.core.nn.heads import set_inference_steps
+from reap.core.seeding import episode_rng
+from reap.core.tracking import maybe_tracked_run
+from reap.sims.xarm.pick import XArmPickConfig, XArmPickEnv
+
+CONTROL_HZ = 3
+
+
+def evaluation_scenes(config: XArmPickConfig, scene: GoalSceneConfig, episode_seed: int, trials: int):
+    """[(layout, click generator)] of the shared trials."""
+    out = []
+    for i in range(int(trials)):
+        layout_rng, click_rng = episode_rng(episode_seed, i).spawn(2)
+        out.append((sample_goal_layout(config, scene, layout_rng), click_rng))
+    return out
+
+
+class _History:
+    """The policy's last frames, pixels and proprioception, the first repeated until there are enough."""
+
+    def __init__(self, length: int):
+        self.length = length
+        self.items: deque = deque(maxlen=length)
+
+    def push(self, rgb, pixel, proprio) -> None:
+        if not self.items:
+            self.items.extend([(rgb, pixel, proprio)] * self.length)
+        else:
+            self.items.append((rgb, pixel, proprio))
+
+    def arrays(self):
+        rgb, pixels, proprio = zip(*self.items, strict=True)
+        return np.stack(rgb), np.stack(pixels), np.stack(proprio)
+
+
+def run_goal_episode(
+    env: XArmPickEnv,
+    policy: Ch7bPolicy,
+    layout,
+    click_rng: np.random.Generator,
+    tracker: TrackerConfig,
+    generator: torch.Generator,
+    *,
+    tracker_hz: int = 30,
+) -> dict:
+    """One trial; returns its outcome, steps, seconds and the tracker's record."""
+    if tracker_hz % CONTROL_HZ:
+        raise ValueError(f"tracker_hz must be a multiple of the {CONTROL_HZ} Hz control rate, got {tracker_hz}")
+    stride = tracker_hz // CONTROL_HZ
+    obs, info = env.reset(options={"layout": layout, "control_hz": float(tracker_hz)})
+    observer, history = GoalObserver(tracker, click_rng), _History(policy.obs_horizon)
+    planned: deque = deque()
+    tracked, truth, tracking, act_seconds = [], [], [], []
+    frame, done = 0, False
+    while not done:
+        goal = observer.observe(obs["rgb"], env.project(info["state"]["cap_centre"]))
+        tracked.append(goal["target_px"])
+        truth.append(goal["target_px_true"])
+        tracking.append(bool(goal["tracking"]))
+        if frame % stride == 0:  # a policy step: the frame and pixel of this moment
+            history.push(obs["rgb"], goal["target_px"], observation_proprio(obs, policy.proprio_keys))
+            if not planned:
+                started = time.perf_counter()
+                planned.extend(policy.act(*history.arrays(), generator=generator))
+                act_seconds.append(time.perf_counter() - started)
+            action = planned.popleft()
+        obs, _, terminated, truncated, info = env.step(action)
+        frame, done = frame + 1, terminated or truncated
+    outcome = goal_outcome(env)
+    tracked, truth = np.asarray(tracked), np.asarray(truth)
+    return {
+        "outcome": outcome,
+        "success": outcome == PICKED,
+        "policy_steps": int(-(-frame // stride)),
+        "seconds": float(env.elapsed),
+        "tracking_at_end": bool(tracking[-1]),
+        "drift_px_mean": float(np.linalg.norm(tracked - truth, axis=1).mean()),
+        "act_seconds": act_seconds,
+        "trace": {"tracked_px": tracked, "true_px": truth, "tracking": np.asarray(tracking)},
+    }
+
+
+def scenes_digest(scenes) -> str:
+    """sha256 of the trials' scenes: the table refuses to pair evaluations whose scenes differ."""
+    return hashlib.sha256("\n".join(layout_json(layout) for layout, _ in scenes).encode()).hexdigest()
+
+
+def evaluate_ch7b(
+    model_path: str | Path,
+    out_json: str | Path,
+    trace_path: str | Path,
+    *,
+    trials: int,
+    episode_seed: int,
+    max_seconds: float = 30.0,
+    tracker_hz: int = 30,
+    num_inference_steps: int | None = None,
+    scene: GoalSceneConfig | None = None,
+    tracker: TrackerConfig | None = None,
+    track: bool = True,
+) -> dict:
+    """Roll ``model_path`` out on the shared trials; write eval.json and trial 0's tracker trace."""
+    policy, meta = load_policy(model_path)
+    steps = set_inference_steps(policy.head, num_inference_steps)
+    config = XArmPickConfig(max_seconds=float(max_seconds))
+    scene, tracker = scene or GoalSceneConfig(), tracker or TrackerConfig()
+    scenes = evaluation_scenes(config, scene, episode_seed, trials)
+    env = XArmPickEnv(config)
+    generator = torch.Generator().manual_seed(int(meta["seed"]))
+    wall0, results, first_trace = time.perf_counter(), [], None
+    params = {"pipeline": meta["pipeline"], "trials": trials, "episode_seed": episode_seed, "tracker_hz": tracker_hz}
+    with maybe_tracked_run(
+        track, chapter="ch7b", variant=meta["pipeline"], seed=meta["seed"], job="eval", params=params,
+        inputs={"model": [str(model_path)]},
+    ) as run:  # fmt: skip
+        try:
+            for i, (layout, click_rng) in enumerate(scenes):
+                out = run_goal_episode(env, policy, layout, click_rng, tracker, generator, tracker_hz=tracker_hz)
+                first_trace = first_trace or out["trace"]
+                results.append({"index": i, **{k: v for k, v in out.items() if k not in ("trace", "act_seconds")}})
+        finally:
+            env.close()
+        outcomes = [r["outcome"] for r in results]
+        summary = {
+            "chapter": "ch7b",
+            "pipeline": meta["pipeline"],
+            "seed": int(meta["seed"]),
+            "model": str(model_path),
+            "trials": int(trials),
+            "episode_seed": int(episode_seed),
+            "scenes_sha256": scenes_digest(scenes),
+            "tracker_hz": int(tracker_hz),
+            "num_inference_steps": steps,
+            "successes": [int(o == PICKED) for o in outcomes],
+            "outcomes": outcomes,
+            "success_rate": float(np.mean([o == PICKED for o in outcomes])) if outcomes else None,
+            "wrong_mushroom_rate": float(np.mean([o == WRONG for o in outcomes])) if outcomes else None,
+            "missed_rate": float(np.mean([o == MISSED for o in outcomes])) if outcomes else None,
+            "trial_results": results,
+            "wall_seconds": time.perf_counter() - wall0,
+            "provenance": run.provenance,
+            "train_provenance": meta.get("provenance"),
+        }
+        run.log_metrics({k: summary[k] for k in ("success_rate", "wrong_mushroom_rate", "missed_rate")})
+        atomic_write_text(out_json, json.dumps(summary, indent=2, sort_keys=True) + "\n")
+        atomic_write(trace_path, lambda tmp: np.savez_compressed(tmp, **first_trace))
+        run.log_artifact(out_json)
+    return summary
