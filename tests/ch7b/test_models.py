@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from reap.ch7b.goal import RED
+from reap.ch7b.goal import RED, WHITE
 from reap.ch7b.models import Ch7bPolicy, goal_frames
 
 HEAD = {"type": "diffusion", "obs_horizon": 2, "pred_horizon": 8, "action_steps": 4, "down_dims": [16, 32]}
@@ -16,7 +16,12 @@ PIPELINES = {
         "goal": {"mode": "coords"},
         "head": HEAD,
     },
-    "DP-no-frames": {"encoder": {"type": "none"}, "goal": {"mode": "coords"}, "head": HEAD},
+    "DP-without-frames": {
+        "encoder": {"type": "resnet18", "norm": "group"},
+        "frames": "blank",
+        "goal": {"mode": "drawn"},
+        "head": HEAD,
+    },
 }
 
 
@@ -27,7 +32,7 @@ def _batch(policy, b=3, seed=0):
     pixels = rng.uniform([5, 5], [79, 51], (b, t, 2)).astype(np.float32)
     frames = [policy.frames_tensor(r, p) for r, p in zip(rgb, pixels)]
     return {
-        "images": None if frames[0] is None else torch.stack(frames),
+        "images": torch.stack(frames),
         "pixels": torch.stack([policy.pixel_features(p) for p in pixels]),
         "proprio": torch.randn(b, t, policy.proprio_dim),
         "actions": torch.randn(b, a, 5),
@@ -66,7 +71,7 @@ def test_the_pixel_reaches_the_head_in_every_mode():
         def emb(pixels, policy=policy):
             frames = policy.frames_tensor(rgb, pixels)
             return policy.embed(
-                None if frames is None else frames[None],
+                frames[None],
                 policy.pixel_features(pixels)[None],
                 torch.zeros(1, 2, policy.proprio_dim),
             )
@@ -85,8 +90,18 @@ def test_goal_frames_draw_the_cross_or_add_the_map_channel():
     assert (goal_frames(rgb, pixels, PIPELINES["ModifiedDP-coords"]) == rgb).all()
 
 
-def test_a_pipeline_without_frames_must_be_given_coordinates():
-    with pytest.raises(ValueError, match="coords"):
-        Ch7bPolicy({"encoder": {"type": "none"}, "goal": {"mode": "drawn"}, "head": HEAD})
+def test_without_frames_the_encoder_sees_only_a_white_cross_on_black():
+    rgb = np.random.default_rng(0).integers(0, 255, (1, 56, 84, 3), dtype=np.uint8)
+    pixels = np.array([[30.0, 20.0]], np.float32)
+    blank = goal_frames(rgb, pixels, PIPELINES["DP-without-frames"])
+    assert tuple(blank[0, 20, 30]) == WHITE and tuple(blank[0, 20, 27]) == WHITE
+    assert set(np.unique(blank)) == {0, 255}  # nothing of the camera image is left
+    other = goal_frames(255 - rgb, pixels, PIPELINES["DP-without-frames"])
+    assert (blank == other).all()
+
+
+def test_bad_goal_modes_and_frame_sources_are_refused():
     with pytest.raises(ValueError, match="goal mode"):
-        Ch7bPolicy({"encoder": {"type": "none"}, "goal": {"mode": "arrow"}, "head": HEAD})
+        Ch7bPolicy({**PIPELINES["DP-drawn"], "goal": {"mode": "arrow"}})
+    with pytest.raises(ValueError, match="frames"):
+        Ch7bPolicy({**PIPELINES["DP-drawn"], "frames": "video"})

@@ -21,9 +21,10 @@ PIPELINES = {
         "goal": {"mode": "coords"},
         "head": {**HEAD, "num_inference_steps": 4},
     },
-    "DP-no-frames": {
-        "encoder": {"type": "none"},
-        "goal": {"mode": "coords"},
+    "DP-without-frames": {
+        "encoder": {"type": "resnet18", "norm": "group"},
+        "frames": "blank",
+        "goal": {"mode": "drawn"},
         "head": {**HEAD, "num_inference_steps": 4},
     },
 }
@@ -77,12 +78,12 @@ def test_rollouts_share_their_scenes_and_name_each_outcome(trained, tmp_path):
         assert summary["success_rate"] + summary["wrong_mushroom_rate"] + summary["missed_rate"] == pytest.approx(1)
         for trial in summary["trial_results"]:
             assert trial["seconds"] <= 2.0 + 1e-6 and trial["policy_steps"] >= 1
-    written = json.loads((tmp_path / "DP-no-frames.json").read_text())
+    written = json.loads((tmp_path / "DP-without-frames.json").read_text())
     assert written["outcomes"] == b["outcomes"]
-    trace = np.load(tmp_path / "DP-no-frames.npz")
+    trace = np.load(tmp_path / "DP-without-frames.npz")
     assert trace["tracked_px"].shape == trace["true_px"].shape and trace["tracked_px"].shape[1] == 2
     again = evaluate_ch7b(
-        trained["DP-no-frames"]["model_path"], tmp_path / "again.json", tmp_path / "again.npz",
+        trained["DP-without-frames"]["model_path"], tmp_path / "again.json", tmp_path / "again.npz",
         trials=2, episode_seed=77, max_seconds=2.0, track=False,
     )  # fmt: skip
     assert again["trial_results"] == b["trial_results"]  # the same seed gives the same rollouts

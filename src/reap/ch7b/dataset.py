@@ -84,15 +84,12 @@ def split_by_demonstration(demos: GoalDemonstrations, valid_fraction: float, rng
 
 
 class GoalWindowBatches:
-    """Batches {images (B, T, C, H, W) in [0, 1] or None, pixels (B, T, 2) normalised,
+    """Batches {images (B, T, C, H, W) in [0, 1], pixels (B, T, 2) normalised,
     proprio (B, T, P) features, actions (B, A, 5)} for one pipeline."""
 
     def __init__(self, demos: GoalDemonstrations, policy):
         self.obs_rows, self.act_rows = window_indices(demos, policy.obs_horizon, policy.action_horizon)
-        frames = None
-        if policy.encoder is not None:
-            frames = torch.from_numpy(np.ascontiguousarray(goal_frames(demos.rgb, demos.pixels, policy.spec)))
-        self.frames = frames
+        self.frames = torch.from_numpy(np.ascontiguousarray(goal_frames(demos.rgb, demos.pixels, policy.spec)))
         h, w = demos.rgb.shape[1:3]
         self.pixels = torch.from_numpy(np.stack([normalised_pixel(p, w, h) for p in demos.pixels]))
         self.proprio = torch.from_numpy(demos.proprio(policy.proprio_keys))
@@ -104,7 +101,7 @@ class GoalWindowBatches:
     def batch(self, rows) -> dict:
         obs = torch.as_tensor(self.obs_rows[np.asarray(rows)])
         act = torch.as_tensor(self.act_rows[np.asarray(rows)])
-        images = None if self.frames is None else self.frames[obs].permute(0, 1, 4, 2, 3).float().div(255.0)
+        images = self.frames[obs].permute(0, 1, 4, 2, 3).float().div(255.0)
         return {
             "images": images,
             "pixels": self.pixels[obs],

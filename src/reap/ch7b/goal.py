@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 
 RED = (255, 0, 0)
+WHITE = (255, 255, 255)  # the cross of "DP without frames", on a black image
 
 
 @dataclass(frozen=True)

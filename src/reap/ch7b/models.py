@@ -12,10 +12,14 @@ A pipeline is a spec::
 
     encoder: {type: resnet18, norm: group}                   DP (GroupNorm, as diffusion_policy)
            | {type: repl, slots: 3, layers: 4, resnet_norm: group}   ModifiedDP (three slots, as the thesis)
-           | {type: none}                                    DP without frames (coords only)
+    frames:  camera | blank
     goal:    {mode: drawn | coords | map, alpha: 0.1, cross: 3}
     head:    {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, ...}
     proprio: [z, yaw, grip]
+
+``frames: blank`` is the thesis's "DP without frames": the encoder is given a black image
+with the target drawn on it in white ("so that no information from the actual camera is
+taken into account"), to show that the pixel alone does not suffice.
 
 The goal is put into the frames by ``goal_frames`` from the raw uint8 images and the
 tracked pixels, the same function for the training windows and the rollouts.  Actions
@@ -32,13 +36,14 @@ from torch import nn
 from reap.ch5.models.proprio import check_proprio_keys, proprio_dim
 from reap.ch7a.models.repl import RePLModule
 from reap.ch7a.models.resnet import ResNet18Encoder
-from reap.ch7b.goal import draw_cross, normalised_pixel, with_distance_channel
+from reap.ch7b.goal import RED, WHITE, draw_cross, normalised_pixel, with_distance_channel
 from reap.core.nn.heads import build_head
 from reap.sims.xarm.pick import ACTION_DIM, IMAGE_HEIGHT, IMAGE_WIDTH
 
 GOAL_MODES = ("drawn", "coords", "map")
 GOAL_DEFAULTS = {"alpha": 0.1, "cross": 3}
-ENCODERS = ("resnet18", "repl", "none")
+ENCODERS = ("resnet18", "repl")
+FRAMES = ("camera", "blank")
 
 
 def goal_spec(spec: dict) -> dict:
@@ -48,10 +53,15 @@ def goal_spec(spec: dict) -> dict:
     return goal
 
 
+def frames_source(spec: dict) -> str:
+    frames = spec.get("frames", "camera")
+    if frames not in FRAMES:
+        raise ValueError(f"frames must be one of {FRAMES}, got {frames!r}")
+    return frames
+
+
 def image_channels(spec: dict) -> int:
-    """3, or 4 with the distance-map channel; 0 for a pipeline that sees no image."""
-    if spec["encoder"]["type"] == "none":
-        return 0
+    """3, or 4 with the distance-map channel."""
     return 4 if goal_spec(spec)["mode"] == "map" else 3
 
 
@@ -59,17 +69,19 @@ def goal_frames(rgb: np.ndarray, pixels: np.ndarray, spec: dict) -> np.ndarray:
     """uint8 frames (T, H, W, C) the encoder sees: ``rgb`` (T, H, W, 3) with each frame's target
     pixel (T, 2) drawn in or added as a channel, as the pipeline's goal mode says."""
     goal = goal_spec(spec)
+    colour = RED
+    if frames_source(spec) == "blank":
+        rgb, colour = np.zeros_like(rgb), WHITE
     if goal["mode"] == "drawn":
-        return np.stack([draw_cross(f, p, size=int(goal["cross"])) for f, p in zip(rgb, pixels, strict=True)])
+        crosses = [draw_cross(f, p, size=int(goal["cross"]), colour=colour) for f, p in zip(rgb, pixels, strict=True)]
+        return np.stack(crosses)
     if goal["mode"] == "map":
         return np.stack([with_distance_channel(f, p, float(goal["alpha"])) for f, p in zip(rgb, pixels, strict=True)])
     return np.asarray(rgb)
 
 
-def build_encoder(spec: dict, image_shape: tuple[int, int], channels: int) -> nn.Module | None:
+def build_encoder(spec: dict, image_shape: tuple[int, int], channels: int) -> nn.Module:
     kw = {k: v for k, v in spec.items() if k != "type"}
-    if spec["type"] == "none":
-        return None
     if spec["type"] == "resnet18":
         return ResNet18Encoder(in_channels=channels, **kw)
     if spec["type"] == "repl":
@@ -81,15 +93,12 @@ class Ch7bPolicy(nn.Module):
     def __init__(self, spec: dict, image_shape: tuple[int, int] = (IMAGE_HEIGHT, IMAGE_WIDTH), seed: int = 0):
         super().__init__()
         self.spec, self.image_shape = spec, (int(image_shape[0]), int(image_shape[1]))
-        self.goal = goal_spec(spec)
-        if spec["encoder"]["type"] == "none" and self.goal["mode"] != "coords":
-            raise ValueError("a pipeline without frames can only be given the pixel's coordinates (goal mode coords)")
+        self.goal, self.frames = goal_spec(spec), frames_source(spec)
         self.proprio_keys = check_proprio_keys(spec.get("proprio", ["z", "yaw", "grip"]))
         self.proprio_dim = proprio_dim(self.proprio_keys)
         self.channels = image_channels(spec)
         self.encoder = build_encoder(spec["encoder"], self.image_shape, self.channels)
-        image_dim = self.encoder.out_features if self.encoder is not None else 0
-        in_dim = image_dim + (2 if self.goal["mode"] == "coords" else 0) + self.proprio_dim
+        in_dim = self.encoder.out_features + (2 if self.goal["mode"] == "coords" else 0) + self.proprio_dim
         self.head = build_head(spec["head"], in_dim, ACTION_DIM, seed=seed)
         for name, size in (("action", ACTION_DIM), ("proprio", self.proprio_dim)):
             self.register_buffer(f"{name}_mean", torch.zeros(size))
@@ -121,29 +130,25 @@ class Ch7bPolicy(nn.Module):
     def normalise_actions(self, actions: torch.Tensor) -> torch.Tensor:
         return (actions - self.action_mean) / self.action_std
 
-    def embed(self, images: torch.Tensor | None, pixels: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
-        """(B, T, D) head inputs from frames (B, T, C, H, W) in [0, 1] (None without an encoder),
-        normalised target pixels (B, T, 2) and raw proprioceptive features (B, T, P)."""
+    def embed(self, images: torch.Tensor, pixels: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
+        """(B, T, D) head inputs from frames (B, T, C, H, W) in [0, 1], normalised target
+        pixels (B, T, 2) and raw proprioceptive features (B, T, P)."""
         b, t = proprio.shape[:2]
-        parts = []
-        if self.encoder is not None:
-            parts.append(self.encoder(images.flatten(0, 1)).view(b, t, -1))
+        parts = [self.encoder(images.flatten(0, 1)).view(b, t, -1)]
         if self.goal["mode"] == "coords":
             parts.append(pixels)
         parts.append((proprio - self.proprio_mean) / self.proprio_std)
         return torch.cat(parts, dim=-1)
 
     def embed_batch(self, batch: dict) -> torch.Tensor:
-        return self.embed(batch.get("images"), batch["pixels"], batch["proprio"])
+        return self.embed(batch["images"], batch["pixels"], batch["proprio"])
 
     def loss(self, batch: dict):
         """Head loss on {images, pixels, proprio, actions (raw, (B, action_horizon, 5))}."""
         return self.head.loss(self.embed_batch(batch), self.normalise_actions(batch["actions"]))
 
-    def frames_tensor(self, rgb: np.ndarray, pixels: np.ndarray) -> torch.Tensor | None:
-        """(T, C, H, W) float frames in [0, 1] with the goal put in; None without an encoder."""
-        if self.encoder is None:
-            return None
+    def frames_tensor(self, rgb: np.ndarray, pixels: np.ndarray) -> torch.Tensor:
+        """(T, C, H, W) float frames in [0, 1] with the goal put in."""
         frames = goal_frames(rgb, pixels, self.spec)
         return torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).float().div(255.0)
 
@@ -157,7 +162,7 @@ class Ch7bPolicy(nn.Module):
         (T, 2) in pixels, proprioceptive features (T, P)."""
         frames = self.frames_tensor(rgb, pixels)
         emb = self.embed(
-            None if frames is None else frames[None],
+            frames[None],
             self.pixel_features(pixels)[None],
             torch.as_tensor(np.asarray(proprio), dtype=torch.float32)[None],
         )
