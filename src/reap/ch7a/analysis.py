@@ -24,7 +24,7 @@ import numpy as np
 
 from reap.core.figures import save_figure
 from reap.core.io import atomic_write_text
-from reap.core.stats import hierarchical_bootstrap, mcnemar_exact, paired_outcomes
+from reap.core.stats import paired_comparison
 from reap.core.tables import csv_text, load_eval, mean_std, success_rate, wilson_interval
 
 # Thesis Table 7.1 (success over 50 rollouts; robomimic's proficient-human data).
@@ -124,18 +124,16 @@ def summarise(eval_paths: Sequence[str | os.PathLike], tasks: Sequence[str] = tu
         }
         twin = groups.get((task, row["twin"]))
         if twin:
-            a, b, _ = paired_outcomes(
+            pair = paired_comparison(
                 {s: r["successes"] for s, r in seeds.items()}, {s: r["successes"] for s, r in twin.items()}
             )
-            test = mcnemar_exact(a, b)
-            ci = hierarchical_bootstrap(a, b)
             row.update(
-                twin_difference=float(a.mean() - b.mean()),
-                twin_difference_ci_low=ci[0],
-                twin_difference_ci_high=ci[1],
-                mcnemar_only_this=test["only_a"],
-                mcnemar_only_twin=test["only_b"],
-                mcnemar_p=test["p_value"],
+                twin_difference=pair["difference"],
+                twin_difference_ci_low=pair["ci_low"],
+                twin_difference_ci_high=pair["ci_high"],
+                mcnemar_only_this=pair["only_a"],
+                mcnemar_only_twin=pair["only_b"],
+                mcnemar_p=pair["p_value"],
             )
         rows.append(row)
     return rows

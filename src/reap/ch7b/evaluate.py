@@ -154,6 +154,8 @@ def evaluate_ch7b(
         summary = {
             "chapter": "ch7b",
             "pipeline": meta["pipeline"],
+            "mode": policy.goal["mode"],
+            "frames": policy.frames,
             "seed": int(meta["seed"]),
             "model": str(model_path),
             "trials": int(trials),

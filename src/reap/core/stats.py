@@ -66,6 +66,23 @@ def hierarchical_bootstrap(
     return float(low), float(high)
 
 
+def paired_comparison(a: Mapping[int, Sequence], b: Mapping[int, Sequence]) -> dict:
+    """Two variants on their shared episodes ({seed: per-episode successes} each): the
+    difference in success, its hierarchical bootstrap interval and the exact McNemar test."""
+    x, y, seeds = paired_outcomes(a, b)
+    test = mcnemar_exact(x, y)
+    low, high = hierarchical_bootstrap(x, y)
+    return {
+        "difference": float(x.mean() - y.mean()),
+        "ci_low": low,
+        "ci_high": high,
+        "only_a": test["only_a"],
+        "only_b": test["only_b"],
+        "p_value": test["p_value"],
+        "seeds": seeds,
+    }
+
+
 def mcnemar_pairs_needed(delta: float, discordance: float, *, alpha: float = 0.05, power: float = 0.8) -> int | None:
     """Pairs McNemar's test needs to detect a difference ``delta`` in success rate (Connor 1987).
 

@@ -1,0 +1,219 @@
+"""Chapter 7b outputs: Tables 7.2 and 7.3.
+
+Table 7.2 (simulation): each pipeline's success with the target pixel drawn on the image
+and given as coordinates, beside the thesis's simulated numbers.  Table 7.3 has the
+thesis's real-robot layout (distance map, pixel drawn, pixel coordinates); its thesis
+column is the robot's, and the reproduction beside it is simulation, labelled so.
+Per cell: mean ± std over seeds, a Wilson interval over all trials, and the failures split
+into "wrong mushroom" (another mock-up picked) and "missed".
+
+Pairs on the shared trials (exact McNemar test, hierarchical bootstrap interval): in each
+goal mode ModifiedDP against DP (finding 6 is the coordinates pair), and DP against DP
+without frames (how much the camera image adds to the pixel).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from reap.core.io import atomic_write_text
+from reap.core.stats import paired_comparison
+from reap.core.tables import csv_text, load_eval, mean_std, success_rate, wilson_interval
+
+MODES = ("map", "drawn", "coords")
+MODE_LABEL = {"map": "Distance map", "drawn": "Pixel drawn", "coords": "Pixel coordinates"}
+PIPELINES = ("DPWithoutFrames", "DP", "ModifiedDP")
+PIPELINE_LABEL = {"DPWithoutFrames": "DP without frames", "DP": "DP", "ModifiedDP": "ModifiedDP"}
+# Thesis Table 7.2 (40 simulated trials) and Table 7.3 (50 real-robot trials).
+THESIS_TABLE_7_2 = {
+    "DPWithoutFrames": {"drawn": 0.55, "coords": 0.225},
+    "DP": {"drawn": 0.975, "coords": 0.125},
+    "ModifiedDP": {"drawn": 0.925, "coords": 0.875},
+}
+THESIS_TABLE_7_3 = {
+    "DP": {"map": 0.92, "drawn": 0.60, "coords": 0.20},
+    "ModifiedDP": {"map": 0.84, "drawn": 0.58, "coords": 0.88},
+}
+PAIRS = (("ModifiedDP", "DP"), ("DP", "DPWithoutFrames"))  # (pipeline, the one it is compared with)
+EVAL_KEYS = ("pipeline", "mode", "seed", "successes", "outcomes", "scenes_sha256")
+
+CSV_COLUMNS = [
+    "pipeline",
+    "mode",
+    "n_seeds",
+    "trials_per_seed",
+    "success_mean",
+    "success_std",
+    "ci95_low",
+    "ci95_high",
+    "wrong_mushroom_rate",
+    "missed_rate",
+    "thesis_sim",
+    "thesis_real",
+]
+PAIR_COLUMNS = [
+    "mode",
+    "pipeline",
+    "versus",
+    "difference",
+    "ci95_low",
+    "ci95_high",
+    "only_this",
+    "only_other",
+    "mcnemar_p",
+]
+
+
+def _group(eval_paths) -> dict[tuple[str, str], dict[int, dict]]:
+    groups: dict[tuple[str, str], dict[int, dict]] = {}
+    for path in eval_paths:
+        rec = load_eval(path, EVAL_KEYS)
+        seeds = groups.setdefault((rec["pipeline"], rec["mode"]), {})
+        if int(rec["seed"]) in seeds:
+            raise ValueError(f"{path}: a second eval.json for {rec['pipeline']} {rec['mode']} seed {rec['seed']}")
+        seeds[int(rec["seed"])] = rec
+    scenes = {r["scenes_sha256"] for seeds in groups.values() for r in seeds.values()}
+    if len(scenes) > 1:
+        raise ValueError("the evaluations were not rolled out on the same scenes (scenes_sha256 differ)")
+    return groups
+
+
+def _rate(outcomes, what: str) -> float:
+    return float(np.mean([o == what for o in outcomes])) if outcomes else math.nan
+
+
+def summarise(eval_paths: Sequence[str | os.PathLike]) -> tuple[list[dict], list[dict]]:
+    """(cells, pairs): one row per pipeline and goal mode, one per compared pair."""
+    groups = _group(eval_paths)
+    known = [(p, m) for p in PIPELINES for m in MODES if (p, m) in groups]
+    rows = []
+    for pipeline, mode in known + sorted(set(groups) - set(known)):
+        seeds = groups[(pipeline, mode)]
+        mean, std = mean_std([success_rate(r["successes"]) for r in seeds.values()])
+        k = sum(sum(r["successes"]) for r in seeds.values())
+        n = sum(len(r["successes"]) for r in seeds.values())
+        outcomes = [o for r in seeds.values() for o in r["outcomes"]]
+        lo, hi = wilson_interval(k, n)
+        rows.append(
+            {
+                "pipeline": pipeline,
+                "mode": mode,
+                "n_seeds": len(seeds),
+                "trials_per_seed": ";".join(sorted({str(len(r["successes"])) for r in seeds.values()})),
+                "success_mean": mean,
+                "success_std": std,
+                "ci95_low": lo,
+                "ci95_high": hi,
+                "wrong_mushroom_rate": _rate(outcomes, "wrong mushroom"),
+                "missed_rate": _rate(outcomes, "missed"),
+                "thesis_sim": THESIS_TABLE_7_2.get(pipeline, {}).get(mode),
+                "thesis_real": THESIS_TABLE_7_3.get(pipeline, {}).get(mode),
+            }
+        )
+    pairs = []
+    for mode in MODES:
+        for this, other in PAIRS:
+            a, b = groups.get((this, mode)), groups.get((other, mode))
+            if not (a and b):
+                continue
+            pair = paired_comparison(
+                {s: r["successes"] for s, r in a.items()}, {s: r["successes"] for s, r in b.items()}
+            )
+            pairs.append(
+                {
+                    "mode": mode,
+                    "pipeline": this,
+                    "versus": other,
+                    "difference": pair["difference"],
+                    "ci95_low": pair["ci_low"],
+                    "ci95_high": pair["ci_high"],
+                    "only_this": pair["only_a"],
+                    "only_other": pair["only_b"],
+                    "mcnemar_p": pair["p_value"],
+                }
+            )
+    return rows, pairs
+
+
+def _pct(value) -> str:
+    return "—" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{100 * value:.0f}%"
+
+
+def _cell(row: Mapping | None) -> str:
+    if row is None:
+        return "—"
+    spread = "" if math.isnan(row["success_std"]) else f" ± {100 * row['success_std']:.0f}"
+    failures = f"wrong {_pct(row['wrong_mushroom_rate'])}, missed {_pct(row['missed_rate'])}"
+    return f"{100 * row['success_mean']:.0f}{spread}% ({_pct(row['ci95_low'])}–{_pct(row['ci95_high'])}; {failures})"
+
+
+def _grid(rows, modes, thesis: Mapping, thesis_label: str, title: str) -> list[str]:
+    by = {(r["pipeline"], r["mode"]): r for r in rows}
+    pipelines = [
+        p for p in dict.fromkeys(r["pipeline"] for r in rows) if p in thesis or any((p, m) in by for m in modes)
+    ]
+    head = " | ".join(f"{MODE_LABEL[m]} (reproduced, sim) | {MODE_LABEL[m]} ({thesis_label})" for m in modes)
+    lines = [title, "", f"| Pipeline | {head} |", "|---|" + "---:|---:|" * len(modes)]
+    for p in pipelines:
+        if not any((p, m) in by for m in modes):
+            continue
+        cells = [c for m in modes for c in (_cell(by.get((p, m))), _pct(thesis.get(p, {}).get(m)))]
+        lines.append(f"| {PIPELINE_LABEL.get(p, p)} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _md_text(rows: Sequence[Mapping], pairs: Sequence[Mapping]) -> str:
+    lines = _grid(
+        rows, ("drawn", "coords"), THESIS_TABLE_7_2, "thesis, sim",
+        "**Table 7.2** Success of the goal-conditioned pipelines in the simulated mushroom-picking task, "
+        "with the target pixel drawn on the image or given as coordinates, beside the thesis's simulation.",
+    )  # fmt: skip
+    lines += [""] + _grid(
+        rows, ("map", "drawn", "coords"), THESIS_TABLE_7_3, "thesis, real robot",
+        "**Table 7.3** (the thesis's real-robot layout) The same pipelines with the distance-map channel too. "
+        "The thesis's numbers are the real robot's; the reproduction beside them is simulation.",
+    )  # fmt: skip
+    if pairs:
+        lines += ["", "**Pairs on the same trials**:", ""]
+        lines += ["| Goal mode | Pair | Δ success (bootstrap 95% CI) | Only first / only second picked | McNemar p |"]
+        lines += ["|---|---|---:|---:|---:|"]
+        for r in pairs:
+            ci = f"{100 * r['ci95_low']:+.0f} to {100 * r['ci95_high']:+.0f}"
+            label = (
+                f"{PIPELINE_LABEL.get(r['pipeline'], r['pipeline'])} − {PIPELINE_LABEL.get(r['versus'], r['versus'])}"
+            )
+            lines.append(
+                f"| {MODE_LABEL.get(r['mode'], r['mode'])} | {label} | {100 * r['difference']:+.0f} pp ({ci}) | "
+                f"{r['only_this']} / {r['only_other']} | {r['mcnemar_p']:.3g} |"
+            )
+    seeds = sorted({r["n_seeds"] for r in rows})
+    trials = sorted({t for r in rows for t in str(r["trials_per_seed"]).split(";")})
+    lines += [
+        "",
+        (
+            f"Reproduced: mean ± sample standard deviation (ddof = 1) over {'/'.join(map(str, seeds))} training "
+            f"seed(s) of each seed's success over {'/'.join(trials)} trials; in brackets the Wilson 95% interval "
+            "over all trials pooled and the failures split into picking another mock-up (wrong) and picking none "
+            "within the time limit (missed). Every pipeline meets the same seeded scenes (checked by their hash), "
+            "so pairs are compared trial by trial: McNemar's exact test on the discordant trials pooled over "
+            "seeds; the interval resamples seeds, then trials within them. Thesis: Table 7.2 (40 simulated "
+            "trials), Table 7.3 (50 real-robot trials)."
+        ),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def make_tables(eval_paths: Sequence[str | os.PathLike], out_csv, out_pairs_csv, out_md) -> tuple[list, list]:
+    """Tables 7.2 and 7.3 from per-seed eval.json files: cells CSV, pairs CSV, Markdown."""
+    if not eval_paths:
+        raise ValueError("make_tables: no eval.json files given")
+    rows, pairs = summarise(eval_paths)
+    atomic_write_text(out_csv, csv_text(rows, CSV_COLUMNS, lambda col: 4))
+    atomic_write_text(out_pairs_csv, csv_text(pairs, PAIR_COLUMNS, lambda col: 4))
+    atomic_write_text(out_md, _md_text(rows, pairs))
+    return rows, pairs

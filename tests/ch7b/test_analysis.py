@@ -1,0 +1,58 @@
+"""Tables 7.2 and 7.3 from evaluation records: cells, failure split, pairs, refusals."""
+
+import json
+
+import pytest
+
+from reap.ch7b.analysis import THESIS_TABLE_7_2, THESIS_TABLE_7_3, make_tables
+
+
+def _eval(tmp_path, pipeline, mode, seed, outcomes, scenes="abc"):
+    path = tmp_path / f"{pipeline}-{mode}-{seed}.json"
+    successes = [int(o == "picked") for o in outcomes]
+    path.write_text(
+        json.dumps(
+            {
+                "pipeline": pipeline, "mode": mode, "seed": seed, "successes": successes, "outcomes": outcomes,
+                "scenes_sha256": scenes, "success_rate": sum(successes) / len(successes),
+            }
+        )
+    )  # fmt: skip
+    return path
+
+
+P, W, M = "picked", "wrong mushroom", "missed"
+
+
+def test_cells_pairs_and_the_thesis_columns(tmp_path):
+    paths = []
+    for seed in range(3):
+        paths.append(_eval(tmp_path, "DP", "coords", seed, [P, W, M, M]))
+        paths.append(_eval(tmp_path, "ModifiedDP", "coords", seed, [P, P, P, W]))
+        paths.append(_eval(tmp_path, "DP", "map", seed, [P, P, M, M]))
+    rows, pairs = make_tables(paths, tmp_path / "t.csv", tmp_path / "p.csv", tmp_path / "t.md")
+    by = {(r["pipeline"], r["mode"]): r for r in rows}
+    dp = by[("DP", "coords")]
+    assert dp["success_mean"] == pytest.approx(0.25) and dp["success_std"] == pytest.approx(0.0)
+    assert dp["wrong_mushroom_rate"] == pytest.approx(0.25) and dp["missed_rate"] == pytest.approx(0.5)
+    assert (
+        dp["thesis_sim"] == THESIS_TABLE_7_2["DP"]["coords"] and dp["thesis_real"] == THESIS_TABLE_7_3["DP"]["coords"]
+    )
+    assert by[("DP", "map")]["thesis_sim"] is None and by[("DP", "map")]["thesis_real"] == 0.92
+    (pair,) = [p for p in pairs if p["mode"] == "coords"]
+    assert (pair["pipeline"], pair["versus"]) == ("ModifiedDP", "DP")
+    assert pair["difference"] == pytest.approx(0.5) and (pair["only_this"], pair["only_other"]) == (6, 0)
+    assert pair["mcnemar_p"] == pytest.approx(2 * 0.5**6)
+    md = (tmp_path / "t.md").read_text()
+    assert "**Table 7.2**" in md and "**Table 7.3**" in md and "real robot" in md and "wrong 25%" in md
+
+
+def test_evaluations_on_different_scenes_or_repeated_seeds_are_refused(tmp_path):
+    a = _eval(tmp_path, "DP", "drawn", 0, [P, M])
+    b = _eval(tmp_path, "ModifiedDP", "drawn", 0, [P, P], scenes="other")
+    with pytest.raises(ValueError, match="same scenes"):
+        make_tables([a, b], tmp_path / "t.csv", tmp_path / "p.csv", tmp_path / "t.md")
+    c = tmp_path / "copy.json"
+    c.write_text(a.read_text())
+    with pytest.raises(ValueError, match="second eval.json"):
+        make_tables([a, c], tmp_path / "t.csv", tmp_path / "p.csv", tmp_path / "t.md")
