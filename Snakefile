@@ -16,6 +16,7 @@ include: "workflow/rules/ch4.smk"
 include: "workflow/rules/ch5.smk"
 include: "workflow/rules/ch6.smk"
 include: "workflow/rules/ch7a.smk"
+include: "workflow/rules/ch7b.smk"
 include: "workflow/rules/report.smk"
 
 
@@ -30,6 +31,8 @@ rule all:
         CH6_FIGURES,
         CH7A_TABLES,
         CH7A_FIGURES,
+        CH7B_TABLES,
+        CH7B_FIGURES,
         FINDINGS,
         TABLE_PROVENANCE,
         REPORT,

@@ -253,3 +253,42 @@ ch7a:
     # at 12, ModifiedDP seed 0 lifted it 2 of 5 times (DP still 0 of 5).
     DP: {encoder: {type: resnet18, norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}, train: {epochs: 12}}
     ModifiedDP: {encoder: {type: repl, layers: 4, slots: 4, resnet_norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}, train: {epochs: 12}}
+
+# Chapter 7b: goal-conditioned mushroom picking in chapter 5's xArm scene (Tables 7.2, 7.3).
+ch7b:
+  data:                   # the chapter-5 expert picking the target, tracked pixel on every frame
+    seed: 7200
+    demos: 30            # recorded demonstrations (thesis: 200)
+    shards: 2
+    offsets_per_demo: 3   # sub-sampled 3 Hz trajectories kept per demonstration (null: all 10-13)
+  scene:                  # reap.ch7b.scene.GoalSceneConfig
+    mockups: 3            # in view, the target included
+    target_square: 0.04   # m, where the target stands around the scene centre
+    neighbour_distance: [0.075, 0.10]   # m from the target
+    min_spacing: 0.075    # m between stems
+  tracker:                # reap.ch7b.data.TrackerConfig; OpenCV's Boosting tracker
+    box_size: 14          # px, about a cap in the first frame
+    min_similarity: 0.3   # patch NCC with the last frame below which the track counts as lost
+    click_std: 1.0        # px, how far from the cap's centre the target is given
+    rate_hz: 30           # camera frames the tracker sees per second (the policy acts at 3 Hz)
+  goal:                   # how the pixel is given (reap.ch7b.goal): cross arm and distance-map breadth
+    alpha: 0.1            # eq. 7.9, per pixel
+    cross: 3              # px
+  train:
+    epochs: 4
+    batch_size: 32
+    lr: 1.0e-3
+    weight_decay: 1.0e-6
+    grad_clip: 1.0
+    threads: 1
+    valid_fraction: 0.1   # of the recorded demonstrations, held out whole
+    val_action_windows: 64
+  eval:                   # shared seeded scenes for every pipeline, mode and seed
+    trials: 5             # per pipeline, mode and seed (thesis: 40 in simulation)
+    episode_seed: 7300
+    max_seconds: 30.0      # a trial without a pick is "missed" (thesis: 30 s, as chapter 5)
+    num_inference_steps: 16  # DDIM steps per plan (null: as trained, 100)
+  pipelines:              # Tables 7.2/7.3 rows; modes: the goal modes each is trained with
+    DPWithoutFrames: {encoder: {type: resnet18, norm: group}, frames: blank, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
+    DP: {encoder: {type: resnet18, norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
+    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 3, resnet_norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}

@@ -16,12 +16,10 @@ from reap.core import config as core_config
 from reap.core import report as core_report
 from reap.core.findings import Pending, write_findings
 
-CHAPTERS = ("ch4", "ch5", "ch6", "ch7a")  # each: subcommands, config checks, benchmarks, tables, findings, report
+CHAPTERS = ("ch4", "ch5", "ch6", "ch7a", "ch7b")  # each: subcommands, config checks, benchmarks, tables, findings, report
 # Chapters of the thesis that the workflow does not build yet; the report lists them as pending.
-PENDING = {"ch7b": ("Chapter 7b: goal-conditioned mushroom picking", "")}
-PENDING_FINDINGS = [
-    Pending("6", "ch7b", "7.2", "With pixel coordinates, ModifiedDP far outperforms DP"),
-]
+PENDING: dict[str, tuple[str, str]] = {}
+PENDING_FINDINGS: list[Pending] = []
 
 
 def chapter(name: str):

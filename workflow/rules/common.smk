@@ -48,9 +48,16 @@ from reap.ch7a.config import (  # noqa: E402
     ch7a_tune_spec,
     ch7a_tuned_pipelines,
 )
+from reap.ch7b.config import (  # noqa: E402
+    ch7b_pipeline_spec,
+    ch7b_runs,
+    ch7b_scene,
+    ch7b_shard_seed,
+    ch7b_tracker,
+)
 from reap.chapters import load_and_validate  # noqa: E402
 from reap.core.provenance import code_hash  # noqa: E402
-from reap.core.config import ConfigError  # noqa: E402
+from reap.core.config import ConfigError, split_evenly  # noqa: E402
 
 try:
     config = load_and_validate(config, Path(workflow.basedir) / "workflow/schemas/config.schema.yaml")
@@ -345,6 +352,43 @@ CH7A_TUNE_SUMMARIES = expand(
     f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/tune/summary.json", task=CH7A_TASKS, pipeline=CH7A_TUNED
 )
 
+# ---------------------------------------------------------------- chapter 7b -------
+CH7B = config["ch7b"]
+CH7B_DATA = f"{RESULTS}/ch7b/data"
+CH7B_RUNS = ch7b_runs(config)
+CH7B_SHARD_DEMOS = split_evenly(CH7B["data"]["demos"], CH7B["data"]["shards"])
+CH7B_SHARDS = [f"{CH7B_DATA}/shard{i}.hdf5" for i in range(CH7B["data"]["shards"])]
+CH7B_SCENE_JSON = json.dumps(ch7b_scene(config), sort_keys=True)
+CH7B_TRACKER_JSON = json.dumps(ch7b_tracker(config), sort_keys=True)
+
+
+wildcard_constraints:
+    gpipeline="|".join(re.escape(p) for p in CH7B["pipelines"]),  # {gpipeline}: a row of Tables 7.2/7.3
+    mode="map|drawn|coords",  # {mode}: how the target pixel is given
+
+
+def ch7b_spec_json(wildcards):
+    return json.dumps(ch7b_pipeline_spec(config, wildcards.gpipeline, wildcards.mode), sort_keys=True)
+
+
+def ch7b_run_paths(pattern):
+    return [pattern.format(gpipeline=p, mode=m, seed=s) for p, m in CH7B_RUNS for s in SEEDS]
+
+
+CH7B_RUN_DIR = f"{RESULTS}/ch7b/{{gpipeline}}/{{mode}}/seed{{seed}}"
+CH7B_MODELS = ch7b_run_paths(f"{CH7B_RUN_DIR}/model.pt")
+CH7B_EVALS = ch7b_run_paths(f"{CH7B_RUN_DIR}/eval.json")
+CH7B_TRACES = ch7b_run_paths(f"{CH7B_RUN_DIR}/trace.npz")
+CH7B_TABLES = [f"{RESULTS}/ch7b/table_7_2.{ext}" for ext in ("csv", "md")] + [f"{RESULTS}/ch7b/table_7_2_pairs.csv"]
+CH7B_FIGURES = [f"{RESULTS}/ch7b/{stem}.{ext}" for stem in ("fig_7_5", "fig_7_drift") for ext in ("png", "pdf")]
+# The drift figure draws seed 0's trial 0 of every (pipeline, mode).
+CH7B_DRIFT_TRACES = [f"{RESULTS}/ch7b/{p}/{m}/seed{SEEDS[0]}/trace.npz" for p, m in CH7B_RUNS]
+CH7B_BENCHMARKS = [f"{BENCH}/ch7b_data/shard{i}.tsv" for i in range(CH7B["data"]["shards"])] + [
+    path
+    for stage in ("train", "evaluate")
+    for path in ch7b_run_paths(f"{BENCH}/ch7b_{stage}/{{gpipeline}}-{{mode}}-seed{{seed}}.tsv")
+]
+
 # Each table's <table>.provenance.json and the evaluations behind it.  Its rule carries the
 # chapter's current code hash as a param, so editing the code reruns it (and the report),
 # which then flags the results made by other code instead of retraining them.
@@ -353,6 +397,7 @@ TABLE_EVALS = {
     ("ch5", "table_5_1"): CH5_EVALS + [CH5_EXPERT_EVAL],
     ("ch6", "table_6_2"): CH6_EVALS,
     ("ch7a", "table_7_1"): CH7A_EVALS,
+    ("ch7b", "table_7_2"): CH7B_EVALS,
 }
 TABLE_PROVENANCE = [f"{RESULTS}/{ch}/{table}.provenance.json" for ch, table in TABLE_EVALS]
 

@@ -32,7 +32,7 @@ rule table_provenance:
 
 rule findings:
     input:
-        CH4_EVALS + CH5_EVALS + CH6_EVALS + CH7A_EVALS,
+        CH4_EVALS + CH5_EVALS + CH6_EVALS + CH7A_EVALS + CH7B_EVALS,
     output:
         json=FINDINGS[0],
         md=report(FINDINGS[1], caption="../report/findings.rst", category="Findings"),
@@ -67,6 +67,9 @@ rule report:
         CH7A_FIGURES,
         CH7A_TUNE_SUMMARIES,
         CH7A_BENCHMARKS,
+        CH7B_TABLES,
+        CH7B_FIGURES,
+        CH7B_BENCHMARKS,
         CONFIG_FILES,
     output:
         REPORT,

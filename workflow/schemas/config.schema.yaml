@@ -4,7 +4,7 @@ description: >
   config/paper.yaml) share every key and differ only in sizes. Unknown keys are errors.
 type: object
 additionalProperties: false
-required: [mlflow, seeds, tune, ch4, ch5, ch6, ch7a]
+required: [mlflow, seeds, tune, ch4, ch5, ch6, ch7a, ch7b]
 
 $defs:
   posint:
@@ -116,6 +116,18 @@ $defs:
       val_action_windows:
         description: Validation windows whose executed actions val_action_mse scores (the tuning objective).
         $ref: "#/$defs/posint"
+  ch7b_train:
+    type: object
+    additionalProperties: false
+    properties:
+      epochs: {$ref: "#/$defs/posint"}
+      batch_size: {$ref: "#/$defs/posint"}
+      lr: {type: number, exclusiveMinimum: 0}
+      weight_decay: {type: number, minimum: 0}
+      grad_clip: {type: number, exclusiveMinimum: 0}
+      threads: {$ref: "#/$defs/posint"}
+      valid_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      val_action_windows: {$ref: "#/$defs/posint"}
   ch5_train:
     type: object
     additionalProperties: false
@@ -729,3 +741,114 @@ properties:
             description: Optional SHA-256 per task that a downloaded file must have (robomimic's registry lists none).
             type: object
             additionalProperties: {type: string, pattern: "^[0-9a-f]{64}$"}
+  ch7b:
+    description: >
+      Chapter 7b (goal-conditioned mushroom picking in chapter 5's xArm scene): Tables 7.2
+      and 7.3, Fig 7.5 and the tracker-drift figure, `snakemake --cores all ch7b`.
+    type: object
+    additionalProperties: false
+    required: [data, scene, tracker, goal, train, eval, pipelines]
+    properties:
+      data:
+        type: object
+        additionalProperties: false
+        required: [seed, demos, shards, offsets_per_demo]
+        properties:
+          seed: {type: integer, minimum: 0}
+          demos:
+            description: Recorded expert demonstrations in all (thesis - 200).
+            type: integer
+            minimum: 2
+          shards: {$ref: "#/$defs/posint"}
+          offsets_per_demo:
+            description: Sub-sampled 3 Hz trajectories kept per demonstration (null - all of them).
+            oneOf:
+              - {type: "null"}
+              - $ref: "#/$defs/posint"
+      scene:
+        type: object
+        additionalProperties: false
+        required: [mockups, target_square, neighbour_distance, min_spacing]
+        properties:
+          mockups:
+            description: Mock-ups in the scene, the target included.
+            type: integer
+            minimum: 2
+          target_square: {type: number, exclusiveMinimum: 0}
+          neighbour_distance:
+            type: array
+            minItems: 2
+            maxItems: 2
+            items: {type: number, exclusiveMinimum: 0}
+          min_spacing: {type: number, exclusiveMinimum: 0}
+      tracker:
+        type: object
+        additionalProperties: false
+        required: [box_size, min_similarity, click_std, rate_hz]
+        properties:
+          box_size: {type: integer, minimum: 4}
+          min_similarity: {type: number, minimum: -1, maximum: 1}
+          click_std: {type: number, minimum: 0}
+          rate_hz:
+            description: Camera frames per second the tracker sees (a multiple of the 3 Hz control rate).
+            $ref: "#/$defs/posint"
+      goal:
+        type: object
+        additionalProperties: false
+        required: [alpha, cross]
+        properties:
+          alpha:
+            description: Eq. 7.9's breadth coefficient, per pixel.
+            type: number
+            exclusiveMinimum: 0
+          cross: {$ref: "#/$defs/posint"}
+      train:
+        description: Behavioural cloning of every pipeline (AdamW, cosine schedule); a pipeline's own `train` overrides it.
+        allOf:
+          - $ref: "#/$defs/ch7b_train"
+          - required: [epochs, batch_size, lr, weight_decay, grad_clip, threads, valid_fraction, val_action_windows]
+      eval:
+        type: object
+        additionalProperties: false
+        required: [trials, episode_seed, max_seconds, num_inference_steps]
+        properties:
+          trials:
+            description: Rollouts per pipeline, goal mode and seed, on shared scenes (thesis - 40).
+            $ref: "#/$defs/posint"
+          episode_seed: {type: integer, minimum: 0}
+          max_seconds: {type: number, exclusiveMinimum: 0}
+          num_inference_steps:
+            type: [integer, "null"]
+            minimum: 1
+      pipelines:
+        description: The rows of Tables 7.2 and 7.3, each trained with the goal modes it lists.
+        type: object
+        minProperties: 1
+        propertyNames: {$ref: "#/$defs/name"}
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          required: [encoder, head, modes]
+          properties:
+            encoder:
+              type: object
+              required: [type]
+              properties:
+                type: {enum: [resnet18, repl]}
+            head:
+              type: object
+              required: [type]
+              properties:
+                type: {enum: [diffusion]}
+            frames:
+              description: camera, or blank (DP without frames - a black image with the target drawn in white).
+              enum: [camera, blank]
+            proprio:
+              type: array
+              items: {enum: [z, yaw, grip]}
+            modes:
+              type: array
+              minItems: 1
+              items: {enum: [map, drawn, coords]}
+            train:
+              $ref: "#/$defs/ch7b_train"

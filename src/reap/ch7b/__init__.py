@@ -7,4 +7,25 @@ a pixel near the target's centre in the first frame and tracked from frame to fr
   the three ways the thesis feeds it to a policy: a red cross drawn on the image, the
   normalised pixel coordinates, and an inverse distance map as a fourth image channel
   (eq. 7.9).
+- ``scene``: several mock-ups in chapter 5's simulator, each on its own root; outcomes
+  picked / wrong mushroom / missed.
+- ``data``: the expert's demonstrations with the tracked and the true pixel per frame.
+- ``models``: DP, ModifiedDP (RepL, three slots) and DP without frames, per goal mode.
+- ``dataset``, ``train``: training windows and behavioural cloning (``reap.core.nn.fit``).
+- ``evaluate``: rollouts on shared scenes, the tracker fed at the camera rate.
+- ``analysis``, ``figures``: Tables 7.2 and 7.3, Fig 7.5 and the tracker-drift figure.
 """
+
+TITLE = "Chapter 7b: goal-conditioned mushroom picking"
+SUMMARY = (
+    "Chapter 5's xArm scene with several mock-ups, each on its own adhesive root; the target "
+    "is given as a pixel near its cap in the first frame and followed by OpenCV's Boosting "
+    "tracker on the rendered frames. Diffusion Policy behind ResNet18 or the RepL module "
+    "(three slots), and DP without frames, given the pixel drawn, as coordinates or as a "
+    "distance-map channel, three seeds each, rolled out on shared scenes."
+)
+CAPTIONS = {
+    "table_7_2": "Table 7.2 (and Table 7.3's layout)",
+    "fig_7_5": "Fig 7.5: the target pixel drawn on a frame, and its distance-map channel.",
+    "fig_7_drift": "The Boosting tracker's drift: tracked against true target pixel during rollouts.",
+}

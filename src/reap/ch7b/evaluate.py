@@ -155,6 +155,7 @@ def evaluate_ch7b(
             "chapter": "ch7b",
             "pipeline": meta["pipeline"],
             "mode": policy.goal["mode"],
+            "variant": f"{meta['pipeline']}/{policy.goal['mode']}",
             "frames": policy.frames,
             "seed": int(meta["seed"]),
             "model": str(model_path),

@@ -1,0 +1,75 @@
+"""Chapter 7b's speed figures: the Boosting tracker's update per camera frame, the scene's
+30 Hz camera step, and each pipeline's batch-1 latency (one plan, the configured denoising steps)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from reap.core.benchmark import latency_ms, measure_rate
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / "config" / "config.yaml"
+
+
+def tracker_figures(seconds: float, threads: int) -> dict:
+    """Tracker update (ms per frame) on rendered frames of a scene the gripper sweeps across,
+    and the scene's camera rate (30 Hz steps with a frame rendered, frames/s)."""
+    from reap.ch7b.goal import TargetTracker
+    from reap.ch7b.scene import GoalSceneConfig, sample_goal_layout
+    from reap.sims.xarm.pick import XArmPickEnv
+
+    env = XArmPickEnv()
+    try:
+        layout = sample_goal_layout(env.config, GoalSceneConfig(), np.random.default_rng(0))
+        obs, info = env.reset(options={"layout": layout, "control_hz": 30.0})
+        sweep = np.array([0.01, 0.01, -0.01, 0.1, 0.0], np.float32)
+        frames = [obs["rgb"]]
+
+        def camera_step() -> int:
+            frames.append(env.step(sweep)[0]["rgb"])
+            return 1
+
+        rate = measure_rate(camera_step, seconds)
+        first = env.project(info["state"]["cap_centre"])
+    finally:
+        env.close()
+    state = {"tracker": TargetTracker(frames[0], first), "i": 0}
+
+    def update() -> None:
+        state["i"] = state["i"] % (len(frames) - 1) + 1
+        if state["i"] == 1:
+            state["tracker"] = TargetTracker(frames[0], first)
+        state["tracker"].update(frames[state["i"]])
+
+    timing = latency_ms(update, seconds, warmup=2)
+    return {"ch7b_camera_steps_per_s_30hz": rate, "ch7b_tracker_update_ms_median": timing["median"]}
+
+
+def pipeline_figures(seconds: float, threads: int, config_path: Path = DEFAULT_CONFIG) -> dict:
+    """Batch-1 latency of one ``act`` call (a whole plan) and the parameter count of every
+    (pipeline, goal mode) of the default config."""
+    import yaml
+
+    from reap.ch7b.config import ch7b_pipeline_spec, ch7b_runs
+    from reap.ch7b.models import Ch7bPolicy
+    from reap.core.nn.heads import set_inference_steps
+
+    config = yaml.safe_load(config_path.read_text())
+    rng = np.random.default_rng(0)
+    figures = {}
+    for pipeline, mode in ch7b_runs(config):
+        policy = Ch7bPolicy(ch7b_pipeline_spec(config, pipeline, mode)["model"]).eval()
+        policy.seed_mesh(0)
+        set_inference_steps(policy.head, config["ch7b"]["eval"]["num_inference_steps"])
+        t = policy.obs_horizon
+        rgb = rng.integers(0, 255, (t, 56, 84, 3), dtype=np.uint8)
+        pixels = np.full((t, 2), 30.0, np.float32)
+        proprio = np.zeros((t, policy.proprio_dim), np.float32)
+        latency = latency_ms(lambda p=policy, r=rgb, x=pixels, q=proprio: p.act(r, x, q), seconds, warmup=2)
+        figures[f"ch7b_{pipeline}_{mode}_inference_ms_batch1"] = latency["median"]
+        figures[f"ch7b_{pipeline}_{mode}_parameters"] = int(sum(p.numel() for p in policy.parameters()))
+    return figures
+
+
+CASES = (tracker_figures, pipeline_figures)

@@ -1,0 +1,137 @@
+"""`reap ch7b-*`: chapter 7b (goal-conditioned mushroom picking): demonstrations, training,
+rollouts, Tables 7.2 and 7.3 and the figures.
+
+Every subcommand ends with one summary line on stderr, so a Snakemake log shows at a
+glance what a job did.
+"""
+
+from __future__ import annotations
+
+import json
+
+from reap.core.cli import say
+
+
+def _scene_and_tracker(args):
+    from reap.ch7b.data import TrackerConfig
+    from reap.ch7b.scene import GoalSceneConfig
+
+    scene = json.loads(args.scene)
+    scene["neighbour_distance"] = tuple(scene["neighbour_distance"])
+    return GoalSceneConfig(**scene), TrackerConfig(**json.loads(args.tracker))
+
+
+def _ch7b_data(args) -> None:
+    from reap.ch7b.data import generate_ch7b_shard
+
+    scene, tracker = _scene_and_tracker(args)
+    s = generate_ch7b_shard(
+        args.demos, args.seed, args.out, scene=scene, tracker=tracker, offsets_per_demo=args.offsets_per_demo
+    )
+    drift = sum(s["drift_px"]) / max(len(s["drift_px"]), 1)
+    say(
+        f"ch7b-data seed {args.seed}: {s['successes']}/{s['episodes']} demonstrations picked the target "
+        f"({s['failed']} left out), {s['trajectories']} trajectories, {s['samples']} steps, tracker drift "
+        f"{drift:.1f} px on average, lost by the end in {s['tracking_lost']}, {s['wall_seconds']:.0f} s -> {args.out}"
+    )
+
+
+def _ch7b_train(args) -> None:
+    from reap.ch7b.train import train_ch7b_pipeline
+
+    m = train_ch7b_pipeline(args.pipeline, json.loads(args.spec), args.shards, args.seed, args.out_dir)
+    last = m["epochs"][-1] if m["epochs"] else {}
+    say(
+        f"ch7b-train {args.pipeline} ({m['spec']['model']['goal']['mode']}) seed {args.seed}: "
+        f"{len(m['epochs'])} epoch(s), train loss {last.get('train_loss', float('nan')):.4g}, "
+        f"val loss {last.get('val_loss', float('nan')):.4g}, {m['data']['train_windows']} windows, "
+        f"{m['parameters']:,} parameters, {m['seconds']:.0f} s -> {m['model_path']}"
+    )
+
+
+def _ch7b_evaluate(args) -> None:
+    from reap.ch7b.evaluate import evaluate_ch7b
+
+    scene, tracker = _scene_and_tracker(args)
+    r = evaluate_ch7b(
+        args.model, args.out, args.trace, trials=args.trials, episode_seed=args.episode_seed,
+        max_seconds=args.max_seconds, tracker_hz=args.tracker_hz, num_inference_steps=args.num_inference_steps,
+        scene=scene, tracker=tracker,
+    )  # fmt: skip
+    counts = {o: r["outcomes"].count(o) for o in ("picked", "wrong mushroom", "missed")}
+    say(
+        f"ch7b-evaluate {r['variant']} seed {r['seed']}: {counts['picked']}/{r['trials']} picked the target, "
+        f"{counts['wrong mushroom']} the wrong mushroom, {counts['missed']} missed, {r['wall_seconds']:.0f} s -> {args.out}"
+    )
+
+
+def _ch7b_tables(args) -> None:
+    from reap.ch7b.analysis import make_tables
+
+    rows, pairs = make_tables(args.evals, args.out_csv, args.out_pairs_csv, args.out_md)
+    say(f"ch7b-tables: {len(rows)} cells and {len(pairs)} pairs from {len(args.evals)} evaluations -> {args.out_md}")
+
+
+def _ch7b_figures(args) -> None:
+    from reap.ch7b.figures import make_drift_figure, make_goal_modes_figure
+
+    make_goal_modes_figure(args.shard, args.out_goal_png, args.out_goal_pdf, alpha=args.alpha, cross=args.cross)
+    make_drift_figure(args.traces, args.labels, args.out_drift_png, args.out_drift_pdf)
+    say(
+        f"ch7b-figures: Fig 7.5 from {args.shard}, tracker drift of {len(args.traces)} rollouts -> {args.out_drift_png}"
+    )
+
+
+def _add_scene_tracker(p) -> None:
+    p.add_argument("--scene", required=True, help="GoalSceneConfig's fields, as JSON")
+    p.add_argument("--tracker", required=True, help="TrackerConfig's fields, as JSON")
+
+
+def register(sub) -> None:
+    """Add the chapter-7b subcommands to the `reap` parser."""
+    p = sub.add_parser("ch7b-data", help="one shard of goal-conditioned expert demonstrations, target pixel tracked")
+    p.add_argument("--demos", type=int, required=True)
+    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--offsets-per-demo", type=int, default=None, help="sub-sampled trajectories kept per demonstration")
+    _add_scene_tracker(p)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_ch7b_data)
+
+    p = sub.add_parser("ch7b-train", help="behavioural cloning of one Table 7.2/7.3 pipeline and goal mode, one seed")
+    p.add_argument("--pipeline", required=True)
+    p.add_argument("--spec", required=True, help='{"model": {encoder, frames, goal, head}, "train": {...}}, as JSON')
+    p.add_argument("--shards", nargs="+", required=True)
+    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--out-dir", required=True)
+    p.set_defaults(func=_ch7b_train)
+
+    p = sub.add_parser("ch7b-evaluate", help="roll a trained pipeline out on the shared scenes, the tracker online")
+    p.add_argument("--model", required=True)
+    p.add_argument("--trials", type=int, required=True)
+    p.add_argument("--episode-seed", type=int, required=True, help="scenes shared by every pipeline")
+    p.add_argument("--max-seconds", type=float, required=True)
+    p.add_argument("--tracker-hz", type=int, required=True, help="camera frames per second the tracker sees")
+    p.add_argument("--num-inference-steps", type=int, default=None)
+    _add_scene_tracker(p)
+    p.add_argument("--out", required=True)
+    p.add_argument("--trace", required=True, help="trial 0's tracked and true pixels (.npz)")
+    p.set_defaults(func=_ch7b_evaluate)
+
+    p = sub.add_parser("ch7b-tables", help="Tables 7.2 and 7.3 from the evaluations")
+    p.add_argument("--evals", nargs="+", required=True)
+    p.add_argument("--out-csv", required=True)
+    p.add_argument("--out-pairs-csv", required=True)
+    p.add_argument("--out-md", required=True)
+    p.set_defaults(func=_ch7b_tables)
+
+    p = sub.add_parser("ch7b-figures", help="Fig 7.5 (the goal modes on a frame) and the tracker-drift figure")
+    p.add_argument("--shard", required=True, help="a demonstration shard (its first frame is drawn)")
+    p.add_argument("--alpha", type=float, required=True)
+    p.add_argument("--cross", type=int, required=True)
+    p.add_argument("--traces", nargs="+", required=True, help="evaluation traces (trial 0) whose drift is plotted")
+    p.add_argument("--labels", nargs="+", required=True)
+    p.add_argument("--out-goal-png", required=True)
+    p.add_argument("--out-goal-pdf", required=True)
+    p.add_argument("--out-drift-png", required=True)
+    p.add_argument("--out-drift-pdf", required=True)
+    p.set_defaults(func=_ch7b_figures)
