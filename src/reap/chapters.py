@@ -16,7 +16,13 @@ from reap.core import config as core_config
 from reap.core import report as core_report
 from reap.core.findings import Pending, write_findings
 
-CHAPTERS = ("ch4", "ch5", "ch6", "ch7a", "ch7b")  # each: subcommands, config checks, benchmarks, tables, findings, report
+CHAPTERS = (
+    "ch4",
+    "ch5",
+    "ch6",
+    "ch7a",
+    "ch7b",
+)  # each: subcommands, config checks, benchmarks, tables, findings, report
 # Chapters of the thesis that the workflow does not build yet; the report lists them as pending.
 PENDING: dict[str, tuple[str, str]] = {}
 PENDING_FINDINGS: list[Pending] = []
