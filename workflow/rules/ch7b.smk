@@ -28,9 +28,7 @@ rule ch7b_shard:
     params:
         demos=lambda wc: CH7B_SHARD_DEMOS[int(wc.shard)],
         seed=lambda wc: ch7b_shard_seed(config, int(wc.shard)),
-        offsets=(
-            f"--offsets-per-demo {CH7B['data']['offsets_per_demo']}" if CH7B["data"]["offsets_per_demo"] else ""
-        ),
+        offsets=(f"--offsets-per-demo {CH7B['data']['offsets_per_demo']}" if CH7B["data"]["offsets_per_demo"] else ""),
         scene=CH7B_SCENE_JSON,
         tracker=CH7B_TRACKER_JSON,
     shell:
