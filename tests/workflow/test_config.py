@@ -65,6 +65,22 @@ SIZE_KEYS = {
     "tune.ch7a.trial_epochs",
     "ch7a.eval.horizon",
     "ch7a.eval.num_inference_steps",
+    "ch7a.pipelines.DP.train.epochs",
+    "ch7a.pipelines.ModifiedDP.train.epochs",
+    # The learning rate follows the optimiser steps a profile takes: the recipes' 1e-4 for the
+    # paper profile's, 1e-3 for the few hundred of the smaller ones (config/config.yaml).
+    "ch7a.train.lr",
+    "ch7b.train.lr",
+    "ch7b.data.demos",
+    "ch7b.data.shards",
+    "ch7b.data.offsets_per_demo",
+    "ch7b.train.epochs",
+    "ch7b.train.val_action_windows",
+    "ch7b.eval.trials",
+    "ch7b.eval.max_seconds",
+    "ch7b.eval.num_inference_steps",
+    # the smoke profile trains each goal mode once, not every pipeline in every mode
+    *[f"ch7b.pipelines.{p}.modes" for p in ("DPWithoutFrames", "DP", "ModifiedDP")],
     # fewer tasks is less data: the default profile builds Lift only, Fig 7.9 on it
     "ch7a.tasks",
     "ch7a.figure.sequence_task",
@@ -316,6 +332,38 @@ def test_ch7a_figure_keys_are_checked_against_the_pipelines_and_tasks():
     config = load("smoke")
     config["ch7a"]["figure"]["seed"] = 7
     assert "ch7a.figure.seed: 7 is not in seeds" in errors_of(config)
+
+
+def test_ch7b_keys_are_checked_by_name():
+    config = load("smoke")
+    config["ch7b"]["pipelines"]["DP"]["modes"] = ["drawn", "arrow"]
+    assert any(e.startswith("ch7b.pipelines.DP.modes[1]: 'arrow' is not one of") for e in errors_of(config))
+    config = load("smoke")
+    config["ch7b"]["tracker"]["rate_hz"] = 20
+    config["ch7b"]["data"]["shards"] = 5
+    errors = errors_of(config)
+    assert "ch7b.tracker.rate_hz: 20 is not a multiple of the 3 Hz control rate" in errors
+    assert "ch7b.data.shards: 5 shards for 2 demonstrations" in errors
+    config = load("smoke")
+    config["ch7b"]["pipelines"]["DP"]["frames"] = "video"
+    assert any(e.startswith("ch7b.pipelines.DP.frames: 'video' is not one of") for e in errors_of(config))
+    config = load("smoke")
+    config["ch7b"]["pipelines"]["DP"]["modes"] = ["map", "map"]
+    assert "ch7b.pipelines.DP.modes: a goal mode is listed twice" in errors_of(config)
+
+
+def test_ch7b_specs_carry_the_goal_mode_and_the_profile_sizes_grow():
+    from reap.ch7b.config import ch7b_pipeline_spec, ch7b_runs
+
+    config = load("default")
+    assert len(ch7b_runs(config)) == 8  # Tables 7.2 and 7.3: 3 + 3 + 2 (pipeline, goal mode) runs
+    spec = ch7b_pipeline_spec(config, "DPWithoutFrames", "coords")
+    assert spec["model"]["goal"]["mode"] == "coords" and spec["model"]["frames"] == "blank"
+    assert spec["model"]["encoder"]["type"] == "resnet18" and "modes" not in spec["model"]
+    smoke, default, paper = (load(n)["ch7b"] for n in ("smoke", "default", "paper"))
+    for section, key in (("data", "demos"), ("train", "epochs"), ("eval", "trials")):
+        assert smoke[section][key] < default[section][key] < paper[section][key], key
+    assert paper["data"]["demos"] == 200 and paper["eval"]["trials"] == 40
 
 
 def test_ch7a_profile_sizes_grow():

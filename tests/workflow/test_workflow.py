@@ -33,6 +33,17 @@ CH7A_PIPELINES = ["BeT", "ModifiedBeT", "DP", "ModifiedDP"]
 CH7A_OUTPUTS = ["ch7a/table_7_1.csv", "ch7a/table_7_1.md"] + [
     f"ch7a/fig_7_{n}.{ext}" for n in (6, 9) for ext in ("png", "pdf")
 ]
+# the smoke profile's (pipeline, goal mode) runs
+CH7B_RUNS = [
+    ("DPWithoutFrames", "drawn"),
+    ("DP", "map"),
+    ("DP", "coords"),
+    ("ModifiedDP", "drawn"),
+    ("ModifiedDP", "coords"),
+]
+CH7B_OUTPUTS = ["ch7b/table_7_2.csv", "ch7b/table_7_2.md", "ch7b/table_7_2_pairs.csv"] + [
+    f"ch7b/{stem}.{ext}" for stem in ("fig_7_5", "fig_7_drift") for ext in ("png", "pdf")
+]
 
 
 def job_counts(output: str) -> dict[str, int]:
@@ -328,8 +339,34 @@ STUB = textwrap.dedent(
         for stem in [task(t).figure for t in args.tasks] + [SEQUENCE_FIGURE]:
             for ext in ("png", "pdf"):
                 (Path(args.out_dir) / f"{stem}.{ext}").write_bytes(b"figure")
+    elif args.command == "ch7b-data":
+        Path(args.out).write_text(json.dumps({"demos": args.demos, "seed": args.seed}))
+    elif args.command == "ch7b-train":
+        spec = json.loads(args.spec)
+        assert set(spec) == {"model", "train"} and {"encoder", "goal", "head"} <= set(spec["model"]), spec
+        assert all("demos" in json.loads(Path(f).read_text()) for f in args.shards)
+        out = Path(args.out_dir)
+        mode = spec["model"]["goal"]["mode"]
+        assert out.parts[-2] == mode and out.parts[-3] == args.pipeline, out
+        (out / "model.pt").write_text(json.dumps({"pipeline": args.pipeline, "mode": mode, "seed": args.seed}))
+        (out / "train_metrics.json").write_text(json.dumps({"val_loss": 0.5}))
+    elif args.command == "ch7b-evaluate":
+        model = json.loads(Path(args.model).read_text())
+        outcomes = ["picked" if (i + model["seed"]) % 2 == 0 else "missed" for i in range(args.trials)]
+        Path(args.out).write_text(json.dumps({
+            "chapter": "ch7b", "pipeline": model["pipeline"], "mode": model["mode"], "seed": model["seed"],
+            "variant": model["pipeline"] + "/" + model["mode"], "outcomes": outcomes,
+            "successes": [int(o == "picked") for o in outcomes], "scenes_sha256": str(args.episode_seed)}))
+        np.savez(args.trace, tracked_px=np.zeros((3, 2)), true_px=np.ones((3, 2)), tracking=np.ones(3, bool))
+    elif args.command == "ch7b-tables":
+        from reap.ch7b.analysis import make_tables
+        make_tables(args.evals, args.out_csv, args.out_pairs_csv, args.out_md)
+    elif args.command == "ch7b-figures":
+        assert len(args.traces) == len(args.labels)
+        for out in (args.out_goal_png, args.out_goal_pdf, args.out_drift_png, args.out_drift_pdf):
+            Path(out).write_bytes(b"figure")
     elif args.command == "findings":
-        assert {Path(f).parts[1] for f in args.evals} == {"ch4", "ch5", "ch6", "ch7a"}
+        assert {Path(f).parts[1] for f in args.evals} == {"ch4", "ch5", "ch6", "ch7a", "ch7b"}
         Path(args.out_json).write_text(json.dumps({"findings": []}))
         Path(args.out_md).write_text("## Findings\\n\\nstub findings\\n")
     elif args.command == "provenance":
@@ -426,6 +463,13 @@ def test_stub_dag_builds_every_output(stub_run):
         logs = list((results / "logs" / rule).glob("*.log"))
         assert logs and all("stub reap" in log.read_text() for log in logs), rule
     assert "## Chapter 7a" in report and "![Fig 7.9" in report and "| ModifiedDP |" in report
+    for target in CH7B_OUTPUTS:
+        assert (results / target).is_file(), target
+    assert len(list(results.glob("ch7b/*/*/seed*/eval.json"))) == len(CH7B_RUNS) * N_SEEDS
+    for rule in ("ch7b_shard", "ch7b_train", "ch7b_evaluate", "ch7b_tables", "ch7b_figures"):
+        logs = list((results / "logs" / rule).glob("*.log"))
+        assert logs and all("stub reap" in log.read_text() for log in logs), rule
+    assert "## Chapter 7b" in report and "![Fig 7.5" in report and "**Table 7.2**" in report
 
 
 def _dry_run(root, bindir, *args):
@@ -624,22 +668,27 @@ def test_smoke_dag_end_to_end(e2e_run):
     rows = (results / "ch7a" / "table_7_1.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + len(CH7A_TASKS) * len(CH7A_PIPELINES)
     assert "## Chapter 7a" in (results / "report.md").read_text()
+    for target in CH7B_OUTPUTS:
+        assert (results / target).is_file() and (results / target).stat().st_size > 0, target
+    ch7b_evals = [json.loads(p.read_text()) for p in sorted(results.glob("ch7b/*/*/seed*/eval.json"))]
+    assert sorted({(r["pipeline"], r["mode"]) for r in ch7b_evals}) == sorted(CH7B_RUNS)
+    assert len(ch7b_evals) == len(CH7B_RUNS) * N_SEEDS
+    assert len({r["scenes_sha256"] for r in ch7b_evals}) == 1  # every pipeline met the same scenes
+    assert all(set(r["outcomes"]) <= {"picked", "wrong mushroom", "missed"} for r in ch7b_evals)
+    rows = (results / "ch7b" / "table_7_2.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + len(CH7B_RUNS)
+    assert "## Chapter 7b" in (results / "report.md").read_text()
     findings = json.loads((results / "findings.json").read_text())["findings"]
     from reap.chapters import findings as thesis_findings
 
     assert [f["id"] for f in findings] == [f.id for f in thesis_findings()]
     assert all(f["verdict"] in ("holds", "reversed", "unresolved", "not_run") for f in findings)
     assert {f["id"] for f in findings if f["chapter"] == "ch7b"} == {"6"}
-    assert all(f["verdict"] == "not_run" for f in findings if f["chapter"] == "ch7b")
     assert {f["id"].split(".")[0] for f in findings if f["chapter"] == "ch7a"} == {"5"}
     # chapter 7a's findings of tasks the smoke profile does not build are not_run, rightly
     unbuilt_task = lambda f: f["chapter"] == "ch7a" and f["id"].split(".")[1] not in CH7A_TASKS  # noqa: E731
     assert all(f["verdict"] == "not_run" for f in findings if unbuilt_task(f))
-    built = [
-        f
-        for f in findings
-        if f["chapter"] != "ch7b" and f.get("note") != "no failures to classify" and not unbuilt_task(f)
-    ]
+    built = [f for f in findings if f.get("note") != "no failures to classify" and not unbuilt_task(f)]
     assert {f["id"] for f in built if f["chapter"] == "ch7a"} == {
         f"5.{t}.{p}" for t in CH7A_TASKS for p in ("bet", "dp")
     }
@@ -655,7 +704,9 @@ def test_every_number_traces_to_its_runs(e2e_run):
     from reap.core.provenance import code_hash
 
     results = root / "results"
-    for chapter, table in (("ch4", "table_4_2"), ("ch5", "table_5_1"), ("ch6", "table_6_2"), ("ch7a", "table_7_1")):
+    for chapter, table in (
+        ("ch4", "table_4_2"), ("ch5", "table_5_1"), ("ch6", "table_6_2"), ("ch7a", "table_7_1"), ("ch7b", "table_7_2")
+    ):  # fmt: skip
         prov = json.loads((results / chapter / f"{table}.provenance.json").read_text())
         assert prov["one_commit_and_code"] and prov["code_hashes"] == [code_hash(chapter)], (table, prov["code_hashes"])
         for entries in prov["rows"].values():
