@@ -132,7 +132,10 @@ rule ch7b_figures:
         shard=CH7B_SHARDS[0],
         traces=CH7B_DRIFT_TRACES,
     output:
-        [reported(f, "7b") if f.endswith(".png") else f for f in CH7B_FIGURES],
+        goal_png=reported(f"{RESULTS}/ch7b/fig_7_5.png", "7b"),
+        goal_pdf=f"{RESULTS}/ch7b/fig_7_5.pdf",
+        drift_png=reported(f"{RESULTS}/ch7b/fig_7_drift.png", "7b"),
+        drift_pdf=f"{RESULTS}/ch7b/fig_7_drift.pdf",
     log:
         f"{LOGS}/ch7b_figures/figures.log",
     conda:
@@ -147,8 +150,8 @@ rule ch7b_figures:
     shell:
         "reap ch7b-figures --shard {input.shard} --alpha {params.alpha} --cross {params.cross}"
         " --traces {input.traces} --labels {params.labels}"
-        " --out-goal-png {output[0]} --out-goal-pdf {output[1]}"
-        " --out-drift-png {output[2]} --out-drift-pdf {output[3]} > {log} 2>&1"
+        " --out-goal-png {output.goal_png} --out-goal-pdf {output.goal_pdf}"
+        " --out-drift-png {output.drift_png} --out-drift-pdf {output.drift_pdf} > {log} 2>&1"
 
 
 rule ch7b:
