@@ -4,20 +4,13 @@ import h5py
 import numpy as np
 import pytest
 
-from reap.ch5.data import (
-    RECORD_HZ_CHOICES,
-    check_ch5_shard,
-    generate_ch5_shard,
-    read_ch5_shards,
-    record_demonstration,
-    subsample,
-    subsample_actions,
-)
+from reap.ch5.data import check_ch5_shard, generate_ch5_shard, read_ch5_shards, record_demonstration
 from reap.ch5.rollout import rollout_ch5
 from reap.core.hdf5 import DatasetError
 from reap.core.seeding import episode_rng
 from reap.sims.xarm.mockups import HELD_OUT_MOCKUP, TRAIN_MOCKUPS
 from reap.sims.xarm.pick import XArmPickConfig, XArmPickEnv, hold_physics_steps
+from reap.sims.xarm.recording import RECORD_HZ_CHOICES, subsample, subsample_actions
 
 
 def _synthetic_episode(steps: int, record_hz: int) -> dict:

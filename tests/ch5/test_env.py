@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from reap.ch5.expert import Ch5Expert
 from reap.ch5.rollout import evaluation_trials, rollout_ch5, trial_mockup
 from reap.core.rollout import run_episode
 from reap.core.seeding import episode_rng
+from reap.sims.xarm.expert import PickExpert
 from reap.sims.xarm.mockups import (
     HELD_OUT_MOCKUP,
     MOCKUPS,
@@ -36,7 +36,7 @@ def short_env():
 
 
 def _expert_episode(env, mockup_id, twist_angle, index=0, **expert_kwargs):
-    expert = Ch5Expert(twist_angle=twist_angle, **expert_kwargs)
+    expert = PickExpert(twist_angle=twist_angle, **expert_kwargs)
     peak = {"grip_force": 0.0}
 
     def controller(_obs, state):
@@ -63,7 +63,7 @@ def test_the_bond_is_calibrated_against_a_5N_grip():
         assert bond.pull_hold(0.0) > 2.0 * grip_pull_capacity(5.0, geometry)
         assert bond.twist_yield_torque < 0.5 * grip_twist_capacity(5.0, geometry)
     assert bond.pull_hold(bond.damage(bond.twist_break_angle)) == 0.0
-    assert Ch5Expert().twist_angle > bond.twist_break_angle
+    assert PickExpert().twist_angle > bond.twist_break_angle
 
 
 def test_five_mockups_four_for_training():
@@ -223,7 +223,7 @@ def test_rollout_returns_the_figure_trace():
 def test_the_expert_arrives_at_the_grasp_height_instead_of_creeping_up(short_env):
     """Until the step at which it closes, the descending expert moves at least min_speed,
     so the recorded frames just before the close are not near-copies of the closing one."""
-    expert = Ch5Expert()
+    expert = PickExpert()
     phases, speeds = [], []
 
     def controller(_obs, state):

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import torch
 
-from reap.ch5.data import subsample_offsets
 from reap.ch5.dataset import Ch5Frames, first_demonstrations, split_by_demonstration
 from reap.ch5.loops import augment_images
 from reap.ch5.models import DEFAULT_VARIANTS, build_policy, variant_spec
-from reap.ch5.models.proprio import proprio_dim, proprio_features
+from reap.sims.xarm.proprio import proprio_dim, proprio_features
+from reap.sims.xarm.recording import subsample_offsets
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 

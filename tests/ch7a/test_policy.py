@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from reap.ch7a.dataset import Demonstrations, WindowBatches, load_demonstrations, window_indices
+from reap.ch7a.dataset import Demonstrations, WindowBatches, load_demonstrations
 from reap.ch7a.models.policy import CAMERA_KEYS, Ch7aPolicy
+from reap.core.nn.windows import window_indices
 
 from .specs import PIPELINES, SIZE, TRAIN
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from reap.ch7a.models.repl import RePLModule, mesh, plan_entropy, sinkhorn
+from reap.core.nn.repl import SHIFT_INVARIANT, RePLModule, mesh, plan_entropy, sinkhorn
 
 
 def _problem(seed: int = 0, batch: int = 3, m: int = 36, n: int = 4):
@@ -50,7 +50,11 @@ def test_the_module_gives_slot_embeddings_and_a_plan_and_its_gradients_reach_eve
     assert emb.shape == (2, 4 * (64 + 2)) and grid == (6, 6) and plan.shape == (2, 36, 4)
     torch.testing.assert_close(plan.sum(dim=(1, 2)), torch.ones(2), atol=1e-3, rtol=0)
     (emb**2).sum().backward()
-    silent = [n for n, p in repl.named_parameters() if p.grad is None or not torch.any(p.grad != 0)]
+    silent = [
+        n
+        for n, p in repl.named_parameters()
+        if n not in SHIFT_INVARIANT and (p.grad is None or not torch.any(p.grad != 0))
+    ]
     assert not silent, f"no gradient reaches {silent}"
 
 

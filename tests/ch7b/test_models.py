@@ -6,6 +6,7 @@ import torch
 
 from reap.ch7b.goal import RED, WHITE
 from reap.ch7b.models import Ch7bPolicy, goal_frames
+from reap.core.nn.repl import SHIFT_INVARIANT
 
 HEAD = {"type": "diffusion", "obs_horizon": 2, "pred_horizon": 8, "action_steps": 4, "down_dims": [16, 32]}
 PIPELINES = {
@@ -46,7 +47,11 @@ def test_every_pipeline_trains_every_parameter_and_acts(name):
     policy.seed_mesh(0)
     loss, _ = policy.loss(_batch(policy))
     loss.backward()
-    frozen = [n for n, p in policy.named_parameters() if p.grad is None or not p.grad.abs().sum() > 0]
+    frozen = [
+        n
+        for n, p in policy.named_parameters()
+        if n.removeprefix("encoder.") not in SHIFT_INVARIANT and (p.grad is None or not p.grad.abs().sum() > 0)
+    ]
     assert not frozen, frozen
     policy.eval()
     rng = np.random.default_rng(1)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from reap.ch5.expert import Ch5Expert
 from reap.ch7b.scene import MISSED, PICKED, WRONG, GoalSceneConfig, goal_outcome, sample_goal_layout
+from reap.sims.xarm.expert import PickExpert
 from reap.sims.xarm.pick import IMAGE_HEIGHT, IMAGE_WIDTH, XArmPickConfig, XArmPickEnv
 
 
@@ -44,7 +44,7 @@ def test_every_mockup_is_in_view_at_the_start():
 
 def _expert_episode(env, layout, aim: int) -> tuple[str, bool, int]:
     """The chapter-5 expert sent to mock-up ``aim`` (0: the target) at 10 Hz."""
-    expert = Ch5Expert()
+    expert = PickExpert()
     _, info = env.reset(options={"layout": layout, "control_hz": 10.0})
     steps, done = 0, False
     while not done and steps < 400:

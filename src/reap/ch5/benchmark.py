@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from reap.ch5.expert import Ch5Expert
 from reap.core.benchmark import against_bare
 from reap.core.seeding import episode_rng
+from reap.sims.xarm.expert import PickExpert
 from reap.sims.xarm.pick import XArmPickEnv, hold_physics_steps
 
 CONTROL_HZ = 3.0  # the policies' rate
@@ -18,7 +18,7 @@ def env_figures(seconds: float, threads: int) -> dict:
     number of stepSimulation calls and one getCameraImage of the same scene and lighting,
     without the arm's inverse kinematics and drive, the bond or the observation."""
     env = XArmPickEnv()
-    expert = Ch5Expert()
+    expert = PickExpert()
     state = {"info": env.reset(options={"rng": episode_rng(0, 0), "control_hz": CONTROL_HZ})[1]}
 
     def step() -> int:

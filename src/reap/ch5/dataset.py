@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from reap.ch5.data import read_ch5_shards
-from reap.ch5.models.proprio import proprio_features
+from reap.sims.xarm.proprio import proprio_features
 
 
 @dataclass
@@ -56,7 +56,7 @@ class Ch5Frames:
         return int(self.frames.shape[0])
 
     def proprio(self, keys) -> np.ndarray:
-        """(N, P) proprioceptive features of every step (reap.ch5.models.proprio)."""
+        """(N, P) proprioceptive features of every step (reap.sims.xarm.proprio)."""
         return proprio_features(self.ee_pos, self.ee_yaw, self.grip, keys)
 
     def group_mockup(self) -> np.ndarray:

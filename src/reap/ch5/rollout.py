@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reap.ch5.expert import Ch5Expert
 from reap.core.rollout import run_episode
 from reap.core.seeding import episode_rng as make_episode_rng
+from reap.sims.xarm.expert import PickExpert
 from reap.sims.xarm.mockups import MOCKUPS
 from reap.sims.xarm.pick import XArmPickConfig, XArmPickEnv
 
@@ -133,7 +133,7 @@ def expert_trace_ch5(
     The expert runs at the recording rate (30 Hz); it needs no images, so none are drawn.
     """
     env, _ = _env_for(None, config, max_seconds, render_images=False)
-    expert = Ch5Expert()
+    expert = PickExpert()
     try:
         episode = run_episode(
             env,

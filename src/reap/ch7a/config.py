@@ -114,9 +114,9 @@ def _pipeline_errors(name: str, entry: Mapping) -> list[str]:
     """Parameters a pipeline's encoder or head does not take, named by key (the schema checks the types)."""
     import inspect
 
-    from reap.ch7a.models.repl import RePLModule
-    from reap.ch7a.models.resnet import ResNet18Encoder
     from reap.core.nn.heads import BeTHead, DiffusionHead
+    from reap.core.nn.repl import RePLModule
+    from reap.core.nn.resnet import ResNet18Encoder
 
     classes = {
         "encoder": {"resnet18": ResNet18Encoder, "repl": RePLModule},

@@ -1,11 +1,7 @@
 """Training windows from a chapter-7a observation file (robomimic layout, ``reap.ch7a.observations``).
 
-A window of demonstration d at step t holds the frames t - T_obs + 1 ... t and the actions
-from the oldest of those frames on, ``action_horizon`` of them: the head's time alignment
-(``reap.core.nn.heads.base``).  Like robomimic's ``SequenceDataset`` (``pad_frame_stack``,
-``pad_seq_length``), frames before a demonstration's start repeat its first frame and
-actions after its end repeat its last action, so every step of every demonstration is
-a window.
+Windows are ``reap.core.nn.windows.window_indices``'s: the frames t - T_obs + 1 ... t and
+the action chunk from the oldest of them, padded as robomimic's ``SequenceDataset`` pads.
 """
 
 from __future__ import annotations
@@ -19,6 +15,7 @@ import torch
 from reap.ch7a.models.policy import CAMERA_KEYS, PROPRIO_KEYS
 from reap.ch7a.raw import demo_names
 from reap.core.hdf5 import DatasetError, open_readable
+from reap.core.nn.windows import window_indices
 
 
 @dataclass
@@ -64,18 +61,6 @@ def load_demonstrations(path: str | Path, filter_key: str | None = "train") -> D
         ends=ends,
         names=names,
     )
-
-
-def window_indices(demos: Demonstrations, obs_horizon: int, action_horizon: int) -> tuple[np.ndarray, np.ndarray]:
-    """(W, obs_horizon) frame rows and (W, action_horizon) action rows, one window per step."""
-    obs_rows, act_rows = [], []
-    for start, end in zip(demos.starts, demos.ends, strict=True):
-        t = np.arange(start, end)
-        first = t[:, None] - (obs_horizon - 1) + np.arange(obs_horizon)[None]
-        obs_rows.append(np.clip(first, start, end - 1))
-        acts = first[:, :1] + np.arange(action_horizon)[None]
-        act_rows.append(np.clip(acts, start, end - 1))
-    return np.concatenate(obs_rows), np.concatenate(act_rows)
 
 
 class WindowBatches:

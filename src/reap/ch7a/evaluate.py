@@ -34,12 +34,12 @@ from tqdm import tqdm
 
 from reap.ch7a.env import CAMERAS, flat_state, make_env, seed_reset
 from reap.ch7a.models.policy import CAMERA_KEYS, PROPRIO_KEYS, Ch7aPolicy
-from reap.ch7a.models.repl import RePLModule
 from reap.ch7a.observations import observation
 from reap.ch7a.train import load_policy
 from reap.core.hdf5 import open_readable
 from reap.core.io import atomic_write, atomic_write_text
 from reap.core.nn.heads import set_inference_steps
+from reap.core.nn.repl import RePLModule
 from reap.core.provenance import evaluation_provenance
 from reap.core.seeding import derived_seed, make_generator, seed_everything
 from reap.core.tracking import maybe_tracked_run

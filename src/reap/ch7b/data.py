@@ -8,7 +8,7 @@ with the Boosting tracker (§7.3).  Here the start pixel is the true projection 
 target's cap centre plus a small click error (``click_std`` pixels), the tracker then
 runs on every recorded frame (at the recording rate, as a camera stream would feed it),
 and each frame records the tracked pixel, the true one (for the drift figure) and whether
-the track still holds.  Recording and sub-sampling to 3 Hz are chapter 5's (``reap.ch5.data``).
+the track still holds.  Recording and sub-sampling to 3 Hz are chapter 5's (``reap.sims.xarm.recording``).
 
 Shard layout: chapter 5's, plus
 
@@ -29,14 +29,21 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 from tqdm import tqdm
 
-from reap.ch5.data import CONTROL_HZ, OBS_KEYS, RECORD_HZ_CHOICES, RECORDED_STATE_KEYS, subsample, subsample_stride
-from reap.ch5.expert import Ch5Expert
 from reap.ch7b.goal import TargetTracker
 from reap.ch7b.scene import GoalSceneConfig, goal_outcome, sample_goal_layout
 from reap.core.hdf5 import check_shard, read_episodes, write_shard
 from reap.core.rollout import run_episode
 from reap.core.seeding import episode_rng, seed_everything
+from reap.sims.xarm.expert import PickExpert
 from reap.sims.xarm.pick import ACTION_DIM, IMAGE_HEIGHT, IMAGE_WIDTH, TrialLayout, XArmPickConfig, XArmPickEnv
+from reap.sims.xarm.recording import (
+    CONTROL_HZ,
+    OBS_KEYS,
+    RECORD_HZ_CHOICES,
+    RECORDED_STATE_KEYS,
+    subsample,
+    subsample_stride,
+)
 
 log = logging.getLogger(__name__)
 
@@ -85,10 +92,10 @@ def record_goal_demonstration(
     record_hz: float,
     tracker: TrackerConfig,
     click_rng: np.random.Generator,
-    expert: Ch5Expert | None = None,
+    expert: PickExpert | None = None,
 ) -> dict:
     """One expert episode in ``layout`` at ``record_hz``, its frames carrying the target pixel."""
-    expert = expert or Ch5Expert()
+    expert = expert or PickExpert()
     expert.reset()
     observer = GoalObserver(tracker, click_rng)
     goal: list[dict] = []
@@ -149,7 +156,7 @@ def generate_ch7b_shard(
     seed_everything(seed)
     config, scene, tracker = config or XArmPickConfig(), scene or GoalSceneConfig(), tracker or TrackerConfig()
     env = XArmPickEnv(config)
-    expert = Ch5Expert()
+    expert = PickExpert()
     summary = {"episodes": int(episodes), "seed": int(seed), "successes": 0, "failed": 0, "trajectories": 0}
     summary.update(samples=0, tracking_lost=0, drift_px=[], wall_seconds=0.0)
 

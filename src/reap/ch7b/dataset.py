@@ -1,6 +1,6 @@
 """Chapter 7b's training windows: frames, tracked pixels, proprioception and action chunks.
 
-Windows are chapter 7a's (``reap.ch7a.dataset.window_indices``: the frames t - T_obs + 1 .. t,
+Windows are ``reap.core.nn.windows.window_indices``'s (the frames t - T_obs + 1 .. t,
 the first repeated before a trajectory's start, and the action chunk from the oldest of
 them, the last action repeated after the end).  The goal is put into the frames once, at
 load time, by the pipeline's own ``goal_frames`` (a cross drawn at, or a distance map
@@ -17,11 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from reap.ch5.models.proprio import proprio_features
-from reap.ch7a.dataset import window_indices
 from reap.ch7b.data import read_ch7b_shards
 from reap.ch7b.goal import normalised_pixel
 from reap.ch7b.models import goal_frames
+from reap.core.nn.windows import window_indices
+from reap.sims.xarm.proprio import proprio_features
 
 
 @dataclass

@@ -22,7 +22,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from reap.ch5.models.proprio import observation_proprio
 from reap.ch7b.data import GoalObserver, TrackerConfig, layout_json
 from reap.ch7b.models import Ch7bPolicy
 from reap.ch7b.scene import MISSED, PICKED, WRONG, GoalSceneConfig, goal_outcome, sample_goal_layout
@@ -32,6 +31,7 @@ from reap.core.nn.heads import set_inference_steps
 from reap.core.seeding import episode_rng
 from reap.core.tracking import maybe_tracked_run
 from reap.sims.xarm.pick import XArmPickConfig, XArmPickEnv
+from reap.sims.xarm.proprio import observation_proprio
 
 CONTROL_HZ = 3
 

@@ -1,7 +1,7 @@
 """Chapter 7b's pipelines: Diffusion Policy told which mushroom to pick by the target pixel.
 
 The observation is chapter 5's (the eye-in-hand image and the robot's z, yaw and gripper
-opening, ``reap.ch5.models.proprio``) over two frames, plus the tracked target pixel,
+opening, ``reap.sims.xarm.proprio``) over two frames, plus the tracked target pixel,
 given in one of the thesis's three ways (§7.3, ``goal.mode``):
 
     drawn    a red cross painted on the image at the pixel
@@ -33,12 +33,12 @@ import numpy as np
 import torch
 from torch import nn
 
-from reap.ch5.models.proprio import check_proprio_keys, proprio_dim
-from reap.ch7a.models.repl import RePLModule
-from reap.ch7a.models.resnet import ResNet18Encoder
 from reap.ch7b.goal import RED, WHITE, draw_cross, normalised_pixel, with_distance_channel
 from reap.core.nn.heads import build_head
+from reap.core.nn.repl import RePLModule
+from reap.core.nn.resnet import ResNet18Encoder
 from reap.sims.xarm.pick import ACTION_DIM, IMAGE_HEIGHT, IMAGE_WIDTH
+from reap.sims.xarm.proprio import check_proprio_keys, proprio_dim
 
 GOAL_MODES = ("drawn", "coords", "map")
 GOAL_DEFAULTS = {"alpha": 0.1, "cross": 3}

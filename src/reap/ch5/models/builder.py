@@ -13,7 +13,7 @@ Spec layout (every key but the three ``type``s is optional)::
     bottleneck: {type: none} | {type: vq, codebook_size: 128, code_dim: 10, decay: 0.99,
                  beta: 0.25, ...} | {type: variational, kl_weight: 1e-4, ...}
     head:       {type: dense | bet | diffusion, ...head parameters...}
-    proprio: [z, yaw, grip]   # proprioception beside the image (reap.ch5.models.proprio); [] = image only
+    proprio: [z, yaw, grip]   # proprioception beside the image (reap.sims.xarm.proprio); [] = image only
     action_dim: 5
     image_shape: [3, 56, 84]
     seed: 0            # initialisation, k-means bins, VQ data init, default act() sampling
@@ -34,11 +34,11 @@ import torch
 from reap.ch5.models.bottlenecks import build_bottleneck
 from reap.ch5.models.encoders import IMAGE_SHAPE, build_encoder
 from reap.ch5.models.policy import Ch5Policy
-from reap.ch5.models.proprio import DEFAULT_PROPRIO, check_proprio_keys, proprio_dim
 from reap.core import checkpoint
 from reap.core.checkpoint import atomic_torch_save
 from reap.core.mappings import deep_merge
 from reap.core.nn.heads import build_head
+from reap.sims.xarm.proprio import DEFAULT_PROPRIO, check_proprio_keys, proprio_dim
 
 CHECKPOINT_FORMAT = "reap.ch5_policy"
 CHECKPOINT_VERSION = 2  # 2: proprioceptive inputs (spec "proprio", proprio_mean/std buffers)

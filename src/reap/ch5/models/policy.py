@@ -5,7 +5,7 @@ Whatever the variant, training calls ``loss(batch)`` and evaluation calls
 it reads and how many actions it returns (``obs_horizon``, ``action_horizon``,
 ``exec_horizon``); the data loader cuts windows of exactly those lengths.
 
-Every head also reads the robot's proprioception (reap.ch5.models.proprio: height, yaw,
+Every head also reads the robot's proprioception (reap.sims.xarm.proprio: height, yaw,
 gripper opening), normalised and concatenated to each frame's image embedding, as Fig 5.1
 of the thesis concatenates them.  The spec's ``proprio`` lists the inputs; an empty list
 gives an image-only policy.
@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from reap.ch5.models.proprio import observation_proprio, proprio_dim
+from reap.sims.xarm.proprio import observation_proprio, proprio_dim
 
 
 class Ch5Policy(nn.Module):

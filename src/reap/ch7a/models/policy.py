@@ -11,7 +11,7 @@ which 8 are executed.
 A pipeline is a spec, not a class::
 
     encoder: {type: resnet18, norm: batch | group}     BeT, DP (DP: GroupNorm, as diffusion_policy)
-           | {type: repl, layers: 4, slots: 4, ...}    ModifiedBeT, ModifiedDP (reap.ch7a.models.repl)
+           | {type: repl, layers: 4, slots: 4, ...}    ModifiedBeT, ModifiedDP (reap.core.nn.repl)
     head:    {type: bet, window: 2, ...} | {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, ...}
 
 Actions are robomimic's OSC deltas in [-1, 1]; they are standardised for the head with
@@ -24,9 +24,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from reap.ch7a.models.repl import RePLModule
-from reap.ch7a.models.resnet import ResNet18Encoder
 from reap.core.nn.heads import build_head
+from reap.core.nn.repl import RePLModule
+from reap.core.nn.resnet import ResNet18Encoder
 
 CAMERA_KEYS = ("agentview_image", "robot0_eye_in_hand_image")
 PROPRIO_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")

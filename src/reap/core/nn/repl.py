@@ -20,7 +20,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from reap.ch7a.models.resnet import ResNet18Encoder
+from reap.core.nn.resnet import ResNet18Encoder
 
 ENTROPY_FLOOR = 1e-20
 
@@ -98,6 +98,10 @@ class FiLMConvMixerLayer(nn.Module):
         return self.pointwise(z_film)  # eq. 7.4
 
 
+# Parameters that softmax's shift invariance leaves without a gradient (see RePLModule).
+SHIFT_INVARIANT = ("patch_marginal.bias", "slot_marginal.bias")
+
+
 class RePLModule(nn.Module):
     """Interpretable image encoder: (B, 3, H, W) in [0, 1] -> N slot embeddings of D + 2 values.
 
@@ -137,6 +141,9 @@ class RePLModule(nn.Module):
         self.slot_marginal = nn.Linear(dim, 1)
         self.grid = (int(height) // self.patch_size, int(width) // self.patch_size)
         self.out_features = slots * (dim + 2)
+        # Both marginals are softmaxes of a linear map, so the maps' biases shift every logit
+        # alike and cancel: no gradient reaches them (SHIFT_INVARIANT).  They are kept because
+        # removing them changes the seeded initialisation of every later parameter.
         self.generator: torch.Generator | None = None  # MESH's tie-breaking noise; seeded by the trainer
 
     def patch_coordinates(self, h: int, w: int, device) -> torch.Tensor:

@@ -1,4 +1,7 @@
-"""The rule-based demonstrator of chapter 5: approach, descend, close, twist, lift.
+"""The rule-based demonstrator of the xArm scene: approach, descend, close, twist, lift.
+
+Chapter 5 records its demonstrations with it, and chapter 7b too (there the cap it reads is
+the target's, among several mock-ups).
 
 Like the thesis's expert (§5.3) it reads the mock-up's pose directly (privileged state:
 cap centre and the direction of the stem's tilt) and outputs the 5-D task-space action
@@ -37,7 +40,7 @@ from reap.sims.xarm.pick import world_to_gripper, wrap_angle
 
 
 @dataclass
-class Ch5Expert:
+class PickExpert:
     """A phase machine; `act(state)` returns the next action (v_x, v_y, v_z, omega_yaw, close)."""
 
     max_speed: float = 0.037  # m/s; with these speeds a demonstration lasts 17-20 s (§5.3)

@@ -1,4 +1,4 @@
-"""Proprioceptive input of the chapter-5 policies: what the robot reports besides the image.
+"""Proprioceptive input of the xArm policies (chapters 5 and 7b): what the robot reports besides the image.
 
 The thesis feeds its policies "ultra simple visual and proprioceptive input" (chapter 5;
 chapter 7: "the image frame from the eye-in-hand camera and the z and yaw
