@@ -140,7 +140,10 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> tuple[list[dict], list
 
 
 def _pct(value) -> str:
-    return "—" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{100 * value:.0f}%"
+    """A percentage to the thesis's precision: 97.5% stays 97.5%, 0.55 is 55%."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "—"
+    return f"{100 * value:.1f}".removesuffix(".0") + "%"
 
 
 def _cell(row: Mapping | None) -> str:
