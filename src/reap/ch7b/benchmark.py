@@ -23,6 +23,7 @@ def tracker_figures(seconds: float, threads: int) -> dict:
     try:
         layout = sample_goal_layout(env.config, GoalSceneConfig(), np.random.default_rng(0))
         obs, info = env.reset(options={"layout": layout, "control_hz": 30.0})
+        first = env.project(info["state"]["cap_centre"])  # the target's pixel in the first frame
         sweep = np.array([0.01, 0.01, -0.01, 0.1, 0.0], np.float32)
         frames = [obs["rgb"]]
 
@@ -31,7 +32,6 @@ def tracker_figures(seconds: float, threads: int) -> dict:
             return 1
 
         rate = measure_rate(camera_step, seconds)
-        first = env.project(info["state"]["cap_centre"])
     finally:
         env.close()
     state = {"tracker": TargetTracker(frames[0], first), "i": 0}
