@@ -12,17 +12,15 @@ the CPU.  Writes ``model.pt`` (weights, spec, statistics; ``weights_only`` loada
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 from reap.ch7a.dataset import WindowBatches, load_demonstrations
 from reap.ch7a.models.policy import Ch7aPolicy
-from reap.core.checkpoint import atomic_torch_save, load_checkpoint
+from reap.core.checkpoint import load_checkpoint
 from reap.core.hdf5 import DatasetError
-from reap.core.io import atomic_write_text
-from reap.core.nn.fit import fit_epochs
+from reap.core.nn.fit import train_and_save
 from reap.core.seeding import seed_everything
 from reap.core.tracking import maybe_tracked_run
 
@@ -92,36 +90,15 @@ def train_ch7a_pipeline(
         track, chapter="ch7a", variant=f"{task}-{pipeline}", seed=seed, job=job, params=params,
         inputs={"train": [obs_path]}, run_name=run_name,
     ) as run:  # fmt: skip
-        metrics["provenance"] = run.provenance
-        metrics["epochs"] = fit_epochs(
-            policy,
-            train_b,
-            valid_b,
-            t,
-            seed,
-            order_tag=_ORDER_TAG,
-            val_action_tag=_VAL_ACT_TAG,
-            log_metrics=lambda row, step: run.log_metrics(row, step=step),
-            callback=callback,
-            desc=f"{task} {pipeline} s{seed}",
-        )
-        last = metrics["epochs"][-1] if metrics["epochs"] else {}
-        metrics.update({k: last[k] for k in ("val_loss", "val_action_mse") if k in last})
-        metrics["seconds"] = time.perf_counter() - wall0
-        model_path, metrics_path = out_dir / "model.pt", out_dir / "train_metrics.json"
-        meta = {"chapter": "ch7a", "task": task, "pipeline": pipeline, "seed": seed, "provenance": run.provenance}
-        atomic_torch_save(
-            {
+        model_path = train_and_save(
+            policy, train_b, valid_b, t, seed, run=run, metrics=metrics, out_dir=out_dir, started=wall0,
+            checkpoint={
                 "format": CHECKPOINT_FORMAT,
                 "format_version": CHECKPOINT_VERSION,
                 "spec": spec["model"],
                 "image_size": image_size,
-                "state_dict": policy.state_dict(),
-                "meta": meta,
+                "meta": {"chapter": "ch7a", "task": task, "pipeline": pipeline, "seed": seed},
             },
-            model_path,
-        )
-        atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
-        run.log_checkpoint(model_path)
-        run.log_artifact(metrics_path)
+            order_tag=_ORDER_TAG, val_action_tag=_VAL_ACT_TAG, callback=callback, desc=f"{task} {pipeline} s{seed}",
+        )  # fmt: skip
     return {**metrics, "model_path": str(model_path)}

@@ -35,6 +35,7 @@ from torch import nn
 
 from reap.ch7b.goal import RED, WHITE, draw_cross, normalised_pixel, with_distance_channel
 from reap.core.nn.heads import build_head
+from reap.core.nn.policy import StandardisedPolicy
 from reap.core.nn.repl import RePLModule
 from reap.core.nn.resnet import ResNet18Encoder
 from reap.sims.xarm.pick import ACTION_DIM, IMAGE_HEIGHT, IMAGE_WIDTH
@@ -89,7 +90,7 @@ def build_encoder(spec: dict, image_shape: tuple[int, int], channels: int) -> nn
     raise ValueError(f"unknown chapter-7b encoder {spec['type']!r} ({', '.join(ENCODERS)})")
 
 
-class Ch7bPolicy(nn.Module):
+class Ch7bPolicy(StandardisedPolicy):
     def __init__(self, spec: dict, image_shape: tuple[int, int] = (IMAGE_HEIGHT, IMAGE_WIDTH), seed: int = 0):
         super().__init__()
         self.spec, self.image_shape = spec, (int(image_shape[0]), int(image_shape[1]))
@@ -100,35 +101,12 @@ class Ch7bPolicy(nn.Module):
         self.encoder = build_encoder(spec["encoder"], self.image_shape, self.channels)
         in_dim = self.encoder.out_features + (2 if self.goal["mode"] == "coords" else 0) + self.proprio_dim
         self.head = build_head(spec["head"], in_dim, ACTION_DIM, seed=seed)
-        for name, size in (("action", ACTION_DIM), ("proprio", self.proprio_dim)):
-            self.register_buffer(f"{name}_mean", torch.zeros(size))
-            self.register_buffer(f"{name}_std", torch.ones(size))
-
-    @property
-    def obs_horizon(self) -> int:
-        return int(self.head.obs_horizon)
-
-    @property
-    def action_horizon(self) -> int:
-        return int(self.head.action_horizon)
-
-    @property
-    def exec_horizon(self) -> int:
-        return int(self.head.exec_horizon)
+        self.register_statistics(ACTION_DIM, self.proprio_dim)
 
     def seed_mesh(self, seed: int) -> None:
         """Seed the RepL encoder's tie-breaking noise (no-op for the others)."""
         if isinstance(self.encoder, RePLModule):
             self.encoder.generator = torch.Generator().manual_seed(int(seed))
-
-    def fit_statistics(self, actions: np.ndarray, proprio: np.ndarray) -> None:
-        for name, values in (("action", actions), ("proprio", proprio)):
-            values = torch.as_tensor(np.asarray(values), dtype=torch.float32)
-            getattr(self, f"{name}_mean").copy_(values.mean(0))
-            getattr(self, f"{name}_std").copy_(values.std(0).clamp_min(1e-3))
-
-    def normalise_actions(self, actions: torch.Tensor) -> torch.Tensor:
-        return (actions - self.action_mean) / self.action_std
 
     def embed(self, images: torch.Tensor, pixels: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
         """(B, T, D) head inputs from frames (B, T, C, H, W) in [0, 1], normalised target
@@ -137,15 +115,11 @@ class Ch7bPolicy(nn.Module):
         parts = [self.encoder(images.flatten(0, 1)).view(b, t, -1)]
         if self.goal["mode"] == "coords":
             parts.append(pixels)
-        parts.append((proprio - self.proprio_mean) / self.proprio_std)
+        parts.append(self.normalise_proprio(proprio))
         return torch.cat(parts, dim=-1)
 
     def embed_batch(self, batch: dict) -> torch.Tensor:
         return self.embed(batch["images"], batch["pixels"], batch["proprio"])
-
-    def loss(self, batch: dict):
-        """Head loss on {images, pixels, proprio, actions (raw, (B, action_horizon, 5))}."""
-        return self.head.loss(self.embed_batch(batch), self.normalise_actions(batch["actions"]))
 
     def frames_tensor(self, rgb: np.ndarray, pixels: np.ndarray) -> torch.Tensor:
         """(T, C, H, W) float frames in [0, 1] with the goal put in."""

@@ -25,6 +25,7 @@ import torch
 from torch import nn
 
 from reap.core.nn.heads import build_head
+from reap.core.nn.policy import StandardisedPolicy
 from reap.core.nn.repl import RePLModule
 from reap.core.nn.resnet import ResNet18Encoder
 
@@ -43,28 +44,14 @@ def build_encoder(spec: dict, image_size: int) -> nn.Module:
     raise ValueError(f"unknown chapter-7a encoder {spec['type']!r} (resnet18 or repl)")
 
 
-class Ch7aPolicy(nn.Module):
+class Ch7aPolicy(StandardisedPolicy):
     def __init__(self, spec: dict, image_size: int, seed: int = 0):
         super().__init__()
         self.spec, self.image_size = spec, int(image_size)
         self.encoders = nn.ModuleDict({cam: build_encoder(spec["encoder"], image_size) for cam in CAMERA_KEYS})
         in_dim = sum(enc.out_features for enc in self.encoders.values()) + PROPRIO_DIM
         self.head = build_head(spec["head"], in_dim, ACTION_DIM, seed=seed)
-        for name, size in (("action", ACTION_DIM), ("proprio", PROPRIO_DIM)):
-            self.register_buffer(f"{name}_mean", torch.zeros(size))
-            self.register_buffer(f"{name}_std", torch.ones(size))
-
-    @property
-    def obs_horizon(self) -> int:
-        return int(self.head.obs_horizon)
-
-    @property
-    def action_horizon(self) -> int:
-        return int(self.head.action_horizon)
-
-    @property
-    def exec_horizon(self) -> int:
-        return int(self.head.exec_horizon)
+        self.register_statistics(ACTION_DIM, PROPRIO_DIM)
 
     def seed_mesh(self, seed: int) -> None:
         """Seed the tie-breaking noise of every RepL encoder (each camera its own stream)."""
@@ -72,31 +59,15 @@ class Ch7aPolicy(nn.Module):
             if isinstance(enc, RePLModule):
                 enc.generator = torch.Generator().manual_seed(int(seed) * 2 + i)
 
-    def fit_statistics(self, actions: np.ndarray, proprio: np.ndarray) -> None:
-        """Standardisation of actions and proprioception from the training data; BeT's bins from its actions."""
-        for name, values in (("action", actions), ("proprio", proprio)):
-            values = torch.as_tensor(np.asarray(values), dtype=torch.float32)
-            getattr(self, f"{name}_mean").copy_(values.mean(0))
-            getattr(self, f"{name}_std").copy_(values.std(0).clamp_min(1e-3))
-        if hasattr(self.head, "fit_bins"):
-            self.head.fit_bins(self.normalise_actions(torch.as_tensor(np.asarray(actions), dtype=torch.float32)))
-
-    def normalise_actions(self, actions: torch.Tensor) -> torch.Tensor:
-        return (actions - self.action_mean) / self.action_std
-
     def embed(self, images: dict, proprio: torch.Tensor) -> torch.Tensor:
         """(B, T, D) head inputs from images {camera: (B, T, 3, H, W) in [0, 1]} and raw proprio (B, T, 9)."""
         b, t = proprio.shape[:2]
         parts = [self.encoders[cam](images[cam].flatten(0, 1)).view(b, t, -1) for cam in CAMERA_KEYS]
-        parts.append((proprio - self.proprio_mean) / self.proprio_std)
+        parts.append(self.normalise_proprio(proprio))
         return torch.cat(parts, dim=-1)
 
     def embed_batch(self, batch: dict) -> torch.Tensor:
         return self.embed(batch["images"], batch["proprio"])
-
-    def loss(self, batch: dict):
-        """Head loss on a batch {images, proprio, actions (raw, (B, action_horizon, 7))}."""
-        return self.head.loss(self.embed_batch(batch), self.normalise_actions(batch["actions"]))
 
     @torch.no_grad()
     def act(self, images: dict, proprio: np.ndarray, generator: torch.Generator | None = None) -> np.ndarray:

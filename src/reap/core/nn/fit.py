@@ -10,14 +10,19 @@ actions' error (``executed_action_error``, comparable across heads and BeT bin c
 
 from __future__ import annotations
 
+import json
 import math
 import sys
+import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
+from reap.core.checkpoint import atomic_torch_save
+from reap.core.io import atomic_write_text
 from reap.core.nn.heads import executed_action_error, most_likely_bins
 from reap.core.seeding import make_generator
 
@@ -105,3 +110,48 @@ def fit_epochs(
             if callback is not None:
                 callback(epoch, row)
     return rows_out
+
+
+def train_and_save(
+    policy,
+    train_batches,
+    valid_batches,
+    settings: dict,
+    seed: int,
+    *,
+    run,
+    metrics: dict,
+    checkpoint: dict,
+    out_dir: str | Path,
+    started: float,
+    order_tag: int,
+    val_action_tag: int,
+    callback: Callable[[int, dict], None] | None = None,
+    desc: str = "train",
+) -> Path:
+    """``fit_epochs`` inside the MLflow ``run``, then ``model.pt`` (``checkpoint`` with the
+    weights and the run's provenance) and ``train_metrics.json`` (``metrics`` with the epochs,
+    the last validation figures and the seconds since ``started``), both atomic and logged."""
+    metrics["provenance"] = run.provenance
+    metrics["epochs"] = fit_epochs(
+        policy,
+        train_batches,
+        valid_batches,
+        settings,
+        seed,
+        order_tag=order_tag,
+        val_action_tag=val_action_tag,
+        log_metrics=lambda row, step: run.log_metrics(row, step=step),
+        callback=callback,
+        desc=desc,
+    )
+    last = metrics["epochs"][-1] if metrics["epochs"] else {}
+    metrics.update({k: last[k] for k in ("val_loss", "val_action_mse") if k in last})
+    metrics["seconds"] = time.perf_counter() - started
+    model_path, metrics_path = Path(out_dir) / "model.pt", Path(out_dir) / "train_metrics.json"
+    meta = {**checkpoint["meta"], "provenance": run.provenance}
+    atomic_torch_save({**checkpoint, "state_dict": policy.state_dict(), "meta": meta}, model_path)
+    atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    run.log_checkpoint(model_path)
+    run.log_artifact(metrics_path)
+    return model_path
