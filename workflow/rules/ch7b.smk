@@ -15,9 +15,9 @@ rule ch7b_shard:
     output:
         f"{CH7B_DATA}/shard{{shard}}.hdf5",
     log:
-        f"{LOGS}/ch7b_data/shard{{shard}}.log",
+        f"{LOGS}/ch7b_shard/shard{{shard}}.log",
     benchmark:
-        f"{BENCH}/ch7b_data/shard{{shard}}.tsv"
+        f"{BENCH}/ch7b_shard/shard{{shard}}.tsv"
     wildcard_constraints:
         shard=r"\d+",
     conda:

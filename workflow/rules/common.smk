@@ -383,7 +383,7 @@ CH7B_TABLES = [f"{RESULTS}/ch7b/table_7_2.{ext}" for ext in ("csv", "md")] + [f"
 CH7B_FIGURES = [f"{RESULTS}/ch7b/{stem}.{ext}" for stem in ("fig_7_5", "fig_7_drift") for ext in ("png", "pdf")]
 # The drift figure draws seed 0's trial 0 of every (pipeline, mode).
 CH7B_DRIFT_TRACES = [f"{RESULTS}/ch7b/{p}/{m}/seed{SEEDS[0]}/trace.npz" for p, m in CH7B_RUNS]
-CH7B_BENCHMARKS = [f"{BENCH}/ch7b_data/shard{i}.tsv" for i in range(CH7B["data"]["shards"])] + [
+CH7B_BENCHMARKS = [f"{BENCH}/ch7b_shard/shard{i}.tsv" for i in range(CH7B["data"]["shards"])] + [
     path
     for stage in ("train", "evaluate")
     for path in ch7b_run_paths(f"{BENCH}/ch7b_{stage}/{{gpipeline}}-{{mode}}-seed{{seed}}.tsv")
