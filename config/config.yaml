@@ -1,4 +1,4 @@
-# Default profile: every table and figure of chapters 4-6 on a laptop CPU (2-3 hours
+# Default profile: every table and figure of chapters 4-7 on a laptop CPU (3-4 hours
 # on 2 cores; more cores, less time). Same keys as config/smoke.yaml and
 # config/paper.yaml; only sizes differ.
 #   snakemake --cores all
