@@ -704,9 +704,10 @@ def test_every_number_traces_to_its_runs(e2e_run):
     from reap.core.provenance import code_hash
 
     results = root / "results"
-    for chapter, table in (
+    tables = (
         ("ch4", "table_4_2"), ("ch5", "table_5_1"), ("ch6", "table_6_2"), ("ch7a", "table_7_1"), ("ch7b", "table_7_2")
-    ):  # fmt: skip
+    )  # fmt: skip
+    for chapter, table in tables:
         prov = json.loads((results / chapter / f"{table}.provenance.json").read_text())
         assert prov["one_commit_and_code"] and prov["code_hashes"] == [code_hash(chapter)], (table, prov["code_hashes"])
         for entries in prov["rows"].values():
@@ -719,7 +720,7 @@ def test_every_number_traces_to_its_runs(e2e_run):
                 if entry["models"]:  # a trained model: its training's data is hashed too
                     assert entry["train_run"]["inputs"]["train"], entry
     report = (results / "report.md").read_text()
-    assert report.count("Every result was made by the code of the current tree.") == 4
+    assert report.count("Every result was made by the code of the current tree.") == len(tables)  # one per table
     assert "Warning" not in report.split("## Chapters")[0]
 
 
