@@ -288,6 +288,12 @@ ch7b:
     episode_seed: 7300
     max_seconds: 30.0      # a trial without a pick is "missed" (thesis: 30 s, as chapter 5)
     num_inference_steps: 16  # DDIM steps per plan (null: as trained, 100)
+  figure:                 # Figs 7.10-7.11: a RepL pipeline's slots on evaluation trial 0, drawn vs coords
+    pipeline: ModifiedDP
+    seed: 0
+    slot: 0               # Fig 7.11's slot (0-based)
+    frames: 6
+    top_k: 3              # highest-scoring patches drawn per slot
   pipelines:              # Tables 7.2/7.3 rows; modes: the goal modes each is trained with
     DPWithoutFrames: {encoder: {type: resnet18, norm: group}, frames: blank, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
     DP: {encoder: {type: resnet18, norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}

@@ -7,12 +7,13 @@ import json
 import numpy as np
 import pytest
 
-from reap.ch7a.analysis import make_slot_figure, make_slot_sequence_figure, make_table, top_patches
+from reap.ch7a.analysis import make_slot_figure, make_slot_sequence_figure, make_table
 from reap.ch7a.env import CAMERAS, env_args, make_env
 from reap.ch7a.evaluate import episode_seeds, evaluate_ch7a, run_episode
 from reap.ch7a.experts import make_expert
 from reap.ch7a.train import train_ch7a_pipeline
 from reap.core.findings import Within, evaluate_findings
+from reap.core.slots import top_patches
 
 from .specs import PIPELINES, SIZE, TRAIN
 

@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 import torch
 
-from reap.ch7b.data import generate_ch7b_shard
-from reap.ch7b.evaluate import evaluate_ch7b, evaluation_scenes, scenes_digest
+from reap.ch7b.data import TrackerConfig, generate_ch7b_shard
+from reap.ch7b.evaluate import evaluate_ch7b, evaluation_scenes, run_goal_episode, scenes_digest
+from reap.ch7b.figures import make_goal_slot_figure, make_goal_slot_sequence_figure, target_attention
 from reap.ch7b.scene import GoalSceneConfig
 from reap.ch7b.train import load_policy, train_ch7b_pipeline
-from reap.sims.xarm.pick import XArmPickConfig
+from reap.sims.xarm.pick import XArmPickConfig, XArmPickEnv
 
 HEAD = {"type": "diffusion", "obs_horizon": 2, "pred_horizon": 8, "action_steps": 4, "down_dims": [16, 32]}
 TRAIN = {"epochs": 1, "batch_size": 16, "lr": 1e-3, "weight_decay": 1e-6, "grad_clip": 1.0, "threads": 1}
@@ -87,6 +88,53 @@ def test_rollouts_share_their_scenes_and_name_each_outcome(trained, tmp_path):
         trials=2, episode_seed=77, max_seconds=2.0, track=False,
     )  # fmt: skip
     assert again["trial_results"] == b["trial_results"]  # the same seed gives the same rollouts
+
+
+def test_a_repl_pipelines_trace_holds_its_slots_and_recording_them_leaves_the_rollout_unchanged(trained, tmp_path):
+    policy, meta = load_policy(trained["ModifiedDP-coords"]["model_path"])
+    config = XArmPickConfig(max_seconds=2.0)
+    ((layout, _),) = evaluation_scenes(config, GoalSceneConfig(), 5, 1)
+    runs = {}
+    for with_slots in (False, True):
+        env = XArmPickEnv(config)
+        try:
+            click = evaluation_scenes(config, GoalSceneConfig(), 5, 1)[0][1]
+            generator = torch.Generator().manual_seed(int(meta["seed"]))
+            runs[with_slots] = run_goal_episode(
+                env, policy, layout, click, TrackerConfig(), generator, with_slots=with_slots
+            )
+        finally:
+            env.close()
+    plain, recorded = runs[False], runs[True]
+    assert "slot_plans" not in plain["trace"]
+    np.testing.assert_array_equal(plain["trace"]["tracked_px"], recorded["trace"]["tracked_px"])
+    assert plain["outcome"] == recorded["outcome"] and plain["policy_steps"] == recorded["policy_steps"]
+    trace = recorded["trace"]
+    steps = recorded["policy_steps"]
+    assert trace["slot_plans"].shape == (steps, int(np.prod(trace["patch_grid"])), 3)
+    assert trace["slot_frames"].shape[0] == steps and trace["slot_caps_px"].shape == (steps, 3, 2)
+    np.testing.assert_allclose(trace["slot_plans"].sum(axis=(1, 2)), 1.0, atol=1e-4)  # a transport plan
+    np.savez(tmp_path / "t.npz", **trace)
+    traces, modes = [tmp_path / "t.npz"] * 2, ["drawn", "coords"]
+    fig = make_goal_slot_figure(traces, modes, tmp_path / "a.png", tmp_path / "a.pdf")
+    seq = make_goal_slot_sequence_figure(traces, modes, tmp_path / "b.png", tmp_path / "b.pdf", frames=4)
+    assert 0 <= fig["target_attention"]["drawn"] == fig["target_attention"]["coords"] <= 1
+    assert len(seq["steps"]["drawn"]) == min(4, steps)
+    for name in ("a.png", "a.pdf", "b.png", "b.pdf"):
+        assert (tmp_path / name).stat().st_size > 1000
+    with pytest.raises(ValueError, match="slot 3 out of range"):
+        make_goal_slot_sequence_figure(traces, modes, tmp_path / "c.png", tmp_path / "c.pdf", slot=3)
+
+
+def test_target_attention_counts_the_best_patches_nearest_the_target():
+    # a 2 x 3 grid of 10-px patches; caps: the target at patch 0's centre, a neighbour at patch 5's
+    caps = np.array([[[4.5, 4.5], [24.5, 14.5]]])
+    plan = np.zeros((1, 6, 2))
+    plan[0, 0, 0] = plan[0, 1, 1] = 1.0  # slot 0 on the target; slot 1 next to it, still nearer the target
+    trace = {"slot_plans": plan, "slot_caps_px": caps, "patch_grid": np.array([2, 3]), "patch_size": np.array(10)}
+    assert target_attention(trace) == 1.0
+    plan[0, 1, 1], plan[0, 5, 1] = 0.0, 1.0  # slot 1 on the neighbour
+    assert target_attention(trace) == 0.5
 
 
 def test_the_scenes_depend_on_the_episode_seed_only():

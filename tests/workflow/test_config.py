@@ -352,6 +352,24 @@ def test_ch7b_keys_are_checked_by_name():
     assert "ch7b.pipelines.DP.modes: a goal mode is listed twice" in errors_of(config)
 
 
+def test_ch7b_slot_figures_need_a_repl_pipeline_with_a_drawn_or_coords_run():
+    config = load("smoke")
+    config["ch7b"]["figure"]["pipeline"] = "DP"
+    assert "ch7b.figure.pipeline: 'DP' has no RepL encoder, so no slots to draw" in errors_of(config)
+    config = load("smoke")
+    config["ch7b"]["pipelines"]["ModifiedDP"]["modes"] = ["map"]
+    assert "ch7b.figure.pipeline: 'ModifiedDP' is trained with neither goal mode drawn nor coords" in errors_of(config)
+    config = load("smoke")
+    config["ch7b"]["figure"]["slot"], config["ch7b"]["figure"]["seed"] = 3, 9
+    errors = errors_of(config)
+    assert (
+        "ch7b.figure.slot: 3 but ModifiedDP has 3 slots" in errors and "ch7b.figure.seed: 9 is not in seeds" in errors
+    )
+    config = load("smoke")
+    del config["ch7b"]["figure"]["top_k"]
+    assert any("ch7b.figure" in e and "top_k" in e for e in errors_of(config))
+
+
 def test_ch7b_specs_carry_the_goal_mode_and_the_profile_sizes_grow():
     from reap.ch7b.config import ch7b_pipeline_spec, ch7b_runs
 

@@ -42,7 +42,7 @@ CH7B_RUNS = [
     ("ModifiedDP", "coords"),
 ]
 CH7B_OUTPUTS = ["ch7b/table_7_2.csv", "ch7b/table_7_2.md", "ch7b/table_7_2_pairs.csv"] + [
-    f"ch7b/{stem}.{ext}" for stem in ("fig_7_5", "fig_7_drift") for ext in ("png", "pdf")
+    f"ch7b/{stem}.{ext}" for stem in ("fig_7_5", "fig_7_drift", "fig_7_10", "fig_7_11") for ext in ("png", "pdf")
 ]
 
 
@@ -365,6 +365,11 @@ STUB = textwrap.dedent(
         assert len(args.traces) == len(args.labels)
         for out in (args.out_goal_png, args.out_goal_pdf, args.out_drift_png, args.out_drift_pdf):
             Path(out).write_bytes(b"figure")
+    elif args.command == "ch7b-slot-figures":
+        assert args.modes == ["drawn", "coords"], args.modes
+        assert [Path(t).parts[2:4] for t in args.traces] == [("ModifiedDP", "drawn"), ("ModifiedDP", "coords")]
+        for out in (args.out_fig_png, args.out_fig_pdf, args.out_seq_png, args.out_seq_pdf):
+            Path(out).write_bytes(b"figure")
     elif args.command == "findings":
         assert {Path(f).parts[1] for f in args.evals} == {"ch4", "ch5", "ch6", "ch7a", "ch7b"}
         Path(args.out_json).write_text(json.dumps({"findings": []}))
@@ -466,10 +471,10 @@ def test_stub_dag_builds_every_output(stub_run):
     for target in CH7B_OUTPUTS:
         assert (results / target).is_file(), target
     assert len(list(results.glob("ch7b/*/*/seed*/eval.json"))) == len(CH7B_RUNS) * N_SEEDS
-    for rule in ("ch7b_shard", "ch7b_train", "ch7b_evaluate", "ch7b_tables", "ch7b_figures"):
+    for rule in ("ch7b_shard", "ch7b_train", "ch7b_evaluate", "ch7b_tables", "ch7b_figures", "ch7b_slot_figures"):
         logs = list((results / "logs" / rule).glob("*.log"))
         assert logs and all("stub reap" in log.read_text() for log in logs), rule
-    assert "## Chapter 7b" in report and "![Fig 7.5" in report and "**Table 7.2**" in report
+    assert "## Chapter 7b" in report and "![Fig 7.5" in report and "![Fig 7.11" in report and "**Table 7.2**" in report
 
 
 def _dry_run(root, bindir, *args):

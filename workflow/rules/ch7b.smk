@@ -154,6 +154,35 @@ rule ch7b_figures:
         " --out-drift-png {output.drift_png} --out-drift-pdf {output.drift_pdf} > {log} 2>&1"
 
 
+# Figs 7.10-7.11: where the RepL slots look with the pixel drawn and with it as coordinates.
+rule ch7b_slot_figures:
+    input:
+        traces=[path for _, path in CH7B_SLOT_RUNS],
+    output:
+        fig_png=reported(f"{RESULTS}/ch7b/fig_7_10.png", "7b"),
+        fig_pdf=f"{RESULTS}/ch7b/fig_7_10.pdf",
+        seq_png=reported(f"{RESULTS}/ch7b/fig_7_11.png", "7b"),
+        seq_pdf=f"{RESULTS}/ch7b/fig_7_11.pdf",
+    log:
+        f"{LOGS}/ch7b_slot_figures/figures.log",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=1000,
+    params:
+        modes=" ".join(mode for mode, _ in CH7B_SLOT_RUNS),
+        slot=CH7B["figure"]["slot"],
+        frames=CH7B["figure"]["frames"],
+        top_k=CH7B["figure"]["top_k"],
+        cross=CH7B["goal"]["cross"],
+    shell:
+        "reap ch7b-slot-figures --traces {input.traces} --modes {params.modes} --slot {params.slot}"
+        " --frames {params.frames} --top-k {params.top_k} --cross {params.cross}"
+        " --out-fig-png {output.fig_png} --out-fig-pdf {output.fig_pdf}"
+        " --out-seq-png {output.seq_png} --out-seq-pdf {output.seq_pdf} > {log} 2>&1"
+
+
 rule ch7b:
     input:
         CH7B_TABLES,

@@ -53,6 +53,7 @@ from reap.ch7b.config import (  # noqa: E402
     ch7b_runs,
     ch7b_scene,
     ch7b_shard_seed,
+    ch7b_slot_figure_runs,
     ch7b_tracker,
 )
 from reap.chapters import load_and_validate  # noqa: E402
@@ -380,7 +381,12 @@ CH7B_MODELS = ch7b_run_paths(f"{CH7B_RUN_DIR}/model.pt")
 CH7B_EVALS = ch7b_run_paths(f"{CH7B_RUN_DIR}/eval.json")
 CH7B_TRACES = ch7b_run_paths(f"{CH7B_RUN_DIR}/trace.npz")
 CH7B_TABLES = [f"{RESULTS}/ch7b/table_7_2.{ext}" for ext in ("csv", "md")] + [f"{RESULTS}/ch7b/table_7_2_pairs.csv"]
-CH7B_FIGURES = [f"{RESULTS}/ch7b/{stem}.{ext}" for stem in ("fig_7_5", "fig_7_drift") for ext in ("png", "pdf")]
+# Figs 7.10-7.11: the figure's RepL pipeline and seed, trial 0, in its drawn and coords modes.
+CH7B_SLOT_RUNS = ch7b_slot_figure_runs(config, RESULTS)
+CH7B_SLOT_STEMS = ("fig_7_10", "fig_7_11") if CH7B_SLOT_RUNS else ()
+CH7B_FIGURES = [
+    f"{RESULTS}/ch7b/{stem}.{ext}" for stem in ("fig_7_5", "fig_7_drift") + CH7B_SLOT_STEMS for ext in ("png", "pdf")
+]
 # The drift figure draws seed 0's trial 0 of every (pipeline, mode).
 CH7B_DRIFT_TRACES = [f"{RESULTS}/ch7b/{p}/{m}/seed{SEEDS[0]}/trace.npz" for p, m in CH7B_RUNS]
 CH7B_BENCHMARKS = [f"{BENCH}/ch7b_shard/shard{i}.tsv" for i in range(CH7B["data"]["shards"])] + [

@@ -744,10 +744,10 @@ properties:
   ch7b:
     description: >
       Chapter 7b (goal-conditioned mushroom picking in chapter 5's xArm scene): Tables 7.2
-      and 7.3, Fig 7.5 and the tracker-drift figure, `snakemake --cores all ch7b`.
+      and 7.3, Figs 7.5, 7.10, 7.11 and the tracker-drift figure, `snakemake --cores all ch7b`.
     type: object
     additionalProperties: false
-    required: [data, scene, tracker, goal, train, eval, pipelines]
+    required: [data, scene, tracker, goal, train, eval, figure, pipelines]
     properties:
       data:
         type: object
@@ -820,6 +820,24 @@ properties:
           num_inference_steps:
             type: [integer, "null"]
             minimum: 1
+      figure:
+        description: Figs 7.10-7.11 - a RepL pipeline's slots on evaluation trial 0, pixel drawn vs pixel coordinates.
+        type: object
+        additionalProperties: false
+        required: [pipeline, seed, slot, frames, top_k]
+        properties:
+          pipeline: {$ref: "#/$defs/name"}
+          seed: {type: integer, minimum: 0}
+          slot:
+            description: Fig 7.11's slot, 0-based.
+            type: integer
+            minimum: 0
+          frames:
+            description: Fig 7.11's policy steps shown.
+            $ref: "#/$defs/posint"
+          top_k:
+            description: Highest-scoring patches drawn per slot.
+            $ref: "#/$defs/posint"
       pipelines:
         description: The rows of Tables 7.2 and 7.3, each trained with the goal modes it lists.
         type: object

@@ -24,6 +24,7 @@ import numpy as np
 
 from reap.core.figures import save_figure
 from reap.core.io import atomic_write_text
+from reap.core.slots import draw_patches, slot_colour, top_patches
 from reap.core.stats import paired_comparison
 from reap.core.tables import csv_text, load_eval, mean_std, success_rate, wilson_interval
 
@@ -226,31 +227,6 @@ def load_slot_trace(path: str | os.PathLike) -> dict:
     return trace
 
 
-def top_patches(plan: np.ndarray, slot: int, k: int = 3) -> np.ndarray:
-    """Indices of the ``k`` patches with the highest transport mass for ``slot``, best first."""
-    return np.argsort(-plan[:, slot], kind="stable")[:k]
-
-
-def _draw_patches(ax, image: np.ndarray, patches: np.ndarray, grid, size: int, colour: str) -> None:
-    import matplotlib.patches as mpatches
-
-    ax.imshow(image, interpolation="nearest")
-    cols = int(grid[1])
-    for rank, idx in enumerate(patches):
-        r, c = divmod(int(idx), cols)
-        ax.add_patch(
-            mpatches.Rectangle(
-                (c * size - 0.5, r * size - 0.5), size, size, fill=False, edgecolor=colour,
-                linewidth=2.0 if rank == 0 else 1.2,
-            )
-        )  # fmt: skip
-    ax.set_xticks([])
-    ax.set_yticks([])
-
-
-SLOT_COLOURS = ("tab:red", "tab:cyan", "tab:orange", "tab:green", "tab:purple", "tab:pink")
-
-
 def make_slot_figure(trace_path, out_png, out_pdf, *, task: str, step: int | None = None, top_k: int = 3) -> dict:
     """Figs 7.6-7.8: each slot's ``top_k`` patches at one timestep (default: mid-episode), both cameras."""
     import matplotlib.pyplot as plt
@@ -268,8 +244,8 @@ def make_slot_figure(trace_path, out_png, out_pdf, *, task: str, step: int | Non
             idx = top_patches(plan, s, top_k)
             chosen[f"{cam}/slot{s}"] = idx.tolist()
             ax = axes[i][s]
-            _draw_patches(ax, trace[f"frames_{cam}"][step], idx, trace["patch_grid"], int(trace["patch_size"]),
-                          SLOT_COLOURS[s % len(SLOT_COLOURS)])  # fmt: skip
+            draw_patches(ax, trace[f"frames_{cam}"][step], idx, trace["patch_grid"], int(trace["patch_size"]),
+                          slot_colour(s))  # fmt: skip
             if i == 0:
                 ax.set_title(f"slot {s + 1}")
             if s == 0:
@@ -300,8 +276,8 @@ def make_slot_sequence_figure(
     steps = np.unique(np.linspace(0, len(plans) - 1, num=min(frames, len(plans))).round().astype(int))
     fig, axes = plt.subplots(1, len(steps), figsize=(2.2 * len(steps), 2.6), squeeze=False)
     for ax, t in zip(axes[0], steps, strict=True):
-        _draw_patches(ax, trace[f"frames_{camera}"][t], top_patches(plans[t], slot, top_k), trace["patch_grid"],
-                      int(trace["patch_size"]), SLOT_COLOURS[slot % len(SLOT_COLOURS)])  # fmt: skip
+        draw_patches(ax, trace[f"frames_{camera}"][t], top_patches(plans[t], slot, top_k), trace["patch_grid"],
+                      int(trace["patch_size"]), slot_colour(slot))  # fmt: skip
         ax.set_title(f"step {t}")
     fig.suptitle(
         f"{TASK_LABEL.get(task, task)}, {CAMERA_LABEL.get(camera, camera)} camera: slot {slot + 1}'s "

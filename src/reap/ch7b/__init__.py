@@ -13,7 +13,8 @@ a pixel near the target's centre in the first frame and tracked from frame to fr
 - ``models``: DP, ModifiedDP (RepL, three slots) and DP without frames, per goal mode.
 - ``dataset``, ``train``: training windows and behavioural cloning (``reap.core.nn.fit``).
 - ``evaluate``: rollouts on shared scenes, the tracker fed at the camera rate.
-- ``analysis``, ``figures``: Tables 7.2 and 7.3, Fig 7.5 and the tracker-drift figure.
+- ``analysis``, ``figures``: Tables 7.2 and 7.3, Fig 7.5, the tracker-drift figure and
+  Figs 7.10-7.11 (ModifiedDP's slots with the pixel drawn and as coordinates).
 """
 
 TITLE = "Chapter 7b: goal-conditioned mushroom picking"
@@ -28,4 +29,6 @@ CAPTIONS = {
     "table_7_2": "Table 7.2 (and Table 7.3's layout)",
     "fig_7_5": "Fig 7.5: the target pixel drawn on a frame, and its distance-map channel.",
     "fig_7_drift": "The Boosting tracker's drift: tracked against true target pixel during rollouts.",
+    "fig_7_10": "Fig 7.10: each RepL slot's highest-scoring patches at one step, pixel drawn (top) vs coordinates.",
+    "fig_7_11": "Fig 7.11: one RepL slot across an episode, pixel drawn (top) vs coordinates.",
 }

@@ -82,6 +82,18 @@ def _ch7b_figures(args) -> None:
     )
 
 
+def _ch7b_slot_figures(args) -> None:
+    from reap.ch7b.figures import make_goal_slot_figure, make_goal_slot_sequence_figure
+
+    kw = {"top_k": args.top_k, "cross": args.cross}
+    fig = make_goal_slot_figure(args.traces, args.modes, args.out_fig_png, args.out_fig_pdf, **kw)
+    make_goal_slot_sequence_figure(
+        args.traces, args.modes, args.out_seq_png, args.out_seq_pdf, slot=args.slot, frames=args.frames, **kw
+    )
+    shares = ", ".join(f"{mode} {share:.0%}" for mode, share in fig["target_attention"].items())
+    say(f"ch7b-slot-figures: Figs 7.10-7.11; best patches nearest the target: {shares} -> {args.out_fig_png}")
+
+
 def _add_scene_tracker(p) -> None:
     p.add_argument("--scene", required=True, help="GoalSceneConfig's fields, as JSON")
     p.add_argument("--tracker", required=True, help="TrackerConfig's fields, as JSON")
@@ -135,3 +147,18 @@ def register(sub) -> None:
     p.add_argument("--out-drift-png", required=True)
     p.add_argument("--out-drift-pdf", required=True)
     p.set_defaults(func=_ch7b_figures)
+
+    p = sub.add_parser("ch7b-slot-figures", help="Figs 7.10-7.11: a RepL pipeline's slots, pixel drawn vs coordinates")
+    p.add_argument(
+        "--traces", nargs="+", required=True, help="evaluation traces (trial 0) with slot plans, one per mode"
+    )
+    p.add_argument("--modes", nargs="+", required=True, help="each trace's goal mode, in order")
+    p.add_argument("--slot", type=int, default=0, help="Fig 7.11's slot (0-based)")
+    p.add_argument("--frames", type=int, default=6, help="Fig 7.11's policy steps shown")
+    p.add_argument("--top-k", type=int, default=3)
+    p.add_argument("--cross", type=int, default=3, help="arm of the cross drawn at the target pixel, px")
+    p.add_argument("--out-fig-png", required=True)
+    p.add_argument("--out-fig-pdf", required=True)
+    p.add_argument("--out-seq-png", required=True)
+    p.add_argument("--out-seq-pdf", required=True)
+    p.set_defaults(func=_ch7b_slot_figures)

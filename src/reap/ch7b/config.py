@@ -13,6 +13,7 @@ from reap.core.mappings import deep_merge
 from reap.core.seeding import derived_seed
 
 MODEL_KEYS = ("encoder", "head", "frames", "proprio")
+SLOT_FIGURE_MODES = ("drawn", "coords")  # Figs 7.10-7.11's rows, top to bottom as in the thesis
 
 
 def ch7b_runs(config: Mapping) -> list[tuple[str, str]]:
@@ -27,6 +28,18 @@ def ch7b_pipeline_spec(config: Mapping, pipeline: str, mode: str) -> dict:
     model = {k: copy.deepcopy(entry[k]) for k in MODEL_KEYS if k in entry}
     model["goal"] = {"mode": mode, **ch7b["goal"]}
     return {"model": model, "train": deep_merge(ch7b["train"], entry.get("train", {}))}
+
+
+def ch7b_slot_figure_runs(config: Mapping, results: str) -> list[tuple[str, str]]:
+    """[(goal mode, trial-0 trace)] that Figs 7.10-7.11 draw: the figure's RepL pipeline and
+    seed in each of its goal modes among pixel drawn and pixel coordinates."""
+    fig = config["ch7b"]["figure"]
+    modes = config["ch7b"]["pipelines"][fig["pipeline"]]["modes"]
+    return [
+        (mode, f"{results}/ch7b/{fig['pipeline']}/{mode}/seed{fig['seed']}/trace.npz")
+        for mode in SLOT_FIGURE_MODES
+        if mode in modes
+    ]
 
 
 def ch7b_scene(config: Mapping) -> dict:
@@ -61,4 +74,25 @@ def semantic_errors(config: Mapping) -> list[str]:
     tracker = ch7b.get("tracker") or {}
     if "rate_hz" in tracker and tracker["rate_hz"] % 3:
         errors.append(f"ch7b.tracker.rate_hz: {tracker['rate_hz']} is not a multiple of the 3 Hz control rate")
+    return errors + _figure_errors(config, ch7b)
+
+
+def _figure_errors(config: Mapping, ch7b: Mapping) -> list[str]:
+    """Figs 7.10-7.11 draw a RepL pipeline's slots in its drawn and coords modes, from a trained seed."""
+    fig, pipelines, errors = ch7b.get("figure") or {}, ch7b.get("pipelines") or {}, []
+    if "pipeline" in fig:
+        entry = pipelines.get(fig["pipeline"])
+        encoder = (entry or {}).get("encoder") or {}
+        if entry is None:
+            errors.append(f"ch7b.figure.pipeline: {fig['pipeline']!r} is not in ch7b.pipelines")
+        elif encoder.get("type") != "repl":
+            errors.append(f"ch7b.figure.pipeline: {fig['pipeline']!r} has no RepL encoder, so no slots to draw")
+        elif not set(SLOT_FIGURE_MODES) & set(entry.get("modes") or []):
+            errors.append(
+                f"ch7b.figure.pipeline: {fig['pipeline']!r} is trained with neither goal mode drawn nor coords"
+            )
+        elif "slot" in fig and fig["slot"] >= int(encoder.get("slots", 4)):
+            errors.append(f"ch7b.figure.slot: {fig['slot']} but {fig['pipeline']} has {encoder.get('slots', 4)} slots")
+    if "seed" in fig and fig["seed"] not in (config.get("seeds") or []):
+        errors.append(f"ch7b.figure.seed: {fig['seed']} is not in seeds")
     return errors

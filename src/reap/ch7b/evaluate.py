@@ -9,6 +9,10 @@ at every physics step, so the motion is exactly the 3 Hz one), the tracker sees 
 frame, and the policy sees every ``tracker_hz / control_hz``-th with the tracked pixel of
 that moment.  A trial ends when a mock-up is picked (the target: success; another: "wrong
 mushroom") or after ``max_seconds`` ("missed").
+
+Trial 0's trace also holds, for a RepL pipeline, what Figs 7.10-7.11 draw: at every
+policy step the frame, the tracked pixel, every cap's true pixel (the target first) and
+the encoder's transport plan over the patches.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from reap.ch7b.scene import MISSED, PICKED, WRONG, GoalSceneConfig, goal_outcome
 from reap.ch7b.train import load_policy
 from reap.core.io import atomic_write, atomic_write_text
 from reap.core.nn.heads import set_inference_steps
+from reap.core.nn.repl import RePLModule
 from reap.core.seeding import episode_rng
 from reap.core.tracking import maybe_tracked_run
 from reap.sims.xarm.pick import XArmPickConfig, XArmPickEnv
@@ -63,6 +68,25 @@ class _History:
         return np.stack(rgb), np.stack(pixels), np.stack(proprio)
 
 
+@torch.no_grad()
+def slot_plan(policy: Ch7bPolicy, rgb: np.ndarray, pixel: np.ndarray) -> np.ndarray:
+    """The RepL encoder's transport plan (patches, slots) on one frame with the goal put in.
+    The tie-breaking noise's stream is restored afterwards, so taking the plan for a figure
+    leaves the rollout as it would have been."""
+    encoder = policy.encoder
+    state = encoder.generator.get_state() if encoder.generator is not None else None
+    plan = encoder.encode(policy.frames_tensor(rgb[None], np.asarray(pixel)[None]))[1][0]
+    if state is not None:
+        encoder.generator.set_state(state)
+    return plan.numpy().astype(np.float32)
+
+
+def cap_pixels(env: XArmPickEnv, state: dict) -> np.ndarray:
+    """(mock-ups, 2) true image positions of every cap, the target's first."""
+    caps = state.get("caps", [state["cap_centre"]])
+    return np.stack([env.project(c) for c in caps])
+
+
 def run_goal_episode(
     env: XArmPickEnv,
     policy: Ch7bPolicy,
@@ -72,8 +96,10 @@ def run_goal_episode(
     generator: torch.Generator,
     *,
     tracker_hz: int = 30,
+    with_slots: bool = False,
 ) -> dict:
-    """One trial; returns its outcome, steps, seconds and the tracker's record."""
+    """One trial; returns its outcome, steps, seconds and the tracker's record (with the slot
+    record of every policy step when ``with_slots`` and the encoder is RepL)."""
     if tracker_hz % CONTROL_HZ:
         raise ValueError(f"tracker_hz must be a multiple of the {CONTROL_HZ} Hz control rate, got {tracker_hz}")
     stride = tracker_hz // CONTROL_HZ
@@ -81,6 +107,9 @@ def run_goal_episode(
     observer, history = GoalObserver(tracker, click_rng), _History(policy.obs_horizon)
     planned: deque = deque()
     tracked, truth, tracking, act_seconds = [], [], [], []
+    slots: dict[str, list] | None = None
+    if with_slots and isinstance(policy.encoder, RePLModule):
+        slots = {"slot_frames": [], "slot_target_px": [], "slot_caps_px": [], "slot_plans": []}
     frame, done = 0, False
     while not done:
         goal = observer.observe(obs["rgb"], env.project(info["state"]["cap_centre"]))
@@ -89,6 +118,11 @@ def run_goal_episode(
         tracking.append(bool(goal["tracking"]))
         if frame % stride == 0:  # a policy step: the frame and pixel of this moment
             history.push(obs["rgb"], goal["target_px"], observation_proprio(obs, policy.proprio_keys))
+            if slots is not None:
+                slots["slot_frames"].append(obs["rgb"])
+                slots["slot_target_px"].append(goal["target_px"])
+                slots["slot_caps_px"].append(cap_pixels(env, info["state"]))
+                slots["slot_plans"].append(slot_plan(policy, obs["rgb"], goal["target_px"]))
             if not planned:
                 started = time.perf_counter()
                 planned.extend(policy.act(*history.arrays(), generator=generator))
@@ -98,6 +132,11 @@ def run_goal_episode(
         frame, done = frame + 1, terminated or truncated
     outcome = goal_outcome(env)
     tracked, truth = np.asarray(tracked), np.asarray(truth)
+    trace = {"tracked_px": tracked, "true_px": truth, "tracking": np.asarray(tracking)}
+    if slots is not None:
+        trace.update({k: np.stack(v) for k, v in slots.items()})
+        trace["patch_grid"] = np.asarray(policy.encoder.grid, dtype=np.int64)
+        trace["patch_size"] = np.asarray(policy.encoder.patch_size, dtype=np.int64)
     return {
         "outcome": outcome,
         "success": outcome == PICKED,
@@ -106,7 +145,7 @@ def run_goal_episode(
         "tracking_at_end": bool(tracking[-1]),
         "drift_px_mean": float(np.linalg.norm(tracked - truth, axis=1).mean()),
         "act_seconds": act_seconds,
-        "trace": {"tracked_px": tracked, "true_px": truth, "tracking": np.asarray(tracking)},
+        "trace": trace,
     }
 
 
@@ -145,7 +184,9 @@ def evaluate_ch7b(
     ) as run:  # fmt: skip
         try:
             for i, (layout, click_rng) in enumerate(scenes):
-                out = run_goal_episode(env, policy, layout, click_rng, tracker, generator, tracker_hz=tracker_hz)
+                out = run_goal_episode(
+                    env, policy, layout, click_rng, tracker, generator, tracker_hz=tracker_hz, with_slots=i == 0
+                )
                 first_trace = first_trace or out["trace"]
                 results.append({"index": i, **{k: v for k, v in out.items() if k not in ("trace", "act_seconds")}})
         finally:

@@ -1,5 +1,7 @@
-"""Chapter 7b's figures: Fig 7.5 (the target pixel drawn, and its distance-map channel) and
-the tracker's drift (tracked against true pixel over an evaluation rollout)."""
+"""Chapter 7b's figures: Fig 7.5 (the target pixel drawn, and its distance-map channel), the
+tracker's drift (tracked against true pixel over an evaluation rollout), and Figs
+7.10-7.11 (where ModifiedDP's RepL slots look when the pixel is drawn on the image and
+when it is given as coordinates after the embedding)."""
 
 from __future__ import annotations
 
@@ -9,8 +11,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from reap.ch7b.data import read_ch7b_shards
-from reap.ch7b.goal import distance_map, draw_cross
-from reap.core.figures import load_npz, save_figure
+from reap.ch7b.goal import RED, distance_map, draw_cross
+from reap.core.figures import load_npz, load_trace, save_figure
+from reap.core.slots import draw_patches, patch_centres, slot_colour, top_patches
+
+BLUE = (0, 90, 255)  # the pixel of a "coords" pipeline, drawn for the reader only (as Figs 7.10-7.11)
+SLOT_KEYS = ("slot_frames", "slot_target_px", "slot_caps_px", "slot_plans", "patch_grid", "patch_size")
 
 
 def make_goal_modes_figure(shard, out_png, out_pdf, *, alpha: float, cross: int) -> dict:
@@ -66,3 +72,110 @@ def make_drift_figure(traces: Sequence[str | os.PathLike], labels: Sequence[str]
     save_figure(fig, out_png, out_pdf)
     plt.close(fig)
     return means
+
+
+def load_slot_traces(traces: Sequence[str | os.PathLike], modes: Sequence[str]) -> list[dict]:
+    if len(traces) != len(modes):
+        raise ValueError(f"{len(traces)} traces but {len(modes)} modes")
+    out = [load_trace(path, SLOT_KEYS) for path in traces]
+    for path, trace in zip(traces, out, strict=True):
+        if not len(trace["slot_plans"]):
+            raise ValueError(f"{path}: no slot plans recorded")
+    return out
+
+
+def target_attention(trace: dict) -> float:
+    """Share of (policy step, slot) pairs whose best patch lies nearer the target's cap than any
+    other cap (the thesis's reading of Figs 7.10-7.11, measured): near 1 when the slots follow
+    the target, lower when they spread over every mushroom; slots blind to the caps score the
+    share of the image lying nearest the target's cap."""
+    plans, caps = trace["slot_plans"], trace["slot_caps_px"]
+    grid, size = trace["patch_grid"], int(trace["patch_size"])
+    nearest_target = []
+    for plan, cap_px in zip(plans, caps, strict=True):
+        best = patch_centres(np.argmax(plan, axis=0), grid, size)  # (slots, 2)
+        dist = np.linalg.norm(best[:, None, :] - cap_px[None, :, :], axis=-1)  # (slots, caps)
+        nearest_target.extend(np.argmin(dist, axis=1) == 0)
+    return float(np.mean(nearest_target))
+
+
+def _shown_frame(trace: dict, step: int, mode: str, cross: int) -> np.ndarray:
+    """The frame with the target pixel: red where the encoder saw it drawn, blue (for the reader
+    only) where the pipeline got it as coordinates."""
+    colour = RED if mode == "drawn" else BLUE
+    return draw_cross(trace["slot_frames"][step], trace["slot_target_px"][step], size=cross, colour=colour)
+
+
+def _mode_label(mode: str, attention: float) -> str:
+    given = {"drawn": "pixel drawn", "coords": "pixel coordinates", "map": "distance map"}.get(mode, mode)
+    return f"{given}\n{attention:.0%} best patches\nnearest the target"
+
+
+def make_goal_slot_figure(
+    traces: Sequence[str | os.PathLike], modes: Sequence[str], out_png, out_pdf, *, step: int | None = None,
+    top_k: int = 3, cross: int = 3,
+) -> dict:  # fmt: skip
+    """Fig 7.10: each slot's ``top_k`` patches at one policy step (default: the middle of the
+    shortest trace), one row per goal mode, on the same evaluation trial."""
+    import matplotlib.pyplot as plt
+
+    loaded = load_slot_traces(traces, modes)
+    length = min(len(t["slot_plans"]) for t in loaded)
+    step = length // 2 if step is None else min(int(step), length - 1)
+    slots = loaded[0]["slot_plans"].shape[2]
+    fig, axes = plt.subplots(len(loaded), slots, figsize=(2.6 * slots + 1.2, 2.1 * len(loaded)), squeeze=False)
+    attention = {}
+    for row, (trace, mode) in enumerate(zip(loaded, modes, strict=True)):
+        attention[mode] = target_attention(trace)
+        for s in range(slots):
+            ax = axes[row][s]
+            draw_patches(ax, _shown_frame(trace, step, mode, cross), top_patches(trace["slot_plans"][step], s, top_k),
+                         trace["patch_grid"], int(trace["patch_size"]), slot_colour(s))  # fmt: skip
+            if row == 0:
+                ax.set_title(f"slot {s + 1}")
+            if s == 0:
+                ax.set_ylabel(_mode_label(mode, attention[mode]), fontsize=8)
+    fig.suptitle(
+        f"Fig 7.10 (simulation): ModifiedDP's {top_k} highest-scoring patches per slot, policy step {step}, "
+        "evaluation trial 0\n(red cross: the pixel the encoder sees; blue: given as coordinates, drawn for the reader)",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    save_figure(fig, out_png, out_pdf)
+    plt.close(fig)
+    return {"step": step, "target_attention": attention}
+
+
+def make_goal_slot_sequence_figure(
+    traces: Sequence[str | os.PathLike], modes: Sequence[str], out_png, out_pdf, *, slot: int = 0, frames: int = 6,
+    top_k: int = 3, cross: int = 3,
+) -> dict:  # fmt: skip
+    """Fig 7.11: one slot's ``top_k`` patches on ``frames`` evenly spaced policy steps, one row per mode."""
+    import matplotlib.pyplot as plt
+
+    loaded = load_slot_traces(traces, modes)
+    slots = loaded[0]["slot_plans"].shape[2]
+    if not 0 <= slot < slots:
+        raise ValueError(f"slot {slot} out of range: the pipeline has {slots} slots")
+    columns = min(int(frames), min(len(t["slot_plans"]) for t in loaded))
+    fig, axes = plt.subplots(len(loaded), columns, figsize=(2.3 * columns + 1.2, 2.1 * len(loaded)), squeeze=False)
+    shown = {}
+    for row, (trace, mode) in enumerate(zip(loaded, modes, strict=True)):
+        steps = np.linspace(0, len(trace["slot_plans"]) - 1, num=columns).round().astype(int)
+        shown[mode] = steps.tolist()
+        for col, t in enumerate(steps):
+            ax = axes[row][col]
+            draw_patches(ax, _shown_frame(trace, t, mode, cross), top_patches(trace["slot_plans"][t], slot, top_k),
+                         trace["patch_grid"], int(trace["patch_size"]), slot_colour(slot))  # fmt: skip
+            ax.set_title(f"step {t}", fontsize=8)
+            if col == 0:
+                ax.set_ylabel(_mode_label(mode, target_attention(trace)), fontsize=8)
+    fig.suptitle(
+        f"Fig 7.11 (simulation): ModifiedDP's slot {slot + 1} across evaluation trial 0 "
+        f"({top_k} highest-scoring patches; red: pixel drawn, blue: coordinates)",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    save_figure(fig, out_png, out_pdf)
+    plt.close(fig)
+    return {"steps": shown}
