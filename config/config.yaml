@@ -258,7 +258,7 @@ ch7a:
 ch7b:
   data:                   # the chapter-5 expert picking the target, tracked pixel on every frame
     seed: 7200
-    demos: 30            # recorded demonstrations (thesis: 200)
+    demos: 20             # recorded demonstrations (thesis: 200)
     shards: 2
     offsets_per_demo: 3   # sub-sampled 3 Hz trajectories kept per demonstration (null: all 10-13)
   scene:                  # reap.ch7b.scene.GoalSceneConfig
@@ -274,15 +274,15 @@ ch7b:
   goal:                   # how the pixel is given (reap.ch7b.goal): cross arm and distance-map breadth
     alpha: 0.1            # eq. 7.9, per pixel
     cross: 3              # px
-  train:
-    epochs: 4
-    batch_size: 32
+  train:                  # ~180 optimiser steps a run: sized to ~60 job-minutes, not to pick (README)
+    epochs: 1
+    batch_size: 16        # twice the updates of 32 for the same compute (paper: 32)
     lr: 1.0e-3
     weight_decay: 1.0e-6
     grad_clip: 1.0
     threads: 1
     valid_fraction: 0.1   # of the recorded demonstrations, held out whole
-    val_action_windows: 64
+    val_action_windows: 32
   eval:                   # shared seeded scenes for every pipeline, mode and seed
     trials: 5             # per pipeline, mode and seed (thesis: 40 in simulation)
     episode_seed: 7300

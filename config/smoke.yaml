@@ -277,7 +277,7 @@ ch7b:
     slot: 0               # Fig 7.11's slot (0-based)
     frames: 6
     top_k: 3              # highest-scoring patches drawn per slot
-  pipelines:              # Tables 7.2/7.3 rows; modes: the goal modes each is trained with   # every goal mode and both encoders; paper: all of Tables 7.2 and 7.3
+  pipelines:              # every goal mode and both encoders once; default and paper: all of Tables 7.2 and 7.3
     DPWithoutFrames: {encoder: {type: resnet18, norm: group}, frames: blank, modes: [drawn], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
     DP: {encoder: {type: resnet18, norm: group}, modes: [map, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
     ModifiedDP: {encoder: {type: repl, layers: 4, slots: 3, resnet_norm: group}, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}

@@ -71,6 +71,7 @@ SIZE_KEYS = {
     # paper profile's, 1e-3 for the few hundred of the smaller ones (config/config.yaml).
     "ch7a.train.lr",
     "ch7b.train.lr",
+    "ch7b.train.batch_size",  # the default profile's one epoch takes twice the updates at 16
     "ch7b.data.demos",
     "ch7b.data.shards",
     "ch7b.data.offsets_per_demo",
@@ -379,8 +380,9 @@ def test_ch7b_specs_carry_the_goal_mode_and_the_profile_sizes_grow():
     assert spec["model"]["goal"]["mode"] == "coords" and spec["model"]["frames"] == "blank"
     assert spec["model"]["encoder"]["type"] == "resnet18" and "modes" not in spec["model"]
     smoke, default, paper = (load(n)["ch7b"] for n in ("smoke", "default", "paper"))
-    for section, key in (("data", "demos"), ("train", "epochs"), ("eval", "trials")):
+    for section, key in (("data", "demos"), ("eval", "trials")):
         assert smoke[section][key] < default[section][key] < paper[section][key], key
+    assert smoke["train"]["epochs"] <= default["train"]["epochs"] < paper["train"]["epochs"]
     assert paper["data"]["demos"] == 200 and paper["eval"]["trials"] == 40
 
 
