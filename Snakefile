@@ -18,6 +18,7 @@ include: "workflow/rules/ch6.smk"
 include: "workflow/rules/ch7a.smk"
 include: "workflow/rules/ch7b.smk"
 include: "workflow/rules/report.smk"
+include: "workflow/rules/bundle.smk"
 
 
 rule all:
@@ -36,3 +37,4 @@ rule all:
         FINDINGS,
         TABLE_PROVENANCE,
         REPORT,
+        BUNDLE_VERIFICATIONS if BUNDLE["enabled"] else [],

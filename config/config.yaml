@@ -298,3 +298,11 @@ ch7b:
     DPWithoutFrames: {encoder: {type: resnet18, norm: group}, frames: blank, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
     DP: {encoder: {type: resnet18, norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
     ModifiedDP: {encoder: {type: repl, layers: 4, slots: 3, resnet_norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
+
+bundle:                   # deployment bundles: results/bundles/<chapter>/<variant>/seed<k>/ (README)
+  enabled: false          # true: `snakemake --cores all` builds and verifies them too (`snakemake bundles` always does)
+  policies:               # <chapter>/<variant>/seed<k>: seed 0, never a seed picked by its score
+    - ch5/ConvVQDense/seed0
+  parity_episodes: 1      # evaluation trials recorded for the parity check
+  parity_seconds: 10.0    # seconds recorded of each
+  closed_loop_trials: null   # the bundle driven in simulation: null, every trial of the policy's evaluation

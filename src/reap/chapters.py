@@ -38,7 +38,9 @@ def submodule(name: str, part: str):
 
 
 def semantic_checks() -> list:
-    return [submodule(name, "config").semantic_errors for name in CHAPTERS]
+    from reap.bundle.config import semantic_errors as bundle_errors
+
+    return [submodule(name, "config").semantic_errors for name in CHAPTERS] + [bundle_errors]
 
 
 def load_and_validate(config: Mapping, schema_path: str | Path) -> dict:
@@ -56,7 +58,9 @@ def register_cli(subparsers) -> None:
 
 
 def benchmark_cases() -> list:
-    return [case for name in CHAPTERS for case in submodule(name, "benchmark").CASES]
+    from reap.bundle.benchmark import CASES as BUNDLE_CASES
+
+    return [case for name in CHAPTERS for case in submodule(name, "benchmark").CASES] + list(BUNDLE_CASES)
 
 
 def report_chapters() -> dict[str, tuple[str, str]]:

@@ -8,6 +8,7 @@ import signal
 import sys
 
 from reap import chapters
+from reap.bundle import cli as bundle_cli
 
 
 def _report(args) -> None:
@@ -42,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     chapters.register_cli(sub)  # each chapter's reap chN-* subcommands
+    bundle_cli.register(sub)  # reap bundle-export, bundle-verify
 
     p = sub.add_parser("report", help="gather tables and figures into one report")
     p.add_argument("--inputs", nargs="+", required=True)

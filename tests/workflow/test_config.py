@@ -71,7 +71,10 @@ SIZE_KEYS = {
     # paper profile's, 1e-3 for the few hundred of the smaller ones (config/config.yaml).
     "ch7a.train.lr",
     "ch7b.train.lr",
-    "ch7b.train.batch_size",  # the default profile's one epoch takes twice the updates at 16
+    "ch7b.train.batch_size",
+    # the smoke profile builds the bundles (a user opts in elsewhere), each parity record shorter
+    "bundle.enabled",
+    "bundle.parity_seconds",  # the default profile's one epoch takes twice the updates at 16
     "ch7b.data.demos",
     "ch7b.data.shards",
     "ch7b.data.offsets_per_demo",
@@ -351,6 +354,19 @@ def test_ch7b_keys_are_checked_by_name():
     config = load("smoke")
     config["ch7b"]["pipelines"]["DP"]["modes"] = ["map", "map"]
     assert "ch7b.pipelines.DP.modes: a goal mode is listed twice" in errors_of(config)
+
+
+def test_bundle_policies_are_checked_by_name():
+    config = load("smoke")
+    config["bundle"]["policies"] = ["ch5/ConvDP/seed0", "ch5/Nope/seed1", "ch6/vq-rec/seed0", "ch5/ConvDense/seed9"]
+    errors = errors_of(config)
+    assert any(e.startswith("bundle.policies[0]: 'ch5/ConvDP/seed0': its 'diffusion' head samples") for e in errors)
+    assert "bundle.policies[1]: 'ch5/Nope/seed1': 'Nope' is not in ch5.variants" in errors
+    assert "bundle.policies[2]: 'ch6/vq-rec/seed0': bundles are built for ch5 so far" in errors
+    assert "bundle.policies[3]: 'ch5/ConvDense/seed9': seed 9 is not in seeds" in errors
+    config = load("smoke")
+    config["bundle"]["policies"] = ["ConvVQDense"]
+    assert any(e.startswith("bundle.policies[0]: 'ConvVQDense' does not match") for e in errors_of(config))
 
 
 def test_ch7b_slot_figures_need_a_repl_pipeline_with_a_drawn_or_coords_run():

@@ -48,6 +48,7 @@ from reap.ch7a.config import (  # noqa: E402
     ch7a_tune_spec,
     ch7a_tuned_pipelines,
 )
+from reap.bundle.config import bundle_policies  # noqa: E402
 from reap.ch7b.config import (  # noqa: E402
     ch7b_pipeline_spec,
     ch7b_runs,
@@ -394,6 +395,18 @@ CH7B_BENCHMARKS = [f"{BENCH}/ch7b_shard/shard{i}.tsv" for i in range(CH7B["data"
     for stage in ("train", "evaluate")
     for path in ch7b_run_paths(f"{BENCH}/ch7b_{stage}/{{gpipeline}}-{{mode}}-seed{{seed}}.tsv")
 ]
+
+# ---------------------------------------------------------------- bundles ----------
+BUNDLE = config["bundle"]
+BUNDLES = f"{RESULTS}/bundles"
+BUNDLE_POLICIES = bundle_policies(config)
+BUNDLE_VERIFICATIONS = [f"{BUNDLES}/{c}/{v}/seed{s}.verification.json" for c, v, s in BUNDLE_POLICIES]
+
+
+wildcard_constraints:
+    bchapter="|".join(sorted({c for c, _, _ in BUNDLE_POLICIES}) or ["ch5"]),  # {bchapter}: a bundled chapter
+    bvariant=r"[A-Za-z0-9][A-Za-z0-9_.+-]*",
+
 
 # Each table's <table>.provenance.json and the evaluations behind it.  Its rule carries the
 # chapter's current code hash as a param, so editing the code reruns it (and the report),

@@ -4,7 +4,7 @@ description: >
   config/paper.yaml) share every key and differ only in sizes. Unknown keys are errors.
 type: object
 additionalProperties: false
-required: [mlflow, seeds, tune, ch4, ch5, ch6, ch7a, ch7b]
+required: [mlflow, seeds, tune, ch4, ch5, ch6, ch7a, ch7b, bundle]
 
 $defs:
   posint:
@@ -870,3 +870,34 @@ properties:
               items: {enum: [map, drawn, coords]}
             train:
               $ref: "#/$defs/ch7b_train"
+  bundle:
+    description: >
+      Deployment bundles (results/bundles/<chapter>/<variant>/seed<k>/): the network as ONNX
+      and TorchScript, a manifest with the sha256 of every file, the model card and the
+      runner; `snakemake --cores all bundles` builds and verifies them.
+    type: object
+    additionalProperties: false
+    required: [enabled, policies, parity_episodes, parity_seconds, closed_loop_trials]
+    properties:
+      enabled:
+        description: true - `rule all` builds and verifies the bundles too.
+        type: boolean
+      policies:
+        description: The policies to bundle, <chapter>/<variant>/seed<k> (never a seed picked by its score).
+        type: array
+        uniqueItems: true
+        items:
+          type: string
+          pattern: "^ch[4-7][ab]?/[A-Za-z0-9][A-Za-z0-9_.+-]*/seed[0-9]+$"
+      parity_episodes:
+        description: Evaluation trials whose observations are recorded for the parity check.
+        $ref: "#/$defs/posint"
+      parity_seconds:
+        description: Seconds recorded of each.
+        type: number
+        exclusiveMinimum: 0
+      closed_loop_trials:
+        description: Trials the bundle is driven through in simulation (null - all of the policy's evaluation).
+        oneOf:
+          - {type: "null"}
+          - $ref: "#/$defs/posint"

@@ -1,0 +1,160 @@
+"""Deployment bundles: export, the sha256 check, parity with the eager policy, and a runner
+that needs neither torch nor reap.  An untrained tiny ConvVQDense (random weights, real VQ
+codebook) is enough: parity and integrity do not depend on training."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from reap.bundle import runner as bundle_runner
+from reap.bundle.export import BundleExportError, export_bundle
+from reap.bundle.verify import verify
+from reap.ch5.evaluate import evaluate_ch5
+from reap.ch5.models import build_policy, save_checkpoint, variant_spec
+from reap.sims.xarm.proprio import proprio_features
+
+SMALL = {"encoder": {"channels": [4, 2]}, "head": {"hidden": [16]}}
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+
+def _checkpoint(path, variant="ConvVQDense", over=SMALL):
+    policy = build_policy(variant_spec(variant, over), fit_actions=np.random.default_rng(0).normal(size=(64, 5)))
+    policy.set_action_stats(np.full(5, 0.01), np.full(5, 0.02))
+    policy.set_proprio_stats(np.full(policy.proprio_dim, 0.1), np.full(policy.proprio_dim, 0.5))
+    save_checkpoint(path, policy, meta={"variant": variant, "provenance": {"git_commit": "abc123"}})
+    return path
+
+
+@pytest.fixture(scope="module")
+def bundle(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bundle")
+    model = _checkpoint(d / "model.pt")
+    eval_json = d / "eval.json"
+    evaluate_ch5(
+        "ConvVQDense", str(model), 2, 77, str(eval_json), str(d / "trace.npz"), str(d / "emb.npz"), 0,
+        max_seconds=3.0, latency_repeats=2, track=False,
+    )  # fmt: skip
+    out = d / "bundles" / "ch5" / "ConvVQDense" / "seed0"
+    manifest = export_bundle(model, eval_json, out, "ch5/ConvVQDense/seed0", parity_episodes=2, parity_seconds=2.0)
+    return out, manifest, model, eval_json
+
+
+def test_the_bundle_holds_the_graphs_the_recorded_observations_and_a_hashed_manifest(bundle):
+    out, manifest, _, eval_json = bundle
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        ["manifest.json", "policy.onnx", "policy.ts", "parity.npz", "README.md", "runner.py", "xarm_driver.py"]
+    )
+    assert set(manifest["files"]) == {
+        "policy.onnx",
+        "policy.ts",
+        "parity.npz",
+        "README.md",
+        "runner.py",
+        "xarm_driver.py",
+    }
+    assert manifest["observation"]["image"]["shape"] == [56, 84, 3] and manifest["control_hz"] == 3.0
+    assert manifest["observation"]["proprio"]["features"] == ["z", "sin(yaw)", "cos(yaw)", "grip"]
+    evaluation = json.loads(eval_json.read_text())
+    assert (
+        manifest["evaluation"]["success_rate"] == evaluation["success_rate"] and manifest["evaluation"]["trials"] == 2
+    )
+    assert manifest["provenance"]["git_commit"] == "abc123"
+    assert manifest["observation"]["image"]["intrinsics"]["fy"] > 0
+    assert "ch5/ConvVQDense/seed0" in (out / "README.md").read_text()
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]  # no half-written sibling left
+
+
+def test_the_runner_reproduces_the_trained_policys_commands(bundle):
+    out, manifest, _, _ = bundle
+    parity = bundle_runner.replay_parity(out)
+    assert parity["observations"] == 12  # two 2 s trials at 3 Hz
+    assert parity["max_abs_error"] <= manifest["parity"]["tolerance"]
+
+
+def test_the_torchscript_graph_gives_the_same_commands(bundle):
+    import torch
+
+    out = bundle[0]
+    graph = torch.jit.load(str(out / "policy.ts"))
+    with np.load(out / "parity.npz") as data:
+        rgb, actions = data["rgb"][:3], data["actions"][:3]
+        obs = [{k: data[k][i] for k in ("ee_pos", "ee_yaw", "grip")} for i in range(3)]
+    keys = ["z", "yaw", "grip"]
+    for i in range(3):
+        frames = torch.from_numpy(rgb[i : i + 1].astype(np.float32).transpose(0, 3, 1, 2) / 255.0)[None]
+        proprio = torch.from_numpy(bundle_runner.proprio_features(obs[i], keys))[None, None]
+        with torch.no_grad():
+            np.testing.assert_allclose(graph(frames, proprio)[0, 0].numpy(), actions[i], atol=1e-4)
+
+
+def test_the_runners_features_are_the_simulators(bundle):
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        obs = {"ee_pos": rng.normal(size=3), "ee_yaw": rng.normal(size=1) * 4, "grip": rng.random(1)}
+        expected = proprio_features(obs["ee_pos"], obs["ee_yaw"], obs["grip"], ["z", "yaw", "grip"])
+        np.testing.assert_allclose(bundle_runner.proprio_features(obs, ["z", "yaw", "grip"]), expected, atol=1e-6)
+
+
+def test_a_tampered_file_is_refused_naming_it(bundle, tmp_path):
+    import shutil
+
+    out = bundle[0]
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    with open(copy / "policy.onnx", "r+b") as fh:
+        fh.seek(100)
+        byte = fh.read(1)
+        fh.seek(100)
+        fh.write(bytes([byte[0] ^ 0xFF]))
+    with pytest.raises(bundle_runner.BundleError, match=r"policy\.onnx: sha256 .* does not match"):
+        bundle_runner.PolicyRunner(copy)
+    (copy / "parity.npz").unlink()
+    with pytest.raises(bundle_runner.BundleError, match=r"parity\.npz: listed in the manifest but missing"):
+        bundle_runner.verify_bundle(copy)
+
+
+def test_the_bundled_runner_needs_neither_torch_nor_reap(bundle):
+    out = bundle[0]
+    script = f"""
+import runpy, sys
+runpy.run_path({str(out / "xarm_driver.py")!r})
+sys.argv = ["runner.py", {str(out)!r}]
+code = 0
+try:
+    runpy.run_path({str(out / "runner.py")!r}, run_name="__main__")
+except SystemExit as stop:
+    code = stop.code or 0
+bad = sorted(m for m in sys.modules if m.split(".")[0] in ("torch", "reap"))
+print("IMPORTED", bad)
+sys.exit(code or (1 if bad else 0))
+"""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    result = subprocess.run(
+        [sys.executable, "-I", "-c", script], capture_output=True, text=True, env=env, cwd=out, timeout=120
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "IMPORTED []" in result.stdout and '"max_abs_error"' in result.stdout
+
+
+def test_verification_drives_the_bundle_on_the_policys_own_trials(bundle, tmp_path):
+    out, _, model, eval_json = bundle
+    report = verify(out, model, eval_json, tmp_path / "verification.json")
+    assert json.loads((tmp_path / "verification.json").read_text()) == report
+    assert report["parity"]["ok"] and report["parity"]["torchscript_max_abs_error"] <= 1e-4
+    loop = report["closed_loop"]
+    assert loop["trials"] == 2 and loop["eager_successes"] == json.loads(eval_json.read_text())["successes"]
+    assert loop["bundle_successes"] == loop["eager_successes"] and loop["trials_that_differ"] == []
+    assert all(v > 0 for v in report["latency_ms_batch1_one_thread"].values())
+
+
+def test_a_sampling_head_is_refused(tmp_path):
+    over = {"encoder": {"channels": [4, 2]}, "head": {"n_bins": 4}}
+    model = _checkpoint(tmp_path / "bet.pt", "ConvBeT", over)
+    (tmp_path / "eval.json").write_text(json.dumps({"eval_seed": 1, "max_seconds": 2.0, "successes": [0]}))
+    with pytest.raises(BundleExportError, match="samples its actions"):
+        export_bundle(model, tmp_path / "eval.json", tmp_path / "b", "ch5/ConvBeT/seed0")
+    assert not (tmp_path / "b").exists()
