@@ -285,6 +285,7 @@ ch7b:
 bundle:                   # deployment bundles: results/bundles/<chapter>/<variant>/seed<k>/ (README)
   enabled: true          # true: `snakemake --cores all` builds and verifies them too (`snakemake bundles` always does)
   policies:               # <chapter>/<variant>/seed<k>: seed 0, never a seed picked by its score
+    - ch4/random_expert-full-gray/seed0   # Random + Expert, grayscale, full randomisation
     - ch5/ConvVQDense/seed0
   parity_episodes: 1      # evaluation trials recorded for the parity check
   parity_seconds: 3.0    # seconds recorded of each

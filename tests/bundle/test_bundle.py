@@ -158,3 +158,38 @@ def test_a_sampling_head_is_refused(tmp_path):
     with pytest.raises(BundleExportError, match="samples its actions"):
         export_bundle(model, tmp_path / "eval.json", tmp_path / "b", "ch5/ConvBeT/seed0")
     assert not (tmp_path / "b").exists()
+
+
+def test_a_chapter_4_agent_bundles_and_drives_the_panda_hand_as_its_evaluation_did(tmp_path):
+    """Gray image in, 8-D command out, no proprioception: the runner on the shared episodes
+    matches the eager controller of chapter 4's own evaluation loop, episode by episode."""
+    import torch
+
+    from reap.ch4.evaluate import policy_controller
+    from reap.ch4.models.vae_bc import VAEBC, ModelConfig, Policy, save_checkpoint
+    from reap.ch4.rollout import make_env, run_episode
+    from reap.core.rollout import shared_episode_rngs
+
+    torch.manual_seed(0)
+    model = VAEBC(ModelConfig(channels=(4, 4, 8, 8), latent_dim=8, hidden=(16,)))
+    mean, std = np.zeros(8, np.float32), np.full(8, 0.05, np.float32)
+    save_checkpoint(tmp_path / "model.pt", model, "gray", mean, std, meta={"provenance": {"git_commit": "c4"}})
+    env = make_env("partial", 15)
+    controller = policy_controller(Policy(model, "gray", mean, std))
+    eager = [
+        int(run_episode(env, controller, rng, record_images=False)["success"]) for rng in shared_episode_rngs(9, 2)
+    ]
+    env.close()
+    record = {"variant": "random_expert-partial-gray", "seed": 0, "randomisation": "partial", "episode_seed": 9,
+              "max_steps": 15, "successes": eager}  # fmt: skip
+    (tmp_path / "eval.json").write_text(json.dumps(record))
+    out = tmp_path / "bundle"
+    manifest = export_bundle(tmp_path / "model.pt", tmp_path / "eval.json", out, "ch4/random_expert-partial-gray/seed0",
+                             parity_episodes=1, parity_seconds=0.5)  # fmt: skip
+    image = manifest["observation"]["image"]
+    assert (image["key"], image["shape"], manifest["observation"]["readings"]) == ("gray", [61, 89, 1], ["gray"])
+    assert "proprio" not in manifest["model"]["inputs"] and manifest["control_hz"] == 20.0
+    assert bundle_runner.replay_parity(out)["observations"] == 10  # 0.5 s at 20 Hz
+    report = verify(out, tmp_path / "model.pt", tmp_path / "eval.json", tmp_path / "verification.json")
+    assert report["parity"]["ok"]
+    assert report["closed_loop"]["bundle_successes"] == eager and report["closed_loop"]["trials_that_differ"] == []

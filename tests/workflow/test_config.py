@@ -359,10 +359,12 @@ def test_ch7b_keys_are_checked_by_name():
 def test_bundle_policies_are_checked_by_name():
     config = load("smoke")
     config["bundle"]["policies"] = ["ch5/ConvDP/seed0", "ch5/Nope/seed1", "ch6/vq-rec/seed0", "ch5/ConvDense/seed9"]
+    config["bundle"]["policies"].append("ch4/random_expert-full-gray/seed0")  # fine
     errors = errors_of(config)
     assert any(e.startswith("bundle.policies[0]: 'ch5/ConvDP/seed0': its 'diffusion' head samples") for e in errors)
     assert "bundle.policies[1]: 'ch5/Nope/seed1': 'Nope' is not in ch5.variants" in errors
-    assert "bundle.policies[2]: 'ch6/vq-rec/seed0': bundles are built for ch5 so far" in errors
+    assert "bundle.policies[2]: 'ch6/vq-rec/seed0': bundles are built for ch4, ch5 so far" in errors
+    assert not [e for e in errors if e.startswith("bundle.policies[4]")]
     assert "bundle.policies[3]: 'ch5/ConvDense/seed9': seed 9 is not in seeds" in errors
     config = load("smoke")
     config["bundle"]["policies"] = ["ConvVQDense"]

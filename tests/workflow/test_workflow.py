@@ -372,7 +372,7 @@ STUB = textwrap.dedent(
             Path(out).write_bytes(b"figure")
     elif args.command == "bundle-export":
         model = json.loads(Path(args.model).read_text())
-        assert args.policy_id == "ch5/" + model["variant"] + "/seed" + str(model["seed"]), args.policy_id
+        assert args.policy_id.split("/", 1)[1] == model["variant"] + "/seed" + str(model["seed"]), args.policy_id
         assert json.loads(Path(args.eval).read_text())["variant"] == model["variant"]
         Path(args.out_dir, "manifest.json").write_text(json.dumps({"policy_id": args.policy_id}))
     elif args.command == "bundle-verify":
@@ -482,9 +482,8 @@ def test_stub_dag_builds_every_output(stub_run):
     for rule in ("ch7b_shard", "ch7b_train", "ch7b_evaluate", "ch7b_tables", "ch7b_figures", "ch7b_slot_figures"):
         logs = list((results / "logs" / rule).glob("*.log"))
         assert logs and all("stub reap" in log.read_text() for log in logs), rule
-    assert json.loads((results / "bundles/ch5/ConvVQDense/seed0.verification.json").read_text()) == {
-        "policy_id": "ch5/ConvVQDense/seed0"
-    }  # smoke builds the default bundle
+    for policy_id in ("ch4/random_expert-full-gray/seed0", "ch5/ConvVQDense/seed0"):  # smoke builds the defaults
+        assert json.loads((results / f"bundles/{policy_id}.verification.json").read_text()) == {"policy_id": policy_id}
     assert "## Chapter 7b" in report and "![Fig 7.5" in report and "![Fig 7.11" in report and "**Table 7.2**" in report
 
 
@@ -694,12 +693,11 @@ def test_smoke_dag_end_to_end(e2e_run):
     rows = (results / "ch7b" / "table_7_2.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + len(CH7B_RUNS)
     assert "## Chapter 7b" in (results / "report.md").read_text()
-    # the default bundle: exported, its runner matching the trained policy, driven on its trials
-    check = json.loads((results / "bundles/ch5/ConvVQDense/seed0.verification.json").read_text())
-    assert check["parity"]["ok"] and check["closed_loop"]["trials"] == ch5_evals[0]["trials"]
-    assert check["closed_loop"]["eager_successes"] == next(
-        r["successes"] for r in ch5_evals if r["variant"] == "ConvVQDense" and r["seed"] == 0
-    )
+    # the default bundles: exported, their runners matching the trained policies, driven on their trials
+    for chapter, variant in (("ch4", "random_expert-full-gray"), ("ch5", "ConvVQDense")):
+        check = json.loads((results / f"bundles/{chapter}/{variant}/seed0.verification.json").read_text())
+        eager = json.loads((results / f"{chapter}/{variant}/seed0/eval.json").read_text())["successes"]
+        assert check["parity"]["ok"] and check["closed_loop"]["eager_successes"] == eager, check
     findings = json.loads((results / "findings.json").read_text())["findings"]
     from reap.chapters import findings as thesis_findings
 

@@ -14,7 +14,8 @@ def runner_figures(seconds: float, threads: int) -> dict:
     import onnxruntime as ort
     import torch
 
-    from reap.bundle.export import Ch5Graph, example_inputs, export_onnx
+    from reap.bundle.adapters.ch5 import Ch5Adapter
+    from reap.bundle.export import export_onnx
     from reap.ch5.models import DEFAULT_VARIANTS, build_policy, inference_latency_ms, variant_spec
     from reap.core.benchmark import latency_ms
 
@@ -25,10 +26,11 @@ def runner_figures(seconds: float, threads: int) -> dict:
         if spec["head"]["type"] != "dense":
             continue
         policy = build_policy(spec, fit_actions=rng.normal(size=(256, 5)).astype(np.float32)).eval()
-        example = example_inputs(policy)
+        adapter = Ch5Adapter()
+        example = adapter.example_inputs(policy)
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "policy.onnx"
-            export_onnx(Ch5Graph(policy).eval(), example, path)
+            export_onnx(adapter.graph(policy), example, path, adapter.input_names)
             options = ort.SessionOptions()
             options.intra_op_num_threads, options.inter_op_num_threads = int(threads), 1
             session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])

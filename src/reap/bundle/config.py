@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-SUPPORTED_CHAPTERS = ("ch5",)
-BUNDLED_HEADS = ("dense",)  # reap.bundle.export: the deterministic heads
+SUPPORTED_CHAPTERS = ("ch4", "ch5")  # reap.bundle.adapters
+BUNDLED_HEADS = ("dense",)  # chapter 5's deterministic heads
 
 
 def parse_policy_id(policy_id: str) -> tuple[str, str, int]:
@@ -34,7 +34,7 @@ def semantic_errors(config: Mapping) -> list[str]:
         entry = ((config.get(chapter) or {}).get("variants") or {}).get(variant)
         if entry is None:
             errors.append(f"{key}: {policy_id!r}: {variant!r} is not in {chapter}.variants")
-        elif entry.get("head") not in BUNDLED_HEADS:
+        elif chapter == "ch5" and entry.get("head") not in BUNDLED_HEADS:
             errors.append(
                 f"{key}: {policy_id!r}: its {entry.get('head')!r} head samples its actions; "
                 f"bundles hold the deterministic heads ({', '.join(BUNDLED_HEADS)})"

@@ -17,9 +17,9 @@ A bundle is a folder::
 
 ``PolicyRunner(bundle).step(observation)`` takes one observation at the bundle's control
 rate and returns one command.  An observation is a mapping with the robot's raw readings,
-as the manifest's ``observation`` section names them: the eye-in-hand ``rgb`` image
-(H, W, 3) uint8 and the proprioception the features are computed from (``ee_pos`` m,
-``ee_yaw`` rad, ``grip`` opening 1 open .. 0 shut).  The runner keeps the frame history the
+as the manifest's ``observation.readings`` names them: the eye-in-hand image (``rgb`` or
+``gray``/``depth``, (H, W, C) uint8) and the proprioception the features are computed from
+(chapter 5: ``ee_pos`` m, ``ee_yaw`` rad, ``grip`` opening 1 open .. 0 shut).  The runner keeps the frame history the
 network reads (the first frame repeated at the start of an episode) and the queue of
 planned actions it executes before planning again.  Limits are the robot driver's to
 enforce (the manifest lists them); the runner returns what the policy commands.
@@ -83,6 +83,8 @@ def verify_bundle(directory: str | Path) -> dict:
 
 def proprio_features(observation: Mapping, keys) -> np.ndarray:
     """(P,) float32 features the network reads: z (m), sin and cos of yaw, gripper opening."""
+    if not keys:
+        return np.zeros(0, np.float32)
     pos = np.asarray(observation["ee_pos"], np.float64).reshape(3)
     yaw = float(np.asarray(observation["ee_yaw"], np.float64).reshape(-1)[0])
     grip = float(np.asarray(observation["grip"], np.float64).reshape(-1)[0])
@@ -107,8 +109,10 @@ class PolicyRunner:
         onnx_file = self.directory / self.manifest["model"]["onnx"]
         self.session = ort.InferenceSession(str(onnx_file), options, providers=["CPUExecutionProvider"])
         obs, act = self.manifest["observation"], self.manifest["action"]
+        self.image_key = obs["image"]["key"]
         self.image_shape = tuple(int(v) for v in obs["image"]["shape"])  # (H, W, C)
         self.proprio_keys = list(obs["proprio"]["keys"])
+        self.uses_proprio = "proprio" in self.manifest["model"]["inputs"]
         self.obs_horizon = int(obs["horizon"])
         self.exec_horizon = int(act["exec_horizon"])
         self.reset()
@@ -124,15 +128,19 @@ class PolicyRunner:
         self.queue: deque = deque()
 
     def _image(self, observation: Mapping) -> np.ndarray:
-        rgb = np.asarray(observation["rgb"])
-        if rgb.shape != self.image_shape or rgb.dtype != np.uint8:
-            raise ValueError(f"expected an rgb image {self.image_shape} uint8, got {rgb.shape} {rgb.dtype}")
-        return rgb
+        image = np.asarray(observation[self.image_key])
+        if image.shape != self.image_shape or image.dtype != np.uint8:
+            raise ValueError(
+                f"expected a {self.image_key} image {self.image_shape} uint8, got {image.shape} {image.dtype}"
+            )
+        return image
 
     def plan(self, frames: np.ndarray, proprio: np.ndarray) -> np.ndarray:
         """(exec_horizon, A) commands from (T, H, W, C) uint8 frames and (T, P) features."""
         x = frames.astype(np.float32).transpose(0, 3, 1, 2)[None] / np.float32(255.0)
-        inputs = {"frames": x, "proprio": proprio.astype(np.float32)[None]}
+        inputs = {"frames": x}
+        if self.uses_proprio:
+            inputs["proprio"] = proprio.astype(np.float32)[None]
         (actions,) = self.session.run(["actions"], inputs)
         return actions[0, : self.exec_horizon]
 
@@ -193,10 +201,10 @@ def replay_parity(directory: str | Path, threads: int = 1, runner: PolicyRunner 
     with np.load(Path(directory) / runner.manifest["parity"]["file"]) as data:
         record = {k: data[k] for k in data.files}
     errors = []
-    for i in range(len(record["rgb"])):
+    for i in range(len(record["actions"])):
         if record["episode_start"][i]:
             runner.reset()
-        observation = {k: record[k][i] for k in ("rgb", "ee_pos", "ee_yaw", "grip")}
+        observation = {k: record[k][i] for k in runner.manifest["parity"]["keys"]}
         errors.append(np.abs(runner.step(observation) - record["actions"][i]).max())
     return {"observations": len(errors), "max_abs_error": float(np.max(errors))}
 

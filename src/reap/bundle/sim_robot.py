@@ -1,21 +1,18 @@
-"""The simulated xArm6 as a ``runner.Robot``: what a bundle is driven through before it leaves."""
+"""The simulated robots as a ``runner.Robot``: what a bundle is driven through before it leaves."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from reap.ch5.rollout import EVAL_CONTROL_HZ
-from reap.sims.xarm.pick import XArmPickEnv
 
+class SimulatedRobot:
+    """A chapter's Gymnasium scene reset on one evaluation trial with the options its eager
+    evaluation passes (``reap.core.rollout.run_episode``: the trial's generator under
+    ``rng``, chapter 5's mock-up and control rate), so outcomes pair trial by trial."""
 
-class SimulatedXArm:
-    """Chapter 5's scene reset on one evaluation trial (mock-up and generator), as the eager
-    evaluation resets it (``reap.core.rollout.run_episode``), so outcomes pair trial by trial."""
-
-    def __init__(self, env: XArmPickEnv, mockup_id: int, rng: np.random.Generator, control_hz: float = EVAL_CONTROL_HZ):
+    def __init__(self, env, **reset_options):
         self.env = env
-        options = {"mockup_id": int(mockup_id), "control_hz": float(control_hz), "rng": rng}
-        self._obs, _ = env.reset(options=options)
+        self._obs, _ = env.reset(options=reset_options)
         self.done = self.success = False
 
     def observe(self) -> dict:

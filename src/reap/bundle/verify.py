@@ -3,29 +3,25 @@
 - **Parity**: the recorded observations of ``parity.npz`` through the runner (ONNX) and
   through the TorchScript graph, against the eager policy's commands (max abs error).
 - **Closed loop**: the runner's ``drive`` loop, the one a robot controller runs, driving the
-  simulated robot (``sim_robot.SimulatedXArm``) on the same evaluation trials the eager policy was scored on; the
-  success per trial beside the eager one (equal for a deterministic policy, unless a
-  difference of ~1e-6 tips a contact somewhere, which the report would show).
+  chapter's simulated robot (``sim_robot.SimulatedRobot``) on the same evaluation trials
+  the eager policy was scored on; the success per trial beside the eager one (equal for a
+  deterministic policy, unless a difference of ~1e-7 tips a contact somewhere, which the
+  report would show).
 - **Latency**: one plan at batch 1 on one thread, onnxruntime against eager PyTorch.
 """
 
 from __future__ import annotations
 
 import json
-import statistics
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from reap.bundle.adapters import adapter_for
+from reap.bundle.adapters.base import median_ms
 from reap.bundle.runner import PolicyRunner, drive, replay_parity, verify_bundle
-from reap.bundle.sim_robot import SimulatedXArm
-from reap.ch5.models.builder import load_policy
-from reap.ch5.models.policy import inference_latency_ms
-from reap.ch5.rollout import evaluation_trials
 from reap.core.io import write_json_atomic
-from reap.sims.xarm.pick import XArmPickConfig, XArmPickEnv
 
 
 class TorchScriptRunner(PolicyRunner):
@@ -38,27 +34,20 @@ class TorchScriptRunner(PolicyRunner):
     @torch.no_grad()
     def plan(self, frames: np.ndarray, proprio: np.ndarray) -> np.ndarray:
         x = torch.from_numpy(frames.astype(np.float32).transpose(0, 3, 1, 2)[None] / np.float32(255.0))
-        actions = self.graph(x, torch.from_numpy(proprio.astype(np.float32)[None]))
-        return actions[0, : self.exec_horizon].numpy()
+        inputs = (x, torch.from_numpy(proprio.astype(np.float32)[None])) if self.uses_proprio else (x,)
+        return self.graph(*inputs)[0, : self.exec_horizon].numpy()
 
 
 def torchscript_parity(directory) -> float:
     return replay_parity(directory, runner=TorchScriptRunner(directory))["max_abs_error"]
 
 
-def runner_latency_ms(runner: PolicyRunner, repeats: int = 50, warmup: int = 5) -> float:
+def runner_latency_ms(runner: PolicyRunner) -> float:
     """Median wall time of one ``plan`` at batch 1, in ms."""
     rng = np.random.default_rng(0)
     frames = rng.integers(0, 256, size=(runner.obs_horizon, *runner.image_shape), dtype=np.uint8)
     proprio = rng.random((runner.obs_horizon, len(runner.manifest["observation"]["proprio"]["features"])))
-    for _ in range(warmup):
-        runner.plan(frames, proprio)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        runner.plan(frames, proprio)
-        times.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(times)
+    return median_ms(lambda: runner.plan(frames, proprio))
 
 
 def closed_loop(directory, eval_record: dict, trials: int | None = None) -> dict:
@@ -66,15 +55,10 @@ def closed_loop(directory, eval_record: dict, trials: int | None = None) -> dict
     eager = [int(s) for s in eval_record["successes"]]
     trials = len(eager) if trials is None else min(int(trials), len(eager))
     runner = PolicyRunner(directory)
-    env = XArmPickEnv(XArmPickConfig(max_seconds=float(eval_record["max_seconds"])))
     successes = []
-    try:
-        for trial in evaluation_trials(int(eval_record["eval_seed"]), trials):
-            robot = SimulatedXArm(env, trial.mockup_id, trial.rng, control_hz=runner.control_hz)
-            drive(runner, robot)
-            successes.append(int(robot.success))
-    finally:
-        env.close()
+    for robot in adapter_for(runner.manifest["chapter"]).robots(eval_record, trials):
+        drive(runner, robot)
+        successes.append(int(robot.success))
     return {
         "trials": trials,
         "bundle_successes": successes,
@@ -93,7 +77,8 @@ def verify(bundle_dir, model_path, eval_json, out_json, *, trials: int | None = 
     onnx = replay_parity(bundle_dir)
     tolerance = float(manifest["parity"]["tolerance"])
     ts_error = torchscript_parity(bundle_dir)
-    policy = load_policy(model_path)
+    adapter = adapter_for(manifest["chapter"])
+    policy, _ = adapter.load(model_path)
     report = {
         "policy_id": manifest["policy_id"],
         "parity": {
@@ -106,7 +91,7 @@ def verify(bundle_dir, model_path, eval_json, out_json, *, trials: int | None = 
         "closed_loop": closed_loop(bundle_dir, eval_record, trials),
         "latency_ms_batch1_one_thread": {
             "onnxruntime": runner_latency_ms(PolicyRunner(bundle_dir)),
-            "eager_pytorch": inference_latency_ms(policy, repeats=50),
+            "eager_pytorch": adapter.eager_latency_ms(policy),
         },
     }
     write_json_atomic(out_json, report)

@@ -76,6 +76,7 @@ def evaluate_policy(
             "observation": observation or policy.obs_key,
             "episodes": episodes,
             "episode_seed": episode_seed,
+            "max_steps": max_steps,
             "successes": successes,
             "success_rate": float(np.mean(successes)),
             "steps": steps,

@@ -133,6 +133,19 @@ class Policy:
         self._std = torch.as_tensor(np.asarray(action_std, dtype=np.float32))
         self._shape = tuple(model.config.image_shape)
 
+    @property
+    def image_shape(self) -> tuple[int, int, int]:
+        """(C, H, W) the network reads."""
+        return self._shape
+
+    @property
+    def action_mean(self) -> torch.Tensor:
+        return self._mean
+
+    @property
+    def action_std(self) -> torch.Tensor:
+        return self._std
+
     @classmethod
     def from_checkpoint(cls, ckpt: dict) -> Policy:
         model = VAEBC(ModelConfig.from_dict(ckpt["config"]))
