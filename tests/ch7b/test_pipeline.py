@@ -8,7 +8,7 @@ import torch
 
 from reap.ch7b.data import TrackerConfig, generate_ch7b_shard
 from reap.ch7b.evaluate import evaluate_ch7b, evaluation_scenes, run_goal_episode, scenes_digest
-from reap.ch7b.figures import make_goal_slot_figure, make_goal_slot_sequence_figure, target_attention
+from reap.ch7b.figures import make_goal_slot_figure, make_goal_slot_sequence_figure, slot_attention
 from reap.ch7b.scene import GoalSceneConfig
 from reap.ch7b.train import load_policy, train_ch7b_pipeline
 from reap.sims.xarm.pick import XArmPickConfig, XArmPickEnv
@@ -118,7 +118,8 @@ def test_a_repl_pipelines_trace_holds_its_slots_and_recording_them_leaves_the_ro
     traces, modes = [tmp_path / "t.npz"] * 2, ["drawn", "coords"]
     fig = make_goal_slot_figure(traces, modes, tmp_path / "a.png", tmp_path / "a.pdf")
     seq = make_goal_slot_sequence_figure(traces, modes, tmp_path / "b.png", tmp_path / "b.pdf", frames=4)
-    assert 0 <= fig["target_attention"]["drawn"] == fig["target_attention"]["coords"] <= 1
+    drawn, coords = fig["slot_attention"]["drawn"], fig["slot_attention"]["coords"]
+    assert drawn == coords and 0 <= drawn["target"] + drawn["other"] <= 1
     assert len(seq["steps"]["drawn"]) == min(4, steps)
     for name in ("a.png", "a.pdf", "b.png", "b.pdf"):
         assert (tmp_path / name).stat().st_size > 1000
@@ -126,15 +127,14 @@ def test_a_repl_pipelines_trace_holds_its_slots_and_recording_them_leaves_the_ro
         make_goal_slot_sequence_figure(traces, modes, tmp_path / "c.png", tmp_path / "c.pdf", slot=3)
 
 
-def test_target_attention_counts_the_best_patches_nearest_the_target():
+def test_slot_attention_counts_best_patches_on_the_target_on_another_cap_or_neither():
     # a 2 x 3 grid of 10-px patches; caps: the target at patch 0's centre, a neighbour at patch 5's
     caps = np.array([[[4.5, 4.5], [24.5, 14.5]]])
-    plan = np.zeros((1, 6, 2))
-    plan[0, 0, 0] = plan[0, 1, 1] = 1.0  # slot 0 on the target; slot 1 next to it, still nearer the target
+    plan = np.zeros((1, 6, 3))
+    plan[0, 0, 0] = plan[0, 5, 1] = plan[0, 2, 2] = 1.0  # on the target, on the neighbour, 10 px off both
     trace = {"slot_plans": plan, "slot_caps_px": caps, "patch_grid": np.array([2, 3]), "patch_size": np.array(10)}
-    assert target_attention(trace) == 1.0
-    plan[0, 1, 1], plan[0, 5, 1] = 0.0, 1.0  # slot 1 on the neighbour
-    assert target_attention(trace) == 0.5
+    assert slot_attention(trace, radius=5.0) == {"target": 1 / 3, "other": 1 / 3}
+    assert slot_attention(trace, radius=15.0) == {"target": 1 / 3, "other": 2 / 3}  # patch 2 is nearer the neighbour
 
 
 def test_the_scenes_depend_on_the_episode_seed_only():

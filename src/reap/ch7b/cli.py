@@ -90,8 +90,11 @@ def _ch7b_slot_figures(args) -> None:
     make_goal_slot_sequence_figure(
         args.traces, args.modes, args.out_seq_png, args.out_seq_pdf, slot=args.slot, frames=args.frames, **kw
     )
-    shares = ", ".join(f"{mode} {share:.0%}" for mode, share in fig["target_attention"].items())
-    say(f"ch7b-slot-figures: Figs 7.10-7.11; best patches nearest the target: {shares} -> {args.out_fig_png}")
+    shares = "; ".join(
+        f"{mode}: on the target {a['target']:.0%}, on another cap {a['other']:.0%}"
+        for mode, a in fig["slot_attention"].items()
+    )
+    say(f"ch7b-slot-figures: Figs 7.10-7.11, slots' best patches ({shares}) -> {args.out_fig_png}")
 
 
 def _add_scene_tracker(p) -> None:

@@ -84,19 +84,22 @@ def load_slot_traces(traces: Sequence[str | os.PathLike], modes: Sequence[str]) 
     return out
 
 
-def target_attention(trace: dict) -> float:
-    """Share of (policy step, slot) pairs whose best patch lies nearer the target's cap than any
-    other cap (the thesis's reading of Figs 7.10-7.11, measured): near 1 when the slots follow
-    the target, lower when they spread over every mushroom; slots blind to the caps score the
-    share of the image lying nearest the target's cap."""
+def slot_attention(trace: dict, radius: float | None = None) -> dict[str, float]:
+    """Where the slots' best patches lie, as shares of (policy step, slot) pairs: within
+    ``radius`` pixels (default 1.5 patches) of the target's cap, and of another cap nearer
+    than the target's.  The thesis reads Figs 7.10-7.11 as "with coordinates the patches
+    attend to multiple mushrooms, with the pixel drawn they cluster around the target"."""
     plans, caps = trace["slot_plans"], trace["slot_caps_px"]
     grid, size = trace["patch_grid"], int(trace["patch_size"])
-    nearest_target = []
+    radius = 1.5 * size if radius is None else float(radius)
+    on_target, on_other = [], []
     for plan, cap_px in zip(plans, caps, strict=True):
         best = patch_centres(np.argmax(plan, axis=0), grid, size)  # (slots, 2)
         dist = np.linalg.norm(best[:, None, :] - cap_px[None, :, :], axis=-1)  # (slots, caps)
-        nearest_target.extend(np.argmin(dist, axis=1) == 0)
-    return float(np.mean(nearest_target))
+        nearest, near = np.argmin(dist, axis=1), dist.min(axis=1) <= radius
+        on_target.extend(near & (nearest == 0))
+        on_other.extend(near & (nearest != 0))
+    return {"target": float(np.mean(on_target)), "other": float(np.mean(on_other))}
 
 
 def _shown_frame(trace: dict, step: int, mode: str, cross: int) -> np.ndarray:
@@ -106,9 +109,9 @@ def _shown_frame(trace: dict, step: int, mode: str, cross: int) -> np.ndarray:
     return draw_cross(trace["slot_frames"][step], trace["slot_target_px"][step], size=cross, colour=colour)
 
 
-def _mode_label(mode: str, attention: float) -> str:
+def _mode_label(mode: str, attention: dict) -> str:
     given = {"drawn": "pixel drawn", "coords": "pixel coordinates", "map": "distance map"}.get(mode, mode)
-    return f"{given}\n{attention:.0%} best patches\nnearest the target"
+    return f"{given}\nbest patch on the target\n{attention['target']:.0%}, another cap {attention['other']:.0%}"
 
 
 def make_goal_slot_figure(
@@ -126,7 +129,7 @@ def make_goal_slot_figure(
     fig, axes = plt.subplots(len(loaded), slots, figsize=(2.6 * slots + 1.2, 2.1 * len(loaded)), squeeze=False)
     attention = {}
     for row, (trace, mode) in enumerate(zip(loaded, modes, strict=True)):
-        attention[mode] = target_attention(trace)
+        attention[mode] = slot_attention(trace)
         for s in range(slots):
             ax = axes[row][s]
             draw_patches(ax, _shown_frame(trace, step, mode, cross), top_patches(trace["slot_plans"][step], s, top_k),
@@ -143,7 +146,7 @@ def make_goal_slot_figure(
     fig.tight_layout()
     save_figure(fig, out_png, out_pdf)
     plt.close(fig)
-    return {"step": step, "target_attention": attention}
+    return {"step": step, "slot_attention": attention}
 
 
 def make_goal_slot_sequence_figure(
@@ -169,7 +172,7 @@ def make_goal_slot_sequence_figure(
                          trace["patch_grid"], int(trace["patch_size"]), slot_colour(slot))  # fmt: skip
             ax.set_title(f"step {t}", fontsize=8)
             if col == 0:
-                ax.set_ylabel(_mode_label(mode, target_attention(trace)), fontsize=8)
+                ax.set_ylabel(_mode_label(mode, slot_attention(trace)), fontsize=8)
     fig.suptitle(
         f"Fig 7.11 (simulation): ModifiedDP's slot {slot + 1} across evaluation trial 0 "
         f"({top_k} highest-scoring patches; red: pixel drawn, blue: coordinates)",
