@@ -54,25 +54,39 @@ def export_torchscript(graph: nn.Module, example: tuple, path: str | Path) -> No
     traced.save(str(path))
 
 
+class _RecordingController:
+    """The trained policy in the runner's place (``runner.drive`` calls ``reset`` and ``step``),
+    keeping every reading it is given and every command it returns."""
+
+    def __init__(self, controller, keys, control_hz: float):
+        self.controller, self.keys, self.control_hz = controller, list(keys), float(control_hz)
+        self.records = {k: [] for k in (*self.keys, "actions", "episode_start")}
+
+    def reset(self) -> None:
+        self.controller.reset()
+        self._start = True
+
+    def step(self, obs) -> np.ndarray:
+        action = np.asarray(self.controller(obs), np.float32)
+        for k in self.keys:
+            self.records[k].append(np.asarray(obs[k]).copy())
+        self.records["actions"].append(action)
+        self.records["episode_start"].append(self._start)
+        self._start = False
+        return action
+
+
 def record_parity(adapter: Adapter, policy, eval_record: Mapping, episodes: int, seconds: float) -> dict:
-    """The trained policy on the first ``episodes`` evaluation trials for ``seconds`` each: every
-    reading it was given and the command it returned (the runner must return the same)."""
-    controller = adapter.eager_controller(policy)
-    keys = adapter.spec(policy)["observation"]["readings"]
-    records = {k: [] for k in (*keys, "actions", "episode_start")}
+    """The trained policy on the first ``episodes`` evaluation trials for ``seconds`` each, driven
+    by the runner's own loop: every reading it was given and the command it returned (the
+    runner must return the same)."""
+    spec = adapter.spec(policy)
+    recorder = _RecordingController(
+        adapter.eager_controller(policy), spec["observation"]["readings"], spec["control_hz"]
+    )
     for robot in adapter.robots(eval_record, episodes, max_seconds=seconds):
-        controller.reset()
-        start = True
-        while not robot.done:
-            obs = robot.observe()
-            action = np.asarray(controller(obs), np.float32)
-            for k in keys:
-                records[k].append(np.asarray(obs[k]).copy())
-            records["actions"].append(action)
-            records["episode_start"].append(start)
-            robot.send(action)
-            start = False
-    return {k: np.stack(v) if k != "episode_start" else np.asarray(v) for k, v in records.items()}
+        bundle_runner.drive(recorder, robot)
+    return {k: np.stack(v) if k != "episode_start" else np.asarray(v) for k, v in recorder.records.items()}
 
 
 def _evaluation(adapter: Adapter, eval_record: Mapping) -> dict:

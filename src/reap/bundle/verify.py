@@ -19,8 +19,8 @@ import numpy as np
 import torch
 
 from reap.bundle.adapters import adapter_for
-from reap.bundle.adapters.base import median_ms
 from reap.bundle.runner import PolicyRunner, drive, replay_parity, verify_bundle
+from reap.core.benchmark import latency_ms
 from reap.core.io import write_json_atomic
 
 
@@ -47,7 +47,7 @@ def runner_latency_ms(runner: PolicyRunner) -> float:
     rng = np.random.default_rng(0)
     frames = rng.integers(0, 256, size=(runner.obs_horizon, *runner.image_shape), dtype=np.uint8)
     proprio = rng.random((runner.obs_horizon, len(runner.manifest["observation"]["proprio"]["features"])))
-    return median_ms(lambda: runner.plan(frames, proprio))
+    return latency_ms(lambda: runner.plan(frames, proprio), 1.0, warmup=5)["median"]
 
 
 def closed_loop(directory, eval_record: dict, trials: int | None = None) -> dict:

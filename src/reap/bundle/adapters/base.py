@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import statistics
-import time
 from collections.abc import Callable, Iterator, Mapping
 
 import numpy as np
@@ -65,17 +63,6 @@ def pinhole_intrinsics(fov_deg_vertical: float, width: int, height: int) -> dict
     fy = height / 2.0 / math.tan(math.radians(fov_deg_vertical) / 2.0)
     return {"width": width, "height": height, "fov_deg_vertical": fov_deg_vertical,
             "fx": fy, "fy": fy, "cx": width / 2.0, "cy": height / 2.0}  # fmt: skip
-
-
-def median_ms(call: Callable[[], object], repeats: int = 50, warmup: int = 5) -> float:
-    for _ in range(warmup):
-        call()
-    times = []
-    for _ in range(repeats):
-        started = time.perf_counter()
-        call()
-        times.append((time.perf_counter() - started) * 1e3)
-    return statistics.median(times)
 
 
 def standardisation(**arrays) -> dict:

@@ -10,11 +10,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from reap.bundle.adapters.base import Adapter, BundleExportError, median_ms, pinhole_intrinsics, standardisation
+from reap.bundle.adapters.base import Adapter, BundleExportError, pinhole_intrinsics, standardisation
 from reap.bundle.sim_robot import SimulatedRobot
 from reap.ch4.env import IMAGE_HEIGHT, IMAGE_WIDTH, EnvConfig, MushroomPickEnv
 from reap.ch4.models.vae_bc import Policy, load_checkpoint
+from reap.core.benchmark import latency_ms
 from reap.core.rollout import shared_episode_rngs
+
+LATENCY_SECONDS = 1.0  # of timed calls per latency figure
 
 
 class Ch4Graph(nn.Module):
@@ -126,4 +129,4 @@ class Ch4Adapter(Adapter):
     def eager_latency_ms(self, policy: Policy) -> float:
         c, h, w = policy.image_shape
         image = np.random.default_rng(0).integers(0, 256, (h, w, c), dtype=np.uint8)
-        return median_ms(lambda: policy.act(image))
+        return latency_ms(lambda: policy.act(image), LATENCY_SECONDS, warmup=5)["median"]
