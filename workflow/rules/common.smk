@@ -382,11 +382,13 @@ CH7B_MODELS = ch7b_run_paths(f"{CH7B_RUN_DIR}/model.pt")
 CH7B_EVALS = ch7b_run_paths(f"{CH7B_RUN_DIR}/eval.json")
 CH7B_TRACES = ch7b_run_paths(f"{CH7B_RUN_DIR}/trace.npz")
 CH7B_TABLES = [f"{RESULTS}/ch7b/table_7_2.{ext}" for ext in ("csv", "md")] + [f"{RESULTS}/ch7b/table_7_2_pairs.csv"]
-# Figs 7.10-7.11: the figure's RepL pipeline and seed, trial 0, in its drawn and coords modes.
+# Figs 7.10-7.11: the figure's RepL pipeline and seed, trial 0, in its drawn and coords modes
+# (the config check guarantees at least one).
 CH7B_SLOT_RUNS = ch7b_slot_figure_runs(config, RESULTS)
-CH7B_SLOT_STEMS = ("fig_7_10", "fig_7_11") if CH7B_SLOT_RUNS else ()
 CH7B_FIGURES = [
-    f"{RESULTS}/ch7b/{stem}.{ext}" for stem in ("fig_7_5", "fig_7_drift") + CH7B_SLOT_STEMS for ext in ("png", "pdf")
+    f"{RESULTS}/ch7b/{stem}.{ext}"
+    for stem in ("fig_7_5", "fig_7_drift", "fig_7_10", "fig_7_11")
+    for ext in ("png", "pdf")
 ]
 # The drift figure draws seed 0's trial 0 of every (pipeline, mode).
 CH7B_DRIFT_TRACES = [f"{RESULTS}/ch7b/{p}/{m}/seed{SEEDS[0]}/trace.npz" for p, m in CH7B_RUNS]
