@@ -287,6 +287,7 @@ bundle:                   # deployment bundles: results/bundles/<chapter>/<varia
   policies:               # <chapter>/<variant>/seed<k>: seed 0, never a seed picked by its score
     - ch4/random_expert-full-gray/seed0   # Random + Expert, grayscale, full randomisation
     - ch5/ConvVQDense/seed0
+    - ch6/vq-rec/seed0
   parity_episodes: 1      # evaluation trials recorded for the parity check
   parity_seconds: 3.0    # seconds recorded of each
   closed_loop_trials: null   # the bundle driven in simulation: null, every trial of the policy's evaluation

@@ -151,13 +151,102 @@ def test_verification_drives_the_bundle_on_the_policys_own_trials(bundle, tmp_pa
     assert all(v > 0 for v in report["latency_ms_batch1_one_thread"].values())
 
 
-def test_a_sampling_head_is_refused(tmp_path):
-    over = {"encoder": {"channels": [4, 2]}, "head": {"n_bins": 4}}
+def test_a_sampled_decoding_is_refused(tmp_path):
+    over = {"encoder": {"channels": [4, 2]}, "head": {"n_bins": 4, "sample": True}}
     model = _checkpoint(tmp_path / "bet.pt", "ConvBeT", over)
     (tmp_path / "eval.json").write_text(json.dumps({"eval_seed": 1, "max_seconds": 2.0, "successes": [0]}))
-    with pytest.raises(BundleExportError, match="samples its actions"):
+    with pytest.raises(BundleExportError, match="samples its bins"):
         export_bundle(model, tmp_path / "eval.json", tmp_path / "b", "ch5/ConvBeT/seed0")
     assert not (tmp_path / "b").exists()
+
+
+SAMPLING_HEADS = {
+    "ConvBeT": {"encoder": {"channels": [4, 2]}, "head": {"n_bins": 4}},
+    "ConvVQDP": {"encoder": {"channels": [4, 2]}, "head": {"down_dims": [16, 32], "obs_feature_dim": 16}},
+}
+
+
+@pytest.mark.parametrize("variant", sorted(SAMPLING_HEADS))
+def test_bet_and_diffusion_bundles_reproduce_their_plans(variant, tmp_path):
+    """BeT: argmax over the bins inside the graph, any history up to its window (it is causal
+    and reads an episode's first steps unpadded).  DP: the runner's own DDIM loop over the
+    exported denoiser, from the noise each eager plan started from, gives the same chunk."""
+    model = _checkpoint(tmp_path / "model.pt", variant, SAMPLING_HEADS[variant])
+    eval_json = tmp_path / "eval.json"
+    evaluate_ch5(
+        variant, str(model), 2, 77, str(eval_json), str(tmp_path / "trace.npz"), str(tmp_path / "emb.npz"), 0,
+        max_seconds=3.0, num_inference_steps=4, latency_repeats=2, track=False,
+    )  # fmt: skip
+    out = tmp_path / "bundle"
+    manifest = export_bundle(model, eval_json, out, f"ch5/{variant}/seed0", parity_episodes=2, parity_seconds=3.0)
+    report = verify(out, model, eval_json, tmp_path / "verification.json")
+    assert report["parity"]["ok"], report["parity"]
+    loop = report["closed_loop"]
+    assert loop["eager_successes"] == json.loads(eval_json.read_text())["successes"]
+    if variant == "ConvBeT":
+        assert not manifest["observation"]["history_padding"] and "sampler" not in manifest["model"]
+        assert loop["bundle_successes"] == loop["eager_successes"]
+        return
+    sampler = manifest["model"]["sampler"]
+    assert sampler["timesteps"] == [75, 50, 25, 0] and sampler["alpha_prod_prev"][-1] == 1.0
+    assert {"denoiser.onnx", "denoiser.ts"} <= set(manifest["files"])
+    with np.load(out / "parity.npz") as data:
+        assert data["noise"].shape == (18, 1, 16, 5)  # two 3 s trials at 3 Hz
+    runner = bundle_runner.PolicyRunner(out)
+    frames = np.zeros((2, 56, 84, 3), np.uint8)
+    proprio = np.zeros((2, 4), np.float32)
+    noise = np.random.default_rng(0).standard_normal((1, 16, 5)).astype(np.float32)
+    np.testing.assert_array_equal(runner.plan(frames, proprio, noise), runner.plan(frames, proprio, noise))
+    assert np.abs(runner.plan(frames, proprio, noise) - runner.plan(frames, proprio, -noise)).max() > 1e-3
+
+
+def test_a_chapter_6_model_bundles_with_its_servo_law_and_drives_the_gantry_as_its_evaluation_did(tmp_path):
+    """The grasp point out of the graph, Eq. 6.4 in the runner, the simulated gantry replaying
+    the expert's grasp once servoing ends: the same steps and outcome as chapter 6's own loop."""
+    from reap.bundle.adapters import adapter_for
+    from reap.ch6.data import save_expert_demo
+    from reap.ch6.env import GantryPickEnv
+    from reap.ch6.evaluate import evaluate_ch6
+    from reap.ch6.expert import record_expert_demo
+    from reap.ch6.models import build_model, save_checkpoint, variant_spec
+
+    env = GantryPickEnv()
+    try:
+        save_expert_demo(tmp_path / "demo.hdf5", record_expert_demo(4, n_mushrooms=3, env=env))
+    finally:
+        env.close()
+    model = build_model(variant_spec("vq-rec", {"decoder": {"hidden": [16]}, "vq": {"codebook_size": 16}}))
+    save_checkpoint(tmp_path / "model.pt", model, meta={"provenance": {"git_commit": "c6"}})
+    eval_json = tmp_path / "eval.json"
+    evaluate_ch6(
+        "vq-rec", tmp_path / "model.pt", tmp_path / "demo.hdf5", 2, 11, 0, eval_json, tmp_path / "trace.npz",
+        tmp_path / "offline.npz", tmp_path / "embeddings.npz", max_servo_seconds=1.0, latency_repeats=2, track=False,
+    )  # fmt: skip
+    out = tmp_path / "bundle"
+    manifest = export_bundle(tmp_path / "model.pt", eval_json, out, "ch6/vq-rec/seed0", parity_seconds=1.0)
+    assert manifest["controller"]["type"] == "servo" and manifest["controller"]["delta_m"] == 0.001
+    assert manifest["observation"]["readings"] == ["rgb", "z"] and manifest["control_hz"] == 15.0
+    assert manifest["action"]["names"] == ["v_x", "v_y", "v_z", "servo_done"]
+    assert bundle_runner.replay_parity(out)["observations"] == 16  # 15 steps at 15 Hz, and the last plan
+    report = verify(out, tmp_path / "model.pt", eval_json, tmp_path / "verification.json")
+    assert report["parity"]["ok"] and report["closed_loop"]["trials_that_differ"] == []
+    record = json.loads(eval_json.read_text())
+    runner = bundle_runner.PolicyRunner(out)
+    for trial, robot in zip(record["trial_results"], adapter_for("ch6").robots(record, 2), strict=True):
+        bundle_runner.drive(runner, robot)
+        assert (robot.steps, robot.servo_done, robot.success) == (
+            trial["servo_steps"],
+            trial["stopped"],
+            trial["success"],
+        )
+
+
+def test_the_servo_law_stops_within_delta_and_keeps_the_direction_when_it_saturates():
+    law = {"k_p": 1.5, "delta_m": 0.001, "max_speed_m_s": 0.06}
+    np.testing.assert_array_equal(bundle_runner.servo_command([0.0005, 0.0, -0.0005], law), [0, 0, 0, 1])
+    np.testing.assert_allclose(bundle_runner.servo_command([0.01, 0.0, -0.02], law), [0.015, 0, -0.03, 0], atol=1e-7)
+    fast = bundle_runner.servo_command([0.2, 0.1, 0.0], law)
+    np.testing.assert_allclose(fast, [0.06, 0.03, 0.0, 0.0], atol=1e-7)  # scaled as a whole
 
 
 def test_a_chapter_4_agent_bundles_and_drives_the_panda_hand_as_its_evaluation_did(tmp_path):

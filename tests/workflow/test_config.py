@@ -358,14 +358,22 @@ def test_ch7b_keys_are_checked_by_name():
 
 def test_bundle_policies_are_checked_by_name():
     config = load("smoke")
-    config["bundle"]["policies"] = ["ch5/ConvDP/seed0", "ch5/Nope/seed1", "ch6/vq-rec/seed0", "ch5/ConvDense/seed9"]
-    config["bundle"]["policies"].append("ch4/random_expert-full-gray/seed0")  # fine
+    config["ch5"]["variants"]["ConvBeT"]["head"] = {"type": "bet", "sample": True}
+    config["ch5"]["variants"]["ConvDP"]["head"] = {"type": "diffusion", "sampler": "ddpm"}
+    config["bundle"]["policies"] = [
+        "ch5/ConvBeT/seed0", "ch5/Nope/seed1", "ch7a/BeT/seed0", "ch5/ConvDense/seed9", "ch6/yolo-vs/seed0",
+        "ch5/ConvDP/seed0", "ch6/vq-norec/seed0", "ch5/ConvVQBeT/seed0", "ch4/random_expert-full-gray/seed0",
+    ]  # fmt: skip
     errors = errors_of(config)
-    assert any(e.startswith("bundle.policies[0]: 'ch5/ConvDP/seed0': its 'diffusion' head samples") for e in errors)
+    assert any(e.startswith("bundle.policies[0]: 'ch5/ConvBeT/seed0': its BeT head samples its bins") for e in errors)
     assert "bundle.policies[1]: 'ch5/Nope/seed1': 'Nope' is not in ch5.variants" in errors
-    assert "bundle.policies[2]: 'ch6/vq-rec/seed0': bundles are built for ch4, ch5 so far" in errors
-    assert not [e for e in errors if e.startswith("bundle.policies[4]")]
+    assert "bundle.policies[2]: 'ch7a/BeT/seed0': bundles are built for ch4, ch5, ch6 so far" in errors
     assert "bundle.policies[3]: 'ch5/ConvDense/seed9': seed 9 is not in seeds" in errors
+    assert any(e.startswith("bundle.policies[4]: 'ch6/yolo-vs/seed0': chapter 6's bundles hold") for e in errors)
+    assert any(e.startswith("bundle.policies[5]: 'ch5/ConvDP/seed0': its 'ddpm' sampler") for e in errors)
+    assert not [
+        e for e in errors if e.split(":")[0] in ("bundle.policies[6]", "bundle.policies[7]", "bundle.policies[8]")
+    ]
     config = load("smoke")
     config["bundle"]["policies"] = ["ConvVQDense"]
     assert any(e.startswith("bundle.policies[0]: 'ConvVQDense' does not match") for e in errors_of(config))

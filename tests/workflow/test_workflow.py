@@ -694,7 +694,7 @@ def test_smoke_dag_end_to_end(e2e_run):
     assert len(rows) == 1 + len(CH7B_RUNS)
     assert "## Chapter 7b" in (results / "report.md").read_text()
     # the default bundles: exported, their runners matching the trained policies, driven on their trials
-    for chapter, variant in (("ch4", "random_expert-full-gray"), ("ch5", "ConvVQDense")):
+    for chapter, variant in (("ch4", "random_expert-full-gray"), ("ch5", "ConvVQDense"), ("ch6", "vq-rec")):
         check = json.loads((results / f"bundles/{chapter}/{variant}/seed0.verification.json").read_text())
         eager = json.loads((results / f"{chapter}/{variant}/seed0/eval.json").read_text())["successes"]
         assert check["parity"]["ok"] and check["closed_loop"]["eager_successes"] == eager, check

@@ -11,6 +11,7 @@ localrules:
 # model card; the folder is written whole or not at all.
 rule bundle_export:
     input:
+        unpack(bundle_robot_inputs),
         model=f"{RESULTS}/{{bchapter}}/{{bvariant}}/seed{{seed}}/model.pt",
         eval=f"{RESULTS}/{{bchapter}}/{{bvariant}}/seed{{seed}}/eval.json",
     output:
@@ -38,6 +39,7 @@ rule bundle_export:
 # runner on the policy's own evaluation trials, and batch-1 latency.
 rule bundle_verify:
     input:
+        unpack(bundle_robot_inputs),
         manifest=f"{BUNDLES}/{{bchapter}}/{{bvariant}}/seed{{seed}}/manifest.json",
         model=f"{RESULTS}/{{bchapter}}/{{bvariant}}/seed{{seed}}/model.pt",
         eval=f"{RESULTS}/{{bchapter}}/{{bvariant}}/seed{{seed}}/eval.json",

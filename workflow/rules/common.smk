@@ -405,6 +405,12 @@ BUNDLE_POLICIES = bundle_policies(config)
 BUNDLE_VERIFICATIONS = [f"{BUNDLES}/{c}/{v}/seed{s}.verification.json" for c, v, s in BUNDLE_POLICIES]
 
 
+def bundle_robot_inputs(wildcards):
+    """What a chapter's simulated robot needs beside the model: chapter 6's gantry replays
+    the expert demonstration's grasp once servoing ends, as its evaluation does."""
+    return {"demo": CH6_DEMO} if wildcards.bchapter == "ch6" else {}
+
+
 wildcard_constraints:
     bchapter="|".join(sorted({c for c, _, _ in BUNDLE_POLICIES}) or ["ch5"]),  # {bchapter}: a bundled chapter
     bvariant=r"[A-Za-z0-9][A-Za-z0-9_.+-]*",

@@ -37,13 +37,21 @@ PARITY_TOLERANCE = 1e-4  # max abs difference of a deterministic head's commands
 __all__ = ["BundleExportError", "export_bundle", "export_onnx", "export_torchscript", "record_parity"]
 
 
-def export_onnx(graph: nn.Module, example: tuple, path: str | Path, input_names=("frames", "proprio")) -> None:
-    """The TorchScript-based exporter: one fixed-shape graph, a VQ lookup as ArgMin + Gather."""
+def export_onnx(
+    graph: nn.Module,
+    example: tuple,
+    path: str | Path,
+    input_names=("frames", "proprio"),
+    output_names=("actions",),
+    dynamic_axes: dict | None = None,
+) -> None:
+    """The TorchScript-based exporter: a fixed-shape graph (but ``dynamic_axes``), a VQ lookup
+    as ArgMin + Gather."""
     with warnings.catch_warnings():  # the exporter's deprecation notice; shape checks traced as constants
         warnings.simplefilter("ignore")
         torch.onnx.export(
-            graph, example, str(path), input_names=list(input_names), output_names=["actions"],
-            opset_version=OPSET, dynamo=False,
+            graph, example, str(path), input_names=list(input_names), output_names=list(output_names),
+            opset_version=OPSET, dynamo=False, dynamic_axes=dynamic_axes,
         )  # fmt: skip
 
 
@@ -61,6 +69,8 @@ class _RecordingController:
     def __init__(self, controller, keys, control_hz: float):
         self.controller, self.keys, self.control_hz = controller, list(keys), float(control_hz)
         self.records = {k: [] for k in (*self.keys, "actions", "episode_start")}
+        if hasattr(controller, "noise"):
+            self.records["noise"] = []
 
     def reset(self) -> None:
         self.controller.reset()
@@ -72,6 +82,8 @@ class _RecordingController:
             self.records[k].append(np.asarray(obs[k]).copy())
         self.records["actions"].append(action)
         self.records["episode_start"].append(self._start)
+        if "noise" in self.records:
+            self.records["noise"].append(np.asarray(self.controller.noise, np.float32).copy())
         self._start = False
         return action
 
@@ -121,15 +133,24 @@ def build_manifest(adapter: Adapter, policy, policy_id: str, meta: Mapping, eval
             "inputs": spec["inputs"],
             "outputs": spec["outputs"],
             "standardisation": spec["standardisation"],
+            **({"sampler": spec["sampler"]} if "sampler" in spec else {}),
         },  # fmt: skip
+        **({"controller": spec["controller"]} if "controller" in spec else {}),
         "observation": {
             **spec["observation"],
-            "history": "the last `horizon` control steps, oldest first; at an episode start the first is repeated",
+            "history": "the last `horizon` control steps, oldest first; at an episode start the first is repeated"
+            if spec["observation"].get("history_padding", True)
+            else "the last `horizon` control steps, oldest first; fewer at an episode start, as they are",
             "scaling": "uint8 image / 255",
         },
         "action": spec["action"],
         "evaluation": _evaluation(adapter, eval_record),
-        "parity": {"file": PARITY_FILE, "tolerance": PARITY_TOLERANCE, "keys": spec["observation"]["readings"]},
+        "parity": {
+            "file": PARITY_FILE,
+            "tolerance": PARITY_TOLERANCE,
+            "keys": spec["observation"]["readings"],
+            **({"noise": "each step's plan starts from the recorded noise"} if "sampler" in spec else {}),
+        },
         "files": files,
     }
 
@@ -139,6 +160,11 @@ def model_card(manifest: Mapping) -> str:
     rate = "n/a" if ev["success_rate"] is None else f"{ev['success_rate']:.0%}"
     low, high = ev["wilson_95"]
     features = ", ".join(obs["proprio"]["features"]) or "no proprioception"
+    driver = (
+        "for the xArm6: `xarm_driver.XArmDriver.connect(ip, camera, manifest)`, `pip install xarm-python-sdk`"
+        if manifest["chapter"] == "ch5"
+        else "no hardware driver ships for this robot yet; reap's README says what one must implement"
+    )
     return f"""# {manifest["policy_id"]}
 
 A reap policy bundle: chapter {manifest["chapter"][2:]}'s {manifest["variant"]}, training seed {manifest["seed"]}.
@@ -152,7 +178,7 @@ A reap policy bundle: chapter {manifest["chapter"][2:]}'s {manifest["variant"]},
   the recorded observations in `parity.npz` (the trained policy's commands, tolerance
   {manifest["parity"]["tolerance"]:g}); `runner.PolicyRunner(".").step(observation)` returns one command
   and `runner.drive(runner, robot)` runs an episode on anything with the `runner.Robot` interface
-  (for the xArm6: `xarm_driver.XArmDriver.connect(ip, camera, manifest)`, `pip install xarm-python-sdk`).
+  ({driver}).
 - **Reads** the eye-in-hand image `{obs["image"]["key"]}` {obs["image"]["shape"]} uint8 and {features};
   **returns** {", ".join(manifest["action"]["names"])} ({manifest["action"]["frames"]}).
 - **Known limits**: trained and evaluated in simulation only, on the simulator's camera,
@@ -161,13 +187,25 @@ A reap policy bundle: chapter {manifest["chapter"][2:]}'s {manifest["variant"]},
 """
 
 
-def _write_bundle_files(adapter: Adapter, policy, directory: Path, parity: dict) -> None:
-    graph, example = adapter.graph(policy), adapter.example_inputs(policy)
-    export_onnx(graph, example, directory / ONNX_FILE, adapter.input_names)
-    export_torchscript(graph, example, directory / TORCHSCRIPT_FILE)
+def _write_bundle_files(adapter: Adapter, policy, directory: Path, parity: dict) -> list[str]:
+    """Every file of the bundle but the manifest and the card; returns their names."""
+    names = []
+    for graph in adapter.graphs(policy):
+        onnx_file, ts_file = f"{graph.stem}.onnx", f"{graph.stem}.ts"
+        export_onnx(
+            graph.module,
+            graph.example,
+            directory / onnx_file,
+            graph.input_names,
+            graph.output_names,
+            graph.dynamic_axes,
+        )
+        export_torchscript(graph.module, graph.example, directory / ts_file)
+        names += [onnx_file, ts_file]
     np.savez_compressed(directory / PARITY_FILE, **parity)
     shutil.copyfile(bundle_runner.__file__, directory / RUNNER_FILE)
     shutil.copyfile(xarm_driver.__file__, directory / DRIVER_FILE)
+    return [*names, PARITY_FILE, RUNNER_FILE, DRIVER_FILE]
 
 
 def export_bundle(
@@ -183,8 +221,9 @@ def export_bundle(
     ``out_dir``, whole or not at all: the files go to a sibling folder renamed into place."""
     adapter = adapter_for(parse_policy_id(policy_id)[0])
     policy, meta = adapter.load(model_path)
-    adapter.check(policy)
     eval_record = json.loads(Path(eval_json).read_text())
+    adapter.prepare(policy, eval_record)
+    adapter.check(policy)
     torch.manual_seed(0)
     parity = record_parity(adapter, policy, eval_record, parity_episodes, parity_seconds)
     out_dir = Path(out_dir)
@@ -192,8 +231,7 @@ def export_bundle(
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
     tmp.chmod(0o755)  # mkdtemp's 0700 would keep the robot's user out
     try:
-        _write_bundle_files(adapter, policy, tmp, parity)
-        hashed = [ONNX_FILE, TORCHSCRIPT_FILE, PARITY_FILE, RUNNER_FILE, DRIVER_FILE]
+        hashed = _write_bundle_files(adapter, policy, tmp, parity)
         files = {name: bundle_runner.sha256_file(tmp / name) for name in hashed}
         manifest = build_manifest(adapter, policy, policy_id, meta, eval_record, files)
         (tmp / CARD_FILE).write_text(model_card(manifest))

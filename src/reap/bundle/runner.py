@@ -8,9 +8,14 @@ A bundle is a folder::
 
     manifest.json   what the network reads and returns, the control rate, the camera,
                     the evaluation it reached and the sha256 of every other file
-    policy.onnx     the network: (frames, proprio) -> actions in robot units
-    policy.ts       the same network as TorchScript, for a controller that runs torch
+    policy.onnx     the network: (frames, proprio) -> actions in robot units (chapter 6:
+                    the grasp point the servo law acts on; a diffusion policy: the
+                    observation features its denoiser is conditioned on)
+    denoiser.onnx   a diffusion policy's noise-prediction network, run in the denoising
+                    loop here with the scheduler's constants from the manifest
+    policy.ts       the same networks as TorchScript, for a controller that runs torch
     parity.npz      observations recorded in simulation with the trained policy's actions
+                    (and, for a diffusion policy, the noise each plan started from)
     README.md       the model card
     runner.py       this file
     xarm_driver.py  the xArm6 behind the ``Robot`` interface (xarm-python-sdk)
@@ -19,10 +24,12 @@ A bundle is a folder::
 rate and returns one command.  An observation is a mapping with the robot's raw readings,
 as the manifest's ``observation.readings`` names them: the eye-in-hand image (``rgb`` or
 ``gray``/``depth``, (H, W, C) uint8) and the proprioception the features are computed from
-(chapter 5: ``ee_pos`` m, ``ee_yaw`` rad, ``grip`` opening 1 open .. 0 shut).  The runner keeps the frame history the
-network reads (the first frame repeated at the start of an episode) and the queue of
-planned actions it executes before planning again.  Limits are the robot driver's to
-enforce (the manifest lists them); the runner returns what the policy commands.
+(chapter 5: ``ee_pos`` m, ``ee_yaw`` rad, ``grip`` opening 1 open .. 0 shut; chapter 6:
+``z``, the gripper's height in m).  The runner keeps the frame history the network reads
+(the first frame repeated at the start of an episode) and the queue of planned actions it
+executes before planning again.  A manifest with a ``controller`` (chapter 6's servo law,
+Eq. 6.4) has the runner turn the network's output into the command.  Limits are the robot
+driver's to enforce (the manifest lists them); the runner returns what the policy commands.
 """
 
 from __future__ import annotations
@@ -81,18 +88,54 @@ def verify_bundle(directory: str | Path) -> dict:
     return manifest
 
 
+def _reading(observation: Mapping, key: str) -> float:
+    return float(np.asarray(observation[key], np.float64).reshape(-1)[0])
+
+
+# feature -> its values from the raw readings; "z" is the robot's own height reading where
+# it gives one (the gantry), else the TCP position's third coordinate (the xArm)
+FEATURES = {
+    "z": lambda o: [_reading(o, "z") if "z" in o else np.asarray(o["ee_pos"], np.float64).reshape(3)[2]],
+    "yaw": lambda o: [np.sin(_reading(o, "ee_yaw")), np.cos(_reading(o, "ee_yaw"))],
+    "grip": lambda o: [_reading(o, "grip")],
+}
+
+
 def proprio_features(observation: Mapping, keys) -> np.ndarray:
     """(P,) float32 features the network reads: z (m), sin and cos of yaw, gripper opening."""
-    if not keys:
-        return np.zeros(0, np.float32)
-    pos = np.asarray(observation["ee_pos"], np.float64).reshape(3)
-    yaw = float(np.asarray(observation["ee_yaw"], np.float64).reshape(-1)[0])
-    grip = float(np.asarray(observation["grip"], np.float64).reshape(-1)[0])
-    parts = {"z": [pos[2]], "yaw": [np.sin(yaw), np.cos(yaw)], "grip": [grip]}
-    unknown = [k for k in keys if k not in parts]
+    unknown = [k for k in keys if k not in FEATURES]
     if unknown:
         raise BundleError(f"the manifest asks for proprioceptive inputs {unknown} this runner does not know")
-    return np.asarray([v for k in keys for v in parts[k]], np.float32)
+    return np.asarray([v for k in keys for v in FEATURES[k](observation)], np.float32)
+
+
+def servo_command(target: np.ndarray, controller: Mapping) -> np.ndarray:
+    """Chapter 6's Eq. 6.4 on a grasp point ``target`` (gripper frame, m): (v_x, v_y, v_z,
+    servo_done), v = k_p target until |target| < delta, saturated as a whole at max_speed."""
+    g = np.asarray(target, np.float64).reshape(3)
+    if np.linalg.norm(g) < float(controller["delta_m"]):
+        return np.asarray([0.0, 0.0, 0.0, 1.0], np.float32)
+    velocity = float(controller["k_p"]) * g
+    peak, limit = float(np.max(np.abs(velocity))), float(controller["max_speed_m_s"])
+    if peak > limit:
+        velocity *= limit / peak
+    return np.asarray([*velocity, 0.0], np.float32)
+
+
+def ddim_sample(denoise, cond: np.ndarray, noise: np.ndarray, sampler: Mapping) -> np.ndarray:
+    """The deterministic DDIM reverse process (eta 0, epsilon prediction) from ``noise``:
+    ``denoise(x, t, cond)`` predicts the noise; the manifest's ``sampler`` gives every step's
+    timestep and cumulative alphas (diffusers' DDIMScheduler, in float32 as it computes)."""
+    x = np.asarray(noise, np.float32)
+    clip = sampler.get("clip_sample_range")
+    for t, a_t, a_prev in zip(sampler["timesteps"], sampler["alpha_prod_t"], sampler["alpha_prod_prev"], strict=True):
+        a_t, a_prev = np.float32(a_t), np.float32(a_prev)
+        eps = denoise(x, int(t), cond)
+        x0 = (x - (np.float32(1) - a_t) ** np.float32(0.5) * eps) / a_t ** np.float32(0.5)
+        if clip is not None:
+            x0 = np.clip(x0, -np.float32(clip), np.float32(clip))
+        x = a_prev ** np.float32(0.5) * x0 + (np.float32(1) - a_prev) ** np.float32(0.5) * eps
+    return x
 
 
 class PolicyRunner:
@@ -106,14 +149,23 @@ class PolicyRunner:
         options = ort.SessionOptions()
         options.intra_op_num_threads = int(threads)
         options.inter_op_num_threads = 1
-        onnx_file = self.directory / self.manifest["model"]["onnx"]
-        self.session = ort.InferenceSession(str(onnx_file), options, providers=["CPUExecutionProvider"])
+        model = self.manifest["model"]
+
+        def session(name):
+            return ort.InferenceSession(str(self.directory / name), options, providers=["CPUExecutionProvider"])
+
+        self.session = session(model["onnx"])
+        self.output_name = next(iter(model["outputs"]))
+        self.sampler = model.get("sampler")  # a diffusion policy's denoising loop
+        self.denoiser = session(self.sampler["denoiser_onnx"]) if self.sampler else None
+        self.controller = self.manifest.get("controller")
         obs, act = self.manifest["observation"], self.manifest["action"]
         self.image_key = obs["image"]["key"]
         self.image_shape = tuple(int(v) for v in obs["image"]["shape"])  # (H, W, C)
         self.proprio_keys = list(obs["proprio"]["keys"])
         self.uses_proprio = "proprio" in self.manifest["model"]["inputs"]
         self.obs_horizon = int(obs["horizon"])
+        self.pad_history = bool(obs.get("history_padding", True))  # BeT reads a short history as it is
         self.exec_horizon = int(act["exec_horizon"])
         self.reset()
 
@@ -122,10 +174,11 @@ class PolicyRunner:
         return float(self.manifest["control_hz"])
 
     def reset(self) -> None:
-        """Start an episode: no history, nothing planned."""
+        """Start an episode: no history, nothing planned (and the sampler's noise restarted)."""
         self.frames: deque = deque(maxlen=self.obs_horizon)
         self.proprio: deque = deque(maxlen=self.obs_horizon)
         self.queue: deque = deque()
+        self.rng = np.random.default_rng(int(self.sampler["seed"])) if self.sampler else None
 
     def _image(self, observation: Mapping) -> np.ndarray:
         image = np.asarray(observation[self.image_key])
@@ -135,38 +188,66 @@ class PolicyRunner:
             )
         return image
 
-    def plan(self, frames: np.ndarray, proprio: np.ndarray) -> np.ndarray:
-        """(exec_horizon, A) commands from (T, H, W, C) uint8 frames and (T, P) features."""
+    def network(self, inputs: dict) -> np.ndarray:
+        """The policy graph on {"frames", "proprio"} batches: its one output."""
+        return self.session.run([self.output_name], inputs)[0]
+
+    def denoise(self, x: np.ndarray, t: int, cond: np.ndarray) -> np.ndarray:
+        """The diffusion policy's noise prediction for chunk ``x`` at timestep ``t``."""
+        feed = {"sample": x, "timestep": np.asarray([t], np.int64), "cond": cond}
+        return self.denoiser.run(["eps"], feed)[0]
+
+    def noise(self) -> np.ndarray:
+        """The standard normal chunk a plan starts from, drawn from the runner's own generator."""
+        return self.rng.standard_normal((1, *self.sampler["chunk_shape"])).astype(np.float32)
+
+    def plan(self, frames: np.ndarray, proprio: np.ndarray, noise: np.ndarray | None = None) -> np.ndarray:
+        """(exec_horizon, A) network outputs from (T, H, W, C) uint8 frames and (T, P) features;
+        a diffusion policy denoises ``noise`` (else a fresh draw) into its chunk."""
         x = frames.astype(np.float32).transpose(0, 3, 1, 2)[None] / np.float32(255.0)
         inputs = {"frames": x}
         if self.uses_proprio:
             inputs["proprio"] = proprio.astype(np.float32)[None]
-        (actions,) = self.session.run(["actions"], inputs)
-        return actions[0, : self.exec_horizon]
+        out = self.network(inputs)
+        if self.sampler:
+            noise = (
+                self.noise()
+                if noise is None
+                else np.asarray(noise, np.float32).reshape(1, *self.sampler["chunk_shape"])
+            )
+            chunk = ddim_sample(self.denoise, out, noise, self.sampler)[0]
+            std = np.asarray(self.manifest["model"]["standardisation"]["action_std"], np.float32)
+            mean = np.asarray(self.manifest["model"]["standardisation"]["action_mean"], np.float32)
+            start = int(self.sampler["exec_start"])
+            return chunk[start : start + self.exec_horizon] * std + mean
+        return out[0, : self.exec_horizon]
 
-    def step(self, observation: Mapping) -> np.ndarray:
-        """One command (A,) for this control step."""
+    def step(self, observation: Mapping, noise: np.ndarray | None = None) -> np.ndarray:
+        """One command (A,) for this control step (``noise``: the chunk a plan made now starts from)."""
         self.frames.append(self._image(observation))
         self.proprio.append(proprio_features(observation, self.proprio_keys))
         if not self.queue:
             frames, proprio = list(self.frames), list(self.proprio)
-            missing = self.obs_horizon - len(frames)  # episode start: repeat the first frame
+            missing = self.obs_horizon - len(frames) if self.pad_history else 0  # episode start: repeat the first
             frames, proprio = [frames[0]] * missing + frames, [proprio[0]] * missing + proprio
-            self.queue.extend(self.plan(np.stack(frames), np.stack(proprio)))
-        return np.asarray(self.queue.popleft(), np.float32)
+            self.queue.extend(self.plan(np.stack(frames), np.stack(proprio), noise))
+        output = self.queue.popleft()
+        if self.controller:
+            return servo_command(output, self.controller)
+        return np.asarray(output, np.float32)
 
     __call__ = step
 
 
 class Robot(Protocol):
-    """What the runner drives: the simulated xArm (``reap.bundle.sim_robot``) and the real one
-    (``xarm_driver.XArmDriver``) both implement it, so a bundle is checked in simulation
-    through exactly the loop a robot runs."""
+    """What the runner drives: the simulated robots (``reap.bundle.sim_robot``: the xArm, the
+    Panda hand, the gantry) and the real xArm (``xarm_driver.XArmDriver``) implement it, so a
+    bundle is checked in simulation through exactly the loop a robot runs."""
 
     done: bool  # the robot side ended the episode (the simulation's success or time limit)
 
     def observe(self) -> Mapping:
-        """The raw readings the manifest's observation names: rgb, ee_pos, ee_yaw, grip."""
+        """The raw readings the manifest's ``observation.readings`` names (e.g. rgb, ee_pos, ee_yaw, grip)."""
 
     def send(self, command: np.ndarray) -> None:
         """One command in the manifest's action units, held until the next."""
@@ -200,12 +281,15 @@ def replay_parity(directory: str | Path, threads: int = 1, runner: PolicyRunner 
     runner = runner or PolicyRunner(directory, threads)
     with np.load(Path(directory) / runner.manifest["parity"]["file"]) as data:
         record = {k: data[k] for k in data.files}
+    if runner.sampler and "noise" not in record:
+        raise BundleError(f"{directory}: a sampling policy's parity record without the noise its plans started from")
     errors = []
     for i in range(len(record["actions"])):
         if record["episode_start"][i]:
             runner.reset()
         observation = {k: record[k][i] for k in runner.manifest["parity"]["keys"]}
-        errors.append(np.abs(runner.step(observation) - record["actions"][i]).max())
+        noise = record["noise"][i] if "noise" in record else None
+        errors.append(np.abs(runner.step(observation, noise) - record["actions"][i]).max())
     return {"observations": len(errors), "max_abs_error": float(np.max(errors))}
 
 

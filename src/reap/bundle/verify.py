@@ -25,17 +25,26 @@ from reap.core.io import write_json_atomic
 
 
 class TorchScriptRunner(PolicyRunner):
-    """The runner's history and queue around the bundle's TorchScript graph instead of ONNX."""
+    """The runner's history, queue, sampler and servo law around the bundle's TorchScript
+    graphs instead of ONNX."""
 
     def __init__(self, directory, threads: int = 1):
         super().__init__(directory, threads)
-        self.graph = torch.jit.load(str(self.directory / self.manifest["model"]["torchscript"]))
+        model = self.manifest["model"]
+        self.graph = torch.jit.load(str(self.directory / model["torchscript"]))
+        self.ts_denoiser = (
+            torch.jit.load(str(self.directory / self.sampler["denoiser_torchscript"])) if self.sampler else None
+        )
 
     @torch.no_grad()
-    def plan(self, frames: np.ndarray, proprio: np.ndarray) -> np.ndarray:
-        x = torch.from_numpy(frames.astype(np.float32).transpose(0, 3, 1, 2)[None] / np.float32(255.0))
-        inputs = (x, torch.from_numpy(proprio.astype(np.float32)[None])) if self.uses_proprio else (x,)
-        return self.graph(*inputs)[0, : self.exec_horizon].numpy()
+    def network(self, inputs: dict) -> np.ndarray:
+        names = ("frames", "proprio") if self.uses_proprio else ("frames",)
+        return self.graph(*(torch.from_numpy(inputs[k]) for k in names)).numpy()
+
+    @torch.no_grad()
+    def denoise(self, x: np.ndarray, t: int, cond: np.ndarray) -> np.ndarray:
+        timestep = torch.tensor([t], dtype=torch.int64)
+        return self.ts_denoiser(torch.from_numpy(x), timestep, torch.from_numpy(cond)).numpy()
 
 
 def torchscript_parity(directory) -> float:
@@ -79,6 +88,7 @@ def verify(bundle_dir, model_path, eval_json, out_json, *, trials: int | None = 
     ts_error = torchscript_parity(bundle_dir)
     adapter = adapter_for(manifest["chapter"])
     policy, _ = adapter.load(model_path)
+    adapter.prepare(policy, eval_record)
     report = {
         "policy_id": manifest["policy_id"],
         "parity": {

@@ -75,7 +75,7 @@ def servo_velocity(
     return velocity, False
 
 
-def _yaw_rotation(yaw: float) -> np.ndarray:
+def yaw_rotation(yaw: float) -> np.ndarray:
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
@@ -86,7 +86,7 @@ def servo_action(
     """The env's 5-D action for Eq. 6.4 (world-frame velocity, no twist, valve closed), and stop."""
     velocity, stop = servo_velocity(prediction, k_p, delta, max_speed)
     action = np.zeros(5, np.float32)
-    action[:3] = _yaw_rotation(yaw) @ velocity
+    action[:3] = yaw_rotation(yaw) @ velocity
     return action, stop
 
 

@@ -8,9 +8,9 @@ every chapter.
 
 from __future__ import annotations
 
-from reap.bundle.adapters.base import Adapter, BundleExportError
+from reap.bundle.adapters.base import Adapter, BundleExportError, Graph
 
-SUPPORTED = ("ch4", "ch5")
+SUPPORTED = ("ch4", "ch5", "ch6")
 
 
 def adapter_for(chapter: str) -> Adapter:
@@ -22,7 +22,11 @@ def adapter_for(chapter: str) -> Adapter:
         from reap.bundle.adapters.ch5 import Ch5Adapter
 
         return Ch5Adapter()
+    if chapter == "ch6":
+        from reap.bundle.adapters.ch6 import Ch6Adapter
+
+        return Ch6Adapter()
     raise BundleExportError(f"no bundles for {chapter!r} yet ({', '.join(SUPPORTED)})")
 
 
-__all__ = ["SUPPORTED", "Adapter", "BundleExportError", "adapter_for"]
+__all__ = ["SUPPORTED", "Adapter", "BundleExportError", "Graph", "adapter_for"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
 
 import numpy as np
 from torch import nn
@@ -11,6 +12,18 @@ from torch import nn
 
 class BundleExportError(ValueError):
     """A policy that cannot be bundled faithfully."""
+
+
+@dataclass
+class Graph:
+    """One network of a bundle, exported as ``<stem>.onnx`` and ``<stem>.ts``."""
+
+    stem: str
+    module: nn.Module
+    example: tuple
+    input_names: tuple[str, ...]
+    output_names: tuple[str, ...]
+    dynamic_axes: dict | None = None  # torch.onnx.export's: inputs whose length varies
 
 
 class Adapter:
@@ -30,6 +43,9 @@ class Adapter:
         """(policy in eval mode, its checkpoint's meta)."""
         raise NotImplementedError
 
+    def prepare(self, policy, eval_record: Mapping) -> None:
+        """Set the policy up as its evaluation ran it (e.g. the denoising steps per plan)."""
+
     def check(self, policy) -> None:
         """Raise BundleExportError for a policy the runner would not reproduce."""
 
@@ -39,12 +55,20 @@ class Adapter:
     def example_inputs(self, policy) -> tuple:
         raise NotImplementedError
 
+    def graphs(self, policy) -> list[Graph]:
+        """Every network the bundle holds; the first is ``policy`` (a diffusion policy adds its denoiser)."""
+        return [Graph("policy", self.graph(policy), self.example_inputs(policy), self.input_names, ("actions",))]
+
     def spec(self, policy) -> dict:
-        """{"control_hz", "inputs", "outputs", "standardisation", "observation", "action"}."""
+        """{"control_hz", "inputs", "outputs", "standardisation", "observation", "action", "robot"}, and
+        where the chapter has one, "controller" (the runner's law from output to command) and
+        "sampler" (a diffusion policy's denoising loop)."""
         raise NotImplementedError
 
     def eager_controller(self, policy) -> Callable:
-        """observation -> command through the trained policy, with ``reset()`` per episode."""
+        """observation -> command through the trained policy, with ``reset()`` per episode.  A
+        sampling policy's controller also has ``noise``: the chunk its latest step's plan
+        started from, which the parity record keeps for the runner to start from."""
         raise NotImplementedError
 
     def robots(self, eval_record: Mapping, trials: int, max_seconds: float | None = None) -> Iterator:
