@@ -117,8 +117,9 @@ def test_a_tampered_file_is_refused_naming_it(bundle, tmp_path):
         bundle_runner.verify_bundle(copy)
 
 
-def test_the_bundled_runner_needs_neither_torch_nor_reap(bundle):
-    out = bundle[0]
+def _run_isolated(out):
+    """The bundle's runner.py in a fresh interpreter without reap on the path: its report, and
+    the torch or reap modules it imported."""
     script = f"""
 import runpy, sys
 runpy.run_path({str(out / "xarm_driver.py")!r})
@@ -133,9 +134,13 @@ print("IMPORTED", bad)
 sys.exit(code or (1 if bad else 0))
 """
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    result = subprocess.run(
+    return subprocess.run(
         [sys.executable, "-I", "-c", script], capture_output=True, text=True, env=env, cwd=out, timeout=120
     )
+
+
+def test_the_bundled_runner_needs_neither_torch_nor_reap(bundle):
+    result = _run_isolated(bundle[0])
     assert result.returncode == 0, result.stdout + result.stderr
     assert "IMPORTED []" in result.stdout and '"max_abs_error"' in result.stdout
 
@@ -192,6 +197,8 @@ def test_bet_and_diffusion_bundles_reproduce_their_plans(variant, tmp_path):
     assert {"denoiser.onnx", "denoiser.ts"} <= set(manifest["files"])
     with np.load(out / "parity.npz") as data:
         assert data["noise"].shape == (18, 1, 16, 5)  # two 3 s trials at 3 Hz
+    result = _run_isolated(out)  # the DDIM loop too needs neither torch nor reap
+    assert result.returncode == 0 and "IMPORTED []" in result.stdout, result.stdout + result.stderr
     runner = bundle_runner.PolicyRunner(out)
     frames = np.zeros((2, 56, 84, 3), np.uint8)
     proprio = np.zeros((2, 4), np.float32)

@@ -155,7 +155,7 @@ def build_manifest(adapter: Adapter, policy, policy_id: str, meta: Mapping, eval
     }
 
 
-def model_card(manifest: Mapping) -> str:
+def model_card(manifest: Mapping, trained_on: str) -> str:
     ev, obs = manifest["evaluation"], manifest["observation"]
     rate = "n/a" if ev["success_rate"] is None else f"{ev['success_rate']:.0%}"
     low, high = ev["wilson_95"]
@@ -169,7 +169,7 @@ def model_card(manifest: Mapping) -> str:
 
 A reap policy bundle: chapter {manifest["chapter"][2:]}'s {manifest["variant"]}, training seed {manifest["seed"]}.
 
-- **Trained on** scripted-expert demonstrations in reap's simulated scene; code commit
+- **Trained on** {trained_on} in reap's simulated scene; code commit
   `{manifest["provenance"]["git_commit"]}`, hashes in `manifest.json`.
 - **Measured success**: {rate} of {ev["trials"]} trials in {ev["environment"]} (Wilson 95%:
   {low:.0%}–{high:.0%}), evaluation seed {ev["eval_seed"]}, {ev["max_seconds"]:g} s per trial.
@@ -179,7 +179,7 @@ A reap policy bundle: chapter {manifest["chapter"][2:]}'s {manifest["variant"]},
   {manifest["parity"]["tolerance"]:g}); `runner.PolicyRunner(".").step(observation)` returns one command
   and `runner.drive(runner, robot)` runs an episode on anything with the `runner.Robot` interface
   ({driver}).
-- **Reads** the eye-in-hand image `{obs["image"]["key"]}` {obs["image"]["shape"]} uint8 and {features};
+- **Reads** the image `{obs["image"]["key"]}` {obs["image"]["shape"]} uint8 ({obs["image"]["camera"]} camera) and {features};
   **returns** {", ".join(manifest["action"]["names"])} ({manifest["action"]["frames"]}).
 - **Known limits**: trained and evaluated in simulation only, on the simulator's camera,
   lighting and objects; a real camera, real mushrooms and a real gripper differ. The driver must
@@ -234,7 +234,7 @@ def export_bundle(
         hashed = _write_bundle_files(adapter, policy, tmp, parity)
         files = {name: bundle_runner.sha256_file(tmp / name) for name in hashed}
         manifest = build_manifest(adapter, policy, policy_id, meta, eval_record, files)
-        (tmp / CARD_FILE).write_text(model_card(manifest))
+        (tmp / CARD_FILE).write_text(model_card(manifest, adapter.trained_on))
         manifest["files"][CARD_FILE] = bundle_runner.sha256_file(tmp / CARD_FILE)
         (tmp / bundle_runner.MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
         if out_dir.exists():

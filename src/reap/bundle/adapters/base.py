@@ -37,6 +37,7 @@ class Adapter:
     """
 
     chapter: str
+    trained_on: str  # for the model card
     input_names: tuple[str, ...] = ("frames",)
 
     def load(self, model_path) -> tuple[object, dict]:

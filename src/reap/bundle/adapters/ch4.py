@@ -35,6 +35,7 @@ class Ch4Graph(nn.Module):
 
 class Ch4Adapter(Adapter):
     chapter = "ch4"
+    trained_on = "scripted-expert and Ornstein–Uhlenbeck random trajectories (its variant's mix)"
     input_names = ("frames",)
 
     def load(self, model_path):

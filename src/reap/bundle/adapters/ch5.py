@@ -112,6 +112,7 @@ class SampledController(AgentPolicy):
 
 class Ch5Adapter(Adapter):
     chapter = "ch5"
+    trained_on = "scripted-expert demonstrations"
     input_names = ("frames", "proprio")
     noise_seed: int | None = None  # the evaluation's sampling seed (prepare)
 

@@ -64,6 +64,7 @@ class ServoController:
 
 class Ch6Adapter(Adapter):
     chapter = "ch6"
+    trained_on = "conical-spiral servoing trajectories (frames, height, grasp point)"
     input_names = ("frames", "proprio")
 
     def load(self, model_path):
