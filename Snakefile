@@ -29,7 +29,7 @@ rule all:
         CH5_TABLES,
         CH5_FIGURES,
         CH6_TABLES,
-        CH6_FIGURES,
+        CH6_FIGURE_FILES,
         CH7A_TABLES,
         CH7A_FIGURES,
         CH7B_TABLES,

@@ -200,6 +200,12 @@ ch6:
   figure:                 # Fig 6.9: this approach beside the expert
     approach: vq-rec
     seed: 0
+  baselines: [straight-down, cluster-centre]  # image-free rows of Table 6.2 (reap.ch6.predictors)
+  envelope:               # fig_6_envelope: replayed-grasp success vs the servo end point (reap.ch6.envelope)
+    dxy_mm: [0, 4, 8, 12, 16, 20]        # horizontal offsets from the grasp point
+    dz_mm: [-12, -8, -6, -4, -2, 0, 2, 4, 6, 8]   # height offsets, + too high
+    trials: 4              # clusters per cell (2-5 mushrooms in turn)
+    seed: 6170
   approaches:             # the rows of Table 6.2 (sizes: reap.ch6.models.builder; thesis at paper)
     vq-rec:
       model: {decoder: {hidden: [128]}, vq: {codebook_size: 256}}

@@ -191,6 +191,12 @@ ch6:
   figure:                 # Fig 6.9: this approach beside the expert
     approach: vq-rec
     seed: 0
+  baselines: [straight-down, cluster-centre]  # image-free rows of Table 6.2 (reap.ch6.predictors)
+  envelope:               # fig_6_envelope: replayed-grasp success vs the servo end point (reap.ch6.envelope)
+    dxy_mm: [0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20]        # horizontal offsets from the grasp point
+    dz_mm: [-12, -10, -8, -6, -4, -3, -2, -1, 0, 1, 2, 3, 4, 5, 6, 8]   # height offsets, + too high
+    trials: 12              # clusters per cell (2-5 mushrooms in turn)
+    seed: 6170
   approaches:             # the rows of Table 6.2 (sizes: reap.ch6.models.builder; thesis at paper)
     vq-rec:
       model: {decoder: {hidden: [1024, 1024]}, vq: {codebook_size: 1024}}

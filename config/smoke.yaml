@@ -190,6 +190,12 @@ ch6:
   figure:                 # Fig 6.9: this approach beside the expert
     approach: vq-rec
     seed: 0
+  baselines: [straight-down, cluster-centre]  # image-free rows of Table 6.2 (reap.ch6.predictors)
+  envelope:               # fig_6_envelope: replayed-grasp success vs the servo end point (reap.ch6.envelope)
+    dxy_mm: [0, 10]        # horizontal offsets from the grasp point
+    dz_mm: [-4, 0, 4]   # height offsets, + too high
+    trials: 1              # clusters per cell (2-5 mushrooms in turn)
+    seed: 6170
   approaches:             # the rows of Table 6.2 (sizes: reap.ch6.models.builder; thesis at paper)
     vq-rec:
       model: {decoder: {hidden: [32]}, vq: {codebook_size: 64}}

@@ -25,9 +25,12 @@ CH5_OUTPUTS = ["ch5/table_5_1.csv", "ch5/table_5_1.md"] + [
 ]
 CH6_LEARNED = ["vq-rec", "vq-norec", "cnn-c2f"]
 CH6_APPROACHES = CH6_LEARNED + ["yolo-vs"]
-CH6_OUTPUTS = ["ch6/table_6_2.csv", "ch6/table_6_2.md", "ch6/table_6_2_causes.csv"] + [
-    f"ch6/fig_6_{n}.{ext}" for n in (8, 9, 10) for ext in ("png", "pdf")
-]
+CH6_BASELINES = ["straight-down", "cluster-centre"]  # the smoke profile's image-free rows of Table 6.2
+CH6_OUTPUTS = (
+    ["ch6/table_6_2.csv", "ch6/table_6_2.md", "ch6/table_6_2_causes.csv"]
+    + [f"ch6/fig_6_{n}.{ext}" for n in (8, 9, 10) for ext in ("png", "pdf")]
+    + ["ch6/fig_6_envelope.png", "ch6/fig_6_envelope.pdf", "ch6/envelope.json"]
+)
 CH7A_TASKS = ["lift"]  # the smoke profile's
 CH7A_PIPELINES = ["BeT", "ModifiedBeT", "DP", "ModifiedDP"]
 CH7A_OUTPUTS = ["ch7a/table_7_1.csv", "ch7a/table_7_1.md"] + [
@@ -288,6 +291,14 @@ STUB = textwrap.dedent(
                                               "trials": args.trials, "eval_seed": args.eval_seed}))
         for path in (args.trace, args.offline, args.embeddings):
             np.savez(path, x=np.zeros(3))
+    elif args.command == "ch6-evaluate-baseline":
+        assert "n_mushrooms" in json.loads(Path(args.demo).read_text())  # the expert demo
+        Path(args.out).write_text(json.dumps({"chapter": "ch6", "variant": args.baseline, "seed": 0,
+                                              "trials": args.trials, "eval_seed": args.eval_seed}))
+    elif args.command == "ch6-envelope":
+        assert 0.0 in args.dxy_mm and 0.0 in args.dz_mm
+        for path in (args.out_json, args.out_png, args.out_pdf):
+            Path(path).write_text(json.dumps({"trials": args.trials}))
     elif args.command == "ch6-table":
         records = [json.loads(Path(f).read_text()) for f in args.evals]
         assert len({r["eval_seed"] for r in records}) == 1
@@ -672,7 +683,10 @@ def test_smoke_dag_end_to_end(e2e_run):
     assert len(ch6_evals) == len(CH6_APPROACHES) * N_SEEDS
     assert len({r["eval_seed"] for r in ch6_evals}) == 1
     rows = (results / "ch6" / "table_6_2.csv").read_text().strip().splitlines()
-    assert len(rows) == 1 + len(CH6_APPROACHES)
+    assert len(rows) == 1 + len(CH6_APPROACHES) + len(CH6_BASELINES)
+    assert {r.split(",")[0] for r in rows[1:]} == set(CH6_APPROACHES) | set(CH6_BASELINES)
+    envelope = json.loads((results / "ch6" / "envelope.json").read_text())
+    assert set(envelope["tolerances"]) >= {"xy_mm", "z_above_mm", "z_below_mm"}
     assert "## Chapter 6" in (results / "report.md").read_text()
     for target in CH7A_OUTPUTS:
         assert (results / target).is_file() and (results / target).stat().st_size > 0, target

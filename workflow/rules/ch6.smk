@@ -205,9 +205,61 @@ rule ch6_evaluate:
 # training or evaluation.
 
 
+# The image-free baselines of Table 6.2 through the same servo loop and replay.
+rule ch6_evaluate_baseline:
+    input:
+        demo=CH6_DEMO,
+    output:
+        f"{RESULTS}/ch6/baselines/{{baseline}}/eval.json",
+    log:
+        f"{LOGS}/ch6_evaluate_baseline/{{baseline}}.log",
+    benchmark:
+        f"{BENCH}/ch6_evaluate_baseline/{{baseline}}.tsv"
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=2000,
+    params:
+        trials=CH6["eval"]["trials"],
+        eval_seed=CH6["eval"]["eval_seed"],
+        max_servo_seconds=CH6["eval"]["max_servo_seconds"],
+    shell:
+        "reap ch6-evaluate-baseline --baseline {wildcards.baseline} --demo {input.demo} --trials {params.trials}"
+        " --eval-seed {params.eval_seed} --max-servo-seconds {params.max_servo_seconds} --out {output} > {log} 2>&1"
+
+
+# The simulated gripper's grasp envelope: the replayed grasp from offsets around the grasp point.
+rule ch6_envelope:
+    input:
+        demo=CH6_DEMO,
+    output:
+        png=reported(CH6_ENVELOPE[0], 6),
+        pdf=CH6_ENVELOPE[1],
+        json=CH6_ENVELOPE[2],
+    log:
+        f"{LOGS}/ch6_envelope/envelope.log",
+    benchmark:
+        f"{BENCH}/ch6_envelope/envelope.tsv"
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        mem_mb=2000,
+    params:
+        dxy=" ".join(str(v) for v in CH6["envelope"]["dxy_mm"]),
+        dz=" ".join(str(v) for v in CH6["envelope"]["dz_mm"]),
+        trials=CH6["envelope"]["trials"],
+        seed=CH6["envelope"]["seed"],
+    shell:
+        "reap ch6-envelope --demo {input.demo} --dxy-mm {params.dxy} --dz-mm {params.dz} --trials {params.trials}"
+        " --seed {params.seed} --out-json {output.json} --out-png {output.png} --out-pdf {output.pdf} > {log} 2>&1"
+
+
 rule ch6_table:
     input:
         CH6_EVALS,
+        CH6_BASELINE_EVALS,
     output:
         csv=reported(CH6_TABLES[0], 6),
         md=CH6_TABLES[1],

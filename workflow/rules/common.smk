@@ -279,8 +279,14 @@ def ch6_figure_file(approach, name):
 
 
 CH6_EVALS = ch6_runs(f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/eval.json")
+# image-free rows of Table 6.2, deterministic: one evaluation each
+CH6_BASELINE_EVALS = [f"{RESULTS}/ch6/baselines/{b}/eval.json" for b in CH6["baselines"]]
+CH6_ENVELOPE = [f"{RESULTS}/ch6/fig_6_envelope.{ext}" for ext in ("png", "pdf")] + [
+    f"{RESULTS}/ch6/envelope.json"
+]
 CH6_TABLES = [f"{RESULTS}/ch6/table_6_2.csv", f"{RESULTS}/ch6/table_6_2.md", f"{RESULTS}/ch6/table_6_2_causes.csv"]
 CH6_FIGURES = [f"{RESULTS}/ch6/fig_6_{n}.{ext}" for n in (8, 9, 10) for ext in ("png", "pdf")]
+CH6_FIGURE_FILES = CH6_FIGURES + CH6_ENVELOPE  # every figure of the chapter, the envelope among them
 CH6_TUNE_SUMMARIES = expand(f"{RESULTS}/ch6/{{learner}}/tune/summary.json", learner=CH6_TUNED)
 CH6_BENCHMARKS = (
     expand(f"{BENCH}/ch6_spiral/spirals{{shard}}.tsv", shard=range(CH6["data"]["shards"]))
@@ -288,6 +294,8 @@ CH6_BENCHMARKS = (
     + expand(f"{BENCH}/ch6_train/{{learner}}-seed{{seed}}.tsv", learner=CH6_LEARNED, seed=SEEDS)
     + expand(f"{BENCH}/ch6_train_detector/seed{{seed}}.tsv", seed=SEEDS)
     + ch6_runs(f"{BENCH}/ch6_evaluate/{{approach}}-seed{{seed}}.tsv")
+    + [f"{BENCH}/ch6_evaluate_baseline/{b}.tsv" for b in CH6["baselines"]]
+    + [f"{BENCH}/ch6_envelope/envelope.tsv"]
     + expand(f"{BENCH}/ch6_tune/{{learner}}.tsv", learner=CH6_TUNED)
 )
 
@@ -422,7 +430,7 @@ wildcard_constraints:
 TABLE_EVALS = {
     ("ch4", "table_4_2"): CH4_EVALS,
     ("ch5", "table_5_1"): CH5_EVALS + [CH5_EXPERT_EVAL],
-    ("ch6", "table_6_2"): CH6_EVALS,
+    ("ch6", "table_6_2"): CH6_EVALS + CH6_BASELINE_EVALS,
     ("ch7a", "table_7_1"): CH7A_EVALS,
     ("ch7b", "table_7_2"): CH7B_EVALS,
 }

@@ -60,7 +60,7 @@ rule report:
         CH5_TUNE_SUMMARIES,
         CH5_BENCHMARKS,
         CH6_TABLES,
-        CH6_FIGURES,
+        CH6_FIGURE_FILES,
         CH6_TUNE_SUMMARIES,
         CH6_BENCHMARKS,
         CH7A_TABLES,

@@ -547,7 +547,7 @@ properties:
   ch6:
     type: object
     additionalProperties: false
-    required: [data, train, eval, figure, approaches]
+    required: [data, train, eval, figure, approaches, baselines, envelope]
     properties:
       data:
         type: object
@@ -608,6 +608,26 @@ properties:
         required: [approach, seed]
         properties:
           approach: {enum: [vq-rec, vq-norec, cnn-c2f, yolo-vs]}
+          seed: {type: integer, minimum: 0}
+      baselines:
+        description: >
+          Image-free rows of Table 6.2 through the same servo loop and replay: straight down
+          from the start, or to the centroid of the cluster's caps (reap.ch6.predictors).
+        type: array
+        uniqueItems: true
+        items: {enum: [straight-down, cluster-centre]}
+      envelope:
+        description: >
+          fig_6_envelope: the replayed grasp's success vs the servo end point's offset from
+          the grasp point, on a grid of horizontal (dxy) and height (dz, + too high) offsets
+          (reap.ch6.envelope).  Both lists hold 0, the ideal grasp.
+        type: object
+        additionalProperties: false
+        required: [dxy_mm, dz_mm, trials, seed]
+        properties:
+          dxy_mm: {type: array, minItems: 1, uniqueItems: true, items: {type: number, minimum: 0}, contains: {const: 0}}
+          dz_mm: {type: array, minItems: 1, uniqueItems: true, items: {type: number}, contains: {const: 0}}
+          trials: {type: integer, minimum: 1, description: clusters per grid cell (2-5 mushrooms in turn)}
           seed: {type: integer, minimum: 0}
       approaches:
         description: The rows of Table 6.2, with their overrides ({} = as the thesis).

@@ -24,4 +24,6 @@ CAPTIONS = {
     "fig_6_8": "Fig 6.8: offline target-position predictions on the expert demonstration beside the truth.",
     "fig_6_9": "Fig 6.9: the expert's and an agent's rollout from the same start.",
     "fig_6_10": "Fig 6.10: t-SNE (perplexity 5) of the embeddings of the expert demonstration's frames.",
+    "fig_6_envelope": "The simulated gripper's grasp envelope: success of the replayed grasp vs the servo end "
+    "point's offset from the grasp point, beside the thesis's account of the real gripper.",
 }

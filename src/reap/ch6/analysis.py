@@ -85,7 +85,11 @@ def _model_flag(recs, key: str) -> str:
     for the detector pipeline, "" for records made before eval.json held them; seeds that
     disagree are an error naming the files."""
     values = {
-        ("N/A" if r["architecture"]["kind"] == "detector" else ("Yes" if r["architecture"][key] else "No"))
+        (
+            "N/A"
+            if r["architecture"]["kind"] in ("detector", "baseline")
+            else ("Yes" if r["architecture"][key] else "No")
+        )
         if "architecture" in r
         else ""
         for r in recs
@@ -220,6 +224,13 @@ def _md(rows: Sequence[Mapping], cause_rows: Sequence[Mapping]) -> str:
             "parameters, ~20 ms."
         ),
     ]
+    baselines = [r["approach"] for r in rows if r["approach"] not in THESIS_TABLE_6_2]
+    if baselines:
+        notes.append(
+            f"{' and '.join(baselines)}: image-free baselines (not in the thesis) through the same servo loop and "
+            "replay: straight down from the start, or to the centroid of the cluster's caps at the start, to the "
+            "nominal grasp height (`reap.ch6.predictors`); deterministic, so one evaluation (seed 0)."
+        )
     if len(eval_seeds) == 1:
         notes.append(f"Every approach and seed meets the same trials (evaluation seed {eval_seeds[0]}): paired.")
     lines += [""] + [p for n in notes for p in (n, "")]

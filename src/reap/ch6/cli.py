@@ -110,6 +110,30 @@ def _ch6_evaluate(args) -> None:
     )
 
 
+def _ch6_evaluate_baseline(args) -> None:
+    from reap.ch6.evaluate import evaluate_ch6_baseline
+
+    r = evaluate_ch6_baseline(
+        args.baseline, args.demo, args.trials, args.eval_seed, args.out, max_servo_seconds=args.max_servo_seconds
+    )
+    say(f"ch6-evaluate-baseline {args.baseline}: success {r['success_rate']:.2f} over {r['trials']} trials "
+        f"(failures {r['causes']}) -> {args.out}")  # fmt: skip
+
+
+def _ch6_envelope(args) -> None:
+    import json
+
+    from reap.ch6.data import load_expert_demo
+    from reap.ch6.envelope import envelope_record, grasp_envelope, make_envelope_figure
+    from reap.core.io import write_json_atomic
+
+    segment = load_expert_demo(args.demo)["segment"]
+    record = envelope_record(grasp_envelope(segment, args.dxy_mm, args.dz_mm, args.trials, args.seed), args.threshold)
+    write_json_atomic(args.out_json, record)
+    make_envelope_figure(record, args.out_png, args.out_pdf)
+    say(f"ch6-envelope: tolerances {json.dumps(record['tolerances'])} -> {args.out_png}")
+
+
 def _ch6_table(args) -> None:
     from reap.ch6.analysis import make_table
 
@@ -187,6 +211,27 @@ def register(sub) -> None:
     p.add_argument("--max-servo-seconds", type=float, default=30.0)
     p.add_argument("--threads", type=int, default=1, help="torch threads (latency is reported for this)")
     p.set_defaults(func=_ch6_evaluate)
+
+    p = sub.add_parser("ch6-evaluate-baseline", help="an image-free baseline of Table 6.2 on the shared trials")
+    p.add_argument("--baseline", required=True, choices=["straight-down", "cluster-centre"])
+    p.add_argument("--demo", required=True, help="expert demo (ch6-expert-demo): its manipulation is replayed")
+    p.add_argument("--trials", type=int, required=True)
+    p.add_argument("--eval-seed", type=int, required=True, help="the same as the approaches'")
+    p.add_argument("--out", required=True, help="eval.json")
+    p.add_argument("--max-servo-seconds", type=float, default=30.0)
+    p.set_defaults(func=_ch6_evaluate_baseline)
+
+    p = sub.add_parser("ch6-envelope", help="the grasp envelope: replayed-grasp success vs the servo end point")
+    p.add_argument("--demo", required=True, help="expert demo (ch6-expert-demo): its manipulation is replayed")
+    p.add_argument("--dxy-mm", type=float, nargs="+", required=True, help="horizontal offsets (mm), 0 included")
+    p.add_argument("--dz-mm", type=float, nargs="+", required=True, help="height offsets (mm, + too high), 0 included")
+    p.add_argument("--trials", type=int, required=True, help="clusters per grid cell")
+    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--threshold", type=float, default=0.5, help="success rate that counts as holding")
+    p.add_argument("--out-json", required=True)
+    p.add_argument("--out-png", required=True)
+    p.add_argument("--out-pdf", required=True)
+    p.set_defaults(func=_ch6_envelope)
 
     p = sub.add_parser("ch6-table", help="Table 6.2 and the failure-cause table from eval.json files")
     p.add_argument("--evals", nargs="+", required=True)

@@ -36,7 +36,7 @@ from reap.ch6.env import GantryPickEnv
 from reap.ch6.expert import expert_demo_rng
 from reap.ch6.models import count_parameters
 from reap.ch6.models.builder import load_checkpoint, model_from_checkpoint
-from reap.ch6.predictors import make_predictor
+from reap.ch6.predictors import baseline_predictor, make_predictor
 from reap.ch6.servoing import CAUSES, CLUSTER_SIZES, HISTORY, MAX_SERVO_SECONDS, run_trials, servo_rollout
 from reap.core.io import write_json_atomic, write_trace_atomic
 from reap.core.provenance import evaluation_provenance
@@ -151,6 +151,25 @@ def _breakdowns(results: list[dict]) -> tuple[dict, dict]:
     return per_size, causes
 
 
+def _summary(results: list[dict]) -> dict:
+    """The per-trial outcomes and their breakdowns, as eval.json holds them."""
+    per_size, causes = _breakdowns(results)
+    successes = [int(r["success"]) for r in results]
+    return {
+        "trials": len(results),
+        "successes": successes,
+        "cluster_sizes": [r["n_mushrooms"] for r in results],
+        "causes_per_trial": [r["cause"] for r in results],
+        "trial_results": results,
+        "success_rate": float(np.mean(successes)) if successes else None,
+        "per_cluster_size": per_size,
+        "causes": causes,
+        "stopped": sum(r["stopped"] for r in results),
+        "mean_abs_xy_error_mm": float(np.mean([r["xy_error"] for r in results]) * 1e3) if results else None,
+        "mean_abs_z_error_mm": float(np.mean([abs(r["z_error"]) for r in results]) * 1e3) if results else None,
+    }
+
+
 def _detector_metrics(model_path) -> dict | None:
     path = Path(model_path).with_name("train_metrics.json")
     if not path.is_file():
@@ -232,7 +251,6 @@ def evaluate_ch6(
             write_trace_atomic(offline_path, offline_predictions(predictor, demo, variant=variant))
             write_trace_atomic(embeddings_path, demo_embeddings(model, demo, variant))
             per_size, causes = _breakdowns(results)
-            successes = [int(r["success"]) for r in results]
             result = {
                 "chapter": "ch6",
                 "variant": variant,
@@ -240,18 +258,8 @@ def evaluate_ch6(
                 "model": str(model_path),
                 "demo": str(demo_path),
                 "eval_seed": int(eval_seed),
-                "trials": len(results),
                 "max_servo_seconds": float(max_servo_seconds),
-                "successes": successes,
-                "cluster_sizes": [r["n_mushrooms"] for r in results],
-                "causes_per_trial": [r["cause"] for r in results],
-                "trial_results": results,
-                "success_rate": float(np.mean(successes)) if successes else None,
-                "per_cluster_size": per_size,
-                "causes": causes,
-                "stopped": sum(r["stopped"] for r in results),
-                "mean_abs_xy_error_mm": float(np.mean([r["xy_error"] for r in results]) * 1e3) if results else None,
-                "mean_abs_z_error_mm": float(np.mean([abs(r["z_error"]) for r in results]) * 1e3) if results else None,
+                **_summary(results),
                 "inference_ms_batch1": float(latency_ms(predictor, repeats=int(latency_repeats))),
                 "act_ms_mean": float(np.mean(act_ms)) if act_ms else None,
                 "parameters": count_parameters(model),
@@ -289,6 +297,59 @@ def evaluate_ch6(
             run.log_metrics(metrics)
             for path in (out_json, trace_path, offline_path, embeddings_path):
                 run.log_artifact(path)
+    finally:
+        env.close()
+    return result
+
+
+def evaluate_ch6_baseline(
+    name: str,
+    demo_path,
+    trials: int,
+    eval_seed: int,
+    out_json,
+    *,
+    max_servo_seconds: float = MAX_SERVO_SECONDS,
+    track: bool = True,
+) -> dict:
+    """An image-free baseline of Table 6.2 (``reap.ch6.predictors.BASELINES``) on the same
+    trials, through the same servo loop and replay; eval.json as ``evaluate_ch6`` writes it,
+    less what needs a model (seed 0: the baseline is deterministic, one evaluation is all)."""
+    wall0 = time.perf_counter()
+    segment = load_expert_demo(demo_path)["segment"]
+    params = {"baseline": name, "demo": str(demo_path), "trials": int(trials), "eval_seed": int(eval_seed),
+              "max_servo_seconds": float(max_servo_seconds)}  # fmt: skip
+    env = GantryPickEnv()
+    try:
+        predictor = baseline_predictor(name, env)
+        with maybe_tracked_run(
+            track, chapter="ch6", variant=name, seed=0, job="eval", params=params, inputs={"demonstration": [demo_path]}
+        ) as run:
+            run.set_tags({"ch6_kind": "baseline"})
+            results = [
+                _trial_record(r)
+                for r in run_trials(
+                    predictor, segment, eval_seed, trials, env=env, max_servo_seconds=max_servo_seconds
+                )["results"]
+            ]
+            result = {
+                "chapter": "ch6",
+                "variant": name,
+                "seed": 0,
+                "model": None,
+                "demo": str(demo_path),
+                "eval_seed": int(eval_seed),
+                "max_servo_seconds": float(max_servo_seconds),
+                **_summary(results),
+                "parameters": {"total": 0},
+                "kind": "baseline",
+                "architecture": {"kind": "baseline", "vq": False, "reconstruction": False},
+                **evaluation_provenance(run, None),
+                "wall_seconds": time.perf_counter() - wall0,
+            }
+            write_json_atomic(out_json, result)
+            run.log_metrics({"success_rate": result["success_rate"] or 0.0})
+            run.log_artifact(out_json)
     finally:
         env.close()
     return result

@@ -5,6 +5,12 @@ with the 1 mm stopping rule to whatever the predictor returns.
 
 * `ModelPredictor`: a trained vq-rec / vq-norec / cnn-c2f model (reap.ch6.models); the
   LSTM models read the last 5 frames and z readings, cnn-c2f the last one.
+* `StraightDown` and `ClusterCentre`, the image-free baselines of Table 6.2: how much of
+  the success the models earn.  Both read only the gantry's own position (its encoders)
+  and aim at the nominal grasp height (the cap's widest circle of the 40 mm mushroom):
+  straight down from where servoing starts, or at the centre of the cluster's caps as they
+  stand at the start (the centroid a reader could mark in the first frame; which of them
+  is the target is not used).
 * `DetectorServo` (yolo-vs): the controller of the thesis's detector baseline, which moves
   the gripper "to minimize the error between the centre of the image and the center of
   the bounding box of the mushroom closer to the centre of the image".  It has no
@@ -34,6 +40,7 @@ import math
 import numpy as np
 
 from reap.ch6 import gripper as gg
+from reap.ch6.clusters import CH6_MUSHROOM, grasp_height
 from reap.ch6.env import IMAGE_HEIGHT, IMAGE_WIDTH, GantryCameraConfig
 
 NOMINAL_CAP_DIAMETER = 0.040  # m, the middle of §6.3's 30-50 mm
@@ -53,6 +60,62 @@ class ModelPredictor:
 
     def __call__(self, images: np.ndarray, z: np.ndarray) -> np.ndarray:
         return self.model.predict(images[-self.history :], z[-self.history :])
+
+
+NOMINAL_GRASP_HEIGHT = grasp_height(CH6_MUSHROOM)  # m above the soil: the 40 mm cap's widest circle
+
+
+class _FixedPointBaseline:
+    """Servo to one world point fixed when the trial starts; it reads the gantry's position
+    (its encoders), never the image.  ``aim(env)`` picks the point's x-y."""
+
+    history = 1
+    kind = "baseline"
+
+    def __init__(self, env):
+        self.env = env
+        self.point: np.ndarray | None = None
+
+    def aim(self, env) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        self.point = np.array([*self.aim(self.env), NOMINAL_GRASP_HEIGHT])
+
+    def __call__(self, images: np.ndarray, z: np.ndarray) -> np.ndarray:
+        if self.point is None:
+            self.reset()
+        tcp, yaw = self.env.tcp_pose()
+        c, s = np.cos(yaw), np.sin(yaw)
+        world = self.point - np.asarray(tcp, np.float64)
+        return np.array([c * world[0] + s * world[1], -s * world[0] + c * world[1], world[2]])  # gripper frame
+
+
+class StraightDown(_FixedPointBaseline):
+    """Straight down from the start to the nominal grasp height."""
+
+    name = "straight-down"
+
+    def aim(self, env) -> np.ndarray:
+        return np.asarray(env.tcp_pose()[0][:2], np.float64)
+
+
+class ClusterCentre(_FixedPointBaseline):
+    """To the centroid of the cluster's caps at the start, at the nominal grasp height."""
+
+    name = "cluster-centre"
+
+    def aim(self, env) -> np.ndarray:
+        return np.mean([np.asarray(m.xy, np.float64) for m in env.layout.cluster.mushrooms], axis=0)
+
+
+BASELINES = {cls.name: cls for cls in (StraightDown, ClusterCentre)}
+
+
+def baseline_predictor(name: str, env):
+    if name not in BASELINES:
+        raise KeyError(f"unknown chapter-6 baseline {name!r}; known: {sorted(BASELINES)}")
+    return BASELINES[name](env)
 
 
 def focal_length_px(camera: GantryCameraConfig = GantryCameraConfig(), height: int = IMAGE_HEIGHT) -> float:
