@@ -56,6 +56,9 @@ SIZE_KEYS = {
     "ch6.train.max_train_windows",
     "ch6.eval.trials",
     "ch6.eval.max_servo_seconds",
+    "ch6.envelope.dxy_mm",  # the grid: how fine, how far
+    "ch6.envelope.dz_mm",
+    "ch6.envelope.trials",
     "ch7a.data.demos",
     "ch7a.data.image_size",
     "ch7a.train.epochs",
@@ -530,3 +533,12 @@ def test_datasets_needed():
         k: v for k, v in config["ch4"]["variants"].items() if not k.startswith("random_expert-full")
     }
     assert ("full", "random") not in ch4_datasets(config) and ("full", "expert") in ch4_datasets(config)
+
+
+def test_ch6_envelope_and_baselines_are_checked():
+    config = load("smoke")
+    config["ch6"]["envelope"]["dz_mm"] = [1, 2]
+    config["ch6"]["baselines"] = ["oracle"]
+    errors = errors_of(config)
+    assert any(e.startswith("ch6.envelope.dz_mm: [1, 2] does not contain") for e in errors), errors
+    assert any(e.startswith("ch6.baselines[0]: 'oracle' is not one of") for e in errors), errors

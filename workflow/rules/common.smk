@@ -281,9 +281,7 @@ def ch6_figure_file(approach, name):
 CH6_EVALS = ch6_runs(f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/eval.json")
 # image-free rows of Table 6.2, deterministic: one evaluation each
 CH6_BASELINE_EVALS = [f"{RESULTS}/ch6/baselines/{b}/eval.json" for b in CH6["baselines"]]
-CH6_ENVELOPE = [f"{RESULTS}/ch6/fig_6_envelope.{ext}" for ext in ("png", "pdf")] + [
-    f"{RESULTS}/ch6/envelope.json"
-]
+CH6_ENVELOPE = [f"{RESULTS}/ch6/fig_6_envelope.{ext}" for ext in ("png", "pdf")] + [f"{RESULTS}/ch6/envelope.json"]
 CH6_TABLES = [f"{RESULTS}/ch6/table_6_2.csv", f"{RESULTS}/ch6/table_6_2.md", f"{RESULTS}/ch6/table_6_2_causes.csv"]
 CH6_FIGURES = [f"{RESULTS}/ch6/fig_6_{n}.{ext}" for n in (8, 9, 10) for ext in ("png", "pdf")]
 CH6_FIGURE_FILES = CH6_FIGURES + CH6_ENVELOPE  # every figure of the chapter, the envelope among them

@@ -140,7 +140,14 @@ def make_envelope_figure(record: Mapping, out_png, out_pdf) -> None:
 
     dxy, dz = np.asarray(record["dxy_mm"]), np.asarray(record["dz_mm"])
     rate = np.asarray(record["success_rate"], np.float64)
-    tol = record["tolerances"]
+    tol, edge = record["tolerances"], record["tolerances"]["grid_limits_mm"]
+
+    def reach(key: str, limit: float) -> str:
+        value = tol[key]
+        if value is None:
+            return "not even at 0"
+        return f"≥ {value:g} mm (the grid's edge)" if value >= limit else f"{value:g} mm"
+
     fig, (ax_map, ax_z, ax_xy) = plt.subplots(1, 3, figsize=(13.5, 4.2), gridspec_kw={"width_ratios": [1.3, 1, 1]})
     im = ax_map.imshow(rate, origin="lower", cmap="viridis", vmin=0.0, vmax=1.0, aspect="auto")
     ax_map.set_xticks(range(len(dxy)), [f"{v:g}" for v in dxy])
@@ -166,7 +173,8 @@ def make_envelope_figure(record: Mapping, out_png, out_pdf) -> None:
     ax_z.set_xlabel("height offset (mm; + too high)")
     ax_z.set_ylabel("success")
     ax_z.set_ylim(-0.05, 1.05)
-    ax_z.set_title(f"z: holds {tol['z_below_mm']} mm below, {tol['z_above_mm']} mm above")
+    ax_z.set_title(f"z: holds {reach('z_below_mm', edge['z_below'])} below, {reach('z_above_mm', edge['z_above'])} above",
+                   fontsize=9)  # fmt: skip
     ax_z.legend(fontsize=7, loc="lower left")
 
     ax_xy.plot(dxy, rate[row], "o-", color="#2ca02c", label="simulated gripper, at the grasp height")
@@ -174,7 +182,7 @@ def make_envelope_figure(record: Mapping, out_png, out_pdf) -> None:
     ax_xy.axvline(zc["xy"], color="grey", ls=":", lw=1, label=f"x-y-failure class beyond {zc['xy']:g} mm")
     ax_xy.set_xlabel("horizontal offset (mm)")
     ax_xy.set_ylim(-0.05, 1.05)
-    ax_xy.set_title(f"x-y: holds to {tol['xy_mm']} mm")
+    ax_xy.set_title(f"x-y: holds to {reach('xy_mm', edge['dxy'])}", fontsize=9)
     ax_xy.legend(fontsize=7, loc="lower left")
     fig.suptitle(f"Chapter 6's grasp envelope (≥{tol['threshold']:.0%} success counts as holding); {record['thesis']}",
                  fontsize=9)  # fmt: skip
