@@ -5,23 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reap.ch6.env import GantryPickEnv
 from reap.ch6.envelope import envelope_record, grasp_envelope, tolerances, trial_direction
-from reap.ch6.expert import record_expert_demo
 from reap.ch6.predictors import NOMINAL_GRASP_HEIGHT, ClusterCentre, StraightDown, baseline_predictor
 from reap.ch6.servoing import evaluation_trials, servo_rollout
-
-
-@pytest.fixture(scope="module")
-def env():
-    e = GantryPickEnv()
-    yield e
-    e.close()
-
-
-@pytest.fixture(scope="module")
-def segment(env):
-    return record_expert_demo(4, n_mushrooms=3, env=env)["segment"]
 
 
 def test_tolerances_read_the_reach_from_the_ideal_grasp_outwards():

@@ -3,8 +3,6 @@
 import numpy as np
 import pytest
 
-from reap.ch6.env import GantryPickEnv
-from reap.ch6.expert import ManipulationScript, record_expert_demo
 from reap.ch6.replay import cut_index, manipulation_segment
 from reap.ch6.servoing import (
     DELTA,
@@ -18,22 +16,6 @@ from reap.ch6.servoing import (
     servo_rollout,
     servo_velocity,
 )
-
-
-@pytest.fixture(scope="module")
-def env():
-    environment = GantryPickEnv()
-    yield environment
-    environment.close()
-
-
-@pytest.fixture(scope="module")
-def segment(env):
-    """The manipulation cut from a real expert demonstration."""
-    segment = record_expert_demo(4, n_mushrooms=3, env=env)["segment"]
-    scripted, _ = ManipulationScript().actions(15)
-    np.testing.assert_array_equal(segment.actions, scripted)
-    return segment
 
 
 def test_eq_6_4_moves_by_kp_times_the_prediction_until_within_delta():
