@@ -19,7 +19,7 @@ def _onnx_plan(adapter, policy, threads: int):
     import onnxruntime as ort
 
     from reap.bundle.export import export_onnx
-    from reap.bundle.runner import ddim_sample
+    from reap.bundle.runner import ddim_sample, run_denoiser
 
     graphs, sessions = adapter.graphs(policy), {}
     options = ort.SessionOptions()
@@ -36,7 +36,7 @@ def _onnx_plan(adapter, policy, threads: int):
     noise = np.random.default_rng(0).standard_normal((1, *sampler["chunk_shape"])).astype(np.float32)
 
     def denoise(x, t, cond):
-        return sessions["denoiser"].run(["eps"], {"sample": x, "timestep": np.asarray([t], np.int64), "cond": cond})[0]
+        return run_denoiser(sessions["denoiser"], x, t, cond)
 
     return lambda: ddim_sample(denoise, sessions["policy"].run(None, feed)[0], noise, sampler)
 

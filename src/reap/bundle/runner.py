@@ -122,6 +122,11 @@ def servo_command(target: np.ndarray, controller: Mapping) -> np.ndarray:
     return np.asarray([*velocity, 0.0], np.float32)
 
 
+def run_denoiser(session, x: np.ndarray, t: int, cond: np.ndarray) -> np.ndarray:
+    """One call of an exported denoiser (an onnxruntime session): the noise predicted in ``x`` at ``t``."""
+    return session.run(["eps"], {"sample": x, "timestep": np.asarray([t], np.int64), "cond": cond})[0]
+
+
 def ddim_sample(denoise, cond: np.ndarray, noise: np.ndarray, sampler: Mapping) -> np.ndarray:
     """The deterministic DDIM reverse process (eta 0, epsilon prediction) from ``noise``:
     ``denoise(x, t, cond)`` predicts the noise; the manifest's ``sampler`` gives every step's
@@ -194,8 +199,7 @@ class PolicyRunner:
 
     def denoise(self, x: np.ndarray, t: int, cond: np.ndarray) -> np.ndarray:
         """The diffusion policy's noise prediction for chunk ``x`` at timestep ``t``."""
-        feed = {"sample": x, "timestep": np.asarray([t], np.int64), "cond": cond}
-        return self.denoiser.run(["eps"], feed)[0]
+        return run_denoiser(self.denoiser, x, t, cond)
 
     def noise(self) -> np.ndarray:
         """The standard normal chunk a plan starts from, drawn from the runner's own generator."""

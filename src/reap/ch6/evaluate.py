@@ -250,7 +250,6 @@ def evaluate_ch6(
             write_trace_atomic(trace_path, _flat_trace(demo_run, demo))
             write_trace_atomic(offline_path, offline_predictions(predictor, demo, variant=variant))
             write_trace_atomic(embeddings_path, demo_embeddings(model, demo, variant))
-            per_size, causes = _breakdowns(results)
             result = {
                 "chapter": "ch6",
                 "variant": variant,
@@ -287,10 +286,10 @@ def evaluate_ch6(
             metrics = {
                 "success_rate": result["success_rate"] or 0.0,
                 "inference_ms_batch1": result["inference_ms_batch1"],
-                **{f"failures_{c}": float(v) for c, v in causes.items()},
+                **{f"failures_{c}": float(v) for c, v in result["causes"].items()},
                 **{
                     f"success_rate_n{k}": v["success_rate"]
-                    for k, v in per_size.items()
+                    for k, v in result["per_cluster_size"].items()
                     if v["success_rate"] is not None
                 },
             }

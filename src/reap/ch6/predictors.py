@@ -42,6 +42,7 @@ import numpy as np
 from reap.ch6 import gripper as gg
 from reap.ch6.clusters import CH6_MUSHROOM, grasp_height
 from reap.ch6.env import IMAGE_HEIGHT, IMAGE_WIDTH, GantryCameraConfig
+from reap.ch6.servoing import yaw_rotation
 
 NOMINAL_CAP_DIAMETER = 0.040  # m, the middle of §6.3's 30-50 mm
 # Principal point measured on renders of a cap straight below the camera (pybullet's
@@ -86,9 +87,7 @@ class _FixedPointBaseline:
         if self.point is None:
             self.reset()
         tcp, yaw = self.env.tcp_pose()
-        c, s = np.cos(yaw), np.sin(yaw)
-        world = self.point - np.asarray(tcp, np.float64)
-        return np.array([c * world[0] + s * world[1], -s * world[0] + c * world[1], world[2]])  # gripper frame
+        return yaw_rotation(yaw).T @ (self.point - np.asarray(tcp, np.float64))  # world -> gripper frame
 
 
 class StraightDown(_FixedPointBaseline):
