@@ -7,6 +7,17 @@ mlflow:
   # null: sqlite:///results/mlflow.db (MLFLOW_TRACKING_URI, when set, wins).
   tracking_uri: null
 
+# Where models train, tune and evaluate. auto: the GPU where torch sees one, else the CPU;
+# cuda: a GPU (on SLURM these jobs then request one); cpu: exact determinism.
+device: auto
+
+# SLURM only (workflow/profiles/slurm): partition and account of every job, and the
+# partition of the GPU jobs when device is cuda. null: SLURM's defaults.
+cluster:
+  partition: null
+  account: null
+  gpu_partition: null
+
 # Training seeds: every variant is trained and evaluated once per seed.
 seeds: [0, 1, 2]
 
@@ -15,6 +26,8 @@ seeds: [0, 1, 2]
 tune:
   enabled: true
   storage: null           # null: sqlite:///results/optuna.db (a shared RDB URL serves several machines)
+  workers: 1              # tune jobs per study at once (several: a postgresql:// storage)
+  batch: 1                # trials proposed together; the result depends on this, not on workers
   seed: 0
   pruner: median          # median | hyperband | none (on the per-epoch validation loss)
   objective: val_loss     # val_loss (offline) | rollout (success on validation episodes)

@@ -1,4 +1,4 @@
-# Smoke profile: the whole DAG (every rule, every variant, three seeds) with tiny sizes,
+# Smoke profile: the whole DAG (every rule, every variant, two seeds) with tiny sizes,
 # for tests and CI. Meant to finish in minutes on 2 CPU cores; its numbers mean nothing.
 #   snakemake --configfile config/smoke.yaml
 
@@ -6,14 +6,28 @@ mlflow:
   # null: sqlite:///results/mlflow.db (MLFLOW_TRACKING_URI, when set, wins).
   tracking_uri: null
 
-# Training seeds: every variant is trained and evaluated once per seed.
-seeds: [0, 1, 2]
+# Where models train, tune and evaluate. cpu: the same config and seed give the same
+# numbers; cuda: a GPU (on SLURM these jobs then request one); auto: cuda where torch sees one.
+device: cpu
+
+# SLURM only (workflow/profiles/slurm): partition and account of every job, and the
+# partition of the GPU jobs when device is cuda. null: SLURM's defaults.
+cluster:
+  partition: null
+  account: null
+  gpu_partition: null
+
+# Training seeds: every variant is trained and evaluated once per seed (two here, enough
+# for a spread over seeds; the other profiles train the thesis's three).
+seeds: [0, 1]
 
 # Optuna search: one study per (chapter, variant), resumable, seeded TPE sampler.
 # The best parameters go to results/<chapter>/<variant>/tuned.yaml, which training reads.
 tune:
   enabled: true
   storage: null           # null: sqlite:///results/optuna.db (a shared RDB URL serves several machines)
+  workers: 1              # tune jobs per study at once (several: a postgresql:// storage)
+  batch: 1                # trials proposed together; the result depends on this, not on workers
   seed: 0
   pruner: median          # median | hyperband | none (on the per-epoch validation loss)
   objective: val_loss     # val_loss (offline) | rollout (success on validation episodes)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -44,6 +45,18 @@ def run_snakemake(
         text=True,
         timeout=timeout,
     )
+
+
+def copy_workflow(dst: Path) -> Path:
+    """A copy of everything the workflow needs, so runs do not touch the checkout's results/."""
+    ignore = shutil.ignore_patterns("__pycache__", "*.egg-info", ".snakemake", "results")
+    for name in ("Snakefile", "workflow", "config", "src", "environment.lock", "pyproject.toml"):
+        src = REPO / name
+        if src.is_dir():
+            shutil.copytree(src, dst / name, ignore=ignore)
+        else:
+            shutil.copy2(src, dst / name)
+    return dst
 
 
 @pytest.fixture(scope="session")

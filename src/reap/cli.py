@@ -37,6 +37,21 @@ def _benchmark(args) -> None:
     run_benchmarks(chapters.benchmark_cases(), seconds=args.seconds, out=args.out)
 
 
+def _mlflow_server(args) -> None:
+    from reap.core.tracking.server import serve
+
+    sys.exit(
+        serve(
+            backend_store_uri=args.backend_store_uri,
+            artifacts_destination=args.artifacts_destination,
+            host=args.host,
+            port=args.port,
+            workers=args.workers,
+            extra=args.mlflow_args,
+        )
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="reap", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -44,6 +59,22 @@ def build_parser() -> argparse.ArgumentParser:
 
     chapters.register_cli(sub)  # each chapter's reap chN-* subcommands
     bundle_cli.register(sub)  # reap bundle-export, bundle-verify
+
+    from reap.core.tracking.server import DEFAULT_ARTIFACTS, DEFAULT_BACKEND
+
+    p = sub.add_parser(
+        "mlflow-server",
+        help="an MLflow tracking server for jobs on many machines (they log to MLFLOW_TRACKING_URI=http://HOST:PORT)",
+    )
+    p.add_argument(
+        "--backend-store-uri", default=DEFAULT_BACKEND, help="sqlite:///FILE or postgresql://USER@HOST:PORT/DB"
+    )
+    p.add_argument("--artifacts-destination", default=DEFAULT_ARTIFACTS, help="folder (or URI) the artifacts go to")
+    p.add_argument("--host", default="127.0.0.1", help="0.0.0.0 to serve the cluster's nodes (see --allowed-hosts)")
+    p.add_argument("--port", type=int, default=5000)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("mlflow_args", nargs="*", help="after --: more `mlflow server` options, e.g. --allowed-hosts")
+    p.set_defaults(func=_mlflow_server)
 
     p = sub.add_parser("report", help="gather tables and figures into one report")
     p.add_argument("--inputs", nargs="+", required=True)

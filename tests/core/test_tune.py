@@ -204,7 +204,7 @@ LIVE_WORKER = textwrap.dedent("""
     from reap.core.tune.study import run_study
     def objective(trial, params):
         open({ready!r}, "w").close()
-        time.sleep(120)  # a long trial, alive and beating all along
+        time.sleep(45)  # longer than GRACE_PERIOD, alive and beating all along
         return 1.0
     run_study(name="s", storage={storage!r}, space={space!r}, n_trials=1, seed=3, direction="minimize",
               pruner="none", objective=objective)
@@ -212,7 +212,8 @@ LIVE_WORKER = textwrap.dedent("""
 
 
 def test_a_live_trial_of_another_worker_is_never_failed(tmp_path):
-    # Resuming a study used to mark every RUNNING trial failed, another machine's live one included.
+    # Resuming a study used to mark every RUNNING trial failed, another machine's live one
+    # included. A second worker now waits for the live trial of the generation to finish.
     src = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", "src"))
     storage, ready = f"sqlite:///{tmp_path / 'shared.db'}", tmp_path / "ready"
     worker = subprocess.Popen(
@@ -223,7 +224,7 @@ def test_a_live_trial_of_another_worker_is_never_failed(tmp_path):
         while not ready.exists() and time.time() < deadline:
             time.sleep(0.2)
         assert ready.exists()
-        run_study(
+        study = run_study(
             name="s",
             storage=storage,
             space=SPACE,
@@ -233,8 +234,8 @@ def test_a_live_trial_of_another_worker_is_never_failed(tmp_path):
             pruner="none",
             objective=_quadratic,
         )
-        states = [t.state.name for t in optuna.load_study(study_name="s", storage=storage).trials]
-        assert states[0] == "RUNNING" and "FAIL" not in states, states
+        assert [(t.state.name, t.value) for t in study.trials] == [("COMPLETE", 1.0)]
+        assert worker.wait(timeout=30) == 0
     finally:
         worker.kill()
         worker.wait()

@@ -18,6 +18,8 @@ from conftest import PROFILES, SCHEMA
 
 # The only leaves allowed to differ between profiles: sizes (and the threads to run them).
 SIZE_KEYS = {
+    "seeds",  # the smoke profile trains two seeds, the others three
+    "device",  # where models run (paper: auto), not what they compute
     "ch4.data.expert_episodes",
     "ch4.data.random_episodes",
     "ch4.data.shards",
@@ -129,7 +131,7 @@ def errors_of(config) -> list[str]:
 def test_profiles_are_valid(name):
     config = load_and_validate(load(name), SCHEMA)
     assert len(config["ch4"]["variants"]) == 8
-    assert config["seeds"] == [0, 1, 2]
+    assert config["seeds"] == ([0, 1] if name == "smoke" else [0, 1, 2])
 
 
 def test_profiles_differ_only_in_sizes():
@@ -239,7 +241,7 @@ def test_ch6_specs_are_checked_by_the_training_code():
     assert any(e.startswith("ch6.approaches.yolo-vs: unknown keys in spec.train") for e in errors), errors
     assert any(e.startswith("tune.ch6.space.cnn-c2f: loss.beta has no effect") for e in errors), errors
     assert "ch6.data.shards: 9 shards but only 4 spirals (every shard needs at least one)" in errors
-    assert "ch6.figure.seed: 7 is not one of seeds [0, 1, 2]" in errors
+    assert "ch6.figure.seed: 7 is not one of seeds [0, 1]" in errors
 
 
 def test_ch6_approach_specs_and_spiral_shards():

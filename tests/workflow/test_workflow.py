@@ -6,18 +6,17 @@ from __future__ import annotations
 import json
 import os
 import re
-import shutil
 import sys
 import textwrap
-from pathlib import Path
 
 import pytest
 import torch
 import yaml
 
-from conftest import PROFILES, REPO, run_snakemake
+from conftest import PROFILES, copy_workflow, run_snakemake
 
-N_VARIANTS, N_SEEDS = 8, 3
+N_VARIANTS = 8
+N_SEEDS = len(yaml.safe_load(PROFILES["smoke"].read_text())["seeds"])
 CH5_ARCHS = ["VanillaBeT", "ConvBeT", "ConvVQBeT", "ConvDP", "ConvVQDP", "ConvDense", "ConvVEDense", "ConvVQDense"]
 CH5_TUNED = ["VanillaBeT", "ConvBeT", "ConvVQBeT"]  # BeT's bins, as in the thesis
 CH5_OUTPUTS = ["ch5/table_5_1.csv", "ch5/table_5_1.md"] + [
@@ -61,18 +60,6 @@ def job_counts(output: str) -> dict[str, int]:
     return counts
 
 
-def copy_workflow(dst: Path) -> Path:
-    """A copy of everything the workflow needs, so runs do not touch the checkout's results/."""
-    ignore = shutil.ignore_patterns("__pycache__", "*.egg-info", ".snakemake", "results")
-    for name in ("Snakefile", "workflow", "config", "src", "environment.lock", "pyproject.toml"):
-        src = REPO / name
-        if src.is_dir():
-            shutil.copytree(src, dst / name, ignore=ignore)
-        else:
-            shutil.copy2(src, dst / name)
-    return dst
-
-
 @pytest.fixture(scope="module")
 def clean_copy(tmp_path_factory):
     """A copy of the workflow with an empty results/, so dry-runs count every job."""
@@ -91,6 +78,7 @@ def test_dry_run(profile, clean_copy):
     result = run_snakemake(*args, cwd=clean_copy)
     assert result.returncode == 0, result.stdout
     counts = job_counts(result.stdout)
+    N_SEEDS = len(yaml.safe_load(PROFILES[profile].read_text())["seeds"])  # noqa: N806 - this profile's
     shards = yaml.safe_load(PROFILES[profile].read_text())["ch4"]["data"]["shards"]
     assert counts["ch4_generate"] == 2 * 2 * shards  # {partial, full} x {expert, random}
     assert counts["ch4_train"] == counts["ch4_evaluate"] == N_VARIANTS * N_SEEDS

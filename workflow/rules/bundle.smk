@@ -24,6 +24,7 @@ rule bundle_export:
         REAP_ENV
     threads: 1
     resources:
+        **MODEL_JOB,
         mem_mb=3000,
     params:
         out_dir=lambda wc, output: os.path.dirname(output.manifest),
@@ -53,6 +54,7 @@ rule bundle_verify:
         REAP_ENV
     threads: 1
     resources:
+        **MODEL_JOB,
         mem_mb=3000,
     params:
         bundle=lambda wc, input: os.path.dirname(input.manifest),

@@ -24,6 +24,7 @@ rule ch4_generate:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=2000,
     params:
         episodes=lambda wc: ch4_shard_episodes(config, wc.kind, int(wc.shard)),
@@ -45,6 +46,7 @@ rule ch4_tune:
     input:
         random=ch4_train_data("random"),
         expert=ch4_train_data("expert"),
+        workers=tune_worker_files("ch4/{variant}"),
     output:
         tuned=f"{RESULTS}/ch4/{{variant}}/tuned.yaml",
         summary=f"{RESULTS}/ch4/{{variant}}/tune/summary.json",
@@ -57,17 +59,34 @@ rule ch4_tune:
         REAP_ENV
     threads: CH4["train"]["threads"]
     resources:
+        **MODEL_JOB,
         mem_mb=4000,
     params:
         spec=ch4_tune_spec_json,
         space=CH4_TUNE_SPACE_JSON,
         settings=CH4_TUNE_SETTINGS_JSON,
-        summary_dir=lambda wc, output: os.path.dirname(output.summary),
+        role=tune_study_role,
     shell:
         "reap ch4-tune --variant {wildcards.variant} --spec {params.spec:q}"
         " --space {params.space:q} --tune {params.settings:q}"
         " --random-data {input.random} --expert-data {input.expert}"
-        " --out {output.tuned} --summary-dir {params.summary_dir} > {log} 2>&1"
+        " {params.role} > {log} 2>&1"
+
+
+# One of tune.workers jobs running trials of the study above at once (on different nodes
+# under SLURM); the study's own job then only records what they found.
+use rule ch4_tune as ch4_tune_worker with:
+    input:
+        random=ch4_train_data("random"),
+        expert=ch4_train_data("expert"),
+    output:
+        f"{RESULTS}/ch4/{{variant}}/tune/worker{{worker}}.json",
+    log:
+        f"{LOGS}/ch4_tune/{{variant}}-worker{{worker}}.log",
+    benchmark:
+        f"{BENCH}/ch4_tune/{{variant}}-worker{{worker}}.tsv"
+    params:
+        role=tune_worker_role,
 
 
 # ---------------------------------------------------------------- training ------------
@@ -92,6 +111,7 @@ rule ch4_train:
         REAP_ENV
     threads: CH4["train"]["threads"]
     resources:
+        **MODEL_JOB,
         mem_mb=4000,
     params:
         spec=ch4_spec_json,
@@ -123,6 +143,7 @@ rule ch4_evaluate:
         REAP_ENV
     threads: 1
     resources:
+        **MODEL_JOB,
         mem_mb=2000,
     params:
         randomisation=ch4_randomisation,
@@ -147,6 +168,7 @@ rule ch4_expert_trace:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=1000,
     params:
         episode_seed=CH4["eval"]["episode_seed"],
@@ -174,6 +196,7 @@ rule ch4_table:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=500,
     shell:
         "reap ch4-table --evals {input} --out-csv {output.csv} --out-md {output.md} > {log} 2>&1"
@@ -192,6 +215,7 @@ rule ch4_figure:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=500,
     shell:
         "reap ch4-figure --agent {input.agent} --expert {input.expert}"

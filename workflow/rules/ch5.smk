@@ -27,6 +27,7 @@ rule ch5_generate:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=2000,
     params:
         mockups=" ".join(str(m) for m in CH5["data"]["mockups"]),
@@ -50,6 +51,7 @@ rule ch5_generate:
 rule ch5_tune:
     input:
         data=CH5_SHARDS,
+        workers=tune_worker_files("ch5/{arch}"),
     output:
         tuned=f"{RESULTS}/ch5/{{arch}}/tuned.yaml",
         summary=f"{RESULTS}/ch5/{{arch}}/tune/summary.json",
@@ -62,16 +64,32 @@ rule ch5_tune:
         REAP_ENV
     threads: CH5["train"]["threads"]
     resources:
+        **MODEL_JOB,
         mem_mb=6000,
     params:
         spec=ch5_tune_spec_json,
         space=ch5_tune_space_json,
         settings=CH5_TUNE_SETTINGS_JSON,
-        summary_dir=lambda wc, output: os.path.dirname(output.summary),
+        role=tune_study_role,
     shell:
         "reap ch5-tune --variant {wildcards.arch} --spec {params.spec:q}"
         " --space {params.space:q} --tune {params.settings:q} --data {input.data}"
-        " --out {output.tuned} --summary-dir {params.summary_dir} > {log} 2>&1"
+        " {params.role} > {log} 2>&1"
+
+
+# One of tune.workers jobs running trials of the study above at once (on different nodes
+# under SLURM); the study's own job then only records what they found.
+use rule ch5_tune as ch5_tune_worker with:
+    input:
+        data=CH5_SHARDS,
+    output:
+        f"{RESULTS}/ch5/{{arch}}/tune/worker{{worker}}.json",
+    log:
+        f"{LOGS}/ch5_tune/{{arch}}-worker{{worker}}.log",
+    benchmark:
+        f"{BENCH}/ch5_tune/{{arch}}-worker{{worker}}.tsv"
+    params:
+        role=tune_worker_role,
 
 
 # ---------------------------------------------------------------- training ------------
@@ -95,6 +113,7 @@ rule ch5_train:
         REAP_ENV
     threads: CH5["train"]["threads"]
     resources:
+        **MODEL_JOB,
         mem_mb=6000,
     params:
         spec=ch5_spec_json,
@@ -126,6 +145,7 @@ rule ch5_evaluate:
         REAP_ENV
     threads: 1
     resources:
+        **MODEL_JOB,
         mem_mb=3000,
     params:
         trials=CH5["eval"]["trials"],
@@ -155,6 +175,7 @@ rule ch5_expert_trace:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=1000,
     params:
         trials=CH5["eval"]["trials"],
@@ -182,6 +203,7 @@ rule ch5_table:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=500,
     shell:
         "reap ch5-table --evals {input} --out-csv {output.csv} --out-md {output.md} > {log} 2>&1"
@@ -202,6 +224,7 @@ rule ch5_figures:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=1000,
     params:
         out_dir=lambda wc, output: os.path.dirname(output[0]),
@@ -276,6 +299,7 @@ rule ch5_scaling_figure:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=500,
     shell:
         "reap ch5-scaling-figure --evals {input} --out-png {output.png} --out-pdf {output.pdf}"

@@ -25,6 +25,7 @@ rule ch6_spiral:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=2000,
     params:
         seed=CH6["data"]["seed"],
@@ -46,6 +47,7 @@ rule ch6_expert_demo:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=1000,
     params:
         seed=CH6["data"]["demo_seed"],
@@ -64,6 +66,7 @@ rule ch6_detection_data:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=2000,
     params:
         seed=CH6["data"]["detection_seed"],
@@ -85,6 +88,7 @@ rule ch6_detection_data:
 rule ch6_tune:
     input:
         data=CH6_SPIRALS,
+        workers=tune_worker_files("ch6/{learner}"),
     output:
         tuned=f"{RESULTS}/ch6/{{learner}}/tuned.yaml",
         summary=f"{RESULTS}/ch6/{{learner}}/tune/summary.json",
@@ -97,16 +101,32 @@ rule ch6_tune:
         REAP_ENV
     threads: CH6["train"]["threads"]
     resources:
+        **MODEL_JOB,
         mem_mb=6000,
     params:
         spec=lambda wc: json.dumps(ch6_tune_spec(config, wc.learner), sort_keys=True),
         space=lambda wc: json.dumps(TUNE["ch6"]["space"][wc.learner], sort_keys=True),
         settings=CH6_TUNE_SETTINGS_JSON,
-        summary_dir=lambda wc, output: os.path.dirname(output.summary),
+        role=tune_study_role,
     shell:
         "reap ch6-tune --variant {wildcards.learner} --spec {params.spec:q}"
         " --space {params.space:q} --tune {params.settings:q} --data {input.data}"
-        " --out {output.tuned} --summary-dir {params.summary_dir} > {log} 2>&1"
+        " {params.role} > {log} 2>&1"
+
+
+# One of tune.workers jobs running trials of the study above at once (on different nodes
+# under SLURM); the study's own job then only records what they found.
+use rule ch6_tune as ch6_tune_worker with:
+    input:
+        data=CH6_SPIRALS,
+    output:
+        f"{RESULTS}/ch6/{{learner}}/tune/worker{{worker}}.json",
+    log:
+        f"{LOGS}/ch6_tune/{{learner}}-worker{{worker}}.log",
+    benchmark:
+        f"{BENCH}/ch6_tune/{{learner}}-worker{{worker}}.tsv"
+    params:
+        role=tune_worker_role,
 
 
 # ---------------------------------------------------------------- training ------------
@@ -131,6 +151,7 @@ rule ch6_train:
         REAP_ENV
     threads: CH6["train"]["threads"]
     resources:
+        **MODEL_JOB,
         mem_mb=6000,
     params:
         spec=lambda wc: ch6_spec_json(wc.learner),
@@ -155,6 +176,7 @@ rule ch6_train_detector:
         REAP_ENV
     threads: 1
     resources:
+        **MODEL_JOB,
         mem_mb=3000,
     params:
         spec=ch6_spec_json("yolo-vs"),
@@ -188,6 +210,7 @@ rule ch6_evaluate:
         REAP_ENV
     threads: 1
     resources:
+        **MODEL_JOB,
         mem_mb=3000,
     params:
         trials=CH6["eval"]["trials"],
@@ -219,6 +242,7 @@ rule ch6_evaluate_baseline:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=2000,
     params:
         trials=CH6["eval"]["trials"],
@@ -245,6 +269,7 @@ rule ch6_envelope:
         REAP_ENV
     threads: 1
     resources:
+        **MODEL_JOB,
         mem_mb=2000,
     params:
         dxy=" ".join(str(v) for v in CH6["envelope"]["dxy_mm"]),
@@ -270,6 +295,7 @@ rule ch6_table:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=500,
     shell:
         "reap ch6-table --evals {input} --out-csv {output.csv} --out-md {output.md}"
@@ -289,6 +315,7 @@ rule ch6_figures:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=1000,
     params:
         agent=CH6["figure"]["approach"],

@@ -22,6 +22,7 @@ rule ch7a_source:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=3000,
     params:
         source=CH7A["data"]["source"],
@@ -52,6 +53,7 @@ rule ch7a_obs:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=4000,
     params:
         image_size=CH7A["data"]["image_size"],
@@ -72,6 +74,7 @@ rule ch7a_data:
 rule ch7a_tune:
     input:
         obs=f"{CH7A_DATA}/{{task}}/obs.hdf5",
+        workers=tune_worker_files("ch7a/{task}/{pipeline}"),
     output:
         tuned=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/tuned.yaml",
         summary=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/tune/summary.json",
@@ -84,16 +87,32 @@ rule ch7a_tune:
         REAP_ENV
     threads: CH7A["train"]["threads"]
     resources:
+        **MODEL_JOB,
         mem_mb=6000,
     params:
         spec=ch7a_tune_spec_json,
         space=ch7a_tune_space_json,
         settings=CH7A_TUNE_SETTINGS_JSON,
-        summary_dir=lambda wc, output: os.path.dirname(output.summary),
+        role=tune_study_role,
     shell:
         "reap ch7a-tune --task {wildcards.task} --variant {wildcards.pipeline} --spec {params.spec:q}"
         " --space {params.space:q} --tune {params.settings:q} --obs {input.obs}"
-        " --out {output.tuned} --summary-dir {params.summary_dir} > {log} 2>&1"
+        " {params.role} > {log} 2>&1"
+
+
+# One of tune.workers jobs running trials of the study above at once (on different nodes
+# under SLURM); the study's own job then only records what they found.
+use rule ch7a_tune as ch7a_tune_worker with:
+    input:
+        obs=f"{CH7A_DATA}/{{task}}/obs.hdf5",
+    output:
+        f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/tune/worker{{worker}}.json",
+    log:
+        f"{LOGS}/ch7a_tune/{{task}}-{{pipeline}}-worker{{worker}}.log",
+    benchmark:
+        f"{BENCH}/ch7a_tune/{{task}}-{{pipeline}}-worker{{worker}}.tsv"
+    params:
+        role=tune_worker_role,
 
 
 # One pipeline (Table 7.1's rows: BeT, ModifiedBeT, DP, ModifiedDP) on one task, one seed.
@@ -112,6 +131,7 @@ rule ch7a_train:
         REAP_ENV
     threads: CH7A["train"]["threads"]
     resources:
+        **MODEL_JOB,
         mem_mb=6000,
     params:
         spec=ch7a_spec_json,
@@ -144,6 +164,7 @@ rule ch7a_evaluate:
         REAP_ENV
     threads: 1
     resources:
+        **MODEL_JOB,
         mem_mb=4000,
     params:
         episodes=CH7A["eval"]["episodes"],
@@ -175,6 +196,7 @@ rule ch7a_table:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=500,
     params:
         tasks=" ".join(CH7A_TASKS),
@@ -193,6 +215,7 @@ rule ch7a_figures:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=1000,
     params:
         tasks=" ".join(CH7A_TASKS),

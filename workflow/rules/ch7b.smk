@@ -24,6 +24,7 @@ rule ch7b_shard:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=3000,
     params:
         demos=lambda wc: CH7B_SHARD_DEMOS[int(wc.shard)],
@@ -55,6 +56,7 @@ rule ch7b_train:
         REAP_ENV
     threads: CH7B["train"]["threads"]
     resources:
+        **MODEL_JOB,
         mem_mb=6000,
     params:
         spec=ch7b_spec_json,
@@ -85,6 +87,7 @@ rule ch7b_evaluate:
         REAP_ENV
     threads: 1
     resources:
+        **MODEL_JOB,
         mem_mb=4000,
     params:
         trials=CH7B["eval"]["trials"],
@@ -121,6 +124,7 @@ rule ch7b_tables:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=500,
     shell:
         "reap ch7b-tables --evals {input} --out-csv {output.csv} --out-pairs-csv {output.pairs}"
@@ -142,6 +146,7 @@ rule ch7b_figures:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=1000,
     params:
         labels=" ".join(f"{p}/{m}" for p, m in CH7B_RUNS),
@@ -169,6 +174,7 @@ rule ch7b_slot_figures:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=1000,
     params:
         modes=" ".join(mode for mode, _ in CH7B_SLOT_RUNS),

@@ -80,9 +80,33 @@ def reported(path, chapter):
 if config["mlflow"]["tracking_uri"]:
     os.environ.setdefault("MLFLOW_TRACKING_URI", config["mlflow"]["tracking_uri"])
 
+# Where every job's models run (reap.core.device): a place, not a result, so changing it
+# reruns nothing.
+os.environ.update({"REAP_DEVICE": config["device"]})
+
 # Software of every rule: the active venv, or with `--sdm conda` a conda env that installs
 # environment.lock (see workflow/envs/reap.post-deploy.sh).
 REAP_ENV = "../envs/reap.yaml"
+
+# ---------------------------------------------------------------- SLURM resources ----
+# What every job asks of SLURM beyond its threads and mem_mb (workflow/profiles/slurm;
+# a local run ignores these): the partition and account of config `cluster`, and one GPU
+# for the jobs that train, tune or evaluate a model when `device: cuda`.
+CLUSTER = config["cluster"]
+
+
+def slurm_placement(partition):
+    return {
+        key: value for key, value in (("slurm_partition", partition), ("slurm_account", CLUSTER["account"])) if value
+    }
+
+
+CPU_JOB = slurm_placement(CLUSTER["partition"])
+MODEL_JOB = (
+    {**slurm_placement(CLUSTER["gpu_partition"] or CLUSTER["partition"]), "gpu": 1}
+    if config["device"] == "cuda"
+    else CPU_JOB
+)
 
 RESULTS = "results"
 LOGS = f"{RESULTS}/logs"
@@ -98,6 +122,7 @@ CH4_SHARDS = list(range(CH4["data"]["shards"]))
 wildcard_constraints:
     variant="|".join(re.escape(v) for v in CH4_VARIANTS),
     seed=r"\d+",
+    worker=r"\d+",
     shard=r"\d+",
     kind="expert|random",
     randomisation="partial|full",
@@ -126,6 +151,27 @@ def ch4_spec_json(wildcards):
 
 # ---------------------------------------------------------------- tuning -----------
 TUNE = config["tune"]
+
+
+TUNE_WORKERS = int(TUNE["workers"])
+
+
+def tune_worker_files(study_dir):
+    """Input of a study's tune job: the marker of each of its tune.workers worker jobs
+    (none with one worker: the tune job then runs every trial itself)."""
+    if TUNE_WORKERS < 2:
+        return []
+    return [f"{RESULTS}/{study_dir}/tune/worker{w}.json" for w in range(TUNE_WORKERS)]
+
+
+def tune_study_role(wildcards, output):
+    """A study's tune job writes tuned.yaml, summary.json and the history plot."""
+    return f"--out {output.tuned} --summary-dir {os.path.dirname(output.summary)}"
+
+
+def tune_worker_role(wildcards, output):
+    """A worker job runs trials and writes its marker only."""
+    return f"--worker-out {output[0]}"
 
 
 def tuned_input(chapter, wildcard, tuned):

@@ -22,6 +22,7 @@ rule table_provenance:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=500,
     params:
         code=lambda wc: code_hash(wc.chapter),  # a code edit reruns this, not the training
@@ -42,6 +43,7 @@ rule findings:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=500,
     shell:
         "reap findings --evals {input} --out-json {output.json} --out-md {output.md} > {log} 2>&1"
@@ -79,6 +81,7 @@ rule report:
         REAP_ENV
     threads: 1
     resources:
+        **CPU_JOB,
         mem_mb=500,
     params:
         code=lambda wc: {ch: code_hash(ch) for ch, _ in TABLE_EVALS},  # its staleness flags

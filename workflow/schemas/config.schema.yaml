@@ -4,7 +4,7 @@ description: >
   config/paper.yaml) share every key and differ only in sizes. Unknown keys are errors.
 type: object
 additionalProperties: false
-required: [mlflow, seeds, tune, ch4, ch5, ch6, ch7a, ch7b, bundle]
+required: [mlflow, device, cluster, seeds, tune, ch4, ch5, ch6, ch7a, ch7b, bundle]
 
 $defs:
   posint:
@@ -257,6 +257,28 @@ properties:
           MLFLOW_TRACKING_URI, when set, overrides this.
         type: [string, "null"]
 
+  device:
+    description: >
+      Where models train, tune and evaluate: cpu (exact determinism), cuda (a GPU; on
+      SLURM the training, tuning and evaluation jobs then request one) or auto (cuda when
+      torch sees one, else cpu). Simulation always runs on the CPU.
+    enum: [auto, cpu, cuda]
+
+  cluster:
+    description: >
+      Where SLURM jobs go (workflow/profiles/slurm); ignored by a local run. null leaves
+      the choice to SLURM's defaults.
+    type: object
+    additionalProperties: false
+    required: [partition, account, gpu_partition]
+    properties:
+      partition: {type: [string, "null"], pattern: "^[A-Za-z0-9_.,-]+$"}
+      account: {type: [string, "null"], pattern: "^[A-Za-z0-9_.-]+$"}
+      gpu_partition:
+        description: Partition of the GPU jobs when device is cuda (null = partition).
+        type: [string, "null"]
+        pattern: "^[A-Za-z0-9_.,-]+$"
+
   seeds:
     description: Training seeds; every variant is trained and evaluated once per seed.
     type: array
@@ -270,12 +292,24 @@ properties:
       tune jobs and training uses the config's own values.
     type: object
     additionalProperties: false
-    required: [enabled, storage, seed, pruner, objective, rollout, ch4, ch5, ch6, ch7a]
+    required: [enabled, storage, workers, batch, seed, pruner, objective, rollout, ch4, ch5, ch6, ch7a]
     properties:
       enabled: {type: boolean}
       storage:
         description: Optuna storage URL; null = sqlite:///results/optuna.db.
         type: [string, "null"]
+      workers:
+        description: >
+          Tune jobs per study running its trials at once (on different nodes under
+          SLURM; the storage must then be a shared postgresql:// URL). 1: the study's own
+          job runs every trial.
+        $ref: "#/$defs/posint"
+      batch:
+        description: >
+          Trials proposed together (a generation), each from the finished generations
+          before it. The trials found do not depend on tune.workers, only on this: 1 is
+          the sequential study; set it to tune.workers for parallel speed.
+        $ref: "#/$defs/posint"
       seed:
         description: Seed of the TPE sampler (and of the trial trainings).
         type: integer

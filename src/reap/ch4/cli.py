@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+from reap.core.cli import add_tune_arguments, run_tune
+
 
 def _ch4_generate(args) -> None:
     from reap.ch4.data import generate_shard
@@ -23,16 +25,7 @@ def _ch4_train(args) -> None:
 def _ch4_tune(args) -> None:
     from reap.ch4.tune import tune_variant
 
-    tune_variant(
-        variant=args.variant,
-        spec=json.loads(args.spec),
-        space=json.loads(args.space),
-        tune_cfg=json.loads(args.tune),
-        random_paths=args.random_data or [],
-        expert_paths=args.expert_data,
-        out_yaml=args.out,
-        summary_dir=args.summary_dir,
-    )
+    run_tune(args, tune_variant, "ch4-tune", random_paths=args.random_data or [], expert_paths=args.expert_data)
 
 
 def _ch4_evaluate(args) -> None:
@@ -93,14 +86,14 @@ def register(sub) -> None:
     p.set_defaults(func=_ch4_train)
 
     p = sub.add_parser("ch4-tune", help="Optuna study of one variant; writes tuned.yaml")
-    p.add_argument("--variant", required=True)
-    p.add_argument("--spec", required=True, help="the variant's resolved spec, as JSON")
-    p.add_argument("--space", required=True, help="search space, as JSON")
-    p.add_argument("--tune", required=True, help="tune settings (n_trials, seed, pruner, objective, storage), JSON")
+    add_tune_arguments(
+        p,
+        spec_help="the variant's resolved spec, as JSON",
+        space_help="search space, as JSON",
+        tune_help="tune settings (n_trials, seed, pruner, objective, storage, batch), JSON",
+    )
     p.add_argument("--random-data", nargs="*", default=[])
     p.add_argument("--expert-data", nargs="+", required=True)
-    p.add_argument("--out", required=True)
-    p.add_argument("--summary-dir", required=True)
     p.set_defaults(func=_ch4_tune)
 
     p = sub.add_parser("ch4-evaluate", help="success rate on the shared evaluation episodes")

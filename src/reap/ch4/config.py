@@ -45,6 +45,7 @@ def ch4_tune_settings(config: Mapping) -> dict:
         "pruner": tune["pruner"],
         "objective": tune["objective"],
         "storage": tune["storage"],
+        "batch": tune["batch"],
         "rollout_episodes": tune["rollout"]["episodes"],
         "rollout_episode_seed": tune["rollout"]["episode_seed"],
         "max_steps": tune["rollout"]["max_steps"],

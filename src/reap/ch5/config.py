@@ -49,6 +49,7 @@ def ch5_tune_settings(config: Mapping) -> dict:
         "pruner": tune["pruner"],
         "objective": tune["ch5"]["objective"],
         "storage": tune["storage"],
+        "batch": tune["batch"],
         "rollout_trials": tune["rollout"]["episodes"],
         "rollout_eval_seed": tune["rollout"]["episode_seed"],
         "max_seconds": ev["max_seconds"],

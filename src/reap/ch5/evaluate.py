@@ -30,6 +30,7 @@ from reap.ch5.models import (
     policy_from_checkpoint,
 )
 from reap.ch5.rollout import EVAL_CONTROL_HZ, EXPERT_RECORD_HZ, evaluation_trials, expert_trace_ch5, rollout_ch5
+from reap.core.device import resolve_device
 from reap.core.io import write_json_atomic, write_trace_atomic
 from reap.core.nn.heads import set_inference_steps as set_head_inference_steps
 from reap.core.provenance import evaluation_provenance, run_provenance
@@ -144,7 +145,7 @@ def evaluate_ch5(
     wall0 = time.perf_counter()
     seed_everything(seed, torch_threads=threads)
     ckpt = load_checkpoint(model_path)
-    policy = policy_from_checkpoint(ckpt)
+    policy = policy_from_checkpoint(ckpt).to(resolve_device())  # inputs follow it (Ch5Policy.act)
     n_demonstrations = (ckpt.get("meta") or {}).get("n_demonstrations")
     steps_used = set_inference_steps(policy, num_inference_steps)
     agent = AgentPolicy(RolloutAgent(policy, seed=int(seed)))

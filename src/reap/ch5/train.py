@@ -40,19 +40,12 @@ from reap.ch5.dataset import (
 from reap.ch5.loops import WindowBatches, make_lr_schedule, train_epoch, validation_action_mse, validation_loss
 from reap.ch5.models import build_policy, count_parameters, save_checkpoint
 from reap.ch5.spec import resolve_train_spec
+from reap.core.device import describe, resolve_device
 from reap.core.io import atomic_write_text
 from reap.core.seeding import derived_seed, make_generator, seed_everything
 from reap.core.tracking import maybe_tracked_run
 
 _SPLIT_TAG, _ORDER_TAG = 0x5915, 0x0D5E
-
-
-def _device(name: str) -> torch.device:
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name == "cuda" and not torch.cuda.is_available():
-        raise RuntimeError("spec.train.device is 'cuda' but no CUDA device is available")
-    return torch.device(name)
 
 
 def _features(policy, frames: np.ndarray, device: torch.device, chunk: int = 512) -> torch.Tensor:
@@ -101,7 +94,7 @@ def train_ch5_variant(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     shard_paths = [str(p) for p in shard_paths]
-    device = _device(t["device"])
+    device = resolve_device(t["device"])  # REAP_DEVICE (config `device`) wins
 
     seed_everything(seed, torch_threads=t["threads"])
     data = first_demonstrations(load_ch5_frames(shard_paths), t["demonstrations"])
@@ -252,7 +245,7 @@ def train_ch5_variant(
             "samples_per_s": samples / seconds if seconds > 0 else None,
             "seconds_per_epoch": seconds / epochs if epochs else None,
             "total_seconds": time.perf_counter() - wall0,
-            "device": str(device),
+            "device": describe(device),
         }
 
         model_path, metrics_path = out_dir / "model.pt", out_dir / "train_metrics.json"

@@ -43,6 +43,7 @@ def ch6_tune_settings(config: Mapping) -> dict:
         "seed": tune["seed"],
         "pruner": tune["pruner"],
         "storage": tune["storage"],
+        "batch": tune["batch"],
     }
 
 

@@ -48,6 +48,7 @@ def ch7a_tune_settings(config: Mapping) -> dict:
         "pruner": tune["pruner"],
         "objective": tune["ch7a"]["objective"],
         "storage": tune["storage"],
+        "batch": tune["batch"],
     }
 
 

@@ -70,6 +70,10 @@ def machine_facts(threads: int) -> dict:
         "processor": platform.processor() or platform.machine(),
         "torch": torch.__version__,
         "torch_threads": threads,
+        # The cases time CPU inference (what a robot's controller runs); a GPU, when torch
+        # sees one, is named so figures from different machines are not confused.
+        "device": "cpu",
+        "gpu_seen": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
     }
 
 

@@ -22,6 +22,7 @@ import torch
 from tqdm import tqdm
 
 from reap.core.checkpoint import atomic_torch_save
+from reap.core.device import OnDevice, describe, resolve_device
 from reap.core.io import atomic_write_text
 from reap.core.nn.heads import executed_action_error, most_likely_bins
 from reap.core.seeding import make_generator
@@ -132,11 +133,14 @@ def train_and_save(
     """``fit_epochs`` inside the MLflow ``run``, then ``model.pt`` (``checkpoint`` with the
     weights and the run's provenance) and ``train_metrics.json`` (``metrics`` with the epochs,
     the last validation figures and the seconds since ``started``), both atomic and logged."""
+    device = resolve_device()
     metrics["provenance"] = run.provenance
+    metrics["device"] = describe(device)
+    policy.to(device)
     metrics["epochs"] = fit_epochs(
         policy,
-        train_batches,
-        valid_batches,
+        OnDevice(train_batches, device),
+        None if valid_batches is None else OnDevice(valid_batches, device),
         settings,
         seed,
         order_tag=order_tag,
@@ -148,6 +152,7 @@ def train_and_save(
     last = metrics["epochs"][-1] if metrics["epochs"] else {}
     metrics.update({k: last[k] for k in ("val_loss", "val_action_mse") if k in last})
     metrics["seconds"] = time.perf_counter() - started
+    policy.to("cpu")  # checkpoints load anywhere, a robot's CPU included
     model_path, metrics_path = Path(out_dir) / "model.pt", Path(out_dir) / "train_metrics.json"
     meta = {**checkpoint["meta"], "provenance": run.provenance}
     atomic_torch_save({**checkpoint, "state_dict": policy.state_dict(), "meta": meta}, model_path)

@@ -146,8 +146,17 @@ def _experiment_id(client, name: str, db: Path | None) -> str:
     exp = client.get_experiment_by_name(name)
     if exp is not None:
         return exp.experiment_id
+    from mlflow.exceptions import MlflowException
+
     location = (db.parent / "mlartifacts" / name).as_uri() if db is not None else None
-    return client.create_experiment(name, artifact_location=location)
+    try:
+        return client.create_experiment(name, artifact_location=location)
+    except MlflowException as error:
+        # Two jobs on a tracking server (no shared lock) can both find the experiment
+        # missing; the second to create it reads the first one's.
+        if error.error_code != "RESOURCE_ALREADY_EXISTS":
+            raise
+        return client.get_experiment_by_name(name).experiment_id
 
 
 @contextlib.contextmanager

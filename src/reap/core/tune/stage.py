@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
+import socket
 import tempfile
 import zlib
 from collections.abc import Callable, Iterator
@@ -97,7 +99,9 @@ def run_variant_study(
 ) -> dict:
     """One MLflow run for the study (trials nest under it), summary.json + history plot, tuned.yaml.
 
-    tune_cfg: n_trials, seed, pruner, storage (null: results/optuna.db), results_dir.
+    tune_cfg: n_trials, seed, pruner, storage (null: results/optuna.db), results_dir,
+    batch (trials proposed together, default 1), worker_out (set: this job is one of the
+    study's tune.workers workers; it runs trials and writes only that marker).
     data_paths: the files the trials train on; their content digests name the study.
     """
     from reap.core.tracking import tracked_run
@@ -110,14 +114,16 @@ def run_variant_study(
         "seed": int(tune_cfg["seed"]),
         "pruner": tune_cfg["pruner"],
     }
+    batch = int(tune_cfg.get("batch") or 1)
+    if batch != 1:  # batch 1 is the sequential study, named as it always was
+        identity["batch"] = batch
     name = study_name(chapter, variant, space, objective_name, identity)
     storage = tune_cfg.get("storage") or default_storage(tune_cfg.get("results_dir", "results"))
     seed = int(tune_cfg["seed"])
     # Each study draws its own proposals: the sampler seed combines tune.seed with the
     # study's name, so the variants do not all try the same points.
     sampler_seed = zlib.crc32(f"{seed}:{name}".encode())
-    summary_dir = Path(summary_dir)
-    summary_dir.mkdir(parents=True, exist_ok=True)
+    worker_out = tune_cfg.get("worker_out")
     params = {
         "study": name,
         "space": space,
@@ -126,11 +132,12 @@ def run_variant_study(
         "pruner": tune_cfg["pruner"],
         "seed": seed,
         "sampler_seed": sampler_seed,
+        "batch": batch,
         "spec": spec,
     }
-    with tracked_run(
-        chapter=chapter, variant=variant, seed=seed, job="tune", params=params, run_name=f"{variant}-study"
-    ) as run:
+    job, run_name = ("tune-worker", f"{variant}-study-worker") if worker_out else ("tune", f"{variant}-study")
+    with tracked_run(chapter=chapter, variant=variant, seed=seed, job=job, params=params, run_name=run_name) as run:
+        pid = os.getpid()
         study = run_study(
             name=name,
             storage=storage,
@@ -139,8 +146,13 @@ def run_variant_study(
             seed=sampler_seed,
             direction=direction,
             pruner=tune_cfg["pruner"],
-            objective=make_objective(run.run_id, seed),
+            objective=_marking_worker(make_objective(run.run_id, seed), f"{socket.gethostname()}:{pid}"),
+            batch=batch,
         )
+        if worker_out:
+            return _write_worker_marker(study, worker_out, f"{socket.gethostname()}:{pid}", safe_storage(storage))
+        summary_dir = Path(summary_dir)
+        summary_dir.mkdir(parents=True, exist_ok=True)
         result = {**summary(study), "objective": objective_name, "pruner": tune_cfg["pruner"]}
         summary_path = summary_dir / "summary.json"
         history_path = summary_dir / "history.png"
@@ -160,6 +172,24 @@ def run_variant_study(
     }
     atomic_write_text(out_yaml, yaml.safe_dump(tuned, sort_keys=True))
     return tuned
+
+
+def _marking_worker(objective: Callable, worker: str) -> Callable:
+    """The objective, recording on each trial which worker (host:pid) ran it."""
+
+    def marked(trial: optuna.Trial, params: dict) -> float:
+        trial.set_user_attr("worker", worker)
+        return objective(trial, params)
+
+    return marked
+
+
+def _write_worker_marker(study: optuna.Study, path: str, worker: str, storage: str) -> dict:
+    """A worker job's output: which study it served and which trials it ran."""
+    mine = [t.number for t in study.get_trials(deepcopy=False) if t.user_attrs.get("worker") == worker]
+    marker = {"study": study.study_name, "storage": storage, "worker": worker, "trials": mine, "trials_run": len(mine)}
+    atomic_write_text(path, json.dumps(marker, indent=2, sort_keys=True))
+    return marker
 
 
 def load_tuned(path: str | None) -> dict:

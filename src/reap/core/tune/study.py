@@ -6,10 +6,13 @@
   train: the spec and the content of the data files): changing any of them starts a new
   study (and Snakemake reruns tuning and everything downstream), so a rerun on new data
   or with a new spec never resumes trials that were scored on the old ones.
-* Reproducibility: the trial that follows k finished trials is sampled by a TPE sampler
-  seeded with (seed, k), so the sequence of proposals is a function of the seed and the
-  stored history alone — the same whether the study ran in one go or was killed and
-  resumed.
+* Reproducibility: trials come in generations of `batch` (1 unless tune.batch says
+  otherwise). Generation g is sampled by a TPE sampler seeded with (seed, g) from the
+  finished trials of generations < g alone, so the sequence of proposals is a function of
+  the seed and the stored history — the same whether the study ran in one go or was
+  killed and resumed, and whether one worker ran it or several at once.
+* Workers: any number of processes, on any machines sharing the storage, may run one
+  study; they share out each generation's trials (see run_study).
 * Heartbeats: every running trial beats every HEARTBEAT_INTERVAL seconds in the storage.
   A trial whose heartbeat stopped for GRACE_PERIOD (its process was killed, its machine
   lost) is marked FAIL and tried again with the same parameters (Optuna's
@@ -19,23 +22,29 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
 import time
-from collections.abc import Callable
+import zlib
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import optuna
+from optuna.storages._heartbeat import get_heartbeat_thread
 from optuna.trial import TrialState
 
 from reap.core.io import atomic_write
+from reap.core.tracking.dblock import file_lock
 from reap.core.tune.space import decode_params, suggest
 
 log = logging.getLogger(__name__)
 DONE = (TrialState.COMPLETE, TrialState.PRUNED)
 HEARTBEAT_INTERVAL = 10  # s between a running trial's heartbeats
 GRACE_PERIOD = 30  # s without a heartbeat after which a running trial is taken for dead
+POLL_INTERVAL = 2  # s between looks at a generation other workers are finishing
+GENERATION, SLOT = "generation", "slot"  # user attributes of every proposed trial
 
 
 def default_storage(results_dir: str | Path = "results") -> str:
@@ -76,40 +85,122 @@ def make_pruner(name: str) -> optuna.pruners.BasePruner:
     raise ValueError(f"unknown pruner {name!r} (median, hyperband or none)")
 
 
-def _trial_sampler(seed: int, trials_done: int, n_startup_trials: int) -> optuna.samplers.TPESampler:
+def _generation_sampler(seed: int, generation: int, n_startup_trials: int) -> optuna.samplers.TPESampler:
     return optuna.samplers.TPESampler(
-        seed=(int(seed) * 1_000_003 + trials_done) % (2**31), n_startup_trials=n_startup_trials, multivariate=True
+        seed=(int(seed) * 1_000_003 + generation) % (2**31), n_startup_trials=n_startup_trials, multivariate=True
     )
 
 
-def _settle_running_trials(study: optuna.Study) -> None:
-    """Give trials left RUNNING the grace period to prove they are alive.
+def generation_of(trial) -> int:
+    """The generation a trial was proposed in (-1: not by run_study)."""
+    return int(trial.user_attrs.get(GENERATION, -1))
 
-    A trial whose process died stops beating; once GRACE_PERIOD has passed it is marked
-    FAIL and re-enqueued (see open_storage), so a rerun right after a kill redoes the
-    interrupted trial first and proposes the same sequence as a study that never died.
-    A trial that keeps beating is another live worker's: it is left alone.
+
+class _EarlierGenerations:
+    """A study seen as the trials of the generations before ``generation`` only.
+
+    The pruner decides on it, so whether a trial is pruned depends on finished
+    generations, never on how far a sibling of its own generation, running on another
+    worker, has got.
     """
-    waited = 0.0
-    while waited <= GRACE_PERIOD + HEARTBEAT_INTERVAL:
-        optuna.storages.fail_stale_trials(study)
-        if not study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+
+    def __init__(self, study: optuna.Study, generation: int):
+        self._study, self._generation = study, generation
+
+    def __getattr__(self, name):
+        return getattr(self._study, name)
+
+    def get_trials(self, deepcopy: bool = True, states=None):
+        trials = self._study.get_trials(deepcopy=deepcopy, states=states)
+        return [t for t in trials if generation_of(t) < self._generation]
+
+
+class GenerationPruner(optuna.pruners.BasePruner):
+    """``base`` (a median or no pruner) judging each trial against earlier generations."""
+
+    def __init__(self, base: optuna.pruners.BasePruner):
+        self.base = base
+
+    def prune(self, study: optuna.Study, trial) -> bool:
+        return self.base.prune(_EarlierGenerations(study, generation_of(trial)), trial)
+
+
+@contextlib.contextmanager
+def storage_lock(storage: str, key: str) -> Iterator[None]:
+    """One proposer at a time per study: an flock beside a SQLite file, a PostgreSQL
+    advisory lock on a shared server (held by its own connection, freed if the holder
+    dies)."""
+    if storage.startswith("sqlite:///"):
+        with file_lock(storage[len("sqlite:///") :] + ".propose.lock"):
+            yield
+        return
+    if storage.startswith(("postgresql", "postgres")):
+        import sqlalchemy
+
+        engine = sqlalchemy.create_engine(storage, poolclass=sqlalchemy.pool.NullPool)
+        lock_id = zlib.crc32(key.encode()) & 0x7FFFFFFF
+        try:
+            with engine.connect() as connection:
+                connection.execute(sqlalchemy.text("SELECT pg_advisory_lock(:k)"), {"k": lock_id})
+                try:
+                    yield
+                finally:
+                    connection.execute(sqlalchemy.text("SELECT pg_advisory_unlock(:k)"), {"k": lock_id})
+        finally:
+            engine.dispose()
+        return
+    raise ValueError(f"tune storage {storage.split(':', 1)[0]!r}: only sqlite and postgresql can be shared by workers")
+
+
+def _propose_generation(
+    study: optuna.Study, space: dict, *, seed: int, generation: int, size: int, n_startup_trials: int
+) -> None:
+    """Enqueue the ``size`` trials of ``generation``, sampled by TPE from the finished
+    trials of the earlier generations alone (an in-memory copy of them), with a sampler
+    seeded by (seed, generation): the proposals are a function of the seed and the
+    finished history, whichever worker proposes them and whenever."""
+    history = optuna.create_study(
+        direction=study.direction, sampler=_generation_sampler(seed, generation, n_startup_trials)
+    )
+    for trial in study.get_trials(deepcopy=False, states=DONE):
+        history.add_trial(trial)
+    for slot in range(size):
+        proposal = history.ask()
+        suggest(proposal, space)  # left RUNNING in the copy: the next ask draws anew
+        study.enqueue_trial(proposal.params, user_attrs={GENERATION: generation, SLOT: slot})
+
+
+def _claim_waiting_trial(study: optuna.Study) -> optuna.Trial | None:
+    """A proposed (or re-enqueued) trial, now RUNNING for this worker; None if none is left.
+    The storage's row lock makes the claim exclusive among workers."""
+    for trial in study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
+        try:
+            if study._storage.set_trial_state_values(trial._trial_id, TrialState.RUNNING):
+                return optuna.Trial(study, trial._trial_id)
+        except optuna.exceptions.UpdateFinishedTrialError:
+            continue
+    return None
+
+
+def _run_claimed(study: optuna.Study, trial: optuna.Trial, objective, space: dict) -> None:
+    """Run one claimed trial with heartbeats and tell the study how it ended.
+
+    Its first heartbeat is stored before the objective starts: Optuna's heartbeat thread
+    may not have run yet, and a process killed in that window would leave a RUNNING trial
+    with no heartbeat, never taken for stale, blocking its generation for good.
+    """
+    storage = study._storage
+    storage.record_heartbeat(trial._trial_id)
+    with get_heartbeat_thread(trial._trial_id, storage):
+        try:
+            value = objective(trial, suggest(trial, space))
+        except optuna.TrialPruned:
+            study.tell(trial, state=TrialState.PRUNED)
             return
-        time.sleep(HEARTBEAT_INTERVAL / 2)
-        waited += HEARTBEAT_INTERVAL / 2
-    log.info("study %s: trials still running elsewhere are left to their workers", study.study_name)
-
-
-def _beating(objective: Callable[[optuna.Trial, dict], float], trial: optuna.Trial, space: dict) -> float:
-    """Run `objective` once the trial's first heartbeat is stored.
-
-    Optuna records heartbeats from a thread that may not have run yet when the objective
-    starts; a process killed in that window leaves a RUNNING trial with no heartbeat,
-    which is never taken for stale and blocks the interrupted trial from being redone.
-    Recording one beat here, synchronously, closes that window.
-    """
-    trial.study._storage.record_heartbeat(trial._trial_id)
-    return objective(trial, suggest(trial, space))
+        except BaseException:
+            study.tell(trial, state=TrialState.FAIL)
+            raise
+    study.tell(trial, value)
 
 
 def run_study(
@@ -123,28 +214,56 @@ def run_study(
     pruner: str,
     objective: Callable[[optuna.Trial, dict], float],
     n_startup_trials: int = 3,
+    batch: int = 1,
 ) -> optuna.Study:
     """Run trials until `n_trials` are complete or pruned; return the study.
 
     `objective(trial, params)` gets the trial (for report/should_prune) and the sampled
     parameters as {dotted key: value}.
+
+    Trials come in generations of ``batch`` (see _propose_generation). Any number of
+    workers may run this on one storage at once: each claims proposed trials until none
+    is left, waits while other workers' trials of the generation run, and the first to
+    find a generation finished proposes the next (under storage_lock). Proposals and
+    pruning read finished generations only, so the trials, and the best of them, are the
+    same whether one worker ran the study or several (the objective being deterministic);
+    with batch 1 it is the sequential study.
     """
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(
         study_name=name,
         storage=open_storage(storage),
         direction=direction,
-        pruner=make_pruner(pruner),
+        pruner=GenerationPruner(make_pruner(pruner)),
         load_if_exists=True,
     )
-    _settle_running_trials(study)
     while True:
-        done = len(study.get_trials(deepcopy=False, states=DONE))
-        if done >= n_trials:
-            break
-        study.sampler = _trial_sampler(seed, done, n_startup_trials)
-        study.optimize(lambda trial: _beating(objective, trial, space), n_trials=1, catch=(), gc_after_trial=True)
-        log.info("study %s: %d/%d trials done", name, done + 1, n_trials)
+        trial = _claim_waiting_trial(study)
+        if trial is not None:
+            _run_claimed(study, trial, objective, space)
+            log.info("study %s: trial %d done", name, trial.number)
+            continue
+        if study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+            # Another worker's trial, or a dead one's: failed and re-enqueued with the same
+            # parameters once its heartbeat is GRACE_PERIOD old. Wait for the generation.
+            optuna.storages.fail_stale_trials(study)
+            time.sleep(POLL_INTERVAL)
+            continue
+        with storage_lock(storage, name):
+            if study.get_trials(deepcopy=False, states=(TrialState.WAITING, TrialState.RUNNING)):
+                continue  # another worker proposed meanwhile
+            done = len(study.get_trials(deepcopy=False, states=DONE))
+            if done >= n_trials:
+                break
+            generation = 1 + max((generation_of(t) for t in study.get_trials(deepcopy=False)), default=-1)
+            _propose_generation(
+                study,
+                space,
+                seed=seed,
+                generation=generation,
+                size=min(int(batch), n_trials - done),
+                n_startup_trials=n_startup_trials,
+            )
     return study
 
 
