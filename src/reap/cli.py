@@ -40,15 +40,13 @@ def _benchmark(args) -> None:
 def _mlflow_server(args) -> None:
     from reap.core.tracking.server import serve
 
-    sys.exit(
-        serve(
-            backend_store_uri=args.backend_store_uri,
-            artifacts_destination=args.artifacts_destination,
-            host=args.host,
-            port=args.port,
-            workers=args.workers,
-            extra=args.mlflow_args,
-        )
+    serve(
+        backend_store_uri=args.backend_store_uri,
+        artifacts_destination=args.artifacts_destination,
+        host=args.host,
+        port=args.port,
+        workers=args.workers,
+        extra=args.mlflow_args,
     )
 
 

@@ -5,6 +5,8 @@ local database or lock written."""
 
 from __future__ import annotations
 
+import os
+import signal
 import socket
 import subprocess
 import sys
@@ -47,6 +49,7 @@ def server(tmp_path_factory):
         stdout=log,
         stderr=subprocess.STDOUT,
         stdin=subprocess.DEVNULL,
+        start_new_session=True,  # the server's workers share its process group
     )
     url = f"http://127.0.0.1:{port}"
     try:
@@ -63,11 +66,11 @@ def server(tmp_path_factory):
             time.sleep(0.5)
         yield url, root
     finally:
-        proc.terminate()
+        os.killpg(proc.pid, signal.SIGTERM)
         try:
             proc.wait(timeout=20)
         except subprocess.TimeoutExpired:
-            proc.kill()
+            os.killpg(proc.pid, signal.SIGKILL)
         log.close()
 
 

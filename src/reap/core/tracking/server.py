@@ -12,7 +12,7 @@ over the same HTTP connection, so the nodes need no shared artifact folder.
 
 from __future__ import annotations
 
-import subprocess
+import os
 import sys
 from pathlib import Path
 
@@ -55,11 +55,12 @@ def server_command(
     ]
 
 
-def serve(**kwargs) -> int:
-    """Run the server in the foreground until it is stopped; its exit status."""
+def serve(**kwargs) -> None:
+    """Become the server (exec): a scheduler's or a terminal's signal reaches it directly,
+    and stopping this process stops the server and its workers."""
     command = server_command(**kwargs)
     print("mlflow server:", " ".join(command), file=sys.stderr, flush=True)
-    try:
-        return subprocess.call(command)
-    except KeyboardInterrupt:
-        return 130
+    # MLflow's server-side job runner (GenAI evaluation jobs) serves nothing reap logs and
+    # would add a process per CPU; off unless asked for.
+    env = {"MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false", **os.environ}
+    os.execve(command[0], command, env)
