@@ -142,6 +142,25 @@ def test_workflow_profile(clean_copy):
     assert "reap ch4-train --variant" in result.stdout  # printshellcmds
 
 
+def test_slurm_profile_places_jobs_and_asks_gpus_for_the_model_jobs(clean_copy, tmp_path):
+    cluster = tmp_path / "cluster.yaml"
+    cluster.write_text(
+        yaml.safe_dump({"device": "cuda", "cluster": {"partition": "cpu", "account": "lab", "gpu_partition": "gpu"}})
+    )
+    targets = ["results/ch4/data/partial/expert/shard0.hdf5", "results/ch4/random_expert-partial-gray/seed0/model.pt"]
+    result = run_snakemake(
+        "-n", "--workflow-profile", "workflow/profiles/slurm", "--configfile", "config/smoke.yaml", str(cluster),
+        "--", *targets, cwd=clean_copy,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout[-3000:]
+    assert "Using workflow specific profile workflow/profiles/slurm" in result.stdout
+    # Each job's block, grouped jobs (indented under their group) included.
+    jobs = {m[1]: m[2] for m in re.finditer(r"^\s*rule (\w+):\n((?:\s+\w+: .*\n)+)", result.stdout, re.M)}
+    assert "slurm_partition=cpu, slurm_account=lab" in jobs["ch4_generate"] and "gpu=1" not in jobs["ch4_generate"]
+    assert "slurm_partition=gpu, slurm_account=lab, gpu=1" in jobs["ch4_train"], jobs["ch4_train"]
+    assert "runtime=720" in jobs["ch4_train"]  # the profile's limit for the rule
+
+
 # ----------------------------------------------------------------------------------------
 # The whole DAG against a stand-in CLI that honours the argument contract of `reap`.
 # ----------------------------------------------------------------------------------------
