@@ -29,6 +29,7 @@ from tqdm import tqdm
 from reap.ch6.dataset import PairBatches, load_pairs, split_segments
 from reap.ch6.models import build_model, count_parameters, save_checkpoint
 from reap.ch6.spec import resolve_train_spec
+from reap.core.device import describe, resolve_device, to_device
 from reap.core.io import atomic_write_text
 from reap.core.seeding import derived_seed, make_generator, seed_everything
 from reap.core.tracking import maybe_tracked_run
@@ -39,6 +40,10 @@ _SPLIT_TAG, _ORDER_TAG, _AUG_TAG = 0x6501, 0x6502, 0x6503
 def _accumulate(totals: dict, parts: dict, weight: int) -> None:
     for k, v in parts.items():
         totals[k] = totals.get(k, 0.0) + weight * float(v)
+
+
+def _device_of(model) -> torch.device:
+    return next(model.parameters()).device
 
 
 def train_epoch(
@@ -60,7 +65,7 @@ def train_epoch(
     for i in range(0, len(perm), bs):
         rows = perm[i : i + bs]
         reverse = rng.uniform(size=len(rows)) < float(augment["reverse_prob"])
-        loss, parts = model.loss(batches.batch(rows, reverse, augment, rng))
+        loss, parts = model.loss(to_device(batches.batch(rows, reverse, augment, rng), _device_of(model)))
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if t["grad_clip"]:
@@ -84,7 +89,7 @@ def validate(model, batches: PairBatches, batch_size: int = 128) -> dict:
         for reverse in (False, True):
             for i in range(0, len(batches), batch_size):
                 rows = np.arange(i, min(i + batch_size, len(batches)))
-                _, parts = model.loss(batches.batch(rows, np.full(len(rows), reverse)))
+                _, parts = model.loss(to_device(batches.batch(rows, np.full(len(rows), reverse)), _device_of(model)))
                 _accumulate(totals, parts, len(rows))
                 n += len(rows)
     finally:
@@ -122,7 +127,7 @@ def train_ch6_variant(
         data, float(t["val_fraction"]), np.random.default_rng(derived_seed(seed, _SPLIT_TAG))
     )
     is_val = val_segments[segment]
-    model = build_model(resolved["model"])
+    model = build_model(resolved["model"]).to(resolve_device())  # REAP_DEVICE (config `device`)
     train_b = PairBatches(data, np.flatnonzero(~is_val), segment, model.history)
     val_b = PairBatches(data, np.flatnonzero(is_val), segment, model.history)
     metrics = {
@@ -216,6 +221,8 @@ def train_ch6_variant(
             "seconds_per_epoch": seconds / epochs if epochs else None,
             "total_seconds": time.perf_counter() - wall0,
         }
+        metrics["device"] = describe(_device_of(model))
+        model.to("cpu")  # checkpoints load anywhere, a robot's CPU included
         model_path, metrics_path = out_dir / "model.pt", out_dir / "train_metrics.json"
         save_checkpoint(
             model_path,
