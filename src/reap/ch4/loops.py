@@ -31,6 +31,11 @@ def make_loader(tensors: tuple[torch.Tensor, ...], batch_size: int, generator: t
     return DataLoader(ds, sampler=BatchSampler(base, batch_size, drop_last=False), batch_size=None)
 
 
+def _device_of(model: VAEBC) -> torch.device:
+    """Batches live on the CPU (they are small images); each goes where the model is."""
+    return next(model.parameters()).device
+
+
 def vae_parameters(model: VAEBC) -> list[torch.nn.Parameter]:
     return list(model.encoder.parameters()) + list(model.decoder.parameters())
 
@@ -46,7 +51,9 @@ def train_vae_epoch(
     model.train()
     totals = np.zeros(3)
     n = 0
+    device = _device_of(model)
     for (x,) in loader:
+        x = x.to(device)
         recon, mu, logvar = model.forward_vae(x, noise)
         loss, rec, kl = vae_loss(x, recon, mu, logvar, kl_weight)
         optimizer.zero_grad(set_to_none=True)
@@ -66,7 +73,9 @@ def train_bc_epoch(model: VAEBC, loader, optimizer, progress=None) -> dict[str, 
     """One pass minimising L_BC through encoder mean and head."""
     model.train()
     total, n = 0.0, 0
+    device = _device_of(model)
     for x, a in loader:
+        x, a = x.to(device), a.to(device)
         loss = bc_loss(model(x), a)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -87,6 +96,7 @@ def eval_vae(model: VAEBC, images: torch.Tensor, kl_weight: float, seed: int, ba
     noise = make_generator(seed, 0xE7A1)
     total, n = 0.0, 0
     for (x,) in make_loader((images,), batch_size, None):
+        x = x.to(_device_of(model))
         recon, mu, logvar = model.forward_vae(x, noise)
         total += x.shape[0] * vae_loss(x, recon, mu, logvar, kl_weight)[0].item()
         n += x.shape[0]
@@ -99,6 +109,7 @@ def eval_bc(model: VAEBC, images: torch.Tensor, actions: torch.Tensor, batch_siz
     model.eval()
     total, n = 0.0, 0
     for x, a in make_loader((images, actions), batch_size, None):
+        x, a = x.to(_device_of(model)), a.to(_device_of(model))
         total += x.shape[0] * bc_loss(model(x), a).item()
         n += x.shape[0]
     return total / max(n, 1)

@@ -26,6 +26,7 @@ from reap.ch4 import loops
 from reap.ch4.datasets import load_frames, split_episodes
 from reap.ch4.models.vae_bc import VAEBC, ModelConfig, action_stats, count_parameters, save_checkpoint
 from reap.ch4.spec import resolve_spec
+from reap.core.device import describe, resolve_device
 from reap.core.io import atomic_write_text
 from reap.core.seeding import derived_seed, make_generator, seed_everything
 from reap.core.tracking import maybe_tracked_run
@@ -159,6 +160,8 @@ def train_variant(
     train_a, val_a = _tensor((tr.actions - mean) / std), _tensor((va.actions - mean) / std)
 
     model = VAEBC(ModelConfig(channels=tuple(t["channels"]), latent_dim=t["latent_dim"], hidden=tuple(t["hidden"])))
+    device = resolve_device()  # REAP_DEVICE (config `device`)
+    model.to(device)
     metrics = {
         "chapter": "ch4",
         "variant": variant,
@@ -225,6 +228,8 @@ def train_variant(
         metrics["best_val_bc_loss"] = min(val_losses)
         metrics["timing"]["total_seconds"] = time.perf_counter() - wall0
 
+        metrics["device"] = describe(device)
+        model.to("cpu")  # checkpoints load anywhere, a robot's CPU included
         model_path = out_dir / "model.pt"
         metrics_path = out_dir / "train_metrics.json"
         save_checkpoint(

@@ -79,7 +79,8 @@ class ConvDecoder(nn.Module):
 
 def reparameterise(mu: torch.Tensor, logvar: torch.Tensor, generator: torch.Generator | None = None):
     """z = mu + sigma * eps; eps from an explicit generator so training noise is reproducible."""
-    eps = torch.randn(mu.shape, generator=generator, dtype=mu.dtype, device=mu.device)
+    # Drawn where the generator lives (the CPU), then moved: the same noise on any device.
+    eps = torch.randn(mu.shape, generator=generator, dtype=mu.dtype).to(mu.device)
     return mu + torch.exp(0.5 * logvar.clamp(-20.0, 10.0)) * eps
 
 
