@@ -43,6 +43,8 @@ from reap.sims.xarm.pick import LightConfig
 
 IMAGE_HEIGHT, IMAGE_WIDTH = 56, 84
 ACTION_DIM = 5
+# Driven by torques: every finger's bending joints (root curl, then bends), then the sways.
+_FINGER_JOINTS = [joint for joints in gg.BENDING_JOINTS for joint in joints] + list(gg.SWAY_JOINTS)
 
 
 @dataclass(frozen=True)
@@ -201,8 +203,8 @@ class GantryPickEnv(gym.Env):
         self.rooted = True
         self.peak_stress = 0.0
         self.outroot_time: float | None = None
-        self.gantry = c.loadURDF(gg.gantry_urdf_path(cfg.gripper), useFixedBase=True)
-        for joint in gg.CURL_JOINTS + gg.SWAY_JOINTS:
+        self.gantry = gg.load_gantry(c, cfg.gripper)
+        for joint in _FINGER_JOINTS:
             c.setJointMotorControl2(self.gantry, joint, pb.VELOCITY_CONTROL, force=0)
         self.drift = gg.FingerDrift(layout.drift_ageing, layout.drift_widths, start_tcp[:2])
         self.pressure = 0.0
@@ -243,6 +245,8 @@ class GantryPickEnv(gym.Env):
         for i in range(gg.FINGER_COUNT):
             c.resetJointState(self.gantry, gg.CURL_JOINTS[i], float(curl_rest[i]))
             c.resetJointState(self.gantry, gg.SWAY_JOINTS[i], float(sway_rest[i]))
+            for joint in gg.BEND_JOINTS[i]:
+                c.resetJointState(self.gantry, joint, 0.0)  # the open finger is straight
         self.command = np.array([*tcp, yaw], float)
 
     def teleport(self, tcp, yaw: float = 0.0) -> None:
@@ -287,21 +291,18 @@ class GantryPickEnv(gym.Env):
         # Pneumatics: first-order fill / vent towards the valve state.
         goal = 1.0 if self.inflating else 0.0
         self.pressure += (goal - self.pressure) * (1.0 - math.exp(-dt / cfg.gripper.pressure_time_constant))
-        states = c.getJointStates(self.gantry, list(gg.CURL_JOINTS + gg.SWAY_JOINTS))
-        n = gg.FINGER_COUNT
-        curl = np.array([s[0] for s in states[:n]])
-        curl_rate = np.array([s[1] for s in states[:n]])
-        sway = np.array([s[0] for s in states[n:]])
-        sway_rate = np.array([s[1] for s in states[n:]])
+        states = c.getJointStates(self.gantry, _FINGER_JOINTS)
+        n_bending = gg.FINGER_COUNT * gg.FINGER_SEGMENTS
+        bending = np.array([s[0] for s in states[:n_bending]]).reshape(gg.FINGER_COUNT, gg.FINGER_SEGMENTS)
+        bending_rate = np.array([s[1] for s in states[:n_bending]]).reshape(gg.FINGER_COUNT, gg.FINGER_SEGMENTS)
+        sway = np.array([s[0] for s in states[n_bending:]])
+        sway_rate = np.array([s[1] for s in states[n_bending:]])
         curl_rest, sway_rest = self._rest
-        t_curl, t_sway = gg.finger_torques(
-            cfg.gripper, self.pressure, curl, curl_rate, sway, sway_rate, curl_rest, sway_rest, dt
+        t_bend, t_sway = gg.finger_torques(
+            cfg.gripper, self.pressure, bending, bending_rate, sway, sway_rate, curl_rest, sway_rest, dt
         )
         c.setJointMotorControlArray(
-            self.gantry,
-            list(gg.CURL_JOINTS + gg.SWAY_JOINTS),
-            pb.TORQUE_CONTROL,
-            forces=np.concatenate([t_curl, t_sway]).tolist(),
+            self.gantry, _FINGER_JOINTS, pb.TORQUE_CONTROL, forces=np.concatenate([t_bend.ravel(), t_sway]).tolist()
         )
         if self.rooted:
             loads = apply_root_spring(c, self.target, self.target_params, dt=dt)
@@ -355,10 +356,10 @@ class GantryPickEnv(gym.Env):
     def tip_positions(self) -> np.ndarray:
         """(3, 3) world positions of the fingertip sphere centres."""
         c, out = self._client, []
-        for link in gg.FINGER_LINKS:
+        for link in gg.TIP_LINKS:
             pos, quat = c.getLinkState(self.gantry, link, computeForwardKinematics=1)[4:6]
             rot = np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
-            out.append(np.asarray(pos) + rot @ np.array([0.0, 0.0, -gg.TIP_REACH]))
+            out.append(np.asarray(pos) + rot @ np.array([0.0, 0.0, -gg.SEGMENT_SPACING]))
         return np.array(out)
 
     def tip_displacements(self) -> np.ndarray:
@@ -367,8 +368,17 @@ class GantryPickEnv(gym.Env):
         nominal = tcp[None, :] + gg.nominal_tip_positions(yaw)
         return self.tip_positions() - nominal
 
+    def _finger_contacts(self, body: int, finger: int) -> list:
+        c = self._client
+        return [
+            p
+            for link in gg.FINGER_SEGMENT_LINKS[finger]
+            for p in c.getContactPoints(self.gantry, body, linkIndexA=link)
+        ]
+
     def fingers_on(self, body: int) -> list[bool]:
-        return [bool(self._client.getContactPoints(self.gantry, body, linkIndexA=link)) for link in gg.FINGER_LINKS]
+        """Per finger: does any of its segments touch `body`?"""
+        return [bool(self._finger_contacts(body, i)) for i in range(gg.FINGER_COUNT)]
 
     def neighbour_contacts(self) -> list[bool]:
         """Per finger: does it touch any neighbour?"""
@@ -379,13 +389,7 @@ class GantryPickEnv(gym.Env):
 
     def grip_force(self) -> float:
         """Total normal force (N) of the fingers on the target."""
-        return float(
-            sum(
-                p[9]
-                for link in gg.FINGER_LINKS
-                for p in self._client.getContactPoints(self.gantry, self.target, linkIndexA=link)
-            )
-        )
+        return float(sum(p[9] for i in range(gg.FINGER_COUNT) for p in self._finger_contacts(self.target, i)))
 
     def held(self) -> bool:
         return sum(self.fingers_on(self.target)) >= self.config.hold_fingers

@@ -7,14 +7,26 @@ and a revolute yaw, in that order.  The z joint's zero is the tool point (TCP) o
 soil, so its reading is the "encoder measurement of the z-coordinate" the models get.
 
 Gripper.  Three silicone fingers hang from the palm at 120 degrees.  A real pneumatic
-finger has no joints and no proprioception; its bending is modelled by two compliant
-joints at the finger root: *curl* (the tip moves radially, the inflation direction) and
-*sway* (the tip moves tangentially).  Both are linear springs with critical damping, so
-a neighbouring mushroom that touches a finger deflects it (tip stiffness ~50 N/m, a
-soft finger).  Inflating adds a torque on the curl joint that grows with the pressure;
-the fingertip force against an object is what is left of that torque after bending the
-finger itself, (tau_p - k (q - q_rest)) / L, which is at most `max_tip_force` (2.5 N,
-the thesis's gripper at 1 bar) when the object touches the open finger.
+finger has no joints and no proprioception; it bends along its whole length.  Here each
+finger is a chain of `FINGER_SEGMENTS` capsules: at the root a *curl* joint (the tip
+moves radially, the inflation direction) and a *sway* joint (the tip moves
+tangentially), and between segments a *bend* joint parallel to curl.  Curl and bend
+joints are the discretised bending beam: each is a linear spring of stiffness
+N k_c (N segments; k_c is the finger's stiffness against a uniform bending moment), so
+a tip load bends the distal segments more than the root, as in a cantilever (tip
+stiffness ~100 N/m, a soft finger).  Inflating applies the same moment at every one of
+them, because a pneumatic bending actuator's moment is uniform along its length: a free
+finger curls into an arc, and a finger whose middle meets an object keeps wrapping
+with its distal part.  The fingertip force against an object met by the tip of the
+open finger is at most `max_tip_force` (2.5 N, the thesis's gripper at 1 bar).  Every
+joint is critically damped.
+
+Why the segments matter (the grasp envelope, `reap.ch6.envelope`).  A rigid straight
+finger pivoting at the palm is a column: it meets a cap with its shaft wherever its tip
+is, holds any load its tip hooks under the rim, and presses its tip into the casing
+soil with whatever force the z slide has.  A bending finger does none of that: pushed
+down on the soil it buckles, and a cap hooked only under its distal segment bends that
+segment open and slips out.
 
 Drift (Fig 6.11, §6.5).  Two effects displace the fingers from where an image of an
 earlier episode shows them:
@@ -26,8 +38,9 @@ earlier episode shows them:
   operator of width b_i, so after a move it rests up to b_i behind, on the side opposite
   to the direction of the last motion, and stays there until the palm moves back.
 
-Both enter as offsets of the two springs' rest angles (tip displacement / finger
-length); contact displacement comes from the springs themselves.
+Both enter as offsets of the root joints' rest angles (tip displacement / finger
+length; the open finger is straight, so a root rotation moves the tip rigidly); contact
+displacement comes from the springs themselves.
 """
 
 from __future__ import annotations
@@ -45,20 +58,29 @@ FINGER_COUNT = 3
 FINGER_ANGLES = tuple(2 * math.pi * i / FINGER_COUNT for i in range(FINGER_COUNT))  # finger 0 along the palm's +x
 PALM_RING_RADIUS = 0.024  # m, finger roots from the palm axis
 FINGER_LENGTH = 0.060  # m, root to the end of the tip
-FINGER_RADIUS = 0.006  # m, the finger is a capsule
+FINGER_RADIUS = 0.006  # m, the finger is a chain of capsules of this radius
+FINGER_SEGMENTS = 3  # capsules per finger: the bending beam's discretisation
 REST_SPLAY = 0.25  # rad, open fingers lean outwards by this much
 TIP_REACH = FINGER_LENGTH - FINGER_RADIUS  # root to the centre of the tip's sphere
+SEGMENT_SPACING = TIP_REACH / FINGER_SEGMENTS  # joint to joint; the capsules' sphere centres sit on the joints
 PALM_ABOVE_TCP = TIP_REACH * math.cos(REST_SPLAY)  # the TCP: on the axis, level with the open tips
 PALM_RADIUS = 0.034
 PALM_THICKNESS = 0.020
 
-# Joint (= link) indices of the multibody.
+# Joint (= link) indices of the multibody: the gantry, then per finger the root curl
+# (into a massless hinge link), the sway (into segment 0) and one bend per further segment.
 JOINT_X, JOINT_Y, JOINT_Z, JOINT_YAW = 0, 1, 2, 3
 GANTRY_JOINTS = (JOINT_X, JOINT_Y, JOINT_Z, JOINT_YAW)
 PALM_LINK = JOINT_YAW
-CURL_JOINTS = tuple(4 + 2 * i for i in range(FINGER_COUNT))
-SWAY_JOINTS = tuple(5 + 2 * i for i in range(FINGER_COUNT))
-FINGER_LINKS = SWAY_JOINTS  # the capsule hangs from the sway joint
+_JOINTS_PER_FINGER = FINGER_SEGMENTS + 1
+_FINGER_BASE = tuple(4 + _JOINTS_PER_FINGER * i for i in range(FINGER_COUNT))
+CURL_JOINTS = _FINGER_BASE
+SWAY_JOINTS = tuple(b + 1 for b in _FINGER_BASE)
+BEND_JOINTS = tuple(tuple(b + 1 + j for j in range(1, FINGER_SEGMENTS)) for b in _FINGER_BASE)
+# Every joint bent by inflation, per finger: root curl first, then the bends towards the tip.
+BENDING_JOINTS = tuple((c, *bends) for c, bends in zip(CURL_JOINTS, BEND_JOINTS))
+FINGER_SEGMENT_LINKS = tuple(tuple(b + 1 + j for j in range(FINGER_SEGMENTS)) for b in _FINGER_BASE)
+TIP_LINKS = tuple(links[-1] for links in FINGER_SEGMENT_LINKS)
 
 
 @dataclass(frozen=True)
@@ -66,7 +88,15 @@ class SoftGripperParams:
     """Mechanics of one soft finger (all three are alike) and of the pneumatic drive."""
 
     finger_mass: float = 0.03  # kg, a silicone finger
-    curl_stiffness: float = 0.15  # N m / rad: ~50 N/m at the tip, in the bending plane
+    # Rotor-like inertia added to every segment about its bending axes (MuJoCo's joint
+    # armature).  It keeps the explicit joint springs stable at the physics rate: the
+    # chain's fastest mode (neighbouring joints bending against each other) would
+    # otherwise have omega dt > 2 at 480 Hz.  It slows only that mode (to ~30 Hz), far
+    # faster than the fingers' 0.15 s fill.
+    armature: float = 1.0e-5  # kg m^2
+    # Against a uniform bending moment (inflation): the tip turns 1 rad per 0.15 N m.
+    # Each of the N bending joints is N times stiffer (see `segment_stiffness`).
+    curl_stiffness: float = 0.15  # N m / rad
     # Across the bending plane a pneumatic finger is much stiffer.  It must be: a finger
     # squeezing a round cap with normal force N is unstable sideways (the tip slides round
     # the cap, and in a twist all three take the cap with them) unless k_sway > N L^2 / R.
@@ -75,6 +105,7 @@ class SoftGripperParams:
     pressure_time_constant: float = 0.15  # s, first-order fill and vent of the fingers
     friction: float = 0.5  # silicone on a moist cap (pybullet multiplies it by the cap's 1.0)
     curl_limits: tuple[float, float] = (-0.6, 0.13)  # rad, inwards positive; rest is -REST_SPLAY
+    bend_limits: tuple[float, float] = (-0.35, 0.6)  # rad per bend joint, inwards positive; rest is 0
     sway_limits: tuple[float, float] = (-0.4, 0.4)  # rad
 
     @property
@@ -83,18 +114,49 @@ class SoftGripperParams:
         return self.max_tip_force * TIP_REACH
 
     @property
-    def finger_inertia(self) -> float:
-        """A uniform rod about its root."""
-        return self.finger_mass * FINGER_LENGTH**2 / 3.0
+    def segment_stiffness(self) -> float:
+        """Spring of each curl and bend joint: N of them in series give `curl_stiffness`."""
+        return FINGER_SEGMENTS * self.curl_stiffness
 
-    def damping(self, stiffness: float, dt: float) -> float:
+    def tip_stiffness(self) -> float:
+        """Static stiffness (N/m) of the straight finger's tip against a force across it."""
+        arms = TIP_REACH * (1.0 - np.arange(FINGER_SEGMENTS) / FINGER_SEGMENTS)
+        return 1.0 / float(np.sum(arms**2) / self.segment_stiffness)
+
+    def bending_mass_matrix(self) -> np.ndarray:
+        """(N, N) mass matrix of the straight finger's bending joints (segments as rods, plus armature)."""
+        m = self.finger_mass / FINGER_SEGMENTS
+        own = m * (SEGMENT_SPACING + 2 * FINGER_RADIUS) ** 2 / 12.0 + self.armature
+        centres = SEGMENT_SPACING * (np.arange(FINGER_SEGMENTS) + 0.5)  # from the root
+        joints = SEGMENT_SPACING * np.arange(FINGER_SEGMENTS)
+        out = np.zeros((FINGER_SEGMENTS, FINGER_SEGMENTS))
+        for i in range(FINGER_SEGMENTS):
+            for j in range(FINGER_SEGMENTS):
+                for k in range(max(i, j), FINGER_SEGMENTS):
+                    out[i, j] += m * (centres[k] - joints[i]) * (centres[k] - joints[j]) + own
+        return out
+
+    def joint_inertias(self) -> np.ndarray:
+        """(N,) inertia each bending joint feels with the others free: 1 / (M^-1)_jj.
+
+        This, not the inertia of the finger beyond the joint, is what limits an explicit
+        damper: the chain's fastest mode has neighbouring joints moving against each other.
+        """
+        return 1.0 / np.diag(np.linalg.inv(self.bending_mass_matrix()))
+
+    def damping(self, stiffness: float, inertia: np.ndarray | float, dt: float) -> np.ndarray:
         """Critical damping, made implicit over the physics step (see `reap.sims.mushroom._stable_damping`)."""
-        c = 2.0 * math.sqrt(stiffness * self.finger_inertia)
-        return c / (1.0 + c * dt / self.finger_inertia)
+        inertia = np.asarray(inertia, float)
+        c = 2.0 * np.sqrt(stiffness * inertia)
+        return c / (1.0 + c * dt / inertia)
 
     def tip_force(self, curl_from_rest: float, pressure: float = 1.0) -> float:
-        """Static tip force against an object met after curling `curl_from_rest` rad."""
-        return max(0.0, pressure * self.curl_torque - self.curl_stiffness * curl_from_rest) / TIP_REACH
+        """Static tip force against an object met by the tip after the root curled `curl_from_rest` rad.
+
+        The root joint's balance: what is left of the inflation moment after bending
+        its own spring, over the tip's lever arm.
+        """
+        return max(0.0, pressure * self.curl_torque - self.segment_stiffness * curl_from_rest) / TIP_REACH
 
 
 @dataclass(frozen=True)
@@ -166,22 +228,38 @@ def rest_angles(tip_offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return curl, sway
 
 
+@functools.lru_cache(maxsize=16)
+def _joint_damping(params: SoftGripperParams, dt: float) -> tuple[np.ndarray, float]:
+    """(N,) damping of the bending joints and that of the sway joint (per physics step, cached)."""
+    inertias = params.joint_inertias()
+    return params.damping(params.segment_stiffness, inertias, dt), float(
+        params.damping(params.sway_stiffness, inertias[0], dt)
+    )
+
+
 def finger_torques(
     params: SoftGripperParams,
     pressure: float,
-    curl: np.ndarray,
-    curl_rate: np.ndarray,
+    bending: np.ndarray,
+    bending_rate: np.ndarray,
     sway: np.ndarray,
     sway_rate: np.ndarray,
     curl_rest: np.ndarray,
     sway_rest: np.ndarray,
     dt: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Spring-damper torques of the two finger joints plus the inflation torque on curl."""
-    kc, ks = params.curl_stiffness, params.sway_stiffness
-    curl_torque = pressure * params.curl_torque - kc * (curl - curl_rest) - params.damping(kc, dt) * curl_rate
-    sway_torque = -ks * (sway - sway_rest) - params.damping(ks, dt) * sway_rate
-    return curl_torque, sway_torque
+    """Spring-damper torques of the finger joints plus the inflation moment on every bending joint.
+
+    `bending` is (3, N): per finger the root curl then the bends; only the root's rest
+    angle drifts (`curl_rest`), the bends rest straight.
+    """
+    kb, ks = params.segment_stiffness, params.sway_stiffness
+    rest = np.zeros_like(np.asarray(bending, float))
+    rest[:, 0] = curl_rest
+    bend_damping, sway_damping = _joint_damping(params, dt)
+    bend_torque = pressure * params.curl_torque - kb * (bending - rest) - bend_damping[None, :] * bending_rate
+    sway_torque = -ks * (sway - sway_rest) - sway_damping * sway_rate
+    return bend_torque, sway_torque
 
 
 def nominal_tip_positions(yaw: float = 0.0) -> np.ndarray:
@@ -197,13 +275,15 @@ def _gantry_urdf(params: SoftGripperParams) -> str:
     tiny = (
         '<inertial><mass value="0.001"/><inertia ixx="1e-8" iyy="1e-8" izz="1e-8" ixy="0" ixz="0" iyz="0"/></inertial>'
     )
-    m, length, radius = params.finger_mass, FINGER_LENGTH, FINGER_RADIUS
-    i_rod = m * length**2 / 12.0
+    m, spacing, radius = params.finger_mass / FINGER_SEGMENTS, SEGMENT_SPACING, FINGER_RADIUS
+    i_rod = m * (spacing + 2 * radius) ** 2 / 12.0  # pybullet recomputes it from the shape; see load_gantry
     contact = (
         f'<contact><lateral_friction value="{params.friction}"/><spinning_friction value="0.002"/>'
         f'<rolling_friction value="0.0"/></contact>'
     )
-    capsule = f'<capsule radius="{radius}" length="{length - 2 * radius:.6f}"/>'
+    # A segment's capsule runs from its joint to the next one (sphere centres on both), so
+    # the bent chain stays one closed surface and the last sphere is the fingertip's.
+    capsule = f'<capsule radius="{radius}" length="{spacing:.6f}"/>'
     palm_geometry = f'<cylinder radius="{PALM_RADIUS}" length="{PALM_THICKNESS}"/>'
     links = [
         f'<link name="frame">{carriage}</link>',
@@ -239,18 +319,20 @@ def _gantry_urdf(params: SoftGripperParams) -> str:
     ]
     lo_c, hi_c = params.curl_limits
     lo_s, hi_s = params.sway_limits
+    lo_b, hi_b = params.bend_limits
     for i, phi in enumerate(FINGER_ANGLES):
         x, y = PALM_RING_RADIUS * math.cos(phi), PALM_RING_RADIUS * math.sin(phi)
         links.append(f'<link name="finger{i}_hinge">{tiny}</link>')
-        links.append(f"""<link name="finger{i}">{contact}
-    <inertial><origin xyz="0 0 {-length / 2}"/><mass value="{m}"/>
+        for j in range(FINGER_SEGMENTS):
+            links.append(f"""<link name="finger{i}_segment{j}">{contact}
+    <inertial><origin xyz="0 0 {-spacing / 2}"/><mass value="{m}"/>
       <inertia ixx="{i_rod:.3e}" iyy="{i_rod:.3e}" izz="{0.5 * m * radius**2:.3e}" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0 0 {-length / 2}"/><geometry>{capsule}</geometry>
+    <visual><origin xyz="0 0 {-spacing / 2}"/><geometry>{capsule}</geometry>
       <material name="silicone"><color rgba="0.62 0.70 0.80 1"/></material></visual>
-    <collision><origin xyz="0 0 {-length / 2}"/><geometry>{capsule}</geometry></collision>
+    <collision><origin xyz="0 0 {-spacing / 2}"/><geometry>{capsule}</geometry></collision>
   </link>""")
-        # Joint frame: x radial (outwards), y tangential.  Curl about y moves the tip to -x
-        # (inwards) for positive angles; sway about x moves it along y.
+        # Joint frame: x radial (outwards), y tangential.  Curl and bend about y move the
+        # tip to -x (inwards) for positive angles; sway about x moves it along y.
         joints.append(
             f'<joint name="curl{i}" type="revolute"><parent link="palm"/><child link="finger{i}_hinge"/>'
             f'<origin xyz="{x:.6f} {y:.6f} 0" rpy="0 0 {phi:.6f}"/><axis xyz="0 1 0"/>'
@@ -258,9 +340,15 @@ def _gantry_urdf(params: SoftGripperParams) -> str:
         )
         joints.append(
             f'<joint name="sway{i}" type="revolute"><parent link="finger{i}_hinge"/>'
-            f'<child link="finger{i}"/><origin xyz="0 0 0"/><axis xyz="1 0 0"/>'
+            f'<child link="finger{i}_segment0"/><origin xyz="0 0 0"/><axis xyz="1 0 0"/>'
             f'<limit lower="{lo_s}" upper="{hi_s}" effort="5" velocity="20"/></joint>'
         )
+        for j in range(1, FINGER_SEGMENTS):
+            joints.append(
+                f'<joint name="bend{i}_{j}" type="revolute"><parent link="finger{i}_segment{j - 1}"/>'
+                f'<child link="finger{i}_segment{j}"/><origin xyz="0 0 {-spacing:.6f}"/><axis xyz="0 1 0"/>'
+                f'<limit lower="{lo_b}" upper="{hi_b}" effort="5" velocity="20"/></joint>'
+            )
     body = "\n  ".join(links + joints)
     return f'<?xml version="1.0"?>\n<robot name="gantry_soft_gripper">\n  {body}\n</robot>\n'
 
@@ -270,3 +358,25 @@ def gantry_urdf_path(params: SoftGripperParams = SoftGripperParams()) -> str:
     """Path of the generated gantry URDF (written once per process and parameter set)."""
     text = _gantry_urdf(params)
     return process_temp_file("reap_gantry_", ".urdf", lambda path: Path(path).write_text(text))
+
+
+def segment_inertia(params: SoftGripperParams) -> tuple[float, float, float]:
+    """Principal inertia of one finger segment: a rod across its bending axes, plus the armature."""
+    m = params.finger_mass / FINGER_SEGMENTS
+    across = m * (SEGMENT_SPACING + 2 * FINGER_RADIUS) ** 2 / 12.0 + params.armature
+    return across, across, 0.5 * m * FINGER_RADIUS**2
+
+
+def load_gantry(client, params: SoftGripperParams = SoftGripperParams()) -> int:
+    """Load the gantry into a pybullet client; its finger segments get `segment_inertia`.
+
+    pybullet recomputes every link's inertia from its collision shape unless told
+    otherwise; only the segments' inertia is set explicitly, so the rest of the gantry
+    keeps pybullet's own.
+    """
+    body = client.loadURDF(gantry_urdf_path(params), useFixedBase=True)
+    inertia = segment_inertia(params)
+    for links in FINGER_SEGMENT_LINKS:
+        for link in links:
+            client.changeDynamics(body, link, localInertiaDiagonal=inertia)
+    return body
