@@ -104,6 +104,52 @@ def test_a_grasp_too_high_slips(env):
     assert outcomes == {0.0: True, 0.007: False}
 
 
+def _grasp_from(env, layout, dz: float) -> tuple[dict, float]:
+    """Replay the expert's manipulation from dz above the grasp point: (final state, peak soil force)."""
+    env.reset(options={"layout": layout, "start": np.array([0.0, 0.0, dz])})
+    actions, phases = ManipulationScript().actions(env.config.control_hz)
+    soil = 0.0
+    for action, phase in zip(actions, phases):
+        _, _, _, _, info = env.step(action)
+        if phase == "grasp":
+            soil = max(soil, sum(p[9] for i in range(gg.FINGER_COUNT) for p in env._finger_contacts(env.soil, i)))
+    return info["state"], soil
+
+
+def test_too_low_the_tips_of_buckling_fingers_land_on_the_casing(env):
+    """8 mm too low: on a 30 mm cap (widest circle 12.6 mm up) the fingertips reach the
+    casing before they close and the fingers buckle on it, carrying tens of newtons, not
+    the z slide's 500 N as straight columns would; a 50 mm cap stands high enough for the
+    tips to stay clear, and the fingers wrap it from below its widest circle.  Whether the
+    buckled fingers still pick is left to the envelope (`reap.ch6.envelope`): here, with
+    no drift and no close neighbour, the twist drags the tips free and they close in time."""
+    neighbour = ((0.09, 0.0), 0.02)
+    small, large = _layout([((0.0, 0.0), 0.015), neighbour]), _layout([((0.0, 0.0), 0.025), neighbour])
+    right, soil_right = _grasp_from(env, small, 0.0)
+    assert right["success"] and soil_right == 0.0
+    _, soil = _grasp_from(env, small, -0.008)
+    assert 5.0 < soil < 150.0
+    wrapped, soil_large = _grasp_from(env, large, -0.008)
+    assert wrapped["success"] and soil_large == 0.0
+
+
+def test_a_free_finger_inflates_into_an_arc_and_settles(env):
+    """A uniform moment on every bending joint: each bends by M / k_b from rest, and the
+    chain (with its armature) comes to rest rather than ringing at the physics rate."""
+    env.reset(options={"layout": _layout([((0.0, 0.0), 0.02)], start=(0.0, 0.0, 0.08))})
+    for _ in range(30):  # 2 s at full valve, far above the cap
+        env.step(np.array([0.0, 0.0, 0.0, 0.0, 1.0]))
+    params = env.config.gripper
+    states = env._client.getJointStates(env.gantry, [j for joints in gg.BENDING_JOINTS for j in joints])
+    angles = np.array([s[0] for s in states]).reshape(gg.FINGER_COUNT, gg.FINGER_SEGMENTS)
+    rates = np.array([s[1] for s in states])
+    bend = env.pressure * params.curl_torque / params.segment_stiffness
+    np.testing.assert_allclose(angles[:, 1:], bend, atol=0.02)  # the bends, from straight
+    np.testing.assert_allclose(angles[:, 0] - env._rest[0], bend, atol=0.02)  # the root, from its drifted rest
+    assert np.abs(rates).max() < 0.05
+    assert 80.0 < params.tip_stiffness() < 120.0  # N/m, a soft finger
+
+
 def test_hysteresis_depends_on_the_direction_of_the_last_motion(env):
     """A play of width b: after moving +x the tips rest b behind (-x), after moving -x, b ahead."""
     width = 0.003

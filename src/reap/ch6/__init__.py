@@ -13,7 +13,7 @@ holds the ``reap ch6-*`` subcommands, ``config`` what the workflow derives from
 TITLE = "Chapter 6: one-shot visual servoing (simulated analogue)"
 SUMMARY = (
     "A PyBullet gantry (x, y, z and twist) with a soft three-finger gripper whose fingers "
-    "drift, an in-palm camera and clusters of 2-5 mushrooms. Servoing models learn the "
+    "bend along their length and drift, an in-palm camera and clusters of 2-5 mushrooms. Servoing models learn the "
     "target's position from conical-spiral trajectories; after servoing to within 1 mm, "
     "the grasp-twist-lift of one expert demonstration is replayed. yolo-vs centres a "
     "trained detector's box instead. Three seeds each, the same trials for every approach."
