@@ -32,18 +32,18 @@ def test_tolerances_read_the_reach_from_the_ideal_grasp_outwards():
         tolerances({**envelope, "dz_mm": envelope["dz_mm"] + 1})
 
 
-def test_the_envelope_holds_at_the_grasp_point_and_fails_well_above_it(env, segment):
-    """Measured with the pipeline's own function: the ideal grasp picks, a grasp 8 mm above
-    the cap's widest circle slips off (the thesis's z failure), small x-y offsets are
-    passively corrected; every cell meets the same clusters."""
-    envelope = grasp_envelope(segment, [0.0, 6.0], [-4.0, 0.0, 8.0], trials=2, seed=5, env=env)
+def test_the_envelope_holds_at_the_grasp_point_and_fails_a_few_mm_above_it(env, segment):
+    """Measured with the pipeline's own function: the ideal grasp picks, 4 mm too high still
+    holds and 8 mm too high slips off (the thesis's "a few millimetres" of z), 6 mm to the
+    side is passively corrected; every cell meets the same clusters."""
+    envelope = grasp_envelope(segment, [0.0, 6.0], [-4.0, 0.0, 4.0, 8.0], trials=2, seed=5, env=env)
     rate = envelope["success_rate"]
-    assert rate.shape == (3, 2) and envelope["successes"].shape == (3, 2, 2)
-    assert rate[1, 0] == 1.0 and rate[2, 0] == 0.0  # ideal picks; 8 mm too high slips
+    assert rate.shape == (4, 2) and envelope["successes"].shape == (4, 2, 2)
+    assert rate[1, 0] == 1.0 and rate[2, 0] == 1.0 and rate[3, 0] == 0.0  # ideal and +4 mm pick; +8 mm slips
     assert rate[1, 1] == 1.0  # 6 mm to the side is corrected
-    record = envelope_record(envelope)
-    assert record["tolerances"]["xy_mm"] == 6.0 and record["tolerances"]["z_above_mm"] == 0.0
-    assert list(record["cluster_sizes"]) == [2, 3] and trial_direction(5, 0) != trial_direction(5, 1)
+    tol = envelope_record(envelope)["tolerances"]
+    assert (tol["xy_mm"], tol["z_above_mm"]) == (6.0, 4.0)  # x-y beyond the thesis's "small"; z a few mm
+    assert list(envelope["cluster_sizes"]) == [2, 3] and trial_direction(5, 0) != trial_direction(5, 1)
 
 
 def test_the_baselines_use_no_image_and_servo_to_their_fixed_point(env, segment):
