@@ -126,7 +126,7 @@ class SoftGripperParams:
     def bending_mass_matrix(self) -> np.ndarray:
         """(N, N) mass matrix of the straight finger's bending joints (segments as rods, plus armature)."""
         m = self.finger_mass / FINGER_SEGMENTS
-        own = m * (SEGMENT_SPACING + 2 * FINGER_RADIUS) ** 2 / 12.0 + self.armature
+        own = segment_inertia(self)[0]  # about the bending axis
         centres = SEGMENT_SPACING * (np.arange(FINGER_SEGMENTS) + 0.5)  # from the root
         joints = SEGMENT_SPACING * np.arange(FINGER_SEGMENTS)
         out = np.zeros((FINGER_SEGMENTS, FINGER_SEGMENTS))
@@ -276,7 +276,7 @@ def _gantry_urdf(params: SoftGripperParams) -> str:
         '<inertial><mass value="0.001"/><inertia ixx="1e-8" iyy="1e-8" izz="1e-8" ixy="0" ixz="0" iyz="0"/></inertial>'
     )
     m, spacing, radius = params.finger_mass / FINGER_SEGMENTS, SEGMENT_SPACING, FINGER_RADIUS
-    i_rod = m * (spacing + 2 * radius) ** 2 / 12.0  # pybullet recomputes it from the shape; see load_gantry
+    i_across, _, i_axial = segment_inertia(params)  # pybullet recomputes it from the shape; see load_gantry
     contact = (
         f'<contact><lateral_friction value="{params.friction}"/><spinning_friction value="0.002"/>'
         f'<rolling_friction value="0.0"/></contact>'
@@ -326,7 +326,7 @@ def _gantry_urdf(params: SoftGripperParams) -> str:
         for j in range(FINGER_SEGMENTS):
             links.append(f"""<link name="finger{i}_segment{j}">{contact}
     <inertial><origin xyz="0 0 {-spacing / 2}"/><mass value="{m}"/>
-      <inertia ixx="{i_rod:.3e}" iyy="{i_rod:.3e}" izz="{0.5 * m * radius**2:.3e}" ixy="0" ixz="0" iyz="0"/></inertial>
+      <inertia ixx="{i_across:.3e}" iyy="{i_across:.3e}" izz="{i_axial:.3e}" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0 0 {-spacing / 2}"/><geometry>{capsule}</geometry>
       <material name="silicone"><color rgba="0.62 0.70 0.80 1"/></material></visual>
     <collision><origin xyz="0 0 {-spacing / 2}"/><geometry>{capsule}</geometry></collision>
