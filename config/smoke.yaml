@@ -1,4 +1,4 @@
-# Smoke profile: the whole DAG (every rule, every variant, two seeds) with tiny sizes,
+# Smoke profile: the whole DAG (every rule, every variant, one seed) with tiny sizes,
 # for tests and CI. Meant to finish in minutes on 2 CPU cores; its numbers mean nothing.
 #   snakemake --configfile config/smoke.yaml
 
@@ -17,9 +17,12 @@ cluster:
   account: null
   gpu_partition: null
 
-# Training seeds: every variant is trained and evaluated once per seed (two here, enough
-# for a spread over seeds; the other profiles train the thesis's three).
-seeds: [0, 1]
+# Training seeds: every variant is trained and evaluated once per seed. One here: a second
+# seed runs the same code again and would double CI's training jobs. The tests aggregate
+# over two seeds all the same: the stand-in DAG (tests/workflow) runs this profile with
+# [0, 1] through every table rule, and each chapter's table tests take several seeds. The
+# other profiles train the thesis's three.
+seeds: [0]
 
 # Optuna search: one study per (chapter, variant), resumable, seeded TPE sampler.
 # The best parameters go to results/<chapter>/<variant>/tuned.yaml, which training reads.
@@ -80,8 +83,8 @@ tune:
 ch4:
   data:
     seed: 1000            # base seed of data generation; shard seeds derive from it
-    expert_episodes: 6    # per randomisation (partial, full), split over the shards
-    random_episodes: 6    # Ornstein-Uhlenbeck trajectories, per randomisation
+    expert_episodes: 4    # per randomisation (partial, full), split over the shards
+    random_episodes: 4    # Ornstein-Uhlenbeck trajectories, per randomisation
     shards: 2             # HDF5 files (parallel jobs) per randomisation and kind
     max_steps: 200
   train:
@@ -96,7 +99,7 @@ ch4:
       joint: 2            # stage 3: encoder + BC head on L_BC
     threads: 1
   eval:
-    episodes: 4           # rollouts per trained model (thesis: 50)
+    episodes: 2           # rollouts per trained model (thesis: 50)
     episode_seed: 12345   # the same evaluation episodes for every variant
     max_steps: 200
   figure:                 # Fig 4.5: this agent beside the expert, first evaluation episode
@@ -176,7 +179,7 @@ ch5:
     ConvVEDense: {encoder: conv_residual, bottleneck: variational, head: dense}
     ConvVQDense: {encoder: conv_residual, bottleneck: vq, head: dense}
   scaling:                # success vs demonstrations: snakemake results/ch5/fig_5_scaling.png (not in all)
-    variants: [ConvDense, ConvVQDense]
+    variants: [ConvDense]   # default and paper: ConvDense and ConvVQDense
     demonstrations: [2, 4]   # trained on the first N of the study's own demonstrations
     shards: 1
     episodes_per_shard: 4
@@ -198,7 +201,7 @@ ch6:
     threads: 1
     max_train_windows: null  # windows per epoch (null: all)
   eval:
-    trials: 4            # per model and seed, clusters of 2-5 (thesis: 50)
+    trials: 2            # per model and seed, clusters of 2-5 (thesis: 50)
     eval_seed: 6160       # the same trials for every approach
     max_servo_seconds: 5  # servoing gives up after this long
   figure:                 # Fig 6.9: this approach beside the expert
@@ -225,7 +228,7 @@ ch6:
 ch7a:
   tasks: [lift]           # paper: [lift, can, square]; each task's code runs in the unit tests
   data:
-    source: auto          # download (robomimic's ph datasets), generate (scripted, offline), auto: download if reachable
+    source: generate      # scripted in robosuite, offline: the smoke profile never touches the network (download: tests/ch7a/test_download.py)
     cache_dir: data/robomimic  # downloads kept here, outside results/
     seed: 7000            # scripted demonstrations and the train/valid split
     demos: 2              # per task (thesis, robomimic ph: 200)

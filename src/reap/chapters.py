@@ -11,10 +11,12 @@ from __future__ import annotations
 import importlib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from reap.core import config as core_config
-from reap.core import report as core_report
-from reap.core.findings import Pending, write_findings
+
+if TYPE_CHECKING:  # reap.core.findings pulls in scipy.stats (0.8 s), which only `reap findings` needs
+    from reap.core.findings import Pending
 
 CHAPTERS = (
     "ch4",
@@ -59,8 +61,10 @@ def register_cli(subparsers) -> None:
 
 def benchmark_cases() -> list:
     from reap.bundle.benchmark import CASES as BUNDLE_CASES
+    from reap.core.benchmark import CASES as CORE_CASES
 
-    return [case for name in CHAPTERS for case in submodule(name, "benchmark").CASES] + list(BUNDLE_CASES)
+    chapter_cases = [case for name in CHAPTERS for case in submodule(name, "benchmark").CASES]
+    return list(CORE_CASES) + chapter_cases + list(BUNDLE_CASES)
 
 
 def report_chapters() -> dict[str, tuple[str, str]]:
@@ -74,6 +78,8 @@ def report_captions() -> dict[str, str]:
 
 def build_report(inputs: Sequence[str | Path], out: str | Path) -> str:
     """results/report.md with every chapter's section (see reap.core.report)."""
+    from reap.core import report as core_report
+
     return core_report.build_report(inputs, out, chapters=report_chapters(), captions=report_captions())
 
 
@@ -84,4 +90,6 @@ def findings() -> list:
 
 def build_findings(eval_paths: Sequence[str | Path], out_json: str | Path, out_md: str | Path) -> list[dict]:
     """results/findings.{json,md}: every finding tested on ``eval_paths`` (see reap.core.findings)."""
+    from reap.core.findings import write_findings
+
     return write_findings(findings(), eval_paths, out_json, out_md)

@@ -11,7 +11,18 @@ import optuna
 import pytest
 
 from reap.core.tune.space import apply_params, suggest
-from reap.core.tune.study import run_study, study_name
+from reap.core.tune.study import Timings, run_study, study_name
+
+# The cluster's heartbeat timings (10 s beats, 30 s grace) shortened, so that the tests of
+# dead and live workers wait seconds, not minutes. Subprocesses inherit them.
+FAST = Timings(heartbeat=1, grace=4, poll=1)
+
+
+@pytest.fixture(autouse=True)
+def fast_heartbeats(monkeypatch):
+    for field, var in Timings.ENV.items():
+        monkeypatch.setenv(var, str(getattr(FAST, field)))
+
 
 SPACE = {
     "lr": {"type": "float", "low": 1e-4, "high": 1e-2, "log": True},
@@ -204,7 +215,7 @@ LIVE_WORKER = textwrap.dedent("""
     from reap.core.tune.study import run_study
     def objective(trial, params):
         open({ready!r}, "w").close()
-        time.sleep(45)  # longer than GRACE_PERIOD, alive and beating all along
+        time.sleep({busy})  # twice the grace period, alive and beating all along
         return 1.0
     run_study(name="s", storage={storage!r}, space={space!r}, n_trials=1, seed=3, direction="minimize",
               pruner="none", objective=objective)
@@ -217,7 +228,11 @@ def test_a_live_trial_of_another_worker_is_never_failed(tmp_path):
     src = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", "src"))
     storage, ready = f"sqlite:///{tmp_path / 'shared.db'}", tmp_path / "ready"
     worker = subprocess.Popen(
-        [sys.executable, "-c", LIVE_WORKER.format(src=src, ready=str(ready), storage=storage, space=SPACE)]
+        [
+            sys.executable,
+            "-c",
+            LIVE_WORKER.format(src=src, ready=str(ready), storage=storage, space=SPACE, busy=2 * FAST.grace),
+        ]
     )
     try:
         deadline = time.time() + 60
@@ -277,3 +292,14 @@ def test_a_changed_spec_seed_or_data_starts_a_new_study(tmp_path, monkeypatch):
     data.write_bytes(b"regenerated")
     names.append(study({"train": {"epochs": 1}}, 0, "data")["study"])
     assert len(set(names)) == 4 and all(calls.count(tag) == 2 for tag in ("spec", "seed", "data"))
+
+
+def test_heartbeat_timings_are_settings_with_checked_values():
+    assert Timings.from_env({}) == Timings(heartbeat=10, grace=30, poll=2)  # the cluster's defaults
+    assert Timings.from_env({"REAP_TUNE_GRACE_S": "90", "REAP_TUNE_POLL_S": "5"}) == Timings(10, 90, 5)
+    with pytest.raises(ValueError, match="REAP_TUNE_HEARTBEAT_S='2.5': a whole number of seconds"):
+        Timings.from_env({"REAP_TUNE_HEARTBEAT_S": "2.5"})
+    with pytest.raises(ValueError, match="REAP_TUNE_POLL_S='0': at least 1 s"):
+        Timings.from_env({"REAP_TUNE_POLL_S": "0"})
+    with pytest.raises(ValueError, match=r"REAP_TUNE_GRACE_S \(10 s\) must exceed REAP_TUNE_HEARTBEAT_S \(10 s\)"):
+        Timings.from_env({"REAP_TUNE_GRACE_S": "10"})

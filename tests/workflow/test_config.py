@@ -18,7 +18,9 @@ from conftest import PROFILES, SCHEMA
 
 # The only leaves allowed to differ between profiles: sizes (and the threads to run them).
 SIZE_KEYS = {
-    "seeds",  # the smoke profile trains two seeds, the others three
+    "seeds",  # the smoke profile trains one seed, the others three
+    "ch7a.data.source",  # the smoke profile generates its demonstrations: CI never touches the network
+    "ch5.scaling.variants",  # how many curves the scaling study draws (smoke: one)
     "device",  # where models run (paper: auto), not what they compute
     "ch4.data.expert_episodes",
     "ch4.data.random_episodes",
@@ -131,7 +133,7 @@ def errors_of(config) -> list[str]:
 def test_profiles_are_valid(name):
     config = load_and_validate(load(name), SCHEMA)
     assert len(config["ch4"]["variants"]) == 8
-    assert config["seeds"] == ([0, 1] if name == "smoke" else [0, 1, 2])
+    assert config["seeds"] == ([0] if name == "smoke" else [0, 1, 2])
 
 
 def test_profiles_differ_only_in_sizes():
@@ -241,7 +243,7 @@ def test_ch6_specs_are_checked_by_the_training_code():
     assert any(e.startswith("ch6.approaches.yolo-vs: unknown keys in spec.train") for e in errors), errors
     assert any(e.startswith("tune.ch6.space.cnn-c2f: loss.beta has no effect") for e in errors), errors
     assert "ch6.data.shards: 9 shards but only 4 spirals (every shard needs at least one)" in errors
-    assert "ch6.figure.seed: 7 is not one of seeds [0, 1]" in errors
+    assert "ch6.figure.seed: 7 is not one of seeds [0]" in errors
 
 
 def test_ch6_approach_specs_and_spiral_shards():
@@ -437,6 +439,7 @@ def test_cross_key_checks():
     config = load("smoke")
     config["ch4"]["figure"]["variant"] = "nope"
     config["ch4"]["data"]["shards"] = 10
+    config["ch4"]["data"]["expert_episodes"] = 6
     config["ch4"]["variants"]["expert_only-full-gray"]["randomisation"] = "partial"
     errors = errors_of(config)
     assert "ch4.figure.variant: 'nope' is not a key of ch4.variants" in errors

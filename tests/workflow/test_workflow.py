@@ -17,6 +17,9 @@ from conftest import PROFILES, copy_workflow, run_snakemake
 
 N_VARIANTS = 8
 N_SEEDS = len(yaml.safe_load(PROFILES["smoke"].read_text())["seeds"])
+# The stand-in DAG trains two seeds (the smoke profile one): every table, figure and finding
+# rule is wired to aggregate over seeds.
+STUB_SEEDS = 2
 CH5_ARCHS = ["VanillaBeT", "ConvBeT", "ConvVQBeT", "ConvDP", "ConvVQDP", "ConvDense", "ConvVEDense", "ConvVQDense"]
 CH5_TUNED = ["VanillaBeT", "ConvBeT", "ConvVQBeT"]  # BeT's bins, as in the thesis
 CH5_OUTPUTS = ["ch5/table_5_1.csv", "ch5/table_5_1.md"] + [
@@ -420,6 +423,11 @@ def stub_run(tmp_path_factory):
     stub = bindir / "reap"
     stub.write_text(f"#!{sys.executable}\n" + STUB)
     stub.chmod(0o755)
+    smoke = root / "config" / "smoke.yaml"  # the copy's: two seeds, so every rule aggregates over seeds
+    profile = yaml.safe_load(smoke.read_text())
+    assert profile["seeds"] == [0], "the stand-in DAG adds seed 1 to the smoke profile's seed 0"
+    smoke.write_text(smoke.read_text().replace("\nseeds: [0]\n", "\nseeds: [0, 1]\n"))
+    assert yaml.safe_load(smoke.read_text())["seeds"] == list(range(STUB_SEEDS))
     # ~250 jobs, each a Python process: minutes, more on a loaded machine
     result = run_snakemake(
         "--cores", "2", "--configfile", "config/smoke.yaml", cwd=root, path_prefix=bindir, timeout=1800
@@ -433,13 +441,13 @@ def test_stub_dag_builds_every_output(stub_run):
     results = root / "results"
     for target in ("ch4/table_4_2.csv", "ch4/table_4_2.md", "ch4/fig_4_5.png", "ch4/fig_4_5.pdf", "report.md"):
         assert (results / target).is_file(), target
-    assert len(list(results.glob("ch4/*/seed*/eval.json"))) == N_VARIANTS * N_SEEDS
+    assert len(list(results.glob("ch4/*/seed*/eval.json"))) == N_VARIANTS * STUB_SEEDS
     rows = (results / "ch4" / "table_4_2.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + N_VARIANTS
     assert len(list(results.glob("ch4/*/tuned.yaml"))) == N_VARIANTS
     for target in CH5_OUTPUTS:
         assert (results / target).is_file(), target
-    assert len(list(results.glob("ch5/*/seed*/eval.json"))) == len(CH5_ARCHS) * N_SEEDS
+    assert len(list(results.glob("ch5/*/seed*/eval.json"))) == len(CH5_ARCHS) * STUB_SEEDS
     assert sorted(p.parent.name for p in results.glob("ch5/*/tuned.yaml")) == sorted(CH5_TUNED)
     for rule in (
         "ch4_generate",
@@ -468,7 +476,7 @@ def test_stub_dag_builds_every_output(stub_run):
     assert "## Chapter 5" in report and "![Fig 5.9" in report and "| ConvVQDense |" in report
     for target in CH6_OUTPUTS:
         assert (results / target).is_file(), target
-    assert len(list(results.glob("ch6/*/seed*/eval.json"))) == len(CH6_APPROACHES) * N_SEEDS
+    assert len(list(results.glob("ch6/*/seed*/eval.json"))) == len(CH6_APPROACHES) * STUB_SEEDS
     assert sorted(p.parent.name for p in results.glob("ch6/*/tuned.yaml")) == sorted(CH6_LEARNED)
     for rule in (
         "ch6_spiral",
@@ -486,7 +494,7 @@ def test_stub_dag_builds_every_output(stub_run):
     assert "## Chapter 6" in report and "![Fig 6.10" in report and "| vq-rec |" in report
     for target in CH7A_OUTPUTS:
         assert (results / target).is_file(), target
-    assert len(list(results.glob("ch7a/*/*/seed*/eval.json"))) == len(CH7A_TASKS) * len(CH7A_PIPELINES) * N_SEEDS
+    assert len(list(results.glob("ch7a/*/*/seed*/eval.json"))) == len(CH7A_TASKS) * len(CH7A_PIPELINES) * STUB_SEEDS
     assert sorted(str(p.relative_to(results)) for p in results.glob("ch7a/*/*/tuned.yaml")) == sorted(
         f"ch7a/{t}/{p}/tuned.yaml" for t in CH7A_TASKS for p in ("BeT", "ModifiedBeT")
     )
@@ -496,7 +504,7 @@ def test_stub_dag_builds_every_output(stub_run):
     assert "## Chapter 7a" in report and "![Fig 7.9" in report and "| ModifiedDP |" in report
     for target in CH7B_OUTPUTS:
         assert (results / target).is_file(), target
-    assert len(list(results.glob("ch7b/*/*/seed*/eval.json"))) == len(CH7B_RUNS) * N_SEEDS
+    assert len(list(results.glob("ch7b/*/*/seed*/eval.json"))) == len(CH7B_RUNS) * STUB_SEEDS
     for rule in ("ch7b_shard", "ch7b_train", "ch7b_evaluate", "ch7b_tables", "ch7b_figures", "ch7b_slot_figures"):
         logs = list((results / "logs" / rule).glob("*.log"))
         assert logs and all("stub reap" in log.read_text() for log in logs), rule
@@ -547,7 +555,7 @@ def test_changing_one_variant_reruns_only_that_variant(stub_run, tmp_path):
     assert dry.returncode == 0, dry.stdout[-3000:]
     trained = re.findall(r"reap ch4-train --variant (\S+)", dry.stdout)
     evaluated = re.findall(r"reap ch4-evaluate --variant (\S+)", dry.stdout)
-    assert trained == evaluated == ["random_expert-full-gray"] * N_SEEDS, dry.stdout[-3000:]
+    assert trained == evaluated == ["random_expert-full-gray"] * STUB_SEEDS, dry.stdout[-3000:]
     counts = job_counts(dry.stdout)
     assert "ch4_generate" not in counts and "ch4_figure" not in counts, counts
 
@@ -563,7 +571,7 @@ def test_changing_one_ch5_architecture_reruns_only_its_jobs(stub_run, tmp_path):
     assert dry.returncode == 0, dry.stdout[-3000:]
     trained = re.findall(r"reap ch5-train --variant (\S+)", dry.stdout)
     evaluated = re.findall(r"reap ch5-evaluate --variant (\S+)", dry.stdout)
-    assert trained == evaluated == ["ConvDP"] * N_SEEDS, dry.stdout[-3000:]
+    assert trained == evaluated == ["ConvDP"] * STUB_SEEDS, dry.stdout[-3000:]
     counts = job_counts(dry.stdout)
     assert counts["ch5_table"] == counts["ch5_figures"] == 1, counts
     assert not {"ch5_generate", "ch5_tune", "ch4_train", "ch5_expert_trace"} & set(counts), counts
@@ -581,7 +589,7 @@ def test_changing_the_search_space_reruns_tuning_and_what_follows_only(stub_run,
     dry = _dry_run(root, bindir, "--configfile", "config/smoke.yaml", str(override))
     assert dry.returncode == 0, dry.stdout[-3000:]
     counts = job_counts(dry.stdout)
-    assert counts["ch4_tune"] == N_VARIANTS and counts["ch4_train"] == N_VARIANTS * N_SEEDS, counts
+    assert counts["ch4_tune"] == N_VARIANTS and counts["ch4_train"] == N_VARIANTS * STUB_SEEDS, counts
     assert "ch4_generate" not in counts and "ch4_expert_trace" not in counts, counts
 
 
@@ -593,7 +601,7 @@ def test_changing_one_ch7a_pipeline_reruns_only_its_jobs(stub_run, tmp_path):
     dry = _dry_run(root, bindir, "--configfile", "config/smoke.yaml", str(override))
     assert dry.returncode == 0, dry.stdout[-3000:]
     counts = job_counts(dry.stdout)
-    runs = len(CH7A_TASKS) * N_SEEDS
+    runs = len(CH7A_TASKS) * STUB_SEEDS
     assert counts["ch7a_train"] == counts["ch7a_evaluate"] == runs, counts
     assert "ch7a_figures" not in counts and "ch7a_tune" not in counts and "ch7a_obs" not in counts, counts
 
@@ -603,7 +611,7 @@ def test_tuning_disabled_means_no_tune_jobs(stub_run):
     dry = _dry_run(root, bindir, "--config", "tune={enabled: false}", "--forceall")
     assert dry.returncode == 0, dry.stdout[-3000:]
     counts = job_counts(dry.stdout)
-    assert "ch4_tune" not in counts and counts["ch4_train"] == N_VARIANTS * N_SEEDS, counts
+    assert "ch4_tune" not in counts and counts["ch4_train"] == N_VARIANTS * STUB_SEEDS, counts
     assert "--tuned" not in dry.stdout
 
 
@@ -614,11 +622,42 @@ def test_scaling_study_is_its_own_target(stub_run):
     dry = _dry_run(root, bindir, "--", "results/ch5/fig_5_scaling.png")
     assert dry.returncode == 0, dry.stdout[-3000:]
     counts = job_counts(dry.stdout)
-    runs = len(scaling["variants"]) * len(scaling["demonstrations"]) * N_SEEDS
+    runs = len(scaling["variants"]) * len(scaling["demonstrations"]) * STUB_SEEDS
     assert counts["ch5_scaling_generate"] == scaling["shards"]
     assert counts["ch5_scaling_train"] == counts["ch5_scaling_evaluate"] == runs
     assert counts["ch5_scaling_figure"] == 1 and "ch5_train" not in counts  # Table 5.1's models are not rebuilt
     assert '"demonstrations": 2' in dry.stdout  # each model's spec names its data size
+
+
+def test_tables_aggregate_every_seed(stub_run):
+    # The stand-in's outcomes differ by seed, and chapters 4, 7a and 7b's tables are built by
+    # their real code (chapters 5 and 6 take two seeds in their own table tests): each row's
+    # mean and spread come from both seeds.
+    import pandas as pd
+
+    root, _, result = stub_run
+    assert result.returncode == 0
+    results = root / "results"
+    table = pd.read_csv(results / "ch4" / "table_4_2.csv")
+    assert (table["n_seeds"] == STUB_SEEDS).all() and (table["seeds"] == "0;1").all()
+    assert table["success_std_pct"].notna().all()
+    for path in (results / "ch7a" / "table_7_1.csv", results / "ch7b" / "table_7_2.csv"):
+        table = pd.read_csv(path)
+        assert (table["n_seeds"] == STUB_SEEDS).all() and table["success_std"].notna().all(), path
+    assert "50 ± 71%" in (results / "ch7b" / "table_7_2.md").read_text()  # one pick in two seeds' trials
+
+
+def test_a_seed_added_later_runs_only_that_seeds_jobs(stub_run):
+    root, bindir, result = stub_run
+    assert result.returncode == 0
+    dry = _dry_run(root, bindir, "--config", "seeds=[0, 1, 2]", "--", "results/ch4/table_4_2.csv")
+    assert dry.returncode == 0, dry.stdout[-3000:]
+    assert job_counts(dry.stdout) == {
+        "ch4_train": N_VARIANTS, "ch4_evaluate": N_VARIANTS, "ch4_table": 1, "total": 2 * N_VARIANTS + 1
+    }, dry.stdout[-3000:]  # fmt: skip
+    trained = re.findall(r"reap ch4-train --variant \S+ .* --seed (\d+) ", dry.stdout)
+    evaluated = re.findall(r"reap ch4-evaluate --variant \S+ .* --seed (\d+) ", dry.stdout)
+    assert trained == evaluated == ["2"] * N_VARIANTS, dry.stdout[-3000:]  # seeds 0 and 1 are up to date
 
 
 def test_targeted_rerun_of_one_eval(stub_run):
@@ -765,12 +804,31 @@ def test_every_number_traces_to_its_runs(e2e_run):
     assert "Warning" not in report.split("## Chapters")[0]
 
 
+def _strip_timings(tree):
+    if isinstance(tree, dict):
+        return {k: _strip_timings(v) for k, v in tree.items() if not TIMING_KEYS.search(k)}
+    if isinstance(tree, list):
+        return [_strip_timings(v) for v in tree]
+    return tree
+
+
+def _run_record(run_dir):
+    """A trained run's metrics, outcomes and weights, to compare two trainings of it."""
+    records = {n: json.loads((run_dir / n).read_text()) for n in ("eval.json", "train_metrics.json")}
+    return records, torch.load(run_dir / "model.pt", weights_only=True)["state_dict"]
+
+
 @pytest.mark.e2e
-def test_a_missing_checkpoint_is_named_with_the_command_that_restores_it(e2e_run):
+def test_a_missing_checkpoint_is_named_and_restored_to_the_same_weights_and_metrics(e2e_run):
+    # What a killed forced retrain leaves behind: the report names the missing model and the
+    # command that restores it; that command retrains it, and the same config and seed give
+    # the same weights, metrics and outcomes (on the CPU).
     root, args, result = e2e_run
     assert result.returncode == 0, result.stdout[-8000:]
-    model = root / "results" / "ch4" / "expert_only-partial-gray" / "seed0" / "model.pt"
-    model.unlink()  # what a killed forced retrain leaves behind
+    run_dir = root / "results" / "ch4" / "expert_only-partial-gray" / "seed0"
+    model = run_dir / "model.pt"
+    before, weights_before = _run_record(run_dir)
+    model.unlink()
     refreshed = run_snakemake(*args, "--forcerun", "results/report.md", "--", "results/report.md", cwd=root)
     assert refreshed.returncode == 0, refreshed.stdout[-4000:]
     report = (root / "results" / "report.md").read_text()
@@ -778,7 +836,18 @@ def test_a_missing_checkpoint_is_named_with_the_command_that_restores_it(e2e_run
     restore = re.search(r"Restore them: `snakemake ([^`]+)`", report).group(1).split()
     rerun = run_snakemake(*restore[:2], *args[2:], *restore[2:], cwd=root, timeout=1800)
     assert rerun.returncode == 0, rerun.stdout[-4000:]
+    assert job_counts(rerun.stdout)["ch4_train"] == 1, rerun.stdout[-4000:]
     assert model.is_file() and "Missing checkpoints" not in (root / "results" / "report.md").read_text()
+    after, weights_after = _run_record(run_dir)
+    # The checkpoint keeps its training run's record, MLflow run id included, so its bytes
+    # (and the sha256 the evaluation records) differ between two trainings; the weights,
+    # metrics and outcomes must not.
+    key = str(model.relative_to(root))
+    for record in (before, after):
+        assert record["eval.json"]["provenance"]["inputs"]["model"].pop(key)
+    assert _strip_timings(after) == _strip_timings(before)
+    assert weights_before.keys() == weights_after.keys()
+    assert all(torch.equal(weights_before[k], weights_after[k]) for k in weights_before)
 
 
 @pytest.mark.e2e
@@ -803,34 +872,3 @@ def test_snakemake_report_files_every_table_and_figure(e2e_run):
         "findings.md",
     ):
         assert stem in names, stem
-
-
-def _strip_timings(tree):
-    if isinstance(tree, dict):
-        return {k: _strip_timings(v) for k, v in tree.items() if not TIMING_KEYS.search(k)}
-    if isinstance(tree, list):
-        return [_strip_timings(v) for v in tree]
-    return tree
-
-
-@pytest.mark.e2e
-def test_rerun_gives_identical_metrics(e2e_run):
-    root, args, result = e2e_run
-    assert result.returncode == 0, result.stdout[-8000:]
-    run_dir = root / "results" / "ch4" / "random_expert-full-gray" / "seed1"
-    before = {n: json.loads((run_dir / n).read_text()) for n in ("eval.json", "train_metrics.json")}
-    weights_before = torch.load(run_dir / "model.pt", weights_only=True)["state_dict"]
-    model = str((run_dir / "model.pt").relative_to(root))
-    target = str((run_dir / "eval.json").relative_to(root))
-    rerun = run_snakemake(*args, "--forcerun", model, "--", target, cwd=root, timeout=1800)
-    assert rerun.returncode == 0, rerun.stdout[-8000:]
-    assert "ch4_train" in job_counts(rerun.stdout)
-    after = {n: json.loads((run_dir / n).read_text()) for n in before}
-    # The checkpoint keeps its training run's record, MLflow run id included, so its bytes
-    # (and the sha256 the evaluation records) differ between two trainings; the weights,
-    # metrics and outcomes must not.
-    for record in (before, after):
-        assert record["eval.json"]["provenance"]["inputs"]["model"].pop(model)
-    assert _strip_timings(after) == _strip_timings(before)
-    weights_after = torch.load(run_dir / "model.pt", weights_only=True)["state_dict"]
-    assert all(torch.equal(weights_before[k], weights_after[k]) for k in weights_before)

@@ -77,6 +77,25 @@ def machine_facts(threads: int) -> dict:
     }
 
 
+def cli_startup_figures(seconds: float, threads: int) -> dict:
+    """Wall time of `reap --help` in a fresh interpreter: what every Snakemake job pays before
+    its work starts (imports the job does not need belong behind the subcommand that does)."""
+    import subprocess
+    import sys
+
+    command = [sys.executable, "-m", "reap.cli", "--help"]
+    walls = []
+    deadline = time.perf_counter() + seconds
+    while time.perf_counter() < deadline or len(walls) < 3:
+        started = time.perf_counter()
+        subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
+        walls.append((time.perf_counter() - started) * 1000)
+    return {"cli_help_wall_ms_median": statistics.median(walls), "cli_help_wall_ms_min": min(walls)}
+
+
+CASES = (cli_startup_figures,)
+
+
 def run_benchmarks(cases: Sequence[Case], seconds: float = 3.0, out: str | None = None, threads: int = 1) -> dict:
     """Run every case, print the figures as a table, and write them as JSON to `out`."""
     results: dict = {"machine": machine_facts(threads)}

@@ -29,10 +29,27 @@ def seed_everything(seed: int, *, torch_threads: int | None = None) -> np.random
         torch.manual_seed(seed)
         if torch.cuda.is_available():
             torch.cuda.manual_seed_all(seed)
-        torch.use_deterministic_algorithms(True, warn_only=True)
+        prefer_deterministic_kernels(torch)
         if torch_threads is not None:
             torch.set_num_threads(int(torch_threads))
     return np.random.default_rng(seed)
+
+
+def prefer_deterministic_kernels(torch) -> None:
+    """``torch.use_deterministic_algorithms(True, warn_only=True)``, without its import of
+    torch._inductor (about 2.8 s on these CPUs, paid by every training and evaluation job).
+
+    The public call sets two flags: the kernels' (``_C._set_deterministic_algorithms``) and
+    inductor's, which only ``torch.compile`` reads. reap never compiles, so where inductor
+    is not loaded the kernels' flag alone is set; where it is loaded (someone compiled),
+    the public call sets both.
+    """
+    import sys
+
+    if "torch._inductor.config" in sys.modules or not hasattr(torch._C, "_set_deterministic_algorithms"):
+        torch.use_deterministic_algorithms(True, warn_only=True)
+    else:
+        torch._C._set_deterministic_algorithms(True, warn_only=True)
 
 
 def episode_rng(base_seed: int, episode_index: int) -> np.random.Generator:

@@ -13,11 +13,12 @@
   killed and resumed, and whether one worker ran it or several at once.
 * Workers: any number of processes, on any machines sharing the storage, may run one
   study; they share out each generation's trials (see run_study).
-* Heartbeats: every running trial beats every HEARTBEAT_INTERVAL seconds in the storage.
-  A trial whose heartbeat stopped for GRACE_PERIOD (its process was killed, its machine
-  lost) is marked FAIL and tried again with the same parameters (Optuna's
+* Heartbeats: every running trial beats every `heartbeat` seconds in the storage. A trial
+  whose heartbeat stopped for `grace` seconds (its process was killed, its machine lost)
+  is marked FAIL and tried again with the same parameters (Optuna's
   RetryHeartbeatStaleTrialCallback); a live trial, here or on another machine sharing the
-  storage, is never touched.
+  storage, is never touched. The three timings (see Timings) are settings: environment
+  variables, so that every tune job and worker of a run, on any node, reads the same.
 """
 
 from __future__ import annotations
@@ -26,9 +27,11 @@ import contextlib
 import hashlib
 import json
 import logging
+import os
 import time
 import zlib
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import optuna
@@ -41,9 +44,46 @@ from reap.core.tune.space import decode_params, suggest
 
 log = logging.getLogger(__name__)
 DONE = (TrialState.COMPLETE, TrialState.PRUNED)
-HEARTBEAT_INTERVAL = 10  # s between a running trial's heartbeats
-GRACE_PERIOD = 30  # s without a heartbeat after which a running trial is taken for dead
-POLL_INTERVAL = 2  # s between looks at a generation other workers are finishing
+
+
+@dataclass(frozen=True)
+class Timings:
+    """How often a running trial beats, how long a silent one lives, how often a waiting
+    worker looks again (whole seconds: Optuna's storage takes integers).
+
+    The defaults suit a cluster: a beat every 10 s costs one row update, and 30 s of
+    silence outlasts a busy database or a paused node. Each can be set by its variable in
+    the environment of every tune job (a SLURM profile's ``envvars``, or the shell); the
+    tests shorten them instead of waiting out the cluster's.
+    """
+
+    heartbeat: int = 10  # REAP_TUNE_HEARTBEAT_S: s between a running trial's heartbeats
+    grace: int = 30  # REAP_TUNE_GRACE_S: s without a heartbeat after which a trial is taken for dead
+    poll: int = 2  # REAP_TUNE_POLL_S: s between looks at a generation other workers are finishing
+
+    ENV = {"heartbeat": "REAP_TUNE_HEARTBEAT_S", "grace": "REAP_TUNE_GRACE_S", "poll": "REAP_TUNE_POLL_S"}
+
+    @classmethod
+    def from_env(cls, environ=os.environ) -> Timings:
+        values = {}
+        for field, var in cls.ENV.items():
+            if var not in environ:
+                continue
+            try:
+                values[field] = int(environ[var])
+            except ValueError:
+                raise ValueError(f"{var}={environ[var]!r}: a whole number of seconds") from None
+            if values[field] < 1:
+                raise ValueError(f"{var}={environ[var]!r}: at least 1 s")
+        timings = cls(**values)
+        if timings.grace <= timings.heartbeat:
+            raise ValueError(
+                f"{cls.ENV['grace']} ({timings.grace} s) must exceed {cls.ENV['heartbeat']} ({timings.heartbeat} s):"
+                " a live trial would be taken for dead between two beats"
+            )
+        return timings
+
+
 GENERATION, SLOT = "generation", "slot"  # user attributes of every proposed trial
 
 
@@ -57,9 +97,10 @@ def open_storage(url: str) -> optuna.storages.BaseStorage:
     Several tune jobs of one workflow share one SQLite file; SQLite serialises their
     writes, and a generous busy timeout makes a waiting writer wait, not raise.
     """
+    timings = Timings.from_env()
     heartbeat = {
-        "heartbeat_interval": HEARTBEAT_INTERVAL,
-        "grace_period": GRACE_PERIOD,
+        "heartbeat_interval": timings.heartbeat,
+        "grace_period": timings.grace,
         "heartbeat_stale_trial_callback": optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=3),
     }
     if url.startswith("sqlite:///"):
@@ -230,6 +271,7 @@ def run_study(
     with batch 1 it is the sequential study.
     """
     optuna.logging.set_verbosity(optuna.logging.WARNING)
+    poll = Timings.from_env().poll
     study = optuna.create_study(
         study_name=name,
         storage=open_storage(storage),
@@ -245,9 +287,9 @@ def run_study(
             continue
         if study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
             # Another worker's trial, or a dead one's: failed and re-enqueued with the same
-            # parameters once its heartbeat is GRACE_PERIOD old. Wait for the generation.
+            # parameters once its heartbeat is `grace` old. Wait for the generation.
             optuna.storages.fail_stale_trials(study)
-            time.sleep(POLL_INTERVAL)
+            time.sleep(poll)
             continue
         with storage_lock(storage, name):
             if study.get_trials(deepcopy=False, states=(TrialState.WAITING, TrialState.RUNNING)):
