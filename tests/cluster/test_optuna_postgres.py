@@ -12,6 +12,8 @@ from pathlib import Path
 
 import optuna
 
+from reap.core.tune.study import Timings
+
 from conftest import REPO
 
 SPACE = {
@@ -47,7 +49,7 @@ WORKER = textwrap.dedent("""
 def _workers(name: str, storage: str, n: int, ready: Path) -> None:
     ready.mkdir()
     script = WORKER.format(src=str(REPO / "src"), name=name, storage=storage, space=SPACE, ready=str(ready), n=n)
-    env = {**os.environ, "REAP_TUNE_POLL_S": "1"}  # a waiting worker looks again each second, not each 2 s
+    env = {**os.environ, Timings.ENV["poll"]: "1"}  # a waiting worker looks again each second, not each 2 s
     procs = [
         subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE, text=True, env=env) for _ in range(n)
     ]

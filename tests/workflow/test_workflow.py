@@ -424,9 +424,9 @@ def stub_run(tmp_path_factory):
     stub.write_text(f"#!{sys.executable}\n" + STUB)
     stub.chmod(0o755)
     smoke = root / "config" / "smoke.yaml"  # the copy's: two seeds, so every rule aggregates over seeds
-    profile = yaml.safe_load(smoke.read_text())
-    assert profile["seeds"] == [0], "the stand-in DAG adds seed 1 to the smoke profile's seed 0"
-    smoke.write_text(smoke.read_text().replace("\nseeds: [0]\n", "\nseeds: [0, 1]\n"))
+    text = smoke.read_text()
+    assert yaml.safe_load(text)["seeds"] == [0], "the stand-in DAG adds seed 1 to the smoke profile's seed 0"
+    smoke.write_text(text.replace("\nseeds: [0]\n", "\nseeds: [0, 1]\n"))
     assert yaml.safe_load(smoke.read_text())["seeds"] == list(range(STUB_SEEDS))
     # ~250 jobs, each a Python process: minutes, more on a loaded machine
     result = run_snakemake(

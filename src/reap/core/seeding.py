@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import random
+import sys
 
 import numpy as np
 
@@ -44,8 +45,6 @@ def prefer_deterministic_kernels(torch) -> None:
     is not loaded the kernels' flag alone is set; where it is loaded (someone compiled),
     the public call sets both.
     """
-    import sys
-
     if "torch._inductor.config" in sys.modules or not hasattr(torch._C, "_set_deterministic_algorithms"):
         torch.use_deterministic_algorithms(True, warn_only=True)
     else:

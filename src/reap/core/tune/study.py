@@ -91,13 +91,13 @@ def default_storage(results_dir: str | Path = "results") -> str:
     return f"sqlite:///{Path(results_dir).resolve() / 'optuna.db'}"
 
 
-def open_storage(url: str) -> optuna.storages.BaseStorage:
+def open_storage(url: str, timings: Timings | None = None) -> optuna.storages.BaseStorage:
     """An RDB storage; SQLite files wait for each other instead of failing when locked.
 
     Several tune jobs of one workflow share one SQLite file; SQLite serialises their
     writes, and a generous busy timeout makes a waiting writer wait, not raise.
     """
-    timings = Timings.from_env()
+    timings = timings or Timings.from_env()
     heartbeat = {
         "heartbeat_interval": timings.heartbeat,
         "grace_period": timings.grace,
@@ -271,10 +271,10 @@ def run_study(
     with batch 1 it is the sequential study.
     """
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    poll = Timings.from_env().poll
+    timings = Timings.from_env()
     study = optuna.create_study(
         study_name=name,
-        storage=open_storage(storage),
+        storage=open_storage(storage, timings),
         direction=direction,
         pruner=GenerationPruner(make_pruner(pruner)),
         load_if_exists=True,
@@ -289,7 +289,7 @@ def run_study(
             # Another worker's trial, or a dead one's: failed and re-enqueued with the same
             # parameters once its heartbeat is `grace` old. Wait for the generation.
             optuna.storages.fail_stale_trials(study)
-            time.sleep(poll)
+            time.sleep(timings.poll)
             continue
         with storage_lock(storage, name):
             if study.get_trials(deepcopy=False, states=(TrialState.WAITING, TrialState.RUNNING)):
