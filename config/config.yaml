@@ -158,7 +158,7 @@ ch5:
   train:
     batch_size: 64
     lr: 1.0e-3
-    epochs: 12            # Dense variants; BeT and DP entries set their own (below)
+    epochs: 15            # Dense variants; BeT and DP entries set their own (below)
     threads: 1
     val_action_windows: 64   # validation windows scored by val_action_mse
   eval:
@@ -172,15 +172,21 @@ ch5:
     seed: 0
     vq_variant: ConvVQDense
     plain_variant: ConvDense
-  # encoder x bottleneck x head (parameters: reap.ch5.models.builder).  BeT and DP train for
-  # 3 epochs, Dense for 12: an epoch of BeT (3 frames a window) or DP (2 frames, a U-Net)
-  # costs about 4 Dense epochs on a CPU, so each variant gets about the same training time.
+  # encoder x bottleneck x head (parameters: reap.ch5.models.builder).  Training time per row
+  # is about equal, not epochs: on one CPU thread an optimiser step of Dense costs ~0.15 s, of
+  # BeT (3 frames a window) ~0.42 s and of DP (2 frames, a U-Net) ~0.38 s, so Dense trains 15
+  # epochs, BeT 4 and DP 6 (~80 steps an epoch); Table 5.1 states each row's epochs and steps.
+  # Diffusion Policy (README, "Diffusion Policy's target"): the denoiser predicts the clean
+  # chunk (prediction_type: sample), not the noise as the thesis and diffusion_policy do.
+  # Measured on this data (seed 0, the 20 Table 5.1 trials): epsilon at 3 epochs 0 of 20 (the
+  # mean action's error), sample at 6 epochs 18 of 20.  The U-Net is half diffusion_policy's
+  # small width here (down_dims 32-64-128: 0.38 s a step against 0.54 s at 64-128-256).
   variants:
-    VanillaBeT: {encoder: resnet18_frozen, bottleneck: none, head: bet, train: {epochs: 3}}
-    ConvBeT: {encoder: conv_residual, bottleneck: none, head: bet, train: {epochs: 3}}
-    ConvVQBeT: {encoder: conv_residual, bottleneck: vq, head: bet, train: {epochs: 3}}
-    ConvDP: {encoder: conv_residual, bottleneck: none, head: diffusion, train: {epochs: 3}}
-    ConvVQDP: {encoder: conv_residual, bottleneck: vq, head: diffusion, train: {epochs: 3}}
+    VanillaBeT: {encoder: resnet18_frozen, bottleneck: none, head: bet, train: {epochs: 4}}
+    ConvBeT: {encoder: conv_residual, bottleneck: none, head: bet, train: {epochs: 4}}
+    ConvVQBeT: {encoder: conv_residual, bottleneck: vq, head: bet, train: {epochs: 4}}
+    ConvDP: {encoder: conv_residual, bottleneck: none, head: {type: diffusion, prediction_type: sample, down_dims: [32, 64, 128]}, train: {epochs: 6}}
+    ConvVQDP: {encoder: conv_residual, bottleneck: vq, head: {type: diffusion, prediction_type: sample, down_dims: [32, 64, 128]}, train: {epochs: 6}}
     ConvDense: {encoder: conv_residual, bottleneck: none, head: dense}
     ConvVEDense: {encoder: conv_residual, bottleneck: variational, head: dense}
     ConvVQDense: {encoder: conv_residual, bottleneck: vq, head: dense}
@@ -268,10 +274,13 @@ ch7a:
   pipelines:              # the rows of Table 7.1: encoder x head (reap.ch7a.models.policy)
     BeT: {encoder: {type: resnet18, norm: batch}, head: {type: bet, window: 2}}
     ModifiedBeT: {encoder: {type: repl, layers: 4, slots: 4}, head: {type: bet, window: 2}}
-    # The DP pipelines train twice as long: at 6 epochs neither ever lifted the cube (0 of 5);
-    # at 12, ModifiedDP seed 0 lifted it 2 of 5 times (DP still 0 of 5).
-    DP: {encoder: {type: resnet18, norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}, train: {epochs: 12}}
-    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 4, resnet_norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}, train: {epochs: 12}}
+    # The DP pipelines train twice as long and predict the clean chunk (prediction_type: sample;
+    # README, "Diffusion Policy's target").  With epsilon prediction, at 6 epochs neither ever lifted
+    # the cube (0 of 5); at 12, ModifiedDP seed 0 lifted it 2 of 5 times, DP 0 of 5 with its executed
+    # actions as far from the recorded ones as the mean action's (error ~1.1).  Predicting the
+    # sample, DP's error falls to 0.44 at 12 epochs (seed 0) and it lifts the cube 1 of 5 times.
+    DP: {encoder: {type: resnet18, norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}, train: {epochs: 12}}
+    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 4, resnet_norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}, train: {epochs: 12}}
 
 # Chapter 7b: goal-conditioned mushroom picking in chapter 5's xArm scene (Tables 7.2, 7.3).
 ch7b:
@@ -314,9 +323,9 @@ ch7b:
     frames: 6
     top_k: 3              # highest-scoring patches drawn per slot
   pipelines:              # Tables 7.2/7.3 rows; modes: the goal modes each is trained with
-    DPWithoutFrames: {encoder: {type: resnet18, norm: group}, frames: blank, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
-    DP: {encoder: {type: resnet18, norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
-    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 3, resnet_norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
+    DPWithoutFrames: {encoder: {type: resnet18, norm: group}, frames: blank, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}}
+    DP: {encoder: {type: resnet18, norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}}
+    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 3, resnet_norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}}
 
 bundle:                   # deployment bundles: results/bundles/<chapter>/<variant>/seed<k>/ (README)
   enabled: false          # true: `snakemake --cores all` builds and verifies them too (`snakemake bundles` always does)

@@ -166,12 +166,14 @@ ch5:
     seed: 0
     vq_variant: ConvVQDense
     plain_variant: ConvDense
+  # Diffusion Policy as the thesis and diffusion_policy train it: epsilon prediction, the U-Net at
+  # reap's full width (64-128-256); the smaller profiles predict the clean chunk (config.yaml).
   variants:               # encoder x bottleneck x head (parameters: reap.ch5.models.builder)
     VanillaBeT: {encoder: resnet18_frozen, bottleneck: none, head: bet, train: {epochs: 50}}
     ConvBeT: {encoder: conv_residual, bottleneck: none, head: bet, train: {epochs: 50}}
     ConvVQBeT: {encoder: conv_residual, bottleneck: vq, head: bet, train: {epochs: 50}}
-    ConvDP: {encoder: conv_residual, bottleneck: none, head: diffusion, train: {epochs: 50}}
-    ConvVQDP: {encoder: conv_residual, bottleneck: vq, head: diffusion, train: {epochs: 50}}
+    ConvDP: {encoder: conv_residual, bottleneck: none, head: {type: diffusion, prediction_type: epsilon, down_dims: [64, 128, 256]}, train: {epochs: 50}}
+    ConvVQDP: {encoder: conv_residual, bottleneck: vq, head: {type: diffusion, prediction_type: epsilon, down_dims: [64, 128, 256]}, train: {epochs: 50}}
     ConvDense: {encoder: conv_residual, bottleneck: none, head: dense}
     ConvVEDense: {encoder: conv_residual, bottleneck: variational, head: dense}
     ConvVQDense: {encoder: conv_residual, bottleneck: vq, head: dense}
@@ -254,8 +256,8 @@ ch7a:
   pipelines:              # the rows of Table 7.1: encoder x head (reap.ch7a.models.policy)
     BeT: {encoder: {type: resnet18, norm: batch}, head: {type: bet, window: 2}}
     ModifiedBeT: {encoder: {type: repl, layers: 4, slots: 4}, head: {type: bet, window: 2}}
-    DP: {encoder: {type: resnet18, norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}, train: {epochs: 100}}
-    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 4, resnet_norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}, train: {epochs: 100}}
+    DP: {encoder: {type: resnet18, norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: epsilon}, train: {epochs: 100}}
+    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 4, resnet_norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: epsilon}, train: {epochs: 100}}
 
 # Chapter 7b: goal-conditioned mushroom picking in chapter 5's xArm scene (Tables 7.2, 7.3).
 ch7b:
@@ -298,9 +300,9 @@ ch7b:
     frames: 6
     top_k: 3              # highest-scoring patches drawn per slot
   pipelines:              # Tables 7.2/7.3 rows; modes: the goal modes each is trained with
-    DPWithoutFrames: {encoder: {type: resnet18, norm: group}, frames: blank, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
-    DP: {encoder: {type: resnet18, norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
-    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 3, resnet_norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
+    DPWithoutFrames: {encoder: {type: resnet18, norm: group}, frames: blank, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: epsilon}}
+    DP: {encoder: {type: resnet18, norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: epsilon}}
+    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 3, resnet_norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: epsilon}}
 
 bundle:                   # deployment bundles: results/bundles/<chapter>/<variant>/seed<k>/ (README)
   enabled: false          # true: `snakemake --cores all` builds and verifies them too (`snakemake bundles` always does)

@@ -173,8 +173,8 @@ ch5:
     VanillaBeT: {encoder: resnet18_frozen, bottleneck: none, head: bet, train: {epochs: 1}}
     ConvBeT: {encoder: conv_residual, bottleneck: none, head: bet, train: {epochs: 1}}
     ConvVQBeT: {encoder: conv_residual, bottleneck: vq, head: bet, train: {epochs: 1}}
-    ConvDP: {encoder: conv_residual, bottleneck: none, head: diffusion, train: {epochs: 1}}
-    ConvVQDP: {encoder: conv_residual, bottleneck: vq, head: diffusion, train: {epochs: 1}}
+    ConvDP: {encoder: conv_residual, bottleneck: none, head: {type: diffusion, prediction_type: sample, down_dims: [32, 64, 128]}, train: {epochs: 1}}
+    ConvVQDP: {encoder: conv_residual, bottleneck: vq, head: {type: diffusion, prediction_type: sample, down_dims: [32, 64, 128]}, train: {epochs: 1}}
     ConvDense: {encoder: conv_residual, bottleneck: none, head: dense}
     ConvVEDense: {encoder: conv_residual, bottleneck: variational, head: dense}
     ConvVQDense: {encoder: conv_residual, bottleneck: vq, head: dense}
@@ -257,8 +257,8 @@ ch7a:
   pipelines:              # the rows of Table 7.1: encoder x head (reap.ch7a.models.policy)
     BeT: {encoder: {type: resnet18, norm: batch}, head: {type: bet, window: 2}}
     ModifiedBeT: {encoder: {type: repl, layers: 4, slots: 4}, head: {type: bet, window: 2}}
-    DP: {encoder: {type: resnet18, norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}, train: {epochs: 1}}
-    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 4, resnet_norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}, train: {epochs: 1}}
+    DP: {encoder: {type: resnet18, norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}, train: {epochs: 1}}
+    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 4, resnet_norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}, train: {epochs: 1}}
 
 # Chapter 7b: goal-conditioned mushroom picking in chapter 5's xArm scene (Tables 7.2, 7.3).
 ch7b:
@@ -301,9 +301,9 @@ ch7b:
     frames: 6
     top_k: 3              # highest-scoring patches drawn per slot
   pipelines:              # every goal mode and both encoders once; default and paper: all of Tables 7.2 and 7.3
-    DPWithoutFrames: {encoder: {type: resnet18, norm: group}, frames: blank, modes: [drawn], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
-    DP: {encoder: {type: resnet18, norm: group}, modes: [map, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
-    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 3, resnet_norm: group}, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8}}
+    DPWithoutFrames: {encoder: {type: resnet18, norm: group}, frames: blank, modes: [drawn], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}}
+    DP: {encoder: {type: resnet18, norm: group}, modes: [map, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}}
+    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 3, resnet_norm: group}, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}}
 
 bundle:                   # deployment bundles: results/bundles/<chapter>/<variant>/seed<k>/ (README)
   enabled: true          # true: `snakemake --cores all` builds and verifies them too (`snakemake bundles` always does)

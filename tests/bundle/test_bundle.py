@@ -21,8 +21,11 @@ SMALL = {"encoder": {"channels": [4, 2]}, "head": {"hidden": [16]}}
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
+FIT_ACTIONS = np.random.default_rng(0).normal(size=(64, 5))  # normalised training actions
+
+
 def _checkpoint(path, variant="ConvVQDense", over=SMALL):
-    policy = build_policy(variant_spec(variant, over), fit_actions=np.random.default_rng(0).normal(size=(64, 5)))
+    policy = build_policy(variant_spec(variant, over), fit_actions=FIT_ACTIONS)
     policy.set_action_stats(np.full(5, 0.01), np.full(5, 0.02))
     policy.set_proprio_stats(np.full(policy.proprio_dim, 0.1), np.full(policy.proprio_dim, 0.5))
     save_checkpoint(path, policy, meta={"variant": variant, "provenance": {"git_commit": "abc123"}})
@@ -168,7 +171,10 @@ def test_a_sampled_decoding_is_refused(tmp_path):
 SAMPLING_HEADS = {
     "ConvBeT": {"encoder": {"channels": [4, 2]}, "head": {"n_bins": 4}},
     "ConvVQDP": {"encoder": {"channels": [4, 2]}, "head": {"down_dims": [16, 32], "obs_feature_dim": 16}},
-}
+    # the clean-chunk target: the runner turns the exported network's x0 into the DDIM step
+    "ConvDP": {"encoder": {"channels": [4, 2]},
+               "head": {"down_dims": [16, 32], "obs_feature_dim": 16, "prediction_type": "sample"}},
+}  # fmt: skip
 
 
 @pytest.mark.parametrize("variant", sorted(SAMPLING_HEADS))
@@ -194,6 +200,8 @@ def test_bet_and_diffusion_bundles_reproduce_their_plans(variant, tmp_path):
         return
     sampler = manifest["model"]["sampler"]
     assert sampler["timesteps"] == [75, 50, 25, 0] and sampler["alpha_prod_prev"][-1] == 1.0
+    assert sampler["prediction"] == SAMPLING_HEADS[variant]["head"].get("prediction_type", "epsilon")
+    assert sampler["clip_sample_range"] == pytest.approx(np.abs(FIT_ACTIONS).max())
     assert {"denoiser.onnx", "denoiser.ts"} <= set(manifest["files"])
     with np.load(out / "parity.npz") as data:
         assert data["noise"].shape == (18, 1, 16, 5)  # two 3 s trials at 3 Hz

@@ -45,6 +45,7 @@ def _eval(d, variant, seed, successes, **extra):
         "num_inference_steps": None,
         "encoder_pretrained": "false" if variant == "VanillaBeT" else "n/a",
         "tags": tags,
+        "training": {"epochs": 4 if "BeT" in variant else 15, "optimiser_steps": 320 if "BeT" in variant else 1200},
         **extra,
     }
     path = d / variant / f"seed{seed}" / "eval.json"
@@ -88,6 +89,9 @@ def test_table_statistics_thesis_column_and_footnote(evals, tmp_path):
     assert "| ConvVQDense | Conv residual | VQ |" in md and "0.90 ± 0.10" in md and "0.90 ± 0.08" in md
     assert "VanillaBeT†" in md and "† The frozen ResNet18 encoder ran with randomly initialised" in md
     assert "3 × 10" in md and "1,234,567" in md and "evaluation seed 9" in md
+    # what each row's training was given: epochs and optimiser steps, from the checkpoints' meta
+    assert (vq["epochs"], vq["optimiser_steps"], rows[0]["epochs"]) == ("15", "1200", "4")
+    assert "| 15 (1200) |" in md and "| 4 (320) |" in md and "Epochs (steps): the training each row" in md
 
 
 def test_two_files_for_one_seed_are_an_error(evals):

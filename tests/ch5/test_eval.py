@@ -36,6 +36,7 @@ EVAL_KEYS = {
     "inference_ms_per_step",
     "act_ms_mean",
     "parameters",
+    "training",
     "encoder_pretrained",
     "encoder_weights",
     "tags",

@@ -205,11 +205,13 @@ def _fixed_draw_loss(head, emb, actions):
         return float(np.mean([head.loss(emb, actions)[0].item() for _ in range(8)]))
 
 
-def test_diffusion_head_overfits_a_tiny_problem():
+@pytest.mark.parametrize("prediction_type", ["epsilon", "sample", "v_prediction"])
+def test_diffusion_head_overfits_a_tiny_problem(prediction_type):
     torch.manual_seed(0)
     head = DiffusionHead(
-        12, 5, obs_feature_dim=8, down_dims=(32, 64), step_embed_dim=16, n_groups=8, num_train_timesteps=20
-    )
+        12, 5, obs_feature_dim=8, down_dims=(32, 64), step_embed_dim=16, n_groups=8, num_train_timesteps=20,
+        prediction_type=prediction_type,
+    )  # fmt: skip
     emb = torch.randn(4, 2, 12)
     ramp = torch.linspace(0, 1, 16)[None, :, None]  # smooth chunks, like real action windows
     actions = (torch.randn(4, 1, 5) + ramp * torch.randn(4, 1, 5)).clamp(-2, 2)
@@ -220,7 +222,7 @@ def test_diffusion_head_overfits_a_tiny_problem():
         loss, parts = head.loss(emb, actions)
         loss.backward()
         opt.step()
-    assert set(parts) == {"dp_noise_mse"}
+    assert set(parts) == {"dp_denoise_mse"}
     assert _fixed_draw_loss(head, emb, actions) < 0.85 * before
     head.eval()
     with torch.no_grad():

@@ -95,6 +95,9 @@ def test_dense_outputs_split_and_checkpoint(dense_run, shard):
     assert written["timing"]["samples_per_s"] > 0
     ckpt = load_checkpoint(dense_run["model_path"])
     assert ckpt["meta"]["spec"] == resolve_train_spec("ConvVQDense", spec("ConvVQDense"), 5)
+    # two epochs of ceil(windows / batch) optimiser steps: what Table 5.1 says each row was given
+    steps_per_epoch = -(-data["n_train_windows"] // ckpt["meta"]["spec"]["train"]["batch_size"])
+    assert (ckpt["meta"]["epochs"], ckpt["meta"]["optimiser_steps"]) == (2, 2 * steps_per_epoch)
     assert ckpt["spec"]["seed"] == 5 and ckpt["spec"]["encoder"]["channels"] == [4, 2]
     np.testing.assert_allclose(ckpt["state_dict"]["action_mean"].numpy(), written["action_mean"], rtol=1e-6)
     policy = load_policy(dense_run["model_path"])

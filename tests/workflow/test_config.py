@@ -95,7 +95,13 @@ SIZE_KEYS = {
     # fewer tasks is less data: the default profile builds Lift only, Fig 7.9 on it
     "ch7a.tasks",
     "ch7a.figure.sequence_task",
+    # Diffusion Policy's target: epsilon (the thesis's) for the paper profile's tens of thousands
+    # of steps, the clean chunk for the few hundred of the others (README, "Diffusion Policy's target")
+    *[f"ch5.variants.{v}.head.prediction_type" for v in ("ConvDP", "ConvVQDP")],
+    *[f"ch7a.pipelines.{p}.head.prediction_type" for p in ("DP", "ModifiedDP")],
+    *[f"ch7b.pipelines.{p}.head.prediction_type" for p in ("DPWithoutFrames", "DP", "ModifiedDP")],
     # Network sizes: the thesis's at the paper profile, smaller where a CPU must train them.
+    *[f"ch5.variants.{v}.head.down_dims" for v in ("ConvDP", "ConvVQDP")],
     "ch6.approaches.vq-rec.model.decoder.hidden",
     "ch6.approaches.vq-rec.model.vq.codebook_size",
     "ch6.approaches.vq-norec.model.decoder.hidden",
@@ -317,6 +323,17 @@ def test_ch7a_keys_are_checked_by_name():
     config["ch7a"]["pipelines"]["DP"]["head"]["pred_horizonn"] = 16
     errors = errors_of(config)
     assert any(e.startswith("ch7a.pipelines.DP.head.pred_horizonn: not a parameter of diffusion") for e in errors)
+
+
+def test_a_bad_diffusion_target_or_clip_is_named_in_every_chapter():
+    config = load("smoke")
+    config["ch5"]["variants"]["ConvDP"]["head"]["prediction_type"] = "noise"
+    config["ch7a"]["pipelines"]["DP"]["head"]["clip_sample_range"] = -1
+    config["ch7b"]["pipelines"]["ModifiedDP"]["head"]["prediction_type"] = "x0"
+    errors = errors_of(config)
+    assert any(e.startswith("ch5.variants.ConvDP: diffusion head prediction_type: 'noise'") for e in errors), errors
+    assert any(e.startswith("ch7a.pipelines.DP.head.clip_sample_range:") for e in errors), errors
+    assert any(e.startswith("ch7b.pipelines.ModifiedDP.head.prediction_type: 'x0'") for e in errors), errors
 
 
 def test_a_ch7a_pipeline_trains_with_its_own_overrides_of_the_shared_settings():

@@ -11,7 +11,8 @@ A bundle is a folder::
     policy.onnx     the network: (frames, proprio) -> actions in robot units (chapter 6:
                     the grasp point the servo law acts on; a diffusion policy: the
                     observation features its denoiser is conditioned on)
-    denoiser.onnx   a diffusion policy's noise-prediction network, run in the denoising
+    denoiser.onnx   a diffusion policy's denoising network (it predicts the noise, the clean
+                    chunk or v: the manifest's sampler.prediction), run in the denoising
                     loop here with the scheduler's constants from the manifest
     policy.ts       the same networks as TorchScript, for a controller that runs torch
     parity.npz      observations recorded in simulation with the trained policy's actions
@@ -47,7 +48,7 @@ from typing import Protocol
 import numpy as np
 
 FORMAT = "reap-policy-bundle"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: a diffusion policy's denoiser output is "prediction" (sampler.prediction says which)
 MANIFEST = "manifest.json"
 
 
@@ -123,20 +124,41 @@ def servo_command(target: np.ndarray, controller: Mapping) -> np.ndarray:
 
 
 def run_denoiser(session, x: np.ndarray, t: int, cond: np.ndarray) -> np.ndarray:
-    """One call of an exported denoiser (an onnxruntime session): the noise predicted in ``x`` at ``t``."""
-    return session.run(["eps"], {"sample": x, "timestep": np.asarray([t], np.int64), "cond": cond})[0]
+    """One call of an exported denoiser (an onnxruntime session): its prediction for ``x`` at ``t``
+    (its one output: "prediction", or "eps" in a format-1 bundle, which always predicted the noise)."""
+    return session.run(None, {"sample": x, "timestep": np.asarray([t], np.int64), "cond": cond})[0]
+
+
+PREDICTIONS = ("epsilon", "sample", "v_prediction")
+
+
+def clean_and_noise(prediction: str, out: np.ndarray, x: np.ndarray, a_t: np.float32):
+    """(x0, epsilon) from the denoiser's output ``out`` for chunk ``x`` at cumulative alpha ``a_t``,
+    for each of diffusers' prediction types (DDIMScheduler.step, step 3)."""
+    one = np.float32(1)
+    if prediction == "epsilon":
+        return (x - (one - a_t) ** np.float32(0.5) * out) / a_t ** np.float32(0.5), out
+    if prediction == "sample":
+        return out, (x - a_t ** np.float32(0.5) * out) / (one - a_t) ** np.float32(0.5)
+    if prediction == "v_prediction":
+        return (
+            a_t ** np.float32(0.5) * x - (one - a_t) ** np.float32(0.5) * out,
+            a_t ** np.float32(0.5) * out + (one - a_t) ** np.float32(0.5) * x,
+        )
+    raise BundleError(f"the manifest's sampler predicts {prediction!r}; this runner knows {PREDICTIONS}")
 
 
 def ddim_sample(denoise, cond: np.ndarray, noise: np.ndarray, sampler: Mapping) -> np.ndarray:
-    """The deterministic DDIM reverse process (eta 0, epsilon prediction) from ``noise``:
-    ``denoise(x, t, cond)`` predicts the noise; the manifest's ``sampler`` gives every step's
-    timestep and cumulative alphas (diffusers' DDIMScheduler, in float32 as it computes)."""
+    """The deterministic DDIM reverse process (eta 0) from ``noise``: ``denoise(x, t, cond)`` is the
+    network, predicting what the manifest's ``sampler.prediction`` names; ``sampler`` gives every
+    step's timestep and cumulative alphas (diffusers' DDIMScheduler, in float32 as it computes).
+    x0 is clipped to the sampler's range before the step, epsilon is not re-derived (as diffusers)."""
     x = np.asarray(noise, np.float32)
     clip = sampler.get("clip_sample_range")
+    prediction = sampler.get("prediction", "epsilon")
     for t, a_t, a_prev in zip(sampler["timesteps"], sampler["alpha_prod_t"], sampler["alpha_prod_prev"], strict=True):
         a_t, a_prev = np.float32(a_t), np.float32(a_prev)
-        eps = denoise(x, int(t), cond)
-        x0 = (x - (np.float32(1) - a_t) ** np.float32(0.5) * eps) / a_t ** np.float32(0.5)
+        x0, eps = clean_and_noise(prediction, denoise(x, int(t), cond), x, a_t)
         if clip is not None:
             x0 = np.clip(x0, -np.float32(clip), np.float32(clip))
         x = a_prev ** np.float32(0.5) * x0 + (np.float32(1) - a_prev) ** np.float32(0.5) * eps
@@ -198,7 +220,7 @@ class PolicyRunner:
         return self.session.run([self.output_name], inputs)[0]
 
     def denoise(self, x: np.ndarray, t: int, cond: np.ndarray) -> np.ndarray:
-        """The diffusion policy's noise prediction for chunk ``x`` at timestep ``t``."""
+        """The diffusion policy's denoiser output for chunk ``x`` at timestep ``t``."""
         return run_denoiser(self.denoiser, x, t, cond)
 
     def noise(self) -> np.ndarray:

@@ -72,6 +72,8 @@ CSV_COLUMNS = [
     *[f"success_mockup{m}" for m in MOCKUP_IDS],
     "parameters",
     "parameters_trainable",
+    "epochs",
+    "optimiser_steps",
     "inference_ms_batch1",
     "inference_ms_per_step",
     "num_inference_steps",
@@ -116,6 +118,12 @@ def _label(recs, key: str, labels: dict, fallback: str) -> str:
     return labels.get(tag, tag) if tag else fallback
 
 
+def _one_of(recs, key) -> str:
+    """A training figure of every seed (``training.<key>`` of eval.json), ';'-joined when they differ."""
+    values = sorted({(r.get("training") or {}).get(key) for r in recs} - {None})
+    return ";".join(str(v) for v in values)
+
+
 def _mean_of(recs, key):
     vals = [float(r[key]) for r in recs if r.get(key) is not None]
     return float(np.mean(vals)) if vals else None
@@ -156,6 +164,9 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
             "difference": (mean - thesis[2]) if thesis and not math.isnan(mean) else None,
             "parameters": params[0] if params and params[0] is not None else None,
             "parameters_trainable": trainable[0] if trainable and trainable[0] is not None else None,
+            # what each row's training was given (rows differ: a Dense epoch is cheaper than DP's)
+            "epochs": _one_of(recs, "epochs"),
+            "optimiser_steps": _one_of(recs, "optimiser_steps"),
             "inference_ms_batch1": _mean_of(recs, "inference_ms_batch1"),
             "inference_ms_per_step": _mean_of(recs, "inference_ms_per_step"),
             "num_inference_steps": ";".join(str(s) for s in steps),
@@ -211,9 +222,10 @@ def _md_text(rows: Sequence[Mapping]) -> str:
         "",
         (
             "| Architecture | Encoder | VQ/VE | Action decoder | Success mean ± std | 95% CI | Thesis "
-            "| Δ | Mock-ups 1–4 | Mock-up 5 (held out) | Seeds × trials | Parameters | Inference (ms) |"
+            "| Δ | Mock-ups 1–4 | Mock-up 5 (held out) | Seeds × trials | Parameters | Epochs (steps) "
+            "| Inference (ms) |"
         ),
-        "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     any_unpretrained = False
     for r in rows:
@@ -244,6 +256,7 @@ def _md_text(rows: Sequence[Mapping]) -> str:
                     _pm(r["success_held_out_mean"], r["success_held_out_std"]) or dash,
                     f"{r['n_seeds']} × {r['trials_per_seed']}",
                     params,
+                    f"{r['epochs']} ({r['optimiser_steps']})" if r.get("epochs") else dash,
                     _num(r["inference_ms_batch1"], 1) or dash,
                 ]
             )
@@ -266,7 +279,9 @@ def _md_text(rows: Sequence[Mapping]) -> str:
             "real-robot trials. Δ: reproduced mean − thesis mean."
         ),
         "Parameters: every parameter of the policy (encoder, bottleneck, head; a frozen encoder "
-        "included). Inference: median wall time of one batch-1 policy call on the evaluating machine's CPU"
+        "included). Epochs (steps): the training each row was given, in passes over the training "
+        "windows and optimiser steps; rows differ because an epoch of BeT (3 frames a window) or "
+        "Diffusion Policy (2 frames and a U-Net) costs several Dense epochs on a CPU. Inference: median wall time of one batch-1 policy call on the evaluating machine's CPU"
         + (f" with {', '.join(map(str, threads))} torch thread(s)" if threads else "")
         + chunking
         + (f", with {', '.join(dp_steps)} denoising step(s)" if dp_steps else "")

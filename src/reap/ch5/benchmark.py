@@ -1,11 +1,12 @@
-"""Chapter 5's speed figures: the xArm env step at 3 Hz with its camera, and the parameter
-count and batch-1 latency of the eight Table 5.1 models."""
+"""Chapter 5's speed figures: the xArm env step at 3 Hz with its camera, the parameter
+count and batch-1 latency of the eight Table 5.1 models, and training throughput per head
+(Diffusion Policy at three U-Net widths: what config.yaml's choice of 32-64-128 rests on)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from reap.core.benchmark import against_bare
+from reap.core.benchmark import against_bare, measure_rate
 from reap.core.seeding import episode_rng
 from reap.sims.xarm.expert import PickExpert
 from reap.sims.xarm.pick import XArmPickEnv, hold_physics_steps
@@ -59,4 +60,47 @@ def model_figures(seconds: float, threads: int, repeats: int = 10) -> dict:
     return figures
 
 
-CASES = (env_figures, model_figures)
+#: U-Net widths whose training throughput is reported (the default profile trains 32-64-128)
+DP_WIDTHS = ((64, 128, 256), (32, 64, 128), (16, 32, 64))
+
+
+def training_figures(seconds: float, threads: int, batch_size: int = 64) -> dict:
+    """Training samples/s (one optimiser step of Adam on a batch of windows, as ch5-train takes
+    it) of ConvDense, ConvBeT and ConvDP at each of ``DP_WIDTHS``, with random images."""
+    from reap.ch5.models import build_policy, variant_spec
+
+    figures = {}
+    models = [("ConvDense", "ConvDense", {}), ("ConvBeT", "ConvBeT", {})] + [
+        (f"ConvDP_{'-'.join(map(str, w))}", "ConvDP", {"head": {"down_dims": list(w)}}) for w in DP_WIDTHS
+    ]
+    rng = np.random.default_rng(0)
+    for label, variant, over in models:
+        policy = build_policy(variant_spec(variant, over), fit_actions=rng.normal(size=(256, 5)).astype(np.float32))
+        figures[f"ch5_{label}_train_samples_per_s"] = measure_rate(_training_step(policy, batch_size), seconds)
+        figures[f"ch5_{label}_head_parameters"] = int(sum(p.numel() for p in policy.head.parameters()))
+    return figures
+
+
+def _training_step(policy, batch_size: int):
+    """One Adam step of ``policy`` on a fixed batch of random windows; returns the samples it took."""
+    import torch
+
+    g = torch.Generator().manual_seed(0)
+    t_obs, t_act = policy.obs_horizon, policy.action_horizon
+    batch = {
+        "obs": torch.rand((batch_size, t_obs, *policy.image_shape), generator=g),
+        "actions": torch.randn((batch_size, t_act, policy.action_dim), generator=g),
+        "proprio": torch.rand((batch_size, t_obs, policy.proprio_dim), generator=g),
+    }
+    optimiser = torch.optim.Adam(policy.trainable_parameters(), lr=1e-3)
+
+    def step() -> int:
+        optimiser.zero_grad()
+        policy.loss(batch)[0].backward()
+        optimiser.step()
+        return batch_size
+
+    return step
+
+
+CASES = (env_figures, model_figures, training_figures)

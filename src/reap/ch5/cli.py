@@ -120,6 +120,35 @@ def _ch5_scaling_figure(args) -> None:
     say(f"ch5-scaling-figure: {len(rows)} points from {len(args.evals)} eval files -> {args.out_png}")
 
 
+def _ch5_probe_diffusion(args) -> None:
+    from reap.ch5.probe import run_probe
+
+    r = run_probe(
+        args.config,
+        args.out,
+        demos=args.demos,
+        steps=args.steps,
+        recipes=args.recipes,
+        trials=args.trials,
+        down_dims=args.down_dims,
+        obs_feature_dim=args.obs_feature_dim,
+        seed=args.seed,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        inference_steps=args.num_inference_steps,
+        max_seconds=args.max_seconds,
+        threads=args.threads,
+    )
+    rows = "; ".join(
+        f"{row['recipe']}@{row['steps']}: {row['heldout_error']:.3f}, {row['successes']}/{row['trials']}"
+        for row in r["rows"]
+    )
+    say(
+        f"ch5-probe-diffusion: {r['data']['n_demonstrations']} demonstrations, held-out error and closed loop "
+        f"{rows} in {r['timing']['wall_seconds']:.0f} s -> {args.out}"
+    )
+
+
 def register(sub) -> None:
     """Add the chapter-5 subcommands to the `reap` parser."""
     p = sub.add_parser("ch5-generate", help="expert demonstrations on the xArm6 mock-ups, one HDF5 shard")
@@ -208,3 +237,30 @@ def register(sub) -> None:
     p.add_argument("--out-pdf", required=True)
     p.add_argument("--out-csv", required=True)
     p.set_defaults(func=_ch5_scaling_figure)
+
+    p = sub.add_parser(
+        "ch5-probe-diffusion",
+        help="Diffusion Policy's recipe (target, steps) on a low-dimensional proxy of the picking task",
+    )
+    p.add_argument(
+        "--config", default="config/config.yaml", help="profile whose ch5 demonstrations and trials are used"
+    )
+    p.add_argument("--demos", type=int, default=None, help="first N demonstrations (default: all the profile's)")
+    p.add_argument("--steps", type=int, nargs="+", default=[200, 1000], help="optimiser-step checkpoints")
+    p.add_argument(
+        "--recipes",
+        nargs="+",
+        default=["dense", "dp-epsilon", "dp-sample", "dp-v_prediction"],
+        choices=["dense", "dp-epsilon", "dp-sample", "dp-v_prediction"],
+    )
+    p.add_argument("--trials", type=int, default=20, help="closed-loop trials (Table 5.1's, from the start)")
+    p.add_argument("--down-dims", type=int, nargs="+", default=[64, 128, 256], help="the U-Net's widths")
+    p.add_argument("--obs-feature-dim", type=int, default=256)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--num-inference-steps", type=int, default=None, help="DDIM steps (default: ch5.eval's)")
+    p.add_argument("--max-seconds", type=float, default=None, help="trial length (default: ch5.eval's)")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--out", default="results/probes/diffusion_lowdim.json", help="JSON; the table goes beside it (.md)")
+    p.set_defaults(func=_ch5_probe_diffusion)

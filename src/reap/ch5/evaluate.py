@@ -147,6 +147,7 @@ def evaluate_ch5(
     ckpt = load_checkpoint(model_path)
     policy = policy_from_checkpoint(ckpt).to(resolve_device())  # inputs follow it (Ch5Policy.act)
     n_demonstrations = (ckpt.get("meta") or {}).get("n_demonstrations")
+    training = {k: (ckpt.get("meta") or {}).get(k) for k in ("epochs", "optimiser_steps")}
     steps_used = set_inference_steps(policy, num_inference_steps)
     agent = AgentPolicy(RolloutAgent(policy, seed=int(seed)))
     tags = policy.tags()
@@ -210,6 +211,7 @@ def evaluate_ch5(
                 "inference_ms_per_step": float(latency) / int(policy.exec_horizon),
                 "act_ms_mean": float(np.mean(act_ms)) if act_ms else None,
                 "parameters": count_parameters(policy),
+                "training": training,
                 "encoder_pretrained": tags["encoder_pretrained"],
                 "encoder_weights": tags["encoder_weights"],
                 "tags": tags,

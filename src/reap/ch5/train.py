@@ -110,8 +110,7 @@ def train_ch5_variant(
     proprio = data.proprio(policy.proprio_keys)
     policy.set_proprio_stats(*action_stats(proprio[train_steps]))
     proprio = torch.from_numpy(proprio)
-    if policy.needs_action_bins:
-        policy.fit_action_bins(norm_actions[torch.from_numpy(train_steps)].numpy())
+    policy.fit_head_to_actions(norm_actions[torch.from_numpy(train_steps)].numpy())
     policy.to(device)
     shape = window_shape(policy)
     tr_obs, tr_act = make_windows(data, train_traj, shape)
@@ -266,6 +265,9 @@ def train_ch5_variant(
                 "seed": seed,
                 "spec": resolved,
                 "n_demonstrations": metrics["data"]["n_demonstrations"],
+                # what the training was given, so Table 5.1 can say it per row
+                "epochs": epochs,
+                "optimiser_steps": epochs * math.ceil(len(train_b) / bs),
                 "provenance": run.provenance,
             },
         )

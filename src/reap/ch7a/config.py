@@ -116,6 +116,7 @@ def _pipeline_errors(name: str, entry: Mapping) -> list[str]:
     import inspect
 
     from reap.core.nn.heads import BeTHead, DiffusionHead
+    from reap.core.nn.heads.diffusion import setting_errors as diffusion_setting_errors
     from reap.core.nn.repl import RePLModule
     from reap.core.nn.resnet import ResNet18Encoder
 
@@ -135,4 +136,6 @@ def _pipeline_errors(name: str, entry: Mapping) -> list[str]:
             errors.append(
                 f"ch7a.pipelines.{name}.{part}.{key}: not a parameter of {spec['type']} ({', '.join(sorted(accepted))})"
             )
+        if part == "head" and spec.get("type") == "diffusion":
+            errors += [f"ch7a.pipelines.{name}.head.{e}" for e in diffusion_setting_errors(spec)]
     return errors

@@ -1,8 +1,8 @@
 """Training one chapter-7a pipeline (BeT, DP, ModifiedBeT or ModifiedDP) on one task's observations.
 
 Behavioural cloning on robomimic's ``mask/train`` demonstrations with the head's own loss
-(BeT: focal loss on k-means bins plus offsets; DP: the noise-prediction MSE), AdamW with a
-cosine schedule, after every epoch the validation loss on ``mask/valid`` and the executed
+(BeT: focal loss on k-means bins plus offsets; DP: the denoising MSE on its prediction_type's
+target), AdamW with a cosine schedule, after every epoch the validation loss on ``mask/valid`` and the executed
 actions' error there (``val_action_mse``, comparable across heads and BeT bin counts: the
 tuning objective).  Seeds reach
 torch, the batch order and MESH's tie-breaking noise, so a seed gives the same weights on
@@ -24,7 +24,8 @@ from reap.core.nn.fit import train_and_save
 from reap.core.seeding import seed_everything
 from reap.core.tracking import maybe_tracked_run
 
-CHECKPOINT_FORMAT, CHECKPOINT_VERSION = "reap.ch7a_policy", 1
+# 2: Diffusion Policy's prediction_type and clip range buffer
+CHECKPOINT_FORMAT, CHECKPOINT_VERSION = "reap.ch7a_policy", 2
 _ORDER_TAG, _MESH_TAG, _VAL_ACT_TAG = 0x7A0D, 0x7A3E, 0x7AAC
 
 

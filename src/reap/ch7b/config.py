@@ -58,12 +58,17 @@ def ch7b_shard_seed(config: Mapping, shard: int) -> int:
 
 def semantic_errors(config: Mapping) -> list[str]:
     """Chapter 7b's cross-key checks, which a JSON schema cannot express."""
+    from reap.core.nn.heads.diffusion import setting_errors as diffusion_setting_errors
+
     ch7b = config.get("ch7b", {}) or {}
     errors = []
     for name, entry in (ch7b.get("pipelines") or {}).items():
         modes = (entry or {}).get("modes") or []
         if len(set(modes)) != len(modes):
             errors.append(f"ch7b.pipelines.{name}.modes: a goal mode is listed twice")
+        head = (entry or {}).get("head") or {}
+        if head.get("type") == "diffusion":
+            errors += [f"ch7b.pipelines.{name}.head.{e}" for e in diffusion_setting_errors(head)]
     data = ch7b.get("data") or {}
     if "demos" in data and "shards" in data and data["shards"] > data["demos"]:
         errors.append(f"ch7b.data.shards: {data['shards']} shards for {data['demos']} demonstrations")

@@ -1,6 +1,6 @@
 """Training one chapter-7b pipeline on the goal-conditioned demonstrations.
 
-Behavioural cloning with the Diffusion Policy head's noise-prediction loss, by the same
+Behavioural cloning with the Diffusion Policy head's denoising loss (its prediction_type), by the same
 epochs as chapter 7a (``reap.core.nn.fit``: AdamW, cosine schedule, validation loss and
 executed-action error after every epoch).  A seed reaches torch, the validation split,
 the batch order and MESH's tie-breaking noise, so it gives the same weights on the CPU.
@@ -22,7 +22,8 @@ from reap.core.nn.fit import train_and_save
 from reap.core.seeding import derived_seed, seed_everything
 from reap.core.tracking import maybe_tracked_run
 
-CHECKPOINT_FORMAT, CHECKPOINT_VERSION = "reap.ch7b_policy", 1
+# 2: Diffusion Policy's prediction_type and clip range buffer
+CHECKPOINT_FORMAT, CHECKPOINT_VERSION = "reap.ch7b_policy", 2
 _SPLIT_TAG, _ORDER_TAG, _VAL_ACT_TAG = 0x7B01, 0x7B02, 0x7B03
 
 

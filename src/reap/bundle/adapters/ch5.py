@@ -66,7 +66,8 @@ class Ch5ConditionGraph(Ch5Graph):
 
 
 class DenoiserGraph(nn.Module):
-    """(noisy chunk (1, H, A), timestep (1,) int64, condition (1, C)) -> predicted noise (1, H, A)."""
+    """(noisy chunk (1, H, A), timestep (1,) int64, condition (1, C)) -> the denoiser's prediction
+    (1, H, A): the noise, the clean chunk or v, as the manifest's ``sampler.prediction`` says."""
 
     def __init__(self, head):
         super().__init__()
@@ -89,11 +90,11 @@ def ddim_constants(head) -> dict:
     return {
         "type": "ddim",
         "eta": 0.0,
-        "prediction": "epsilon",
+        "prediction": head.prediction_type,
         "timesteps": timesteps,
         "alpha_prod_t": [float(cumprod[t]) for t in timesteps],
         "alpha_prod_prev": prev,
-        "clip_sample_range": float(sampler.config.clip_sample_range) if sampler.config.clip_sample else None,
+        "clip_sample_range": head.clip_range,
     }
 
 
@@ -159,7 +160,7 @@ class Ch5Adapter(Adapter):
         return [
             Graph("policy", cond, example, self.input_names, ("cond",)),
             Graph("denoiser", DenoiserGraph(policy.head).eval(), (noise, torch.tensor([7]), c),
-                  ("sample", "timestep", "cond"), ("eps",)),
+                  ("sample", "timestep", "cond"), ("prediction",)),
         ]  # fmt: skip
 
     def example_inputs(self, policy: Ch5Policy):

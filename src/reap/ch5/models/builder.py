@@ -38,10 +38,13 @@ from reap.core import checkpoint
 from reap.core.checkpoint import atomic_torch_save
 from reap.core.mappings import deep_merge
 from reap.core.nn.heads import build_head
+from reap.core.nn.heads.diffusion import setting_errors as diffusion_setting_errors
 from reap.sims.xarm.proprio import DEFAULT_PROPRIO, check_proprio_keys, proprio_dim
 
 CHECKPOINT_FORMAT = "reap.ch5_policy"
-CHECKPOINT_VERSION = 2  # 2: proprioceptive inputs (spec "proprio", proprio_mean/std buffers)
+# 2: proprioceptive inputs (spec "proprio", proprio_mean/std buffers)
+# 3: Diffusion Policy's prediction_type and data-derived clip range (head.action_bound buffer)
+CHECKPOINT_VERSION = 3
 
 ENCODER_DEFAULTS = {
     "conv_residual": {"channels": [20, 10], "kernel_size": 3, "stride": 2},
@@ -79,8 +82,9 @@ HEAD_DEFAULTS = {
         "kernel_size": 5,
         "n_groups": 8,
         "beta_schedule": "squaredcos_cap_v2",
-        "clip_sample_range": 4.0,
+        "clip_sample_range": "data",
         "sampler": "ddim",
+        "prediction_type": "epsilon",
     },
 }
 TOP_DEFAULTS = {
@@ -141,6 +145,10 @@ def resolve_spec(spec: dict) -> dict:
             out["encoder"]["weights"] = str(spec["resnet18_weights"])
     out["bottleneck"] = _part(spec.get("bottleneck"), BOTTLENECK_DEFAULTS, "bottleneck")
     out["head"] = _part(spec.get("head"), HEAD_DEFAULTS, "head")
+    if out["head"]["type"] == "diffusion":
+        errors = diffusion_setting_errors(out["head"])
+        if errors:
+            raise ValueError("diffusion head " + "; ".join(errors))
     return out
 
 
@@ -168,8 +176,8 @@ def build_policy(spec: dict, fit_actions=None, *, load_encoder_weights: bool = T
 
     Initialisation is seeded by ``spec['seed']`` in a forked RNG, so the same spec gives
     the same weights whatever the caller's RNG state.  ``fit_actions`` (normalised
-    training actions, (N, A)) fits BeT's k-means bins right away; otherwise call
-    ``policy.fit_action_bins`` before training a BeT variant.
+    training actions, (N, A)) fits the head to them right away (BeT's bins, DP's clip range);
+    otherwise call ``policy.fit_head_to_actions`` before training.
     """
     spec = resolve_spec(spec)
     c, h, w = spec["image_shape"]
@@ -186,8 +194,8 @@ def build_policy(spec: dict, fit_actions=None, *, load_encoder_weights: bool = T
         head = build_head(spec["head"], emb_dim + proprio_dim(spec["proprio"]), spec["action_dim"], spec["seed"])
     policy = Ch5Policy(spec, encoder, bottleneck, head)
     policy.embedding_dim = emb_dim
-    if fit_actions is not None and policy.needs_action_bins:
-        policy.fit_action_bins(fit_actions)
+    if fit_actions is not None:
+        policy.fit_head_to_actions(fit_actions)
     return policy
 
 

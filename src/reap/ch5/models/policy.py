@@ -70,15 +70,10 @@ class Ch5Policy(nn.Module):
         self.proprio_mean.copy_(torch.as_tensor(np.asarray(mean, dtype=np.float32).reshape(self.proprio_dim)))
         self.proprio_std.copy_(torch.as_tensor(np.asarray(std, dtype=np.float32).reshape(self.proprio_dim)))
 
-    def fit_action_bins(self, normalised_actions) -> None:
-        """BeT only: k-means bins on the normalised training actions, (N, A)."""
-        if not hasattr(self.head, "fit_bins"):
-            raise TypeError(f"{type(self.head).__name__} has no action bins")
-        self.head.fit_bins(normalised_actions)
-
-    @property
-    def needs_action_bins(self) -> bool:
-        return hasattr(self.head, "fit_bins")
+    def fit_head_to_actions(self, normalised_actions) -> None:
+        """What the head fits on the normalised training actions (N, A): BeT's k-means bins,
+        Diffusion Policy's clip range (``ActionHead.fit_actions``)."""
+        self.head.fit_actions(normalised_actions)
 
     def reset_rng(self, seed: int | None = None) -> None:
         """Restart the sampling generator act() uses when none is passed in."""

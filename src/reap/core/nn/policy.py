@@ -29,13 +29,13 @@ class StandardisedPolicy(nn.Module):
         return int(self.head.exec_horizon)
 
     def fit_statistics(self, actions: np.ndarray, proprio: np.ndarray) -> None:
-        """Standardisation of actions and proprioception from the training data; BeT's bins from its actions."""
+        """Standardisation of actions and proprioception from the training data; then the head's fit
+        to the normalised actions (BeT's bins, Diffusion Policy's clip range)."""
         for name, values in (("action", actions), ("proprio", proprio)):
             values = torch.as_tensor(np.asarray(values), dtype=torch.float32)
             getattr(self, f"{name}_mean").copy_(values.mean(0))
             getattr(self, f"{name}_std").copy_(values.std(0).clamp_min(1e-3))
-        if hasattr(self.head, "fit_bins"):
-            self.head.fit_bins(self.normalise_actions(torch.as_tensor(np.asarray(actions), dtype=torch.float32)))
+        self.head.fit_actions(self.normalise_actions(torch.as_tensor(np.asarray(actions), dtype=torch.float32)))
 
     def normalise_actions(self, actions: torch.Tensor) -> torch.Tensor:
         return (actions - self.action_mean) / self.action_std

@@ -36,3 +36,7 @@ class ActionHead(nn.Module):
     def predict(self, emb: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
         """(B, exec_horizon, action_dim) normalised actions; emb may hold <= obs_horizon frames."""
         raise NotImplementedError
+
+    def fit_actions(self, actions) -> None:
+        """Fit what the head takes from the normalised training actions (N, A) before training:
+        BeT its k-means bins, Diffusion Policy its clip range; nothing by default."""

@@ -167,6 +167,9 @@ class BeTHead(ActionHead):
         self.bin_centres.copy_(torch.from_numpy(c))
         self.bins_fitted.fill_(True)
 
+    def fit_actions(self, actions) -> None:
+        self.fit_bins(actions)
+
     def _check_bins(self):
         if not bool(self.bins_fitted):
             raise RuntimeError("BeT action bins are not fitted: call fit_bins(training actions)")

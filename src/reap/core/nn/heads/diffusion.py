@@ -1,11 +1,23 @@
 """Diffusion Policy head (Chi et al. 2023): a FiLM-conditioned 1-D U-Net denoising action chunks.
 
-The network follows diffusion_policy's ``ConditionalUnet1D`` at a small size: residual
+The network follows diffusion_policy's ``ConditionalUnet1D``: residual
 Conv1d-GroupNorm-Mish blocks whose features are modulated per channel (FiLM: scale and
 bias) by the diffusion-step embedding concatenated with the observation features, a
 stride-2 down path, two middle blocks, and an up path with skip connections.  The noise
-schedule and the reverse step come from ``diffusers.DDPMScheduler`` with diffusion
-policy's settings (squared-cosine betas, epsilon prediction, fixed-small variance).
+schedule and the reverse step come from diffusers' ``DDPMScheduler``/``DDIMScheduler``
+with diffusion policy's settings (squared-cosine betas, fixed-small variance).
+
+What the denoiser predicts (``prediction_type``) is a parameter, as in diffusers:
+
+* ``epsilon`` -- the noise, as the thesis and diffusion_policy do;
+* ``sample`` -- the clean chunk x0 (3D Diffusion Policy, RDT);
+* ``v_prediction`` -- the velocity sqrt(a) eps - sqrt(1 - a) x0 (lerobot offers it).
+
+The choice matters at a CPU's step counts.  At high noise the epsilon target barely
+depends on the observation (the noisy chunk is almost all noise, so predicting the noise
+is nearly the identity), so a denoiser trained for a few hundred steps lays out the first
+DDIM steps from the action marginal; an x0 model must read the observation at every
+noise level.  ``reap probe diffusion`` measures both (README, "Diffusion Policy's target").
 
 Observation features are the last two frames' embeddings, each first projected by one
 shared linear layer to ``obs_feature_dim`` (the role ResNet18's 512-D output plays in the
@@ -13,14 +25,18 @@ original), because conditioning every FiLM layer on 2 x 2,940 raw values would m
 network several times larger than the CPU budget allows.  ``obs_feature_dim: null``
 conditions on the raw embeddings instead.
 
-Actions are z-score normalised rather than scaled to [-1, 1], so the scheduler's x0
-clipping uses ``clip_sample_range`` (in standard deviations) instead of 1.
+Clipping.  Actions are z-score normalised rather than scaled to [-1, 1], so the x0 clip
+cannot be diffusion_policy's 1.  ``clip_sample_range: data`` (the default) clips at the
+largest |normalised action| of the training data (``fit_actions`` sets it, a checkpoint
+keeps it), so the clip never cuts a recorded action: the approach velocities of chapter 5
+reach 6.7 standard deviations, where a fixed 4 capped them.  A number fixes the range,
+``null`` turns clipping off.
 
 Sampling.  ``sampler: ddim`` (the default) runs the reverse process with
 ``diffusers.DDIMScheduler`` (eta 0) on the same trained noise schedule, as
 diffusion_policy's real-robot configurations do: with 16 of 100 steps, DDPM's stochastic
 reverse steps (``sampler: ddpm``) are too coarse and leave noisy chunks, while DDIM is
-built to skip steps.  Training is the same either way (epsilon prediction).
+built to skip steps.  Training is the same either way.
 
 Training draws timesteps and noise from torch's global generator (seeded by the training
 run); inference draws only from the ``generator`` it is given, so it is deterministic.
@@ -75,7 +91,7 @@ class ConditionalResidualBlock1D(nn.Module):
 
 
 class ConditionalUnet1D(nn.Module):
-    """sample (B, T, A), timestep (B,) and global_cond (B, G) -> predicted noise (B, T, A)."""
+    """sample (B, T, A), timestep (B,) and global_cond (B, G) -> the prediction (B, T, A): noise, x0 or v."""
 
     def __init__(
         self,
@@ -132,18 +148,27 @@ class ConditionalUnet1D(nn.Module):
 
 
 SAMPLERS = ("ddim", "ddpm")
+PREDICTION_TYPES = ("epsilon", "sample", "v_prediction")
+#: ``clip_sample_range`` that clips at the training data's largest |normalised action|
+CLIP_FROM_DATA = "data"
 
 
 def make_scheduler(
-    num_train_timesteps: int, beta_schedule: str, clip_sample_range: float | None, sampler: str = "ddpm"
+    num_train_timesteps: int,
+    beta_schedule: str,
+    clip_sample_range: float | None,
+    sampler: str = "ddpm",
+    prediction_type: str = "epsilon",
 ):
     """The noise schedule (DDPM, for training) or the reverse-process sampler of that schedule."""
     from diffusers import DDIMScheduler, DDPMScheduler
 
+    if prediction_type not in PREDICTION_TYPES:
+        raise ValueError(f"diffusion prediction_type must be one of {PREDICTION_TYPES}, got {prediction_type!r}")
     common = dict(
         num_train_timesteps=int(num_train_timesteps),
         beta_schedule=beta_schedule,
-        prediction_type="epsilon",
+        prediction_type=prediction_type,
         clip_sample=clip_sample_range is not None,
         clip_sample_range=float(clip_sample_range or 1.0),
     )
@@ -152,6 +177,30 @@ def make_scheduler(
     if sampler == "ddim":
         return DDIMScheduler(set_alpha_to_one=True, steps_offset=0, **common)
     raise ValueError(f"diffusion sampler must be one of {SAMPLERS}, got {sampler!r}")
+
+
+def setting_errors(head: dict) -> list[str]:
+    """What is wrong with a diffusion head spec's sampler, target and clip (keys named), so a
+    config check reports them before any job runs."""
+    errors = []
+    if head.get("prediction_type", "epsilon") not in PREDICTION_TYPES:
+        errors.append(f"prediction_type: {head['prediction_type']!r} is not one of {list(PREDICTION_TYPES)}")
+    if head.get("sampler", "ddim") not in SAMPLERS:
+        errors.append(f"sampler: {head['sampler']!r} is not one of {list(SAMPLERS)}")
+    try:
+        check_clip_sample_range(head.get("clip_sample_range", CLIP_FROM_DATA))
+    except ValueError as err:
+        errors.append(f"clip_sample_range: {err}")
+    return errors
+
+
+def check_clip_sample_range(value) -> float | str | None:
+    """``data``, a positive number or None (see the module docstring)."""
+    if value is None or value == CLIP_FROM_DATA:
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+        raise ValueError(f"clip_sample_range must be {CLIP_FROM_DATA!r}, a positive number or null, got {value!r}")
+    return float(value)
 
 
 class DiffusionHead(ActionHead):
@@ -170,8 +219,9 @@ class DiffusionHead(ActionHead):
         kernel_size: int = 5,
         n_groups: int = 8,
         beta_schedule: str = "squaredcos_cap_v2",
-        clip_sample_range: float | None = 4.0,
+        clip_sample_range: float | str | None = CLIP_FROM_DATA,
         sampler: str = "ddim",
+        prediction_type: str = "epsilon",
     ):
         super().__init__()
         n_down = len(down_dims) - 1
@@ -188,22 +238,64 @@ class DiffusionHead(ActionHead):
         self.unet = ConditionalUnet1D(
             self.action_dim, feat * self.obs_horizon, step_embed_dim, down_dims, kernel_size, n_groups
         )
-        self.scheduler = make_scheduler(num_train_timesteps, beta_schedule, clip_sample_range)
+        self.beta_schedule = str(beta_schedule)
+        self.prediction_type = str(prediction_type)
+        self.clip_setting = check_clip_sample_range(clip_sample_range)
+        # The data-derived clip range (inf until fit_actions): a buffer, so checkpoints keep it.
+        self.register_buffer("action_bound", torch.tensor(math.inf))
         self.sampler_name = str(sampler)
-        self.sampler = make_scheduler(num_train_timesteps, beta_schedule, clip_sample_range, self.sampler_name)
+        if self.sampler_name not in SAMPLERS:
+            raise ValueError(f"diffusion sampler must be one of {SAMPLERS}, got {sampler!r}")
+        self.scheduler = make_scheduler(num_train_timesteps, beta_schedule, None, "ddpm", self.prediction_type)
+        self._sampler_key = None
 
+    # ---- clipping and the reverse-process sampler
+    def fit_actions(self, actions) -> None:
+        """Record the largest |normalised training action| (N, A) or (..., A): the ``data`` clip range."""
+        bound = float(torch.as_tensor(actions, dtype=torch.float32).abs().max())
+        self.action_bound.fill_(bound)
+
+    @property
+    def clip_range(self) -> float | None:
+        """The x0 clip the sampler applies (None: no clip; ``data`` before fit_actions: none)."""
+        if self.clip_setting == CLIP_FROM_DATA:
+            bound = float(self.action_bound)
+            return bound if math.isfinite(bound) else None
+        return self.clip_setting
+
+    @property
+    def sampler(self):
+        """The reverse-process scheduler at the current clip range (rebuilt when it changes, e.g.
+        after fit_actions or loading a checkpoint)."""
+        key = self.clip_range
+        if self._sampler_key != (key,):
+            self._sampler = make_scheduler(
+                self.num_train_timesteps, self.beta_schedule, key, self.sampler_name, self.prediction_type
+            )
+            self._sampler_key = (key,)
+        return self._sampler
+
+    # ---- training and inference
     def _cond(self, emb):
         if emb.shape[1] != self.obs_horizon:
             raise ValueError(f"diffusion head needs {self.obs_horizon} frames, got {emb.shape[1]}")
         return self.obs_proj(emb).flatten(1)
+
+    def training_target(self, actions, noise, t) -> torch.Tensor:
+        """What the denoiser regresses for clean chunks ``actions`` noised by ``noise`` at ``t``."""
+        if self.prediction_type == "epsilon":
+            return noise
+        if self.prediction_type == "sample":
+            return actions
+        return self.scheduler.get_velocity(actions, noise, t)
 
     def loss(self, emb, actions):
         cond = self._cond(emb)
         noise = torch.randn_like(actions)
         t = torch.randint(0, self.num_train_timesteps, (actions.shape[0],), device=actions.device)
         noisy = self.scheduler.add_noise(actions, noise, t)
-        mse = F.mse_loss(self.unet(noisy, t, cond), noise)
-        return mse, {"dp_noise_mse": mse.detach()}
+        mse = F.mse_loss(self.unet(noisy, t, cond), self.training_target(actions, noise, t))
+        return mse, {"dp_denoise_mse": mse.detach()}
 
     def sample_chunk(self, emb, generator=None) -> torch.Tensor:
         """The whole denoised chunk (B, pred_horizon, A), by the sampler's reverse process."""
@@ -211,10 +303,11 @@ class DiffusionHead(ActionHead):
         x = torch.randn((emb.shape[0], self.action_horizon, self.action_dim), generator=generator, dtype=emb.dtype).to(
             emb.device
         )
-        self.sampler.set_timesteps(self.num_inference_steps)
-        for t in self.sampler.timesteps:
-            eps = self.unet(x, t.to(emb.device), cond)
-            x = self.sampler.step(eps, t, x, generator=generator).prev_sample
+        sampler = self.sampler
+        sampler.set_timesteps(self.num_inference_steps)
+        for t in sampler.timesteps:
+            out = self.unet(x, t.to(emb.device), cond)
+            x = sampler.step(out, t, x, generator=generator).prev_sample
         return x
 
     def predict(self, emb, generator=None):
