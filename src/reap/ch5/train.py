@@ -188,13 +188,14 @@ def train_ch5_variant(
         )
         order = make_generator(seed, _ORDER_TAG)
         epochs, bs = int(t["epochs"]), int(t["batch_size"])
-        scheduler = make_lr_schedule(optimizer, t["lr_schedule"], epochs * math.ceil(len(train_b) / bs))
+        total_steps = epochs * math.ceil(len(train_b) / bs)  # optimiser steps of the whole run
+        scheduler = make_lr_schedule(optimizer, t["lr_schedule"], total_steps)
         augment = {} if frozen else dict(t["augment"])  # cached ResNet18 features cannot be augmented
         metrics["augment_applied"] = augment
         seconds, samples = 0.0, 0
         best_state, best_epoch, best_score = None, 0, math.inf
         with tqdm(
-            total=epochs * math.ceil(len(train_b) / bs),
+            total=total_steps,
             desc=f"{variant} s{seed}",
             file=sys.stderr,
             mininterval=1.0,
@@ -267,7 +268,7 @@ def train_ch5_variant(
                 "n_demonstrations": metrics["data"]["n_demonstrations"],
                 # what the training was given, so Table 5.1 can say it per row
                 "epochs": epochs,
-                "optimiser_steps": epochs * math.ceil(len(train_b) / bs),
+                "optimiser_steps": total_steps,
                 "provenance": run.provenance,
             },
         )

@@ -17,7 +17,7 @@ The choice matters at a CPU's step counts.  At high noise the epsilon target bar
 depends on the observation (the noisy chunk is almost all noise, so predicting the noise
 is nearly the identity), so a denoiser trained for a few hundred steps lays out the first
 DDIM steps from the action marginal; an x0 model must read the observation at every
-noise level.  ``reap probe diffusion`` measures both (README, "Diffusion Policy's target").
+noise level.  ``reap ch5-probe-diffusion`` measures them (README, "Diffusion Policy's target").
 
 Observation features are the last two frames' embeddings, each first projected by one
 shared linear layer to ``obs_feature_dim`` (the role ResNet18's 512-D output plays in the
