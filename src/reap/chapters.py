@@ -11,12 +11,8 @@ from __future__ import annotations
 import importlib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from reap.core import config as core_config
-
-if TYPE_CHECKING:  # reap.core.findings pulls in scipy.stats (0.8 s), which only `reap findings` needs
-    from reap.core.findings import Pending
 
 CHAPTERS = (
     "ch4",
@@ -25,9 +21,6 @@ CHAPTERS = (
     "ch7a",
     "ch7b",
 )  # each: subcommands, config checks, benchmarks, tables, findings, report
-# Chapters of the thesis that the workflow does not build yet; the report lists them as pending.
-PENDING: dict[str, tuple[str, str]] = {}
-PENDING_FINDINGS: list[Pending] = []
 
 
 def chapter(name: str):
@@ -68,8 +61,7 @@ def benchmark_cases() -> list:
 
 
 def report_chapters() -> dict[str, tuple[str, str]]:
-    sections = {name: (chapter(name).TITLE, chapter(name).SUMMARY) for name in CHAPTERS}
-    return {**sections, **PENDING}
+    return {name: (chapter(name).TITLE, chapter(name).SUMMARY) for name in CHAPTERS}
 
 
 def report_captions() -> dict[str, str]:
@@ -84,12 +76,28 @@ def build_report(inputs: Sequence[str | Path], out: str | Path) -> str:
 
 
 def findings() -> list:
-    """Every chapter's findings, then those of the chapters not built yet."""
-    return [f for name in CHAPTERS for f in submodule(name, "findings").FINDINGS] + PENDING_FINDINGS
+    """Every chapter's findings, in chapter order."""
+    return [f for name in CHAPTERS for f in submodule(name, "findings").FINDINGS]
 
 
-def build_findings(eval_paths: Sequence[str | Path], out_json: str | Path, out_md: str | Path) -> list[dict]:
-    """results/findings.{json,md}: every finding tested on ``eval_paths`` (see reap.core.findings)."""
+def build_findings(
+    eval_paths: Sequence[str | Path],
+    out_json: str | Path,
+    out_md: str | Path,
+    *,
+    ch6_envelope: str | Path | None = None,
+) -> list[dict]:
+    """results/findings.{json,md}: every finding tested on ``eval_paths`` (see reap.core.findings).
+
+    ``ch6_envelope``: chapter 6's envelope.json; where given, each chapter-6 record's failure
+    causes are re-read against its tolerances (reap.ch6.causes) before they are counted.
+    """
     from reap.core.findings import write_findings
 
-    return write_findings(findings(), eval_paths, out_json, out_md)
+    relabel = None
+    if ch6_envelope is not None:
+        from reap.ch6.causes import load_tolerances, relabel_causes
+
+        tolerances = load_tolerances(ch6_envelope)
+        relabel = {"ch6": lambda record: relabel_causes(record, tolerances)}
+    return write_findings(findings(), eval_paths, out_json, out_md, relabel=relabel)

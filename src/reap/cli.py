@@ -16,11 +16,12 @@ def _report(args) -> None:
 
 
 def _findings(args) -> None:
-    rows = chapters.build_findings(args.evals, args.out_json, args.out_md)
+    rows = chapters.build_findings(args.evals, args.out_json, args.out_md, ch6_envelope=args.ch6_envelope)
     from reap.core.findings import VERDICTS
 
     counts = {v: sum(r["verdict"] == v for r in rows) for v in VERDICTS}
-    print(f"findings: {counts} -> {args.out_json}", file=sys.stderr)
+    causes = f"; chapter 6's failure causes against {args.ch6_envelope}" if args.ch6_envelope else ""
+    print(f"findings: {counts}{causes} -> {args.out_json}", file=sys.stderr)
 
 
 def _provenance(args) -> None:
@@ -83,6 +84,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--evals", nargs="+", required=True, help="eval.json files of every chapter")
     p.add_argument("--out-json", required=True)
     p.add_argument("--out-md", required=True)
+    p.add_argument(
+        "--ch6-envelope",
+        default=None,
+        help="chapter 6's envelope.json: its eval records' failure causes are re-read against its tolerances",
+    )
     p.set_defaults(func=_findings)
 
     p = sub.add_parser("provenance", help="a table's <table>.provenance.json: the runs behind each row")

@@ -200,7 +200,7 @@ def test_seen_and_held_out_mockups_and_the_expert_row(evals, tmp_path):
 
 
 def test_scaling_summary_figure_and_paired_test(tmp_path):
-    from reap.ch5.scaling import make_scaling_figure, mcnemar_exact
+    from reap.ch5.scaling import make_scaling_figure
 
     paths = []
     for n, (plain, vq) in {10: ([0] * 10, [1, 0] * 5), 40: ([1] * 10, [1] * 10)}.items():
@@ -229,14 +229,12 @@ def test_scaling_summary_figure_and_paired_test(tmp_path):
     ]
     vq10 = rows[2]
     assert vq10["success_mean"] == pytest.approx(0.5) and vq10["held_out_mean"] == pytest.approx(0.5)
-    # 3 seeds x 5 trials where only VQ succeeds, none the other way: exact p = 2 / 2**15
-    assert (vq10["mcnemar_vs"], vq10["mcnemar_b"], vq10["mcnemar_c"]) == ("ConvDense", 15, 0)
-    assert vq10["mcnemar_p"] == pytest.approx(2 * 0.5**15)
-    assert rows[3]["mcnemar_p"] == 1.0  # no discordant trial
+    # 3 seeds x 5 trials where only VQ succeeds, the same 5 trials in every seed: 15 discordant
+    # pairs but 5 scenes, so the exact sign-flip p is 2 / 2**5, not McNemar's pooled 2 / 2**15
+    assert (vq10["paired_vs"], vq10["only_this"], vq10["only_other"]) == ("ConvDense", 15, 0)
+    assert vq10["paired_p"] == pytest.approx(2 * 0.5**5)
+    assert rows[3]["paired_p"] == 1.0  # no discordant trial
     assert (tmp_path / "f.png").stat().st_size > 1000 and (tmp_path / "f.pdf").is_file()
-    assert mcnemar_exact([1, 0, 1], [0, 1, 1])[2] == pytest.approx(1.0)
-    with pytest.raises(ValueError):
-        mcnemar_exact([1], [1, 0])
 
 
 def test_a_seed_without_trials_is_an_error_not_a_nan(tmp_path):

@@ -42,7 +42,7 @@ def test_cells_pairs_and_the_thesis_columns(tmp_path):
     (pair,) = [p for p in pairs if p["mode"] == "coords"]
     assert (pair["pipeline"], pair["versus"]) == ("ModifiedDP", "DP")
     assert pair["difference"] == pytest.approx(0.5) and (pair["only_this"], pair["only_other"]) == (6, 0)
-    assert pair["mcnemar_p"] == pytest.approx(2 * 0.5**6)
+    assert pair["paired_p"] == pytest.approx(0.5)  # six discordant pairs, but two scenes, the same in every seed
     md = (tmp_path / "t.md").read_text()
     assert "**Table 7.2**" in md and "**Table 7.3**" in md and "real robot" in md and "wrong 25%" in md
 

@@ -4,15 +4,18 @@ import json
 
 import pytest
 
-from reap.core.findings import Comparison, MostFailures, Pending, write_findings
+from reap.core.findings import Comparison, MostFailures, Within, write_findings
 
-KEYS = {"id", "claim", "verdict", "effect", "ci_low", "ci_high", "p_value", "n", "n_needed", "test"}
+KEYS = {
+    "id", "claim", "verdict", "effect", "ci_low", "ci_high", "p_value", "n", "n_seeds", "n_scenes",
+    "n_needed", "n_needed_text", "test", "interval",
+}  # fmt: skip
 
 
-def _eval(root, chapter, variant, seed, successes, causes=None):
+def _eval(root, chapter, variant, seed, successes, causes=None, **extra):
     path = root / chapter / variant / f"seed{seed}" / "eval.json"
     path.parent.mkdir(parents=True)
-    record = {"variant": variant, "seed": seed, "successes": successes}
+    record = {"variant": variant, "seed": seed, "successes": successes, "eval_seed": 5150, **extra}
     if causes is not None:
         record["trial_results"] = [{"success": bool(s), "cause": None if s else c} for s, c in zip(successes, causes)]
     path.write_text(json.dumps(record))
@@ -32,26 +35,92 @@ def test_verdicts(tmp_path):
         Comparison("c", "ch9", "9.1", "same beats same", "same", "same", 0.6, 0.5),
         Comparison("d", "ch9", "9.1", "missing", "good", "absent", 0.6, 0.5),
         MostFailures("e", "ch9", "9.1", "failures in z", ("fails",), "z"),
-        Pending("f", "ch10", "10.1", "not built"),
     ]
     rows = write_findings(findings, paths, tmp_path / "findings.json", tmp_path / "findings.md")
     verdicts = {r["id"]: r["verdict"] for r in rows}
-    assert verdicts == {"a": "holds", "b": "reversed", "c": "unresolved", "d": "not_run", "e": "holds", "f": "not_run"}
+    assert verdicts == {"a": "holds", "b": "reversed", "c": "unresolved", "d": "not_run", "e": "holds"}
     a = rows[0]
-    assert a["effect"] == pytest.approx(0.9 - 0.2) and a["ci_low"] > 0 and a["p_value"] < 1e-6
-    assert a["n"] == 60 and a["thesis_effect"] == pytest.approx(0.4) and a["n_needed"] >= 1
+    assert a["effect"] == pytest.approx(0.9 - 0.2) and a["ci_low"] > 0 and a["p_value"] < 0.01
+    assert (a["n"], a["n_seeds"], a["n_scenes"], a["informative_scenes"]) == (60, 3, 20, 18)
+    assert a["thesis_effect"] == pytest.approx(0.4) and a["n_needed"] >= 1
+    assert "sign-flip" in a["test"] and "pigeonhole" in a["interval"]
     written = json.loads((tmp_path / "findings.json").read_text())["findings"]
     assert all(KEYS <= set(r) for r in written)
     md = (tmp_path / "findings.md").read_text()
-    assert "| a |" in md and "**holds**" in md and "McNemar" in md
+    assert "| a |" in md and "**holds**" in md and "sign-flip" in md and "3 × 20" in md
+
+
+def _one(tmp_path, finding, a_rows, b_rows, a="a", b="b"):
+    paths = [_eval(tmp_path, "ch9", a, s, [int(x) for x in r]) for s, r in enumerate(a_rows)]
+    paths += [_eval(tmp_path, "ch9", b, s, [int(x) for x in r]) for s, r in enumerate(b_rows)]
+    return write_findings([finding], paths, tmp_path / "f.json", tmp_path / "f.md")[0]
+
+
+BEATS = Comparison("x", "ch9", "9", "a beats b", "a", "b", 0.8, 0.3)
+NOT_WORSE = Within("y", "ch9", "9", "a costs at most 10 points", "a", "b", 0.10, 0.6, 0.62)
+
+
+@pytest.mark.parametrize(
+    ("case", "finding", "a_rows", "b_rows"),
+    [
+        ("all concordant", BEATS, [[1, 0, 1, 1, 0, 1, 1]] * 3, [[1, 0, 1, 1, 0, 1, 1]] * 3),
+        ("one pair", BEATS, [[1]], [[0]]),
+        ("three seeds x one scene", BEATS, [[1]] * 3, [[0]] * 3),
+        ("one seed x five scenes", BEATS, [[1] * 5], [[0] * 5]),
+        ("wins concentrated on two shared scenes", BEATS, [[1, 1, 0, 0, 0]] * 3, [[0] * 5] * 3),
+        ("all successes, non-inferiority", NOT_WORSE, [[1] * 4] * 3, [[1] * 4] * 3),
+        ("all failures, non-inferiority", NOT_WORSE, [[0] * 40] * 3, [[0] * 40] * 3),
+    ],
+)
+def test_findings_do_not_over_claim(tmp_path, case, finding, a_rows, b_rows):
+    row = _one(tmp_path, finding, a_rows, b_rows)
+    assert row["verdict"] == "unresolved", case
+    scenes = len(a_rows[0])
+    # what was run did not resolve it: n needed is more than that, or "more than" it where unknown
+    assert (row["n_needed"] or 0) > scenes or row["n_needed_text"] == f"more than {scenes}"
+
+
+def test_a_real_effect_holds(tmp_path):
+    rng = __import__("numpy").random.default_rng(4)
+    row = _one(tmp_path, BEATS, (rng.random((3, 20)) < 0.9).astype(int), (rng.random((3, 20)) < 0.2).astype(int))
+    assert row["verdict"] == "holds" and row["p_value"] < 0.05 and row["ci_low"] > 0
+
+
+def test_equal_success_supports_non_inferiority(tmp_path):
+    rows = [[1] * 50 + [0] * 10] * 3  # 60 scenes: fewer cannot tell 83 % from 73 % at the null boundary
+    row = _one(tmp_path, NOT_WORSE, rows, rows)
+    assert row["verdict"] == "holds" and row["ci_low"] > -0.10 and row["test"].startswith("one-sided")
+
+
+def test_findings_refuse_evaluations_on_other_scenes(tmp_path):
+    paths = [_eval(tmp_path, "ch9", "a", 0, [1, 0, 1], scenes_sha256="aaa")]
+    paths.append(_eval(tmp_path, "ch9", "b", 0, [1, 1, 0], scenes_sha256="bbb"))
+    with pytest.raises(ValueError, match=r"a/seed0/eval.json and .*b/seed0/eval.json were not evaluated on the same"):
+        write_findings([BEATS], paths, tmp_path / "f.json", tmp_path / "f.md")
+    other_seed = [_eval(tmp_path, "ch9", "c", 0, [1, 0]), _eval(tmp_path, "ch9", "d", 0, [1, 0], eval_seed=1)]
+    with pytest.raises(ValueError, match="same scenes"):
+        write_findings(
+            [Comparison("z", "ch9", "9", "c beats d", "c", "d", 0.6, 0.5)],
+            other_seed,
+            tmp_path / "g.json",
+            tmp_path / "g.md",
+        )
 
 
 def test_unpaired_episode_counts_are_an_error(tmp_path):
     paths = [_eval(tmp_path, "ch9", "x", 0, [1, 0]), _eval(tmp_path, "ch9", "y", 0, [1, 0, 1])]
-    with pytest.raises(ValueError, match="same episodes"):
+    with pytest.raises(ValueError, match="same scenes"):
         write_findings(
             [Comparison("a", "ch9", "9", "x beats y", "x", "y", 0.6, 0.5)],
             paths,
             tmp_path / "f.json",
             tmp_path / "f.md",
         )
+
+
+def test_a_finding_says_what_data_its_runs_were_trained_on(tmp_path):
+    source = {"kind": "generated", "seed": 7000, "demos": 20}
+    rows = [[1, 0, 1, 1]] * 2
+    paths = [_eval(tmp_path, "ch9", v, s, r, data_source=source) for v in "ab" for s, r in enumerate(rows)]
+    row = write_findings([BEATS], paths, tmp_path / "f.json", tmp_path / "f.md")[0]
+    assert row["data_source"] == source

@@ -281,10 +281,11 @@ rule ch6_envelope:
         " --seed {params.seed} --out-json {output.json} --out-png {output.png} --out-pdf {output.pdf} > {log} 2>&1"
 
 
+# Failure causes are read against the grasp envelope measured in the same run.
 rule ch6_table:
     input:
-        CH6_EVALS,
-        CH6_BASELINE_EVALS,
+        evals=CH6_EVALS + CH6_BASELINE_EVALS,
+        envelope=CH6_ENVELOPE[2],
     output:
         csv=reported(CH6_TABLES[0], 6),
         md=CH6_TABLES[1],
@@ -298,8 +299,8 @@ rule ch6_table:
         **CPU_JOB,
         mem_mb=500,
     shell:
-        "reap ch6-table --evals {input} --out-csv {output.csv} --out-md {output.md}"
-        " --out-causes {output.causes} > {log} 2>&1"
+        "reap ch6-table --evals {input.evals} --envelope {input.envelope} --out-csv {output.csv}"
+        " --out-md {output.md} --out-causes {output.causes} > {log} 2>&1"
 
 
 rule ch6_figures:

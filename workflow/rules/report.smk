@@ -31,9 +31,12 @@ rule table_provenance:
         " --evals {input} --out {output} > {log} 2>&1"
 
 
+# Chapter 6's failure causes are read against the grasp envelope of the same run, when
+# chapter 6 is part of it.
 rule findings:
     input:
-        CH4_EVALS + CH5_EVALS + CH6_EVALS + CH7A_EVALS + CH7B_EVALS,
+        evals=CH4_EVALS + CH5_EVALS + CH6_EVALS + CH7A_EVALS + CH7B_EVALS,
+        ch6_envelope=CH6_ENVELOPE[2] if CH6_EVALS else [],
     output:
         json=FINDINGS[0],
         md=report(FINDINGS[1], caption="../report/findings.rst", category="Findings"),
@@ -45,8 +48,11 @@ rule findings:
     resources:
         **CPU_JOB,
         mem_mb=500,
+    params:
+        ch6_envelope=lambda wc, input: f"--ch6-envelope {input.ch6_envelope}" if input.ch6_envelope else "",
     shell:
-        "reap findings --evals {input} --out-json {output.json} --out-md {output.md} > {log} 2>&1"
+        "reap findings --evals {input.evals} {params.ch6_envelope} --out-json {output.json}"
+        " --out-md {output.md} > {log} 2>&1"
 
 
 rule report:

@@ -12,7 +12,8 @@ import numpy as np
 
 from reap.core.figures import agent_label, draw_trace_panels, load_trace, save_figure
 from reap.core.io import atomic_write_text
-from reap.core.tables import csv_text, format_number, group_by_variant, load_eval, wilson_interval
+from reap.core.stats import wilson_interval
+from reap.core.tables import csv_text, format_number, group_by_variant, load_eval
 
 APPROACHES = ("expert_only", "random_expert")
 RANDOMISATIONS = ("partial", "full")

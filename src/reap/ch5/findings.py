@@ -1,7 +1,15 @@
-"""Chapter 5's findings (Table 5.1), tested by reap.core.findings."""
+"""Chapter 5's findings (Table 5.1), tested by reap.core.findings.
+
+Findings 2 and 3 are claims that one variant beats another.  Finding 5.1.ve ("a variational
+bottleneck does not help the Dense head") is one of non-inferiority: adding the VE gains at
+most a margin, i.e. ConvDense succeeds at most ``VE_MARGIN`` less often than ConvVEDense.  Equal
+success supports it; as a superiority test it could only ever come out unresolved.
+"""
 
 from reap.ch5.analysis import THESIS_TABLE_5_1
-from reap.core.findings import Comparison
+from reap.core.findings import Comparison, Within
+
+VE_MARGIN = 0.10  # as chapter 7a's: the thesis's own gap (5 points) plus room for evaluation noise
 
 
 def _beats(finding_id: str, claim: str, better: str, worse: str) -> Comparison:
@@ -21,5 +29,15 @@ FINDINGS = [
         _beats(f"3.{other}", DENSE_BEATS, "ConvVQDense", other)
         for other in ("VanillaBeT", "ConvBeT", "ConvVQBeT", "ConvDP", "ConvVQDP")
     ],
-    _beats("5.1.ve", "A variational bottleneck does not help the Dense head", "ConvDense", "ConvVEDense"),
+    Within(
+        "5.1.ve",
+        "ch5",
+        "5.1",
+        f"A variational bottleneck does not help the Dense head (gains at most {100 * VE_MARGIN:.0f} points)",
+        "ConvDense",
+        "ConvVEDense",
+        VE_MARGIN,
+        THESIS_TABLE_5_1["ConvDense"][2],
+        THESIS_TABLE_5_1["ConvVEDense"][2],
+    ),
 ]

@@ -9,10 +9,10 @@ Table 5.1 trials.
 
 Outputs: ``fig_5_scaling.{png,pdf}`` (success on mock-ups 1-4 and on the held-out
 mock-up 5 against N, mean ± std over seeds) and ``scaling.csv`` (one row per variant and
-N).  Where exactly two variants are compared, each N also gets an exact McNemar test
-(two-sided binomial test on the discordant trials, ``scipy.stats.binomtest``), pooling
-the seeds' (seed, trial) pairs: the trials are shared, so the comparison is paired, and
-McNemar is the test for paired binary outcomes.
+N).  Where exactly two variants are compared, each N also gets the project's paired test
+(``reap.core.stats.paired_comparison``: the sign-flip test over the shared trials, each
+trial's mean over seeds of the paired difference, since every seed meets the same trial)
+and McNemar's counts of the (seed, trial) pairs only one variant solved.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ import numpy as np
 from reap.ch5.analysis import split_rates
 from reap.core.figures import save_figure
 from reap.core.io import atomic_write_text
+from reap.core.stats import paired_comparison
 from reap.core.tables import csv_text, mean_std, success_rate
 
 COLUMNS = [
@@ -39,10 +40,10 @@ COLUMNS = [
     "seen_std",
     "held_out_mean",
     "held_out_std",
-    "mcnemar_vs",
-    "mcnemar_b",
-    "mcnemar_c",
-    "mcnemar_p",
+    "paired_vs",
+    "only_this",
+    "only_other",
+    "paired_p",
 ]
 
 
@@ -53,23 +54,6 @@ def _load(path) -> dict:
         if rec.get(key) is None:
             raise ValueError(f"{path}: eval.json lacks {key}")
     return rec
-
-
-def mcnemar_exact(a: Sequence[int], b: Sequence[int]) -> tuple[int, int, float]:
-    """(b, c, two-sided p) of the exact McNemar test on paired binary outcomes a, b.
-
-    b: pairs where only ``a`` succeeded, c: only ``b``; p is the binomial test of b out of
-    b + c discordant pairs at 1/2 (1.0 when no pair is discordant).
-    """
-    from scipy.stats import binomtest
-
-    a, b_ = np.asarray(a, int), np.asarray(b, int)
-    if a.shape != b_.shape:
-        raise ValueError(f"paired outcomes of different lengths: {a.shape} and {b_.shape}")
-    only_a, only_b = int(((a == 1) & (b_ == 0)).sum()), int(((a == 0) & (b_ == 1)).sum())
-    if only_a + only_b == 0:
-        return only_a, only_b, 1.0
-    return only_a, only_b, float(binomtest(only_a, only_a + only_b, 0.5).pvalue)
 
 
 def summarise_scaling(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
@@ -92,22 +76,19 @@ def summarise_scaling(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
         row["success_mean"], row["success_std"] = mean_std([success_rate(r["successes"]) for r in recs])
         row["seen_mean"], row["seen_std"] = mean_std(seen)
         row["held_out_mean"], row["held_out_std"] = mean_std(held)
-        row.update(mcnemar_vs="", mcnemar_b=None, mcnemar_c=None, mcnemar_p=None)
+        row.update(paired_vs="", only_this=None, only_other=None, paired_p=None)
         rows.append(row)
     if len(variants) == 2:
         first, second = variants
         for row in rows:
             if row["variant"] != second:
                 continue
-            mine = groups[(second, row["n_demonstrations"])]
-            other = {int(r["seed"]): r for r in groups.get((first, row["n_demonstrations"]), [])}
-            common = [r for r in mine if int(r["seed"]) in other]
-            if not common:
+            mine = {int(r["seed"]): r["successes"] for r in groups[(second, row["n_demonstrations"])]}
+            other = {int(r["seed"]): r["successes"] for r in groups.get((first, row["n_demonstrations"]), [])}
+            if not set(mine) & set(other):
                 continue
-            a = [s for r in common for s in r["successes"]]
-            b = [s for r in common for s in other[int(r["seed"])]["successes"]]
-            row["mcnemar_vs"] = first
-            row["mcnemar_b"], row["mcnemar_c"], row["mcnemar_p"] = mcnemar_exact(a, b)
+            pair = paired_comparison(mine, other)
+            row.update(paired_vs=first, only_this=pair["only_a"], only_other=pair["only_b"], paired_p=pair["p_value"])
     return rows
 
 

@@ -5,7 +5,8 @@ A PyBullet gantry with a soft three-finger gripper and clusters of 2-5 mushrooms
 servoing (``expert``, ``replay``), the conical-spiral trajectories the servoing models
 learn from (``spiral``, ``data``, ``dataset``), the models (``models``), their training,
 tuning and closed-loop evaluation (``train``, ``train_detector``, ``tune``, ``evaluate``,
-``servoing``, ``predictors``) and Table 6.2 with the figures (``analysis``).  ``cli``
+``servoing``, ``predictors``), the grasp envelope the failure causes are read against
+(``envelope``, ``causes``) and Table 6.2 with the figures (``analysis``).  ``cli``
 holds the ``reap ch6-*`` subcommands, ``config`` what the workflow derives from
 ``config["ch6"]``.
 """

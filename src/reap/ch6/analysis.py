@@ -5,7 +5,8 @@ Fig 6.10 (t-SNE of the embeddings the target-position decoder reads).
 
 Inputs are the files reap.ch6.evaluate writes: one eval.json per approach and seed, and
 per approach its trace.npz, offline.npz and embeddings.npz.  Nothing here trains or
-rolls out.
+rolls out.  The failure causes are counted after every record is relabelled against the
+grasp envelope measured in the same run (envelope.json, ``reap.ch6.causes``).
 """
 
 from __future__ import annotations
@@ -17,14 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
+from reap.ch6.causes import CAUSES, PROVISIONAL, FailureTolerances, load_tolerances, relabel_causes
 from reap.core.figures import EXPERT_COLOUR, load_npz, save_figure
 from reap.core.io import atomic_write_text
-from reap.core.tables import csv_text, format_number, group_by_variant, load_eval, mean_std, wilson_interval
+from reap.core.stats import wilson_interval
+from reap.core.tables import csv_text, format_number, group_by_variant, load_eval, mean_std
 
 AGENT_COLOUR = "#5fb4e6"  # sky blue, as in chapter 5's figures
 
 CLUSTER_SIZES = (2, 3, 4, 5)
-CAUSES = ("xy", "z", "other")
 # Thesis Table 6.2: (vector quantisation, image reconstruction, success rate over 50 real trials).
 # The table's VQ and reconstruction columns come from the evaluated models (eval.json "architecture"),
 # not from here: a variant whose config changes shows what it now is.
@@ -68,6 +70,9 @@ CAUSE_COLUMNS = [
     "failed_mean_xy_error_mm",
     "failed_too_high",
     "failed_too_low",
+    "xy_tolerance_mm",
+    "z_above_tolerance_mm",
+    "z_below_tolerance_mm",
 ]
 
 
@@ -103,10 +108,15 @@ def _trials(recs) -> list[dict]:
     return [t for r in recs for t in r["trial_results"]]
 
 
-def summarise(eval_paths: Sequence[str | os.PathLike]) -> tuple[list[dict], list[dict]]:
-    """(Table 6.2 rows, failure-cause rows), one per approach."""
+def summarise(
+    eval_paths: Sequence[str | os.PathLike], tolerances: FailureTolerances = PROVISIONAL
+) -> tuple[list[dict], list[dict]]:
+    """(Table 6.2 rows, failure-cause rows), one per approach, every failure's cause read
+    against ``tolerances`` (the run's grasp envelope; `PROVISIONAL` where there is none)."""
     rows, cause_rows = [], []
+    limits = tolerances.as_record()
     for variant, recs in _group(eval_paths).items():
+        recs = [relabel_causes(r, tolerances) for r in recs]
         per_seed = [float(np.mean(r["successes"])) for r in recs]  # load_eval refuses a seed without trials
         trials = [len(r["successes"]) for r in recs]
         k, n = int(sum(sum(r["successes"]) for r in recs)), int(sum(trials))
@@ -159,6 +169,9 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> tuple[list[dict], list
                 "failed_mean_xy_error_mm": float(np.mean([t["xy_error"] for t in failed]) * 1e3) if failed else None,
                 "failed_too_high": sum(1 for t in failed if t["z_error"] > 0),
                 "failed_too_low": sum(1 for t in failed if t["z_error"] <= 0),
+                "xy_tolerance_mm": limits["xy_mm"],
+                "z_above_tolerance_mm": limits["z_above_mm"],
+                "z_below_tolerance_mm": limits["z_below_mm"],
             }
         )
     return rows, cause_rows
@@ -172,7 +185,23 @@ def _num(v, d=2) -> str:
     return format_number(v, d)
 
 
-def _md(rows: Sequence[Mapping], cause_rows: Sequence[Mapping]) -> str:
+def _causes_note(tolerances: FailureTolerances) -> str:
+    """How Table 6.2 reads a failure's cause, with the thresholds it used and where they came from."""
+    rule = "The error furthest beyond its threshold names the cause; a failure with both inside is other."
+    if tolerances.provisional:
+        return (
+            "Failures are summed over seeds; a failure's cause is the true grasp-point error when servoing ended. "
+            "No grasp envelope was given, so it is read against the fixed provisional thresholds, not the gripper's "
+            f"measured envelope: {tolerances.describe()}. {rule}"
+        )
+    return (
+        "Failures are summed over seeds; a failure's cause is the true grasp-point error when servoing ended, read "
+        f"against the grasp envelope measured in this run: {tolerances.describe()}. {rule} Thresholds from the "
+        f"{tolerances.source}."
+    )
+
+
+def _md(rows: Sequence[Mapping], cause_rows: Sequence[Mapping], tolerances: FailureTolerances = PROVISIONAL) -> str:
     dash = "—"
     lines = [
         (
@@ -215,9 +244,9 @@ def _md(rows: Sequence[Mapping], cause_rows: Sequence[Mapping]) -> str:
             "Success: the target is still held after the replayed twist and lift. Mean ± sample standard deviation "
             "(ddof = 1) over seeds of each seed's success rate; 95% CI: Wilson score interval over all trials of all "
             "seeds pooled. Thesis: Table 6.2, 50 real-robot trials (clusters of 2–5 mushrooms). Δ: reproduced mean − "
-            "thesis. Failures are summed over seeds; a failure's cause is the true grasp-point error when servoing "
-            "ended, against the gripper's grasp envelope (x–y beyond 10 mm, z beyond 4 mm; the larger excess names it)."
+            "thesis."
         ),
+        _causes_note(tolerances),
         (
             "Parameters: all trainable parameters (the VQ codebook, moved by EMA, is not counted). Inference: median "
             "wall time of one batch-1 prediction (5-frame history) on the evaluating machine's CPU; thesis: < 800 k "
@@ -235,7 +264,7 @@ def _md(rows: Sequence[Mapping], cause_rows: Sequence[Mapping]) -> str:
         notes.append(f"Every approach and seed meets the same trials (evaluation seed {eval_seeds[0]}): paired.")
     lines += [""] + [p for n in notes for p in (n, "")]
     lines += [
-        "**Failure causes** per approach (all seeds pooled).",
+        f"**Failure causes** per approach (all seeds pooled; {tolerances.describe()}).",
         "",
         (
             "| Approach | Trials | Failures | x–y | z | other | z share | mean abs z error of failures (mm) "
@@ -264,13 +293,20 @@ def _md(rows: Sequence[Mapping], cause_rows: Sequence[Mapping]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def make_table(eval_paths, out_csv, out_md, out_causes_csv=None) -> tuple[list[dict], list[dict]]:
-    """Table 6.2 (CSV, Markdown with the cause table under it) and the cause table as CSV."""
+def make_table(
+    eval_paths, out_csv, out_md, out_causes_csv=None, *, envelope: str | os.PathLike | None = None
+) -> tuple[list[dict], list[dict]]:
+    """Table 6.2 (CSV, Markdown with the cause table under it) and the cause table as CSV.
+
+    ``envelope``: the run's envelope.json, whose tolerances every failure's cause is read
+    against; without it the fixed provisional thresholds are used, and the notes say so.
+    """
     if not eval_paths:
         raise ValueError("make_table: no eval.json files given")
-    rows, cause_rows = summarise(eval_paths)
+    tolerances = load_tolerances(envelope) if envelope is not None else PROVISIONAL
+    rows, cause_rows = summarise(eval_paths, tolerances)
     atomic_write_text(out_csv, csv_text(rows, CSV_COLUMNS, _digits))
-    atomic_write_text(out_md, _md(rows, cause_rows))
+    atomic_write_text(out_md, _md(rows, cause_rows, tolerances))
     if out_causes_csv:
         atomic_write_text(out_causes_csv, csv_text(cause_rows, CAUSE_COLUMNS, _digits))
     return rows, cause_rows

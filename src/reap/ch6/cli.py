@@ -137,9 +137,10 @@ def _ch6_envelope(args) -> None:
 def _ch6_table(args) -> None:
     from reap.ch6.analysis import make_table
 
-    rows, _ = make_table(args.evals, args.out_csv, args.out_md, args.out_causes)
+    rows, _ = make_table(args.evals, args.out_csv, args.out_md, args.out_causes, envelope=args.envelope)
     shown = ", ".join(f"{r['approach']} {r['success_mean']:.2f}" for r in rows)
-    say(f"ch6-table: {len(rows)} approaches from {len(args.evals)} eval files ({shown}) -> {args.out_md}")
+    causes = f"causes against {args.envelope}" if args.envelope else "causes against the provisional thresholds"
+    say(f"ch6-table: {len(rows)} approaches from {len(args.evals)} eval files ({shown}; {causes}) -> {args.out_md}")
 
 
 def _ch6_figures(args) -> None:
@@ -238,6 +239,12 @@ def register(sub) -> None:
     p.add_argument("--out-csv", required=True)
     p.add_argument("--out-md", required=True)
     p.add_argument("--out-causes", default=None, help="failure causes as CSV")
+    p.add_argument(
+        "--envelope",
+        default=None,
+        help="the run's envelope.json (ch6-envelope): failure causes are read against its tolerances "
+        "(without it: the fixed provisional thresholds)",
+    )
     p.set_defaults(func=_ch6_table)
 
     p = sub.add_parser("ch6-figures", help="Figs 6.8, 6.9, 6.10 as fig_6_{8,9,10}.{png,pdf}")

@@ -16,7 +16,8 @@ once servoing ends.  Trial k of every cell uses the same cluster (episode_rng(se
 offset, so cells differ by the offset alone.
 
 Tolerances.  A direction's tolerance is the largest offset up to which every grid point,
-from the ideal grasp outwards, succeeds on at least `threshold` of its trials.
+from the ideal grasp outwards, succeeds on at least `threshold` of its trials.  They are
+the thresholds chapter 6's failure causes are read against (``reap.ch6.causes``).
 """
 
 from __future__ import annotations
@@ -27,8 +28,9 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from tqdm import tqdm
 
+from reap.ch6.causes import XY_TOLERANCE, Z_TOLERANCE
 from reap.ch6.replay import ManipulationSegment, replay
-from reap.ch6.servoing import CLUSTER_SIZES, XY_TOLERANCE, Z_TOLERANCE
+from reap.ch6.servoing import CLUSTER_SIZES
 from reap.core.seeding import episode_rng
 
 THESIS_STATEMENT = (
@@ -124,6 +126,7 @@ def envelope_record(envelope: Mapping, threshold: float = 0.5) -> dict:
         "cluster_sizes": [int(v) for v in envelope["cluster_sizes"]],
         "seed": int(envelope["seed"]),
         "tolerances": tolerances(envelope, threshold),
+        # the fixed thresholds of the provisional causes evaluation writes (reap.ch6.causes)
         "failure_classification_mm": {"xy": XY_TOLERANCE * 1e3, "z": Z_TOLERANCE * 1e3},
         "thesis": THESIS_STATEMENT,
     }
@@ -163,13 +166,14 @@ def make_envelope_figure(record: Mapping, out_png, out_pdf) -> None:
     fig.colorbar(im, ax=ax_map, fraction=0.046, pad=0.04)
 
     col, row = int(np.flatnonzero(dxy == 0.0)[0]), int(np.flatnonzero(dz == 0.0)[0])
-    zc = record["failure_classification_mm"]
     ax_z.plot(dz, rate[:, col], "o-", color="#1f77b4", label="simulated gripper, on the axis")
     ax_z.axvspan(
         -3, 3, color="#d62728", alpha=0.12, label="thesis: the real gripper tolerates 'a few mm' in z (±3 mm drawn)"
     )
-    ax_z.axvline(zc["z"], color="grey", ls=":", lw=1, label=f"z-failure class beyond {zc['z']:g} mm")
-    ax_z.axvline(-zc["z"], color="grey", ls=":", lw=1)
+    if tol["z_above_mm"] is not None and tol["z_below_mm"] is not None:  # the failure causes' z thresholds
+        ax_z.axvline(tol["z_above_mm"], color="grey", ls=":", lw=1,
+                     label=f"z failure beyond +{tol['z_above_mm']:g} / −{tol['z_below_mm']:g} mm")  # fmt: skip
+        ax_z.axvline(-tol["z_below_mm"], color="grey", ls=":", lw=1)
     ax_z.set_xlabel("height offset (mm; + too high)")
     ax_z.set_ylabel("success")
     ax_z.set_ylim(-0.05, 1.05)
@@ -179,7 +183,8 @@ def make_envelope_figure(record: Mapping, out_png, out_pdf) -> None:
 
     ax_xy.plot(dxy, rate[row], "o-", color="#2ca02c", label="simulated gripper, at the grasp height")
     ax_xy.axvspan(0, 5, color="#2ca02c", alpha=0.12, label="thesis: small x-y errors passively corrected (≤5 mm drawn)")
-    ax_xy.axvline(zc["xy"], color="grey", ls=":", lw=1, label=f"x-y-failure class beyond {zc['xy']:g} mm")
+    if tol["xy_mm"] is not None:
+        ax_xy.axvline(tol["xy_mm"], color="grey", ls=":", lw=1, label=f"x-y failure beyond {tol['xy_mm']:g} mm")
     ax_xy.set_xlabel("horizontal offset (mm)")
     ax_xy.set_ylim(-0.05, 1.05)
     ax_xy.set_title(f"x-y: holds to {reach('xy_mm', edge['dxy'])}", fontsize=9)

@@ -6,7 +6,8 @@ every approach and seed, so the rows of Table 6.2 are paired.  Each trial servos
 the model's predictor under Eq. 6.4 (delta = 1 mm) and then replays the expert's
 manipulation segment; success = the target is still held after the lift.  A failed
 trial's cause ("xy", "z", "other") is read from the true grasp-point error when
-servoing ended (classify_failure).
+servoing ended; the cause written here is provisional (fixed thresholds), and Table 6.2
+and the findings re-read it against the run's grasp envelope (reap.ch6.causes).
 
 Outputs:
   eval.json        documented in `evaluate_ch6`.
@@ -200,9 +201,9 @@ def evaluate_ch6(
     eval.json: chapter, variant, seed, model, demo, eval_seed, trials, max_servo_seconds,
     successes (0/1 per trial), cluster_sizes, causes_per_trial (null for a success),
     trial_results (index, n_mushrooms, success, stopped, servo_steps, servo_seconds,
-    xy_error, z_error [m, true, when servoing ended; z > 0: too high], cause, outrooted),
-    success_rate, per_cluster_size {n: trials, successes, success_rate}, causes
-    {xy, z, other}, stopped (trials the 1 mm rule ended), mean_abs_xy_error_mm,
+    xy_error, z_error [m, true, when servoing ended; z > 0: too high], cause [provisional],
+    outrooted), success_rate, per_cluster_size {n: trials, successes, success_rate},
+    causes {xy, z, other}, stopped (trials the 1 mm rule ended), mean_abs_xy_error_mm,
     mean_abs_z_error_mm, inference_ms_batch1 (median predictor call), act_ms_mean,
     parameters, detector (yolo-vs: held-out AP@0.5, precision, recall), demo_rollout
     (success, stopped, xy/z error of the Fig 6.9 rollout), threads, wall_seconds.
@@ -279,7 +280,7 @@ def evaluate_ch6(
                 },
                 "threads": int(threads),
                 "torch_threads": torch.get_num_threads(),
-                **evaluation_provenance(run, checkpoint.get("meta")),
+                **evaluation_provenance(run, checkpoint.get("meta"), model=model),
             }
             result["wall_seconds"] = time.perf_counter() - wall0
             write_json_atomic(out_json, result)

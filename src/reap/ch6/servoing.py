@@ -20,12 +20,10 @@ within `max_servo_seconds`, the manipulation is replayed from wherever the gripp
 (`stopped` is then False), so every trial ends with a grasp attempt.
 
 Failure causes.  The thesis attributes most failures to z errors.  A failed trial's
-cause is read from the true grasp-point error when servoing ended, against the grasp
-envelope of this simulated gripper (measured by offsetting an ideal grasp, see
-`tests/test_ch6_env.py`): the soft fingers centre x-y errors up to ~10 mm, while a grasp
-more than ~4-5 mm above the cap's widest circle slips (below it the fingers reach the
-soil before the grasp fails).  The error furthest beyond its
-tolerance names the cause ("xy" or "z"); a failure with both inside is "other".
+cause ("xy", "z" or "other") is read from the true grasp-point error when servoing ended
+(`reap.ch6.causes`).  The label a rollout returns is provisional, against fixed
+thresholds; Table 6.2 and the findings re-read it against the grasp envelope measured in
+the same run (`reap.ch6.envelope`).
 
 Trials.  Trial i of an evaluation is a cluster of 2 + (i mod 4) mushrooms drawn from
 `episode_rng(base_seed, i)`: a pure function of (base seed, index), the same for every
@@ -41,6 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from reap.ch6.causes import CAUSES, classify_failure
 from reap.ch6.replay import ManipulationSegment, replay
 from reap.core.seeding import episode_rng
 
@@ -48,9 +47,6 @@ DELTA = 0.001  # m (§6.4)
 K_P = 1.5  # 1/s: ~10 % of the error per 15 Hz step, no overshoot with one step of delay
 HISTORY = 5  # frames seen by the LSTM decoder (Table 6.1)
 MAX_SERVO_SECONDS = 30.0
-XY_TOLERANCE = 0.010  # m, see the module docstring
-Z_TOLERANCE = 0.004  # m
-CAUSES = ("xy", "z", "other")
 CLUSTER_SIZES = (2, 3, 4, 5)
 
 Predictor = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -128,17 +124,6 @@ def evaluation_trials(base_seed: int, count: int = 50) -> list[Ch6Trial]:
     return [Ch6Trial(i, trial_cluster_size(i), episode_rng(base_seed, i)) for i in range(int(count))]
 
 
-def classify_failure(
-    success: bool, xy_error: float, z_error: float, xy_tolerance: float = XY_TOLERANCE, z_tolerance: float = Z_TOLERANCE
-) -> str | None:
-    """None for a success; else "xy", "z" or "other" (see the module docstring)."""
-    if success:
-        return None
-    ratios = {"xy": xy_error / xy_tolerance, "z": abs(z_error) / z_tolerance}
-    cause = max(ratios, key=ratios.get)
-    return cause if ratios[cause] >= 1.0 else "other"
-
-
 class OraclePredictor:
     """The true grasp point relative to the gripper, optionally biased and noisy (tests, baselines)."""
 
@@ -172,9 +157,10 @@ def servo_rollout(
     """One trial: servo with `predict_fn(images, z) -> (3,)` until Eq. 6.4 stops, then replay `segment`.
 
     Returns success, stopped, servo_steps, servo_seconds, xy_error and z_error (m, true,
-    when servoing ended; z_error > 0 means the gripper is too high), cause, the
-    per-step inference time, the replay's outcome and the trace (t, tcp, yaw,
-    prediction, true relative position).  `keep_images` adds the images the predictor saw.
+    when servoing ended; z_error > 0 means the gripper is too high), cause (provisional,
+    see the module docstring), the per-step inference time, the replay's outcome and the
+    trace (t, tcp, yaw, prediction, true relative position).  `keep_images` adds the
+    images the predictor saw.
     """
     options = {"rng": trial_rng, **(reset_options or {})}
     if n_mushrooms is not None:

@@ -7,7 +7,8 @@ column is the robot's, and the reproduction beside it is simulation, labelled so
 Per cell: mean ± std over seeds, a Wilson interval over all trials, and the failures split
 into "wrong mushroom" (another mock-up picked) and "missed".
 
-Pairs on the shared trials (exact McNemar test, hierarchical bootstrap interval): in each
+Pairs on the shared trials (``reap.core.stats``: sign-flip test over scenes, crossed seed x
+scene bootstrap interval): in each
 goal mode ModifiedDP against DP (finding 6 is the coordinates pair), and DP against DP
 without frames (how much the camera image adds to the pixel).
 """
@@ -21,8 +22,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from reap.core.io import atomic_write_text
-from reap.core.stats import paired_comparison
-from reap.core.tables import csv_text, load_eval, mean_std, success_rate, wilson_interval
+from reap.core.stats import paired_comparison, wilson_interval
+from reap.core.tables import csv_text, load_eval, mean_std, success_rate
 
 MODES = ("map", "drawn", "coords")
 MODE_LABEL = {"map": "Distance map", "drawn": "Pixel drawn", "coords": "Pixel coordinates"}
@@ -64,7 +65,7 @@ PAIR_COLUMNS = [
     "ci95_high",
     "only_this",
     "only_other",
-    "mcnemar_p",
+    "paired_p",
 ]
 
 
@@ -133,7 +134,7 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> tuple[list[dict], list
                     "ci95_high": pair["ci_high"],
                     "only_this": pair["only_a"],
                     "only_other": pair["only_b"],
-                    "mcnemar_p": pair["p_value"],
+                    "paired_p": pair["p_value"],
                 }
             )
     return rows, pairs
@@ -182,7 +183,9 @@ def _md_text(rows: Sequence[Mapping], pairs: Sequence[Mapping]) -> str:
     )  # fmt: skip
     if pairs:
         lines += ["", "**Pairs on the same trials**:", ""]
-        lines += ["| Goal mode | Pair | Δ success (bootstrap 95% CI) | Only first / only second picked | McNemar p |"]
+        lines += [
+            "| Goal mode | Pair | Δ success (bootstrap 95% CI) | Only first / only second picked | sign-flip p (scenes) |"
+        ]
         lines += ["|---|---|---:|---:|---:|"]
         for r in pairs:
             ci = f"{100 * r['ci95_low']:+.0f} to {100 * r['ci95_high']:+.0f}"
@@ -191,7 +194,7 @@ def _md_text(rows: Sequence[Mapping], pairs: Sequence[Mapping]) -> str:
             )
             lines.append(
                 f"| {MODE_LABEL.get(r['mode'], r['mode'])} | {label} | {100 * r['difference']:+.0f} pp ({ci}) | "
-                f"{r['only_this']} / {r['only_other']} | {r['mcnemar_p']:.3g} |"
+                f"{r['only_this']} / {r['only_other']} | {r['paired_p']:.3g} |"
             )
     seeds = sorted({r["n_seeds"] for r in rows})
     trials = sorted({t for r in rows for t in str(r["trials_per_seed"]).split(";")})
@@ -202,8 +205,9 @@ def _md_text(rows: Sequence[Mapping], pairs: Sequence[Mapping]) -> str:
             f"seed(s) of each seed's success over {'/'.join(trials)} trials; in brackets the Wilson 95% interval "
             "over all trials pooled and the failures split into picking another mock-up (wrong) and picking none "
             "within the time limit (missed). Every pipeline meets the same seeded scenes (checked by their hash), "
-            "so pairs are compared trial by trial: McNemar's exact test on the discordant trials pooled over "
-            "seeds; the interval resamples seeds, then trials within them. Thesis: Table 7.2 (40 simulated "
+            "so pairs are compared scene by scene: the sign-flip test over scenes (each scene's mean over seeds "
+            "of the paired difference), the interval resampling seeds and scenes as crossed factors (Owen's "
+            "pigeonhole bootstrap). Thesis: Table 7.2 (40 simulated "
             "trials), Table 7.3 (50 real-robot trials)."
         ),
         "",

@@ -65,6 +65,25 @@ def describe(device) -> str:
     return "cpu"
 
 
+def module_device(module):
+    """The device a network's weights are on (its first parameter's, else its first buffer's);
+    the CPU for one without tensors, or for an object that is not a torch module."""
+    import torch
+
+    tensors = getattr(module, "parameters", None), getattr(module, "buffers", None)
+    for tensors_of in tensors:
+        if callable(tensors_of):
+            for tensor in tensors_of():
+                return tensor.device
+    return torch.device("cpu")
+
+
+def evaluated_on(model=None) -> str:
+    """What an evaluation record says it ran on: ``describe`` of ``model``'s device; "cpu"
+    without a model (a scripted expert or baseline computes on the CPU)."""
+    return describe(module_device(model)) if model is not None else "cpu"
+
+
 class OnDevice:
     """A batch source (``len`` and ``batch(rows)`` -> dict of tensors) whose batches arrive
     on ``device``."""

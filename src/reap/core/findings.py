@@ -2,37 +2,49 @@
 
 A finding is a claim of the thesis that one variant does better than another, that one
 costs at most a margin of success against another (non-inferiority), or that failures are
-mostly of one kind.  Each is tested on the per-episode outcomes that
-evaluation recorded, paired where the episodes are shared (see ``reap.core.stats``), and
-given a verdict:
+mostly of one kind.  Each is tested on the per-scene outcomes that evaluation recorded,
+indexed by (seed, scene) with the scenes shared by every seed and variant (see
+``reap.core.stats`` for the test, the interval and why), and given a verdict:
 
 * ``holds``: the 95 % interval of the reproduced effect lies on the thesis's side of zero
-  (of minus the margin, for a non-inferiority claim);
-* ``reversed``: it lies on the other side;
-* ``unresolved``: it spans that bound (``n_needed`` says how many evaluation episodes per seed
-  would resolve the thesis's effect at 80 % power);
-* ``not_run``: the variants (or the chapter) are not part of the run.
+  (of minus the margin, for a non-inferiority claim) **and** the test agrees at 0.05 **and**
+  at least ``stats.MIN_INFORMATIVE_SCENES`` scenes carry evidence;
+* ``reversed``: the same on the other side;
+* ``unresolved``: anything less (``n_needed`` says how many scenes per seed the test needs to
+  detect the thesis's effect at 80 % power, never fewer than were run when unresolved, and
+  "more than N" where the run measured no spread to estimate it from);
+* ``not_run``: the variants are not part of the run.
+
+Two evaluations are only compared on the same scenes: their scene identity (the recorded
+scene or initial-state hashes, else the evaluation seed and per-trial scene ids) must agree,
+or the findings stop and name both files.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
-import math
 import os
 import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from reap.core import stats
 from reap.core.io import atomic_write_text
 from reap.core.tables import format_number, load_eval
 
-PAIRED_TEST = (
-    "exact McNemar (scipy.stats.binomtest on the discordant pairs, pooled over seeds); "
-    "95% interval: hierarchical bootstrap, seeds then episodes, pairs kept"
+PAIRED_TEST = stats.TEST_NAME
+NON_INFERIORITY_TEST = (
+    "one-sided paired t test over scenes of (difference + margin), its spread at least the null boundary's "
+    "(scipy.stats.t; Nam 1997, Tango 1998)"
 )
-SHARE_TEST = "exact binomial test of the share against 1/2 (scipy.stats.binomtest), Clopper-Pearson interval"
+SHARE_TEST = (
+    "sign-flip test over scenes of (failures of the cause - other failures); 95% interval: bootstrap over "
+    "scenes, a scene's failures over every seed kept together"
+)
 BOOTSTRAP_SEED = 0
 VERDICTS = ("holds", "reversed", "unresolved", "not_run")
 
@@ -78,17 +90,7 @@ class MostFailures:
     cause: str
 
 
-@dataclass(frozen=True)
-class Pending:
-    """A finding of a chapter the workflow does not build yet."""
-
-    id: str
-    chapter: str
-    table: str
-    claim: str
-
-
-Finding = Comparison | Within | MostFailures | Pending
+Finding = Comparison | Within | MostFailures
 
 
 def _chapter_of(path: str | os.PathLike, record: Mapping) -> str:
@@ -98,11 +100,23 @@ def _chapter_of(path: str | os.PathLike, record: Mapping) -> str:
     return str(record.get("chapter", ""))
 
 
+# What fixes an evaluation's scenes, strongest first: a hash of the scenes, the per-episode
+# initial-state hashes, else the seed they are drawn from and the per-trial scene ids.
+_SCENE_KEYS = ("scenes_sha256", "initial_state_sha256", "eval_seed", "episode_seed", "mockup_ids", "scenes")
+
+
+def scene_identity(record: Mapping) -> str:
+    """A digest of what the record says fixed its scenes (and how many it ran)."""
+    fields = {k: record[k] for k in _SCENE_KEYS if record.get(k) is not None}
+    fields["trials"] = len(record["successes"])
+    return hashlib.sha256(json.dumps(fields, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
 def load_outcomes(eval_paths: Iterable[str | os.PathLike]) -> dict[tuple[str, str], dict[int, dict]]:
-    """{(chapter, variant): {seed: eval record}} from eval.json files."""
+    """{(chapter, variant): {seed: eval record}} from eval.json files (each record keeps its ``_path``)."""
     out: dict[tuple[str, str], dict[int, dict]] = {}
     for path in eval_paths:
-        record = load_eval(path, ("variant", "seed", "successes"))
+        record = dict(load_eval(path, ("variant", "seed", "successes")), _path=str(path))
         key = (_chapter_of(path, record), str(record["variant"]))
         seed = int(record["seed"])
         if seed in out.setdefault(key, {}):
@@ -111,12 +125,16 @@ def load_outcomes(eval_paths: Iterable[str | os.PathLike]) -> dict[tuple[str, st
     return out
 
 
-def _verdict(ci_low: float, ci_high: float) -> str:
-    if ci_low > 0:
-        return "holds"
-    if ci_high < 0:
-        return "reversed"
-    return "unresolved"
+def check_same_scenes(*groups: Mapping[int, Mapping]) -> None:
+    """Every record of every group was rolled out on the same scenes, or a ValueError names two files that differ."""
+    records = [r for g in groups for _, r in sorted(g.items())]
+    first = records[0]
+    for other in records[1:]:
+        if scene_identity(other) != scene_identity(first):
+            raise ValueError(
+                f"{first.get('_path', first['variant'])} and {other.get('_path', other['variant'])} were not "
+                "evaluated on the same scenes (their scene or initial-state hashes, or evaluation seeds, differ)"
+            )
 
 
 def _base(finding: Finding) -> dict:
@@ -133,49 +151,87 @@ def _not_run(finding: Finding, why: str, test: str = "") -> dict:
         "ci_high": None,
         "p_value": None,
         "n": 0,
+        "n_seeds": 0,
+        "n_scenes": 0,
         "n_needed": None,
+        "n_needed_text": "",
         "test": test,
+        "interval": "",
         "note": why,
     }
+
+
+def _data_sources(*groups: Mapping[int, Mapping]) -> dict:
+    """``data_source``: what the compared runs were trained on, where their records say (chapter 7a)."""
+    sources = {json.dumps(r["data_source"], sort_keys=True) for g in groups for r in g.values() if r.get("data_source")}
+    if not sources:
+        return {}
+    decoded = [json.loads(x) for x in sorted(sources)]
+    return {"data_source": decoded[0] if len(decoded) == 1 else decoded}
+
+
+def _needed(comparison: Mapping, thesis_effect: float, margin: float, verdict: str) -> tuple[int | None, str]:
+    """Scenes per seed the test needs for the thesis's effect at 80 % power, and how to read it."""
+    scenes = comparison["scenes"]
+    needed = stats.scenes_needed(
+        comparison["scene_differences"], thesis_effect, margin=margin, floor_sd=comparison["floor_sd"]
+    )
+    if verdict != "unresolved":
+        return needed, "" if needed is None else str(needed)
+    if needed is None:  # no spread measured (or no effect to detect): it cannot be estimated
+        return None, f"more than {scenes}"
+    needed = max(needed, scenes + 1)  # what was run did not resolve it
+    return needed, str(needed)
 
 
 def _paired(finding, first: str, second: str, thesis: tuple[float, float], outcomes: Mapping, margin: float = 0.0):
     """The paired comparison success(first) - success(second); its verdict against -margin."""
     one, two = outcomes.get((finding.chapter, first)), outcomes.get((finding.chapter, second))
     missing = [v for v, o in ((first, one), (second, two)) if not o]
+    test = NON_INFERIORITY_TEST if margin else PAIRED_TEST
     if missing:
-        return _not_run(finding, f"not evaluated: {', '.join(missing)}", PAIRED_TEST)
-    a, b, seeds = stats.paired_outcomes(
-        {s: r["successes"] for s, r in one.items()}, {s: r["successes"] for s, r in two.items()}
-    )
-    effect = float(a.mean() - b.mean())
-    ci_low, ci_high = stats.hierarchical_bootstrap(a, b, seed=BOOTSTRAP_SEED)
-    mcnemar = stats.mcnemar_exact(a, b)
-    pairs = a.size
+        return _not_run(finding, f"not evaluated: {', '.join(missing)}", test)
+    check_same_scenes(one, two)
+    pair = stats.paired_comparison(
+        {s: r["successes"] for s, r in one.items()}, {s: r["successes"] for s, r in two.items()},
+        margin=margin, seed=BOOTSTRAP_SEED,
+    )  # fmt: skip
+    a_rate = float(np.mean([one[s]["successes"] for s in pair["seeds"]]))
+    b_rate = float(np.mean([two[s]["successes"] for s in pair["seeds"]]))
+    verdict = stats.paired_verdict(pair, margin=margin)
+    note = ""
+    if margin and a_rate == 0.0 and b_rate == 0.0:
+        # non-inferiority between two policies that never succeed says nothing
+        verdict, note = "unresolved", "neither variant ever succeeded"
     thesis_effect = thesis[0] - thesis[1]
-    needed = (
-        None if margin else stats.mcnemar_pairs_needed(thesis_effect, (mcnemar["only_a"] + mcnemar["only_b"]) / pairs)
-    )
+    needed, needed_text = _needed(pair, thesis_effect, margin, verdict)
+    n_seeds = len(pair["seeds"])
     return {
         **_base(finding),
         "compared": [first, second],
-        # non-inferiority between two policies that never succeed says nothing: unresolved
-        "verdict": "unresolved" if margin and not (a.any() or b.any()) else _verdict(ci_low + margin, ci_high + margin),
-        "effect": effect,
+        "verdict": verdict,
+        "effect": pair["difference"],
         "thesis_effect": thesis_effect,
-        "ci_low": ci_low,
-        "ci_high": ci_high,
-        "p_value": mcnemar["p_value"],
-        "n": pairs,
-        "n_seeds": len(seeds),
-        "episodes_per_seed": a.shape[1],
-        "n_needed": None if needed is None else int(math.ceil(needed / len(seeds))),
-        "success": {first: float(a.mean()), second: float(b.mean())},
+        "ci_low": pair["ci_low"],
+        "ci_high": pair["ci_high"],
+        "p_value": pair["p_value"],
+        "n": n_seeds * pair["scenes"],
+        "n_seeds": n_seeds,
+        "n_scenes": pair["scenes"],
+        "episodes_per_seed": pair["scenes"],
+        "informative_scenes": pair["informative_scenes"],
+        "min_informative_scenes": stats.MIN_INFORMATIVE_SCENES,
+        "n_needed": needed,
+        "n_needed_text": needed_text,
+        "success": {first: a_rate, second: b_rate},
         "thesis_success": {first: thesis[0], second: thesis[1]},
-        "discordant": {f"only_{first}": mcnemar["only_a"], f"only_{second}": mcnemar["only_b"]},
-        "test": PAIRED_TEST
-        + (f"; non-inferiority: holds when the interval lies above -{100 * margin:.0f} pp" if margin else ""),
+        "discordant": {f"only_{first}": pair["only_a"], f"only_{second}": pair["only_b"]},
+        "test": test,
+        "interval": stats.INTERVAL_NAME,
+        "scene_identity": scene_identity(next(iter(one.values()))),
+        **_data_sources(one, two),
         **({"margin": margin} if margin else {}),
+        **({"note": note} if note else {}),
     }
 
 
@@ -189,44 +245,78 @@ def _within(finding: Within, outcomes: Mapping) -> dict:
 
 
 def _most_failures(finding: MostFailures, outcomes: Mapping) -> dict:
-    records = [r for v in finding.variants for r in (outcomes.get((finding.chapter, v)) or {}).values()]
-    if not records:
+    groups = [g for v in finding.variants if (g := outcomes.get((finding.chapter, v)))]
+    if not groups:
         return _not_run(finding, f"not evaluated: {', '.join(finding.variants)}", SHARE_TEST)
-    failed = [t for r in records for t in r.get("trial_results", []) if not t.get("success")]
-    if not failed:
+    check_same_scenes(*groups)
+    records = [r for g in groups for r in g.values()]
+    scenes = len(records[0]["successes"])
+    of_cause, failed = np.zeros(scenes, int), np.zeros(scenes, int)
+    for record in records:
+        for scene, trial in enumerate(record.get("trial_results", [])):
+            if not trial.get("success"):
+                failed[scene] += 1
+                of_cause[scene] += trial.get("cause") == finding.cause
+    if not failed.sum():
         return _not_run(finding, "no failures to classify", SHARE_TEST)
-    of_cause = sum(1 for t in failed if t.get("cause") == finding.cause)
-    share = stats.proportion_test(of_cause, len(failed), 0.5)
+    share = stats.clustered_share(of_cause, failed, seed=BOOTSTRAP_SEED)
+    enough = share["informative_scenes"] >= stats.MIN_INFORMATIVE_SCENES and share["p_value"] < stats.ALPHA
+    verdict = "unresolved"
+    if enough and share["ci_low"] > 0.5:
+        verdict = "holds"
+    elif enough and share["ci_high"] < 0.5:
+        verdict = "reversed"
     return {
         **_base(finding),
         "compared": [", ".join(finding.variants)],
-        "verdict": _verdict(share["ci_low"] - 0.5, share["ci_high"] - 0.5),
+        "verdict": verdict,
         "effect": share["share"] - 0.5,
         "thesis_effect": None,
         "ci_low": share["ci_low"] - 0.5,
         "ci_high": share["ci_high"] - 0.5,
         "p_value": share["p_value"],
-        "n": len(failed),
+        "n": int(failed.sum()),
+        "n_seeds": len({int(r["seed"]) for r in records}),
+        "n_scenes": share["scenes"],
+        "informative_scenes": share["informative_scenes"],
+        "min_informative_scenes": stats.MIN_INFORMATIVE_SCENES,
         "n_needed": None,
+        "n_needed_text": "",
         "share": share["share"],
-        "failures": len(failed),
-        f"failures_{finding.cause}": of_cause,
+        "failures": int(failed.sum()),
+        f"failures_{finding.cause}": int(of_cause.sum()),
         "test": SHARE_TEST + "; effect = share - 1/2",
+        "interval": "percentile bootstrap over scenes",
+        # the thresholds a relabelled chapter read its causes against (chapter 6: the run's envelope)
+        **({"cause_tolerances": records[0]["cause_tolerances"]} if records[0].get("cause_tolerances") else {}),
     }
 
 
-def evaluate_findings(findings: Sequence[Finding], eval_paths: Iterable[str | os.PathLike]) -> list[dict]:
+Relabel = Callable[[dict], dict]
+
+
+def evaluate_findings(
+    findings: Sequence[Finding],
+    eval_paths: Iterable[str | os.PathLike],
+    *,
+    relabel: Mapping[str, Relabel] | None = None,
+) -> list[dict]:
+    """Every finding's row.  ``relabel[chapter]``, where given, rewrites each of that chapter's
+    eval records before testing (chapter 6 re-reads its failure causes against the grasp
+    envelope measured in the same run)."""
     outcomes = load_outcomes(eval_paths)
+    for (chapter, _), seeds in outcomes.items():
+        if relabel and chapter in relabel:
+            for seed, record in seeds.items():
+                seeds[seed] = relabel[chapter](record)
     rows = []
     for finding in findings:
         if isinstance(finding, Comparison):
             rows.append(_comparison(finding, outcomes))
         elif isinstance(finding, Within):
             rows.append(_within(finding, outcomes))
-        elif isinstance(finding, MostFailures):
-            rows.append(_most_failures(finding, outcomes))
         else:
-            rows.append(_not_run(finding, f"{finding.chapter} is not part of the workflow yet"))
+            rows.append(_most_failures(finding, outcomes))
     return rows
 
 
@@ -241,13 +331,18 @@ def findings_markdown(rows: Sequence[Mapping]) -> str:
         (
             "Each finding of the thesis tested on this run's evaluations. Effect: reproduced "
             "success(first) − success(second), pooled over seeds, with its 95% interval; thesis: the same "
-            "difference in the thesis's table. n: paired evaluation episodes (episodes × seeds); n needed: "
-            "evaluation episodes per seed for McNemar's test to detect the thesis's difference at 80% power, "
-            "given the discordance measured here."
+            "difference in the thesis's table. Seeds × scenes: every seed meets the same evaluation scenes, so "
+            "the scene is the unit of the test. A verdict needs the interval on one side, the test at p < 0.05 "
+            f"and at least {stats.MIN_INFORMATIVE_SCENES} scenes where the variants differ. n needed: scenes per "
+            "seed for the test to detect the thesis's difference at 80% power, from the per-scene spread "
+            "measured here."
         ),
         "",
-        "| id | claim | compared | thesis | reproduced [95% CI] | p | n | n needed / seed | verdict |",
-        "|---|---|---|---|---|---|---|---|---|",
+        (
+            "| id | claim | compared | thesis | reproduced [95% CI] | p | seeds × scenes | differing scenes "
+            "| n needed / seed | verdict |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         compared = " vs ".join(r.get("compared", [])) or "—"
@@ -258,28 +353,50 @@ def findings_markdown(rows: Sequence[Mapping]) -> str:
         else:
             reproduced = r.get("note", "")
         p = format_number(r["p_value"], 3) if r["p_value"] is not None else ""
+        design = f"{r['n_seeds']} × {r['n_scenes']}" if r.get("n_scenes") else ""
         lines.append(
             f"| {r['id']} | {r['claim']} (Table {r['table']}) | {compared} | {_pp(r['thesis_effect'])} | "
-            f"{reproduced} | {p} | {r['n'] or ''} | {r['n_needed'] or ''} | **{r['verdict']}** |"
+            f"{reproduced} | {p} | {design} | {r.get('informative_scenes', '')} | {r.get('n_needed_text', '')} | "
+            f"**{r['verdict']}** |"
         )
+    for r in rows:
+        if t := r.get("cause_tolerances"):
+            lines += [
+                "",
+                (
+                    f"Finding {r['id']} read each failure's cause against x–y {t['xy_mm']:g} mm, z {t['z_above_mm']:g} mm "
+                    f"too high or {t['z_below_mm']:g} mm too low ({t['source']})."
+                ),
+            ]
     counts = {v: sum(r["verdict"] == v for r in rows) for v in VERDICTS}
     lines += [
         "",
         "Verdicts: " + ", ".join(f"{n} {v}" for v, n in counts.items()) + ".",
         "",
-        f"Tests. Comparisons: {PAIRED_TEST}; the evaluation episodes are the same for every variant, "
-        "so outcomes pair episode by episode. A claim that one variant costs at most a margin of success "
-        "(non-inferiority) holds when the interval lies above minus that margin. Failure causes: " + SHARE_TEST + ".",
+        f"Tests. Comparisons: {PAIRED_TEST}; 95% interval: {stats.INTERVAL_NAME}. Non-inferiority (a variant "
+        f"costs at most a margin of success): {NON_INFERIORITY_TEST}; it holds when the interval lies above "
+        "minus the margin and the test agrees. Failure causes: " + SHARE_TEST + ".",
         "",
     ]
     return "\n".join(lines)
 
 
 def write_findings(
-    findings: Sequence[Finding], eval_paths: Sequence[str | os.PathLike], out_json, out_md
+    findings: Sequence[Finding],
+    eval_paths: Sequence[str | os.PathLike],
+    out_json,
+    out_md,
+    *,
+    relabel: Mapping[str, Relabel] | None = None,
 ) -> list[dict]:
-    rows = evaluate_findings(findings, eval_paths)
-    payload = {"findings": rows, "verdicts": list(VERDICTS), "bootstrap_seed": BOOTSTRAP_SEED}
+    rows = evaluate_findings(findings, eval_paths, relabel=relabel)
+    payload = {
+        "findings": rows,
+        "verdicts": list(VERDICTS),
+        "bootstrap_seed": BOOTSTRAP_SEED,
+        "alpha": stats.ALPHA,
+        "min_informative_scenes": stats.MIN_INFORMATIVE_SCENES,
+    }
     atomic_write_text(out_json, json.dumps(payload, indent=2, sort_keys=True))
     atomic_write_text(out_md, findings_markdown(rows))
     return rows

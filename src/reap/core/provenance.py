@@ -119,12 +119,17 @@ def run_provenance(
     }
 
 
-def evaluation_provenance(run, checkpoint_meta: Mapping | None) -> dict:
-    """The two records an eval.json carries: its own run's and its model's training run's
-    (kept in the checkpoint), so a table cell traces to both."""
+def evaluation_provenance(run, checkpoint_meta: Mapping | None, *, model=None) -> dict:
+    """The records an eval.json carries: its own run's and its model's training run's (kept
+    in the checkpoint), so a table cell traces to both, and the ``device`` the evaluated
+    ``model`` ran on (``reap.core.device.evaluated_on``). Callers that pass no model compute
+    on the CPU: a scripted baseline, or a model left where ``load_checkpoint`` maps it."""
+    from reap.core.device import evaluated_on
+
     return {
         "provenance": getattr(run, "provenance", None),
         "train_provenance": (checkpoint_meta or {}).get("provenance"),
+        "device": evaluated_on(model),
     }
 
 

@@ -5,10 +5,17 @@ seeded together, and torch is told to prefer deterministic kernels, so that the 
 config and seed give the same numbers on the CPU.  Simulator randomness never uses the
 global state: each episode draws from its own `numpy.random.Generator` made by
 `episode_rng`, so evaluation episodes are identical for every variant.
+
+A step that needs the same draws every time it runs (a validation loss's noise, a model's
+initialisation) seeds torch inside ``forked_rng``, which restores every generator
+``torch.manual_seed`` reseeds: the CPU's and each CUDA device's.  ``fork_rng(devices=[])``
+restores the CPU's only, so on a GPU the training after each validation drew the same noise
+again.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import random
 import sys
@@ -34,6 +41,25 @@ def seed_everything(seed: int, *, torch_threads: int | None = None) -> np.random
         if torch_threads is not None:
             torch.set_num_threads(int(torch_threads))
     return np.random.default_rng(seed)
+
+
+@contextlib.contextmanager
+def forked_rng(seed: int | None = None):
+    """Inside: torch seeded with ``seed`` (when given); on exit, the CPU generator and every
+    CUDA device's generator are as they were (``torch.manual_seed`` reseeds them all).
+
+    CUDA's generators are forked once CUDA is in use (initialised); before that,
+    ``torch.manual_seed`` only queues their seeding for when it starts, as it always has, and
+    a CPU job on a GPU machine does not start CUDA here.
+    """
+    import torch
+
+    in_use = torch.cuda.is_available() and torch.cuda.is_initialized()
+    cuda = list(range(torch.cuda.device_count())) if in_use else []
+    with torch.random.fork_rng(devices=cuda, device_type="cuda"):
+        if seed is not None:
+            torch.manual_seed(int(seed))
+        yield
 
 
 def prefer_deterministic_kernels(torch) -> None:

@@ -28,14 +28,13 @@ from __future__ import annotations
 
 import copy
 
-import torch
-
 from reap.ch6.env import IMAGE_HEIGHT, IMAGE_WIDTH
 from reap.ch6.models.detector import GridDetector
 from reap.ch6.models.servo import C2FServoNet, VQServoNet
 from reap.core import checkpoint
 from reap.core.checkpoint import atomic_torch_save
 from reap.core.mappings import deep_merge
+from reap.core.seeding import forked_rng
 
 CHECKPOINT_FORMAT = "reap.ch6_model"
 CHECKPOINT_VERSION = 1
@@ -134,8 +133,7 @@ def build_model(spec: dict):
     """The model a spec describes, initialised from spec['seed'] in a forked RNG."""
     spec = resolve_spec(spec)
     cls = {"vq": VQServoNet, "cnn": C2FServoNet, "detector": GridDetector}[spec["kind"]]
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(spec["seed"])
+    with forked_rng(spec["seed"]):  # CPU and CUDA generators restored: the caller's draws carry on
         return cls(spec)
 
 
