@@ -38,3 +38,4 @@ rule all:
         TABLE_PROVENANCE,
         REPORT,
         BUNDLE_VERIFICATIONS if BUNDLE["enabled"] else [],
+        CHECKPOINTS,  # rebuilt if lost, even when their evaluations exist (rules/common.smk)

@@ -242,7 +242,8 @@ ch7a:
   # ~30-60 CPU-s and a rollout step ~0.1 s, so all three tasks would take many hours (README).
   tasks: [lift]           # paper: [lift, can, square]
   data:
-    source: auto          # download (robomimic's ph datasets), generate (scripted, offline), auto: download if reachable
+    source: auto          # download (robomimic's ph datasets), generate (scripted, offline), auto: download if reachable,
+                          # decided once per task and kept in <cache_dir>/<task>/auto_source.json (delete it to decide again)
     cache_dir: data/robomimic  # downloads kept here, outside results/
     seed: 7000            # scripted demonstrations and the train/valid split
     demos: 20             # per task (thesis, robomimic ph: 200)

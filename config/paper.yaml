@@ -227,7 +227,8 @@ ch6:
 ch7a:
   tasks: [lift, can, square]
   data:
-    source: auto          # download (robomimic's ph datasets), generate (scripted, offline), auto: download if reachable
+    source: auto          # download (robomimic's ph datasets), generate (scripted, offline), auto: download if reachable,
+                          # decided once per task and kept in <cache_dir>/<task>/auto_source.json (delete it to decide again)
     cache_dir: data/robomimic  # downloads kept here, outside results/
     seed: 7000            # scripted demonstrations and the train/valid split
     demos: 200            # per task (thesis, robomimic ph: 200)

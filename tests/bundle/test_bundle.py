@@ -49,8 +49,9 @@ def bundle(tmp_path_factory):
 def test_the_bundle_holds_the_graphs_the_recorded_observations_and_a_hashed_manifest(bundle):
     out, manifest, _, eval_json = bundle
     assert sorted(p.name for p in out.iterdir()) == sorted(
-        ["manifest.json", "policy.onnx", "policy.ts", "parity.npz", "README.md", "runner.py", "xarm_driver.py"]
-    )
+        ["SHA256SUMS", "manifest.json", "policy.onnx", "policy.ts", "parity.npz", "README.md", "runner.py",
+         "xarm_driver.py"]
+    )  # fmt: skip
     assert set(manifest["files"]) == {
         "policy.onnx",
         "policy.ts",
@@ -116,8 +117,233 @@ def test_a_tampered_file_is_refused_naming_it(bundle, tmp_path):
     with pytest.raises(bundle_runner.BundleError, match=r"policy\.onnx: sha256 .* does not match"):
         bundle_runner.PolicyRunner(copy)
     (copy / "parity.npz").unlink()
-    with pytest.raises(bundle_runner.BundleError, match=r"parity\.npz: listed in the manifest but missing"):
+    with pytest.raises(bundle_runner.BundleError, match=r"parity\.npz: listed in SHA256SUMS but missing"):
         bundle_runner.verify_bundle(copy)
+
+
+def _copy(bundle, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(bundle[0], copy)
+    return copy
+
+
+def _reseal(copy, also=()):
+    """SHA256SUMS rewritten over the files it lists (and ``also``) as they are now: what someone
+    who rewrites every file of a bundle, SHA256SUMS too, would leave."""
+    if not (copy / "SHA256SUMS").exists():
+        return
+    names = [line.split("  ", 1)[1] for line in (copy / "SHA256SUMS").read_text().splitlines()]
+    sums = {n: bundle_runner.sha256_file(copy / n) for n in [*names, *also]}
+    (copy / "SHA256SUMS").write_text(bundle_runner.checksums_text(sums))
+
+
+def _edit_manifest(copy, edit, reseal=False):
+    manifest = json.loads((copy / "manifest.json").read_text())
+    edit(manifest)
+    (copy / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    if reseal:
+        _reseal(copy)
+
+
+def test_sha256sums_covers_every_file_the_manifest_included(bundle):
+    out, manifest = bundle[0], bundle[1]
+    lines = (out / "SHA256SUMS").read_text().splitlines()
+    sums = {name: digest for digest, name in (line.split("  ") for line in lines)}
+    assert sums == {**manifest["files"], "manifest.json": bundle_runner.sha256_file(out / "manifest.json")}
+    assert set(sums) == {p.name for p in out.iterdir()} - {"SHA256SUMS"}
+    assert bundle_runner.Bundle(out).digest == bundle_runner.bundle_digest(out)
+
+
+def _set(path, value):
+    def edit(manifest):
+        *parents, last = path.split(".")
+        node = manifest
+        for part in parents:
+            node = node[part]
+        node[last] = value(node[last]) if callable(value) else value
+
+    return edit
+
+
+MANIFEST_EDITS = {
+    "files deleted": lambda m: m.pop("files"),
+    "model.onnx -> an unlisted evil.onnx": _set("model.onnx", "evil.onnx"),
+    "observation horizon": _set("observation.horizon", lambda v: v + 1),
+    "executed horizon": _set("action.exec_horizon", lambda v: v + 1),
+    "a servo law's gain": _set("controller", {"type": "servo", "k_p": 15.0, "delta_m": 0.001, "max_speed_m_s": 0.5}),
+    "speed limit": _set("action.high", lambda v: [10 * x for x in v]),
+    "close threshold": _set("action.close_threshold", 0.0),
+    "de-standardisation": _set("model.standardisation.action_std", lambda v: [10 * x for x in v]),
+}
+
+
+@pytest.mark.parametrize("edit", sorted(MANIFEST_EDITS))
+def test_an_edited_manifest_is_refused(edit, bundle, tmp_path):
+    """The manifest is one of the files SHA256SUMS covers; rewriting SHA256SUMS too is caught by
+    a pinned digest of it."""
+    copy = _copy(bundle, tmp_path)
+    (copy / "evil.onnx").write_bytes((copy / "policy.onnx").read_bytes())
+    _edit_manifest(copy, MANIFEST_EDITS[edit])
+    with pytest.raises(bundle_runner.BundleError, match=r"manifest\.json: sha256 \w+ does not match SHA256SUMS"):
+        bundle_runner.PolicyRunner(copy)
+    _reseal(copy)
+    pinned = bundle_runner.bundle_digest(bundle[0])
+    with pytest.raises(bundle_runner.BundleError, match=f"SHA256SUMS: sha256 \\w+ is not the expected {pinned}"):
+        bundle_runner.PolicyRunner(copy, expected_sha256=pinned)
+
+
+def test_a_bundle_without_sha256sums_is_refused_as_an_older_format(bundle, tmp_path):
+    copy = _copy(bundle, tmp_path)
+    (copy / "SHA256SUMS").unlink(missing_ok=True)
+    with pytest.raises(bundle_runner.BundleError, match="SHA256SUMS: missing; .*format 2 and earlier"):
+        bundle_runner.verify_bundle(copy)
+
+
+NAMED = {"model.onnx": "policy.onnx", "model.torchscript": "policy.ts", "parity.file": "parity.npz"}
+
+
+@pytest.mark.parametrize("key", sorted(NAMED))
+def test_a_file_the_manifest_names_must_be_listed_in_sha256sums(key, bundle, tmp_path):
+    from reap.bundle.verify import TorchScriptRunner, torchscript_parity
+
+    copy = _copy(bundle, tmp_path)
+    (copy / "evil.bin").write_bytes((copy / NAMED[key]).read_bytes())
+    _edit_manifest(copy, _set(key, "evil.bin"), reseal=True)
+    with pytest.raises(bundle_runner.BundleError, match=f"{key} names 'evil.bin', which SHA256SUMS does not list"):
+        torchscript_parity(copy)  # the TorchScript runner on the parity record
+    _reseal(copy, also=["evil.bin"])  # listed in SHA256SUMS, but not in the manifest's own files
+    with pytest.raises(bundle_runner.BundleError, match=r"its files do not match SHA256SUMS \(evil\.bin\)"):
+        TorchScriptRunner(copy)
+    with pytest.raises(bundle_runner.BundleError, match="'evil.ts' is not listed in SHA256SUMS"):
+        bundle_runner.Bundle(bundle[0]).read("evil.ts")
+
+
+@pytest.mark.parametrize("name", ["../other/policy.onnx", "ABSOLUTE", "other/policy.onnx", "symlink"])
+def test_a_path_out_of_the_bundle_is_refused(name, bundle, tmp_path):
+    """A name the manifest gives, or SHA256SUMS lists, is a bare file name of the bundle's own
+    folder, and no file of it is a symbolic link, whatever its hash."""
+    copy = _copy(bundle, tmp_path)
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "policy.onnx").write_bytes((copy / "policy.onnx").read_bytes())
+    if name == "symlink":
+        (copy / "policy.onnx").unlink()
+        (copy / "policy.onnx").symlink_to(other / "policy.onnx")  # the same bytes, the same sha256
+        with pytest.raises(bundle_runner.BundleError, match=r"policy\.onnx: a symbolic link"):
+            bundle_runner.PolicyRunner(copy)
+        return
+    name = str(other / "policy.onnx") if name == "ABSOLUTE" else name
+    if name == "other/policy.onnx":  # a folder inside the bundle: still not a bare name
+        (copy / "other").mkdir()
+        (copy / name).write_bytes((copy / "policy.onnx").read_bytes())
+    _edit_manifest(copy, _set("model.onnx", name), reseal=True)
+    with pytest.raises(bundle_runner.BundleError, match=f"'model.onnx' must be a file name inside the bundle.*{name}"):
+        bundle_runner.PolicyRunner(copy)
+    _reseal(copy, also=[name])  # SHA256SUMS naming it too
+    with pytest.raises(bundle_runner.BundleError, match=f"SHA256SUMS, line \\d+: '{name}' is not a file of the bundle"):
+        bundle_runner.PolicyRunner(copy)
+
+
+MALFORMED = {
+    "action.exec_horizon": lambda m: m["action"].pop("exec_horizon"),
+    "observation.horizon": _set("observation.horizon", "two"),
+    "action.low": _set("action.low", "-0.05"),
+    "model": lambda m: m.pop("model"),
+    "control_hz": _set("control_hz", float("nan")),
+    "files": lambda m: m.pop("files"),
+}
+
+
+@pytest.mark.parametrize("key", sorted(MALFORMED))
+def test_a_malformed_manifest_is_refused_naming_the_key_with_its_own_exit_code(key, bundle, tmp_path, capsys):
+    copy = _copy(bundle, tmp_path)
+    _edit_manifest(copy, MALFORMED[key], reseal=True)
+    with pytest.raises(bundle_runner.BundleError, match=f"manifest.json: key '{key}'"):
+        bundle_runner.PolicyRunner(copy)
+    assert bundle_runner.main([str(copy)]) == bundle_runner.EXIT_REFUSED == 3
+    assert f"key '{key}'" in capsys.readouterr().err
+
+
+def test_a_parity_failure_exits_with_another_code_than_a_refusal(bundle, tmp_path, capsys):
+    copy = _copy(bundle, tmp_path)
+    _edit_manifest(copy, _set("parity.tolerance", -1.0), reseal=True)
+    assert bundle_runner.main([str(copy)]) == bundle_runner.EXIT_PARITY == 1
+    assert bundle_runner.main([str(copy), "--sha256", "0" * 64]) == bundle_runner.EXIT_REFUSED
+    assert "is not the expected" in capsys.readouterr().err
+
+
+class _RecordingRobot:
+    def __init__(self, observation):
+        self.observation, self.sent, self.stopped, self.done = observation, [], False, False
+
+    def observe(self):
+        return self.observation
+
+    def send(self, command):
+        self.sent.append(np.asarray(command))
+
+    def stop(self):
+        self.stopped = True
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_a_non_finite_command_never_leaves_the_runner_and_the_robot_is_stopped(bad, bundle):
+    runner = bundle_runner.PolicyRunner(bundle[0])
+    with np.load(bundle[0] / "parity.npz") as data:
+        observation = {k: data[k][0] for k in runner.manifest["parity"]["keys"]}
+    planned = runner.network
+
+    def network(inputs):
+        out = planned(inputs).copy()
+        out[..., 1] = bad
+        return out
+
+    runner.network = network
+    robot = _RecordingRobot(observation)
+    with pytest.raises(RuntimeError, match="non-finite v_y") as refused:
+        bundle_runner.drive(runner, robot, max_steps=3)
+    assert robot.sent == [] and robot.stopped and isinstance(refused.value, bundle_runner.CommandError)
+    runner.network = lambda inputs: np.full_like(planned(inputs), 10.0)  # finite, beyond every limit
+    runner.reset()
+    np.testing.assert_array_equal(runner.step(observation), np.asarray(runner.manifest["action"]["high"], np.float32))
+    runner.network = lambda inputs: planned(inputs)[..., :3]
+    runner.reset()
+    with pytest.raises(bundle_runner.CommandError, match=r"shape \(3,\)"):
+        runner.step(observation)
+
+
+def test_an_export_over_an_existing_bundle_leaves_a_valid_one_even_if_interrupted(bundle, tmp_path, monkeypatch):
+    """Interrupted as the new bundle goes into place, the old one is still there, whole; a
+    finished export leaves the new one; neither leaves a half-written folder beside it."""
+    import shutil
+
+    from reap.bundle import export as bundle_export
+
+    out, _, model, eval_json = bundle
+    target = tmp_path / "bundles" / "seed0"
+    shutil.copytree(out, target)
+    old = (target / "manifest.json").read_bytes()
+    replace = os.replace
+
+    def interrupted(src, dst):
+        if os.fspath(dst) == os.fspath(target) and not os.fspath(src).endswith(".old"):
+            raise KeyboardInterrupt  # the new bundle about to go into place
+        replace(src, dst)
+
+    monkeypatch.setattr(bundle_export, "_exchange", lambda a, b: False, raising=False)  # rename aside, then in
+    monkeypatch.setattr(os, "replace", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        export_bundle(model, eval_json, target, "ch5/ConvVQDense/seed0", parity_episodes=1, parity_seconds=1.0)
+    monkeypatch.undo()
+    bundle_runner.verify_bundle(target)
+    assert (target / "manifest.json").read_bytes() == old
+    assert [p.name for p in target.parent.iterdir()] == ["seed0"]
+    manifest = export_bundle(model, eval_json, target, "ch5/ConvVQDense/seed0", parity_episodes=1, parity_seconds=1.0)
+    assert bundle_runner.verify_bundle(target) == manifest and (target / "manifest.json").read_bytes() != old
+    assert bundle_runner.replay_parity(target)["observations"] == 3  # the new record: one 1 s trial at 3 Hz
+    assert [p.name for p in target.parent.iterdir()] == ["seed0"]
 
 
 def _run_isolated(out):

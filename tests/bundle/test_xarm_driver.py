@@ -107,6 +107,29 @@ def test_a_controller_error_or_a_refused_call_stops_the_arm():
         _driver(RecordingArm()).send([0.0] * 5)
 
 
+@pytest.mark.parametrize(
+    "command", [[np.nan, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, np.inf, 0.0], [0.0, 0.0, 0.0, 0.0, np.nan], [0.0] * 4]
+)
+def test_a_command_that_is_not_finite_stops_the_arm_instead_of_moving_it(command):
+    """``np.clip`` passes NaN on; the driver stops the arm (zero velocity, state 4) and raises."""
+    arm = RecordingArm()
+    driver = _driver(arm)
+    driver.observe()
+    with pytest.raises(RobotError, match="not 5 finite numbers; the arm is stopped"):
+        driver.send(command)
+    assert [a[0] for a, _ in arm.named("vc_set_cartesian_velocity")] == [[0.0] * 6]  # only the stop
+    assert arm.named("set_state")[-1][0] == (4,) and arm.named("set_gripper_position") == []
+
+
+def test_a_yaw_reading_that_is_not_finite_stops_the_arm():
+    arm = RecordingArm(pose=(300.0, 0.0, 150.0, math.pi, 0.0, float("nan")))
+    driver = _driver(arm)
+    driver.observe()
+    with pytest.raises(RobotError, match="not finite"):
+        driver.send([0.01, 0.0, 0.0, 0.0, 0.0])
+    assert [a[0] for a, _ in arm.named("vc_set_cartesian_velocity")] == [[0.0] * 6]
+
+
 class _Runner:
     control_hz = 3.0
 

@@ -10,6 +10,7 @@ import pytest
 
 from reap.ch5.evaluate import evaluate_ch5, evaluate_expert, expert_trace
 from reap.ch5.models import build_policy, save_checkpoint, variant_spec
+from reap.core.device import describe, resolve_device
 from reap.core.io import file_digest
 
 EVAL_KEYS = {
@@ -42,6 +43,7 @@ EVAL_KEYS = {
     "tags",
     "threads",
     "wall_seconds",
+    "device",
 }
 SMALL = {
     "ConvVQDense": {"encoder": {"channels": [4, 2]}, "head": {"hidden": [16]}},
@@ -103,6 +105,7 @@ def test_eval_json_is_as_documented(dense):
     model = os.path.join(os.path.dirname(paths["eval"]), "model.pt")
     assert written["provenance"]["inputs"]["model"] == {model: file_digest(model)}
     assert written["provenance"]["code_hash"] and written["train_provenance"] is None
+    assert written["device"] == describe(resolve_device())  # where the policy ran: "cpu" unless REAP_DEVICE says
 
 
 def test_trace_and_embeddings(dense):
@@ -153,7 +156,7 @@ def test_expert_trace_is_the_first_trial(tmp_path):
 def test_expert_is_scored_on_the_shared_trials(tmp_path):
     r = evaluate_expert(5, 77, str(tmp_path / "eval.json"), str(tmp_path / "trace.npz"))
     assert r["variant"] == "Expert" and r["mockup_ids"] == [1, 2, 3, 4, 5]
-    assert r["success_rate"] == 1.0 and r["per_mockup"]["5"]["held_out"]
+    assert r["success_rate"] == 1.0 and r["per_mockup"]["5"]["held_out"] and r["device"] == "cpu"
     assert json.loads((tmp_path / "eval.json").read_text())["successes"] == [1] * 5
     expert_trace(77, str(tmp_path / "t0.npz"))
     with np.load(tmp_path / "trace.npz") as t, np.load(tmp_path / "t0.npz") as t0:

@@ -104,7 +104,8 @@ def test_table_7_1_pairs_each_repl_pipeline_with_its_twin(tmp_path):
     m = by["ModifiedBeT"]
     assert m["twin"] == "BeT" and m["twin_difference"] == pytest.approx(-0.2)
     assert (m["mcnemar_only_this"], m["mcnemar_only_twin"]) == (0, 4)  # 2 discordant episodes x 2 seeds
-    assert m["mcnemar_p"] == pytest.approx(0.125)  # binomial(0 of 4, 1/2), two-sided
+    # the two episodes differ the same way in both seeds: two scenes' signs, 2 of 4 patterns as extreme
+    assert m["paired_p"] == pytest.approx(0.5)
     md = (tmp_path / "t.md").read_text()
     assert "ModifiedBeT − BeT" in md and "| BeT | 80 ± 0% (" in md and "100%" in md
 

@@ -80,7 +80,7 @@ def test_rollouts_share_their_scenes_and_name_each_outcome(trained, tmp_path):
         for trial in summary["trial_results"]:
             assert trial["seconds"] <= 2.0 + 1e-6 and trial["policy_steps"] >= 1
     written = json.loads((tmp_path / "DP-without-frames.json").read_text())
-    assert written["outcomes"] == b["outcomes"]
+    assert written["outcomes"] == b["outcomes"] and written["device"] == "cpu"  # where the policy ran
     trace = np.load(tmp_path / "DP-without-frames.npz")
     assert trace["tracked_px"].shape == trace["true_px"].shape and trace["tracked_px"].shape[1] == 2
     again = evaluate_ch7b(

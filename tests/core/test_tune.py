@@ -1,6 +1,7 @@
 """The tune stage: reproducible proposals, resumable studies, tuned parameters applied."""
 
 import os
+import signal
 import sqlite3
 import subprocess
 import sys
@@ -303,3 +304,116 @@ def test_heartbeat_timings_are_settings_with_checked_values():
         Timings.from_env({"REAP_TUNE_POLL_S": "0"})
     with pytest.raises(ValueError, match=r"REAP_TUNE_GRACE_S \(10 s\) must exceed REAP_TUNE_HEARTBEAT_S \(10 s\)"):
         Timings.from_env({"REAP_TUNE_GRACE_S": "10"})
+
+
+def _racing_worker(storage, start, ran):
+    """One of several tune workers started at once on one SQLite study (forked).
+
+    Its database is slow between reading a WAITING trial's row and writing it RUNNING
+    (what a busy disk or CPU does now and then), so that workers claiming at about the same
+    time reliably overlap there.
+    """
+    from optuna.storages._rdb import models
+
+    find = models.TrialModel.find_or_raise_by_id.__func__
+
+    def slow_find(cls, trial_id, session, for_update=False):
+        trial = find(cls, trial_id, session, for_update)
+        if for_update and trial.state == optuna.trial.TrialState.WAITING:
+            time.sleep(0.1)
+        return trial
+
+    models.TrialModel.find_or_raise_by_id = classmethod(slow_find)
+
+    def objective(trial, params):
+        (ran / f"{trial.number}-{os.getpid()}").touch()  # who ran which trial
+        return params["train.lr"] * 1000 + params["train.latent_dim"]
+
+    start.wait(timeout=30)
+    run_study(
+        name="race",
+        storage=storage,
+        space=SPACE,
+        n_trials=4,
+        seed=5,
+        direction="minimize",
+        pruner="none",
+        objective=objective,
+        batch=4,
+    )
+
+
+@pytest.mark.parametrize("new_file", [False, True], ids=["stored study", "new file"])
+def test_workers_on_one_sqlite_study_never_claim_the_same_trial(tmp_path, new_file):
+    # SQLite ignores SELECT ... FOR UPDATE, so workers reading a trial WAITING at once all
+    # claimed it: each ran it, and all but the first crashed telling a COMPLETE trial.
+    # Started at once on a new file, they also all created its tables and crashed.
+    import multiprocessing
+
+    storage, ran, workers = f"sqlite:///{tmp_path / 'race.db'}", tmp_path / "ran", 4
+    ran.mkdir()
+    if not new_file:
+        optuna.create_study(study_name="race", storage=storage, direction="minimize")
+    fork = multiprocessing.get_context("fork")
+    start = fork.Barrier(workers)
+    processes = [fork.Process(target=_racing_worker, args=(storage, start, ran)) for _ in range(workers)]
+    for process in processes:
+        process.start()
+    for process in processes:
+        process.join(timeout=60)
+    for process in processes:
+        if process.is_alive():
+            process.kill()
+    assert [p.exitcode for p in processes] == [0] * workers
+    assert sorted(int(path.name.split("-")[0]) for path in ran.iterdir()) == [0, 1, 2, 3]  # each ran once
+    study = optuna.load_study(study_name="race", storage=storage)
+    assert [t.state.name for t in study.trials] == ["COMPLETE"] * 4
+
+
+INTERRUPTED = textwrap.dedent("""
+    import pathlib, signal, sys, time
+    sys.path.insert(0, {src!r})
+    from reap.cli import stop_on_sigterm
+    from reap.core.tune.study import run_study
+    stop_on_sigterm()  # as every reap job does: SIGTERM unwinds as KeyboardInterrupt
+    def objective(trial, params):
+        if trial.number == 2:
+            pathlib.Path({ready!r}).touch()
+            time.sleep(60)  # interrupted here
+        return params["train.lr"] * 1000 + params["train.latent_dim"]
+    run_study(name="s", storage={storage!r}, space={space!r}, n_trials=5, seed=11, direction="minimize",
+              pruner="none", objective=objective)
+""")
+
+
+def _linear(trial, params):
+    return params["train.lr"] * 1000 + params["train.latent_dim"]
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_an_interrupted_trial_is_rerun_with_its_parameters(tmp_path, signum):
+    # A trial stopped by SIGTERM (Snakemake, a SLURM time limit, preemption) or Ctrl-C was
+    # marked failed and never rerun: the resumed study proposed from another history.
+    src = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", "src"))
+    storage, ready = f"sqlite:///{tmp_path / 'interrupted.db'}", tmp_path / "ready"
+    script = INTERRUPTED.format(src=src, ready=str(ready), storage=storage, space=SPACE)
+    job = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 60
+        while not ready.exists() and time.time() < deadline and job.poll() is None:
+            time.sleep(0.05)
+        assert ready.exists()
+        job.send_signal(signum)
+        _, stderr = job.communicate(timeout=30)
+    finally:
+        job.kill()
+        job.wait()
+    assert "KeyboardInterrupt" in stderr  # it unwound, it was not killed
+    settings = dict(space=SPACE, n_trials=5, seed=11, direction="minimize", pruner="none", objective=_linear)
+    resumed = run_study(name="s", storage=storage, **settings)
+    clean = run_study(name="s", storage=f"sqlite:///{tmp_path / 'clean.db'}", **settings)
+    assert _completed_params(resumed) == _completed_params(clean)
+    assert resumed.best_params == clean.best_params
+    # The interrupted trial failed and was queued again at once (no grace period to wait).
+    assert [t.state.name for t in resumed.trials] == ["COMPLETE"] * 2 + ["FAIL"] + ["COMPLETE"] * 3
+    assert resumed.trials[3].params == resumed.trials[2].params

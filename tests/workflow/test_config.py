@@ -195,6 +195,22 @@ def test_ch5_schema_errors_name_their_keys():
     assert "ch5.variants.ConvDP.head: required key is missing" in errors
 
 
+def test_ch5_train_device_is_refused_as_the_top_level_device_says_where_models_run():
+    """Not a training setting: in the spec it would retrain every model when changed, to no effect."""
+    from reap.ch5.spec import resolve_train_spec
+
+    config = load("smoke")
+    config["ch5"]["train"]["device"] = "cuda"
+    config["ch5"]["variants"]["ConvDP"]["train"]["device"] = "cpu"
+    errors = errors_of(config)
+    assert any(e.startswith("ch5.train.device: not a training setting") for e in errors), errors
+    assert any(e.startswith("ch5.variants.ConvDP.train.device: not a training setting") for e in errors), errors
+    spec = ch5_variant_spec(load_and_validate(load("smoke"), SCHEMA), "ConvDense")
+    assert "device" not in spec["train"] and "device" not in resolve_train_spec("ConvDense", spec, 0)["train"]
+    with pytest.raises(ValueError, match="spec.train.device: not a training setting"):
+        resolve_train_spec("ConvDense", {"train": {"device": "cpu"}}, 0)
+
+
 def test_ch5_variant_spec_holds_only_that_variant():
     config = load_and_validate(load("smoke"), SCHEMA)
     spec = ch5_variant_spec(config, "ConvVQDense")

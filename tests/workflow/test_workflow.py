@@ -98,8 +98,19 @@ def test_dry_run(profile, clean_copy):
     assert counts["ch6_spiral"] == ch6["data"]["shards"]
     assert counts["ch6_train"] == len(CH6_LEARNED) * N_SEEDS and counts["ch6_train_detector"] == N_SEEDS
     assert counts["ch6_evaluate"] == len(CH6_APPROACHES) * N_SEEDS and counts["ch6_tune"] == len(CH6_LEARNED)
-    for rule in ("ch6_expert_demo", "ch6_detection_data", "ch6_table", "ch6_figures"):
+    for rule in ("ch6_expert_demo", "ch6_detection_data", "ch6_envelope", "ch6_table", "ch6_figures"):
         assert counts[rule] == 1, (rule, counts)
+
+
+def test_ch6_failure_causes_read_the_envelope_of_the_same_run(clean_copy):
+    """Table 6.2 and the findings get the envelope.json the run measures (the smoke profile too)."""
+    result = run_snakemake("-n", "-p", "--configfile", str(PROFILES["smoke"]), cwd=clean_copy)
+    assert result.returncode == 0, result.stdout[-3000:]
+    table = re.search(r"reap ch6-table .*", result.stdout).group(0)
+    findings = re.search(r"reap findings .*", result.stdout).group(0)
+    assert "--envelope results/ch6/envelope.json" in table and "envelope.json" not in table.split("--envelope")[0]
+    assert "--ch6-envelope results/ch6/envelope.json" in findings
+    assert "envelope.json" not in findings.split("--ch6-envelope")[0]  # not among the --evals
 
 
 @pytest.mark.parametrize(
@@ -753,11 +764,14 @@ def test_smoke_dag_end_to_end(e2e_run):
     rows = (results / "ch7b" / "table_7_2.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + len(CH7B_RUNS)
     assert "## Chapter 7b" in (results / "report.md").read_text()
-    # the default bundles: exported, their runners matching the trained policies, driven on their trials
+    # the default bundles: exported, their runners matching the trained policies, driven on their trials;
+    # the bundle's own rollouts (bundle_successes) against the eager evaluation's, trial by trial
     for chapter, variant in (("ch4", "random_expert-full-gray"), ("ch5", "ConvVQDense"), ("ch6", "vq-rec")):
         check = json.loads((results / f"bundles/{chapter}/{variant}/seed0.verification.json").read_text())
         eager = json.loads((results / f"{chapter}/{variant}/seed0/eval.json").read_text())["successes"]
-        assert check["parity"]["ok"] and check["closed_loop"]["eager_successes"] == eager, check
+        loop = check["closed_loop"]
+        assert check["parity"]["ok"] and loop["trials"] == len(eager) and loop["bundle_successes"] == eager, check
+        assert loop["trials_that_differ"] == [], check
     findings = json.loads((results / "findings.json").read_text())["findings"]
     from reap.chapters import findings as thesis_findings
 
@@ -773,6 +787,12 @@ def test_smoke_dag_end_to_end(e2e_run):
         f"5.{t}.{p}" for t in CH7A_TASKS for p in ("bet", "dp")
     }
     assert built and all(f["verdict"] != "not_run" for f in built)
+    for f in built:  # each verdict says what it rests on
+        assert {"test", "interval", "n_seeds", "n_scenes", "n_needed", "n_needed_text"} <= set(f), f["id"]
+        assert f["test"] and f["interval"] and f["n_seeds"] >= 1 and f["n_scenes"] >= 1, f
+    # the smoke profile's handful of scenes can never decide a finding
+    small = [f for f in built if f["n_scenes"] < 6]
+    assert small and all(f["verdict"] == "unresolved" for f in small), [(f["id"], f["verdict"]) for f in small]
     report = (results / "report.md").read_text()
     assert report.index("## Findings") < report.index("## Chapter 4")
 

@@ -152,6 +152,22 @@ def ch4_spec_json(wildcards):
 # ---------------------------------------------------------------- tuning -----------
 TUNE = config["tune"]
 
+# Where the Optuna studies live, handed to every job as REAP_TUNE_STORAGE (read by
+# reap.core.tune.stage.tune_storage) rather than as a param: moving the storage reruns
+# nothing, and a password in its URL stays out of the printed commands and Snakemake's
+# records. null: each job's results/optuna.db.
+if TUNE["storage"]:
+    os.environ.update({"REAP_TUNE_STORAGE": TUNE["storage"]})
+else:
+    os.environ.pop("REAP_TUNE_STORAGE", None)
+
+
+def tune_settings_json(settings):
+    """A chapter's tune settings as its tune jobs' param, the storage left out: null, as
+    the profiles have always had it, so the jobs read REAP_TUNE_STORAGE and the tune jobs
+    of results made with a null storage stay up to date."""
+    return json.dumps({**settings, "storage": None}, sort_keys=True)
+
 
 TUNE_WORKERS = int(TUNE["workers"])
 
@@ -198,7 +214,7 @@ def ch4_tune_spec_json(wildcards):
 
 
 CH4_TUNE_SPACE_JSON = json.dumps(TUNE["ch4"]["space"], sort_keys=True)
-CH4_TUNE_SETTINGS_JSON = json.dumps(ch4_tune_settings(config), sort_keys=True)
+CH4_TUNE_SETTINGS_JSON = tune_settings_json(ch4_tune_settings(config))
 
 
 def ch4_randomisation(wildcards):
@@ -252,7 +268,7 @@ def ch5_tune_space_json(wildcards):
     return json.dumps(TUNE["ch5"]["space"][wildcards.arch], sort_keys=True)
 
 
-CH5_TUNE_SETTINGS_JSON = json.dumps(ch5_tune_settings(config), sort_keys=True)
+CH5_TUNE_SETTINGS_JSON = tune_settings_json(ch5_tune_settings(config))
 
 
 def ch5_runs(pattern):
@@ -313,7 +329,7 @@ def ch6_spec_json(name):
     return json.dumps(ch6_approach_spec(config, name), sort_keys=True)
 
 
-CH6_TUNE_SETTINGS_JSON = json.dumps(ch6_tune_settings(config), sort_keys=True)
+CH6_TUNE_SETTINGS_JSON = tune_settings_json(ch6_tune_settings(config))
 
 
 def ch6_runs(pattern, approaches=CH6_APPROACHES):
@@ -370,7 +386,7 @@ def ch7a_tune_space_json(wildcards):
     return json.dumps(TUNE["ch7a"]["space"][wildcards.pipeline], sort_keys=True)
 
 
-CH7A_TUNE_SETTINGS_JSON = json.dumps(ch7a_tune_settings(config), sort_keys=True)
+CH7A_TUNE_SETTINGS_JSON = tune_settings_json(ch7a_tune_settings(config))
 
 
 def ch7a_tuned_input(wildcards):
@@ -467,6 +483,20 @@ wildcard_constraints:
     bchapter="|".join(sorted({c for c, _, _ in BUNDLE_POLICIES}) or ["ch5"]),  # {bchapter}: a bundled chapter
     bvariant=r"[A-Za-z0-9][A-Za-z0-9_.+-]*",
 
+
+# Every trained model of `all` and its training record, targets of `all` themselves: Snakemake
+# treats a missing file whose consumers are up to date as a deleted intermediate and rebuilds
+# nothing, so a checkpoint lost after its evaluation was written (a forced retrain killed
+# mid-way: Snakemake removes a job's outputs before it runs) would stay lost.  As targets, the
+# plain command retrains it (deterministically: the same weights) and reruns what depends on it.
+TRAINED_MODELS = (
+    ch4_runs(f"{RESULTS}/ch4/{{variant}}/seed{{seed}}/model.pt")
+    + ch5_runs(f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/model.pt")
+    + ch6_runs(f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/model.pt")
+    + CH7A_MODELS
+    + CH7B_MODELS
+)
+CHECKPOINTS = [f for model in TRAINED_MODELS for f in (model, model.replace("model.pt", "train_metrics.json"))]
 
 # Each table's <table>.provenance.json and the evaluations behind it.  Its rule carries the
 # chapter's current code hash as a param, so editing the code reruns it (and the report),

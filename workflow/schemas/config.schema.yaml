@@ -141,8 +141,9 @@ $defs:
         $ref: "#/$defs/posint"
       val_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
       device:
-        description: cpu is the deterministic reference; cuda, or auto (cuda when available).
-        enum: [cpu, cuda, auto]
+        description: >
+          Not a setting: the top-level device says where models run. Kept here only so that
+          the config check can say so (reap.ch5.config.semantic_errors).
       val_action_windows:
         description: >
           Validation windows whose executed action is scored (val_action_mse); Diffusion
@@ -296,8 +297,15 @@ properties:
     properties:
       enabled: {type: boolean}
       storage:
-        description: Optuna storage URL; null = sqlite:///results/optuna.db.
+        description: >
+          Optuna storage URL, sqlite:///<file> or postgresql://... (also postgres:// or
+          postgresql+<driver>://), the schemes whose proposal lock reap.core.tune.study
+          knows; null = sqlite:///results/optuna.db. Handed to the tune jobs as
+          REAP_TUNE_STORAGE, not as a param: moving it reruns nothing, and its password
+          stays out of the printed commands and Snakemake's records.
         type: [string, "null"]
+        pattern: "^(sqlite:///|postgres(ql)?(\\+[A-Za-z0-9_]+)?://)"
+        writeOnly: true  # may hold a password: errors name the key, not the value
       workers:
         description: >
           Tune jobs per study running its trials at once (on different nodes under
@@ -768,7 +776,11 @@ properties:
             description: >
               download: robomimic's proficient-human raw datasets (its registry's URLs),
               failing with a clear message offline; generate: scripted robosuite demonstrations
-              in the same layout; auto: download where robomimic's host answers, else generate.
+              in the same layout; auto: download where robomimic's host answers (or the
+              download is cached), else generate, decided once per task and kept in
+              <cache_dir>/<task>/auto_source.json, which later runs read instead of probing
+              again. Every training and evaluation record names the source its data came
+              from (data_source).
             enum: [auto, download, generate]
           cache_dir:
             description: Where downloads are kept, outside results/ so that removing results does not download again.

@@ -7,12 +7,16 @@ from reap.core.cli import say
 
 def _export(args) -> None:
     from reap.bundle.export import export_bundle
+    from reap.bundle.runner import bundle_digest
 
     manifest = export_bundle(
         args.model, args.eval, args.out_dir, args.policy_id,
         parity_episodes=args.parity_episodes, parity_seconds=args.parity_seconds,
     )  # fmt: skip
-    say(f"bundle-export {manifest['policy_id']}: {len(manifest['files'])} files -> {args.out_dir}")
+    say(
+        f"bundle-export {manifest['policy_id']}: {len(manifest['files']) + 2} files -> {args.out_dir} "
+        f"(SHA256SUMS sha256 {bundle_digest(args.out_dir)})"
+    )
 
 
 def _verify(args) -> None:

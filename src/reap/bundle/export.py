@@ -11,9 +11,11 @@ the simulated robot) is its adapter (``reap.bundle.adapters``).
 
 from __future__ import annotations
 
+import ctypes
 import json
 import os
 import shutil
+import sys
 import tempfile
 import warnings
 from collections.abc import Mapping
@@ -27,7 +29,7 @@ from reap.bundle import runner as bundle_runner
 from reap.bundle import xarm_driver
 from reap.bundle.adapters import Adapter, BundleExportError, adapter_for
 from reap.bundle.config import parse_policy_id
-from reap.core.tables import wilson_interval
+from reap.core.stats import wilson_interval
 
 ONNX_FILE, TORCHSCRIPT_FILE, PARITY_FILE, CARD_FILE = "policy.onnx", "policy.ts", "parity.npz", "README.md"
 RUNNER_FILE, DRIVER_FILE = "runner.py", "xarm_driver.py"  # robot-side code, copied in
@@ -174,16 +176,20 @@ A reap policy bundle: chapter {manifest["chapter"][2:]}'s {manifest["variant"]},
 - **Measured success**: {rate} of {ev["trials"]} trials in {ev["environment"]} (Wilson 95%:
   {low:.0%}–{high:.0%}), evaluation seed {ev["eval_seed"]}, {ev["max_seconds"]:g} s per trial.
 - **Robot**: {manifest["robot"]}.
-- **Runs** at {manifest["control_hz"]:g} Hz: `python runner.py .` checks every file's sha256 and replays
-  the recorded observations in `parity.npz` (the trained policy's commands, tolerance
-  {manifest["parity"]["tolerance"]:g}); `runner.PolicyRunner(".").step(observation)` returns one command
+- **Runs** at {manifest["control_hz"]:g} Hz: `python runner.py .` checks `SHA256SUMS` (the sha256 of every
+  file, this card and `manifest.json` included; `sha256sum -c SHA256SUMS` does the same), refuses a
+  bundle that fails it, then replays the recorded observations in `parity.npz` (the trained policy's
+  commands, tolerance {manifest["parity"]["tolerance"]:g}); `python runner.py . --sha256 DIGEST` also pins
+  `SHA256SUMS` itself. `runner.PolicyRunner(".").step(observation)` returns one command
   and `runner.drive(runner, robot)` runs an episode on anything with the `runner.Robot` interface
   ({driver}).
 - **Reads** the image `{obs["image"]["key"]}` {obs["image"]["shape"]} uint8 ({obs["image"]["camera"]} camera) and {features};
   **returns** {", ".join(manifest["action"]["names"])} ({manifest["action"]["frames"]}).
 - **Known limits**: trained and evaluated in simulation only, on the simulator's camera,
-  lighting and objects; a real camera, real mushrooms and a real gripper differ. The driver must
-  clip commands to the manifest's `action.low`/`action.high` and stop on any robot error.
+  lighting and objects; a real camera, real mushrooms and a real gripper differ. The runner
+  refuses a command that is not finite and clips the others to the manifest's
+  `action.low`/`action.high`; a driver must clip them too and stop on any robot error or
+  non-finite command.
 """
 
 
@@ -218,7 +224,9 @@ def export_bundle(
     parity_seconds: float = 10.0,
 ) -> dict:
     """Write the bundle of ``model_path`` (with the evaluation it reached, ``eval_json``) to
-    ``out_dir``, whole or not at all: the files go to a sibling folder renamed into place."""
+    ``out_dir``, whole or not at all: every file, the manifest and SHA256SUMS go to a sibling
+    folder, which is checked as the runner checks it and only then replaces ``out_dir``
+    (``replace_directory``), so an interruption leaves the old bundle or the new one."""
     adapter = adapter_for(parse_policy_id(policy_id)[0])
     policy, meta = adapter.load(model_path)
     eval_record = json.loads(Path(eval_json).read_text())
@@ -237,10 +245,58 @@ def export_bundle(
         (tmp / CARD_FILE).write_text(model_card(manifest, adapter.trained_on))
         manifest["files"][CARD_FILE] = bundle_runner.sha256_file(tmp / CARD_FILE)
         (tmp / bundle_runner.MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
-        if out_dir.exists():
-            shutil.rmtree(out_dir)
-        os.replace(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        sums = {**manifest["files"], bundle_runner.MANIFEST: bundle_runner.sha256_file(tmp / bundle_runner.MANIFEST)}
+        (tmp / bundle_runner.CHECKSUMS).write_text(bundle_runner.checksums_text(sums))
+        bundle_runner.verify_bundle(tmp)  # what the runner will check, checked before it replaces anything
+        _sync(tmp)
+        replace_directory(tmp, out_dir)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)  # the half-written bundle, or the old one swapped out
     return manifest
+
+
+def _sync(directory: Path) -> None:
+    """Every file of ``directory`` and the folder itself on disk, before it is renamed into place."""
+    for path in (*sorted(directory.iterdir()), directory):
+        try:
+            fd = os.open(path, os.O_RDONLY)
+        except OSError:  # a folder cannot be opened on Windows
+            continue
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two folders in one atomic step (Linux's renameat2 with RENAME_EXCHANGE); False where
+    this system or file system has no such call (then nothing has moved)."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    at_fdcwd, rename_exchange = -100, 2
+    return renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
+
+
+def replace_directory(new: Path, old: Path) -> None:
+    """Put the folder ``new`` at ``old``'s path; the old folder ends at ``new``'s (the caller
+    removes it).  At no moment is there no complete folder: where the system can, the two are
+    swapped atomically; else the old one is renamed aside, the new one into place, and the old
+    one put back if that fails."""
+    if not old.exists():
+        os.replace(new, old)
+        return
+    if _exchange(new, old):
+        return
+    aside = new.with_name(new.name + ".old")
+    os.replace(old, aside)
+    try:
+        os.replace(new, old)
+    except BaseException:
+        os.replace(aside, old)
+        raise
+    os.replace(aside, new)

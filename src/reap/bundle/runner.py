@@ -6,8 +6,11 @@ own: it imports neither torch nor reap (a test runs it in a fresh interpreter an
 
 A bundle is a folder::
 
+    SHA256SUMS      the sha256 of every other file, the manifest's included, in
+                    ``sha256sum`` format (``sha256sum -c SHA256SUMS`` checks it too)
     manifest.json   what the network reads and returns, the control rate, the camera,
-                    the evaluation it reached and the sha256 of every other file
+                    the limits of a command, the evaluation it reached and (``files``) the
+                    sha256 of every file but itself and SHA256SUMS
     policy.onnx     the network: (frames, proprio) -> actions in robot units (chapter 6:
                     the grasp point the servo law acts on; a diffusion policy: the
                     observation features its denoiser is conditioned on)
@@ -21,6 +24,19 @@ A bundle is a folder::
     runner.py       this file
     xarm_driver.py  the xArm6 behind the ``Robot`` interface (xarm-python-sdk)
 
+Before it reads anything else the runner checks SHA256SUMS: every file it lists must be a
+plain file of the bundle's own folder (a bare name: no ``..``, no folder, not absolute,
+not a symbolic link) with the listed sha256, and the manifest must be one of them.  Only
+then is the manifest read; it must hold every key the runner uses, of the right type, its
+``files`` must be what SHA256SUMS lists, and every file it names (the graphs, the parity
+record) must be listed.  Anything else raises ``BundleError`` naming the file or the key
+(``reap-policy`` exits with ``EXIT_REFUSED``, 3; a parity failure exits with 1).  A file is
+loaded from the bytes whose sha256 was checked as they were read.  SHA256SUMS guards
+against a file changed, swapped or added on its own; whoever can rewrite every file can
+rewrite SHA256SUMS too, which is what ``expected_sha256`` (``--sha256``: the sha256 of
+SHA256SUMS itself, ``bundle_digest``, recorded by ``reap bundle-verify``) pins.  Bundles of
+format 2 and earlier have no SHA256SUMS and are refused: export them again.
+
 ``PolicyRunner(bundle).step(observation)`` takes one observation at the bundle's control
 rate and returns one command.  An observation is a mapping with the robot's raw readings,
 as the manifest's ``observation.readings`` names them: the eye-in-hand image (``rgb`` or
@@ -29,15 +45,21 @@ as the manifest's ``observation.readings`` names them: the eye-in-hand image (``
 ``z``, the gripper's height in m).  The runner keeps the frame history the network reads
 (the first frame repeated at the start of an episode) and the queue of planned actions it
 executes before planning again.  A manifest with a ``controller`` (chapter 6's servo law,
-Eq. 6.4) has the runner turn the network's output into the command.  Limits are the robot
-driver's to enforce (the manifest lists them); the runner returns what the policy commands.
+Eq. 6.4) has the runner turn the network's output into the command.  No command leaves
+``step`` unchecked: one that is not the manifest's action size or not finite raises
+``CommandError`` (``drive`` then stops the robot), and a finite one is clipped to the
+manifest's ``action.low`` / ``action.high``, as the simulators and the driver clip it.
+``policy_command`` is the policy's command before that check (what parity compares).
 """
 
 from __future__ import annotations
 
 import argparse
 import hashlib
+import io
 import json
+import math
+import re
 import sys
 import time
 from collections import deque
@@ -48,12 +70,19 @@ from typing import Protocol
 import numpy as np
 
 FORMAT = "reap-policy-bundle"
-FORMAT_VERSION = 2  # 2: a diffusion policy's denoiser output is "prediction" (sampler.prediction says which)
-MANIFEST = "manifest.json"
+# 3: SHA256SUMS covers every file, the manifest included, and the manifest is checked key by key;
+# 2: a diffusion policy's denoiser output is "prediction" (sampler.prediction says which)
+FORMAT_VERSION = 3
+MANIFEST, CHECKSUMS = "manifest.json", "SHA256SUMS"
+EXIT_PARITY, EXIT_REFUSED = 1, 3  # reap-policy's exit codes (argparse's usage error is 2)
 
 
 class BundleError(RuntimeError):
-    """A bundle that must not be run: missing, tampered with, or of an unknown format."""
+    """A bundle that must not be run: missing, tampered with, malformed, or of an unknown format."""
+
+
+class CommandError(RuntimeError):
+    """A command the runner will not return: not the manifest's action size, or not finite."""
 
 
 def sha256_file(path: str | Path) -> str:
@@ -64,29 +93,251 @@ def sha256_file(path: str | Path) -> str:
     return digest.hexdigest()
 
 
-def verify_bundle(directory: str | Path) -> dict:
-    """The manifest, once every file it lists has the sha256 it records; else a BundleError naming the file."""
-    directory = Path(directory)
-    path = directory / MANIFEST
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]*")  # a bare file name: no folder, no "..", nothing hidden
+_LINE = re.compile(r"([0-9a-f]{64}) [ *](.+)")  # sha256sum's text and binary modes
+
+
+def checksums_text(files: Mapping[str, str]) -> str:
+    """SHA256SUMS for ``files`` (name -> sha256), sorted, in ``sha256sum`` format."""
+    return "".join(f"{digest}  {name}\n" for name, digest in sorted(files.items()))
+
+
+def bundle_digest(directory: str | Path) -> str:
+    """The sha256 of the bundle's SHA256SUMS: one value that pins every file of the bundle."""
+    return sha256_file(Path(directory) / CHECKSUMS)
+
+
+def _member(directory: Path, name, where: str) -> Path:
+    """The path of the bundle's own file ``name`` (a plain file in its folder, not a link), or a BundleError."""
+    if not isinstance(name, str) or not _NAME.fullmatch(name) or name == CHECKSUMS:
+        raise BundleError(f"{where}: {name!r} is not a file of the bundle (a bare name inside its folder)")
+    path = directory / name
+    if path.is_symlink():
+        raise BundleError(f"{path}: a symbolic link; a bundle holds its own files")
     if not path.is_file():
-        raise BundleError(f"{path}: no manifest; not a policy bundle")
+        raise BundleError(f"{path}: listed in {CHECKSUMS} but missing")
+    if path.resolve().parent != directory.resolve():
+        raise BundleError(f"{path}: resolves outside the bundle")
+    return path
+
+
+def _parse_checksums(directory: Path, data: bytes) -> dict:
+    path = directory / CHECKSUMS
     try:
-        manifest = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise BundleError(f"{path}: not valid JSON ({err})") from err
-    if manifest.get("format") != FORMAT or int(manifest.get("format_version", -1)) > FORMAT_VERSION:
-        raise BundleError(
-            f"{path}: format {manifest.get('format')!r} v{manifest.get('format_version')}; "
-            f"this runner reads {FORMAT} up to v{FORMAT_VERSION}"
-        )
-    for name, expected in sorted(manifest.get("files", {}).items()):
-        file = directory / name
-        if not file.is_file():
-            raise BundleError(f"{file}: listed in the manifest but missing")
-        actual = sha256_file(file)
+        lines = data.decode("utf-8").splitlines()
+    except UnicodeDecodeError as err:
+        raise BundleError(f"{path}: not text ({err})") from err
+    sums: dict = {}
+    for number, line in enumerate(lines, 1):
+        match = _LINE.fullmatch(line)
+        if not match:
+            raise BundleError(f"{path}, line {number}: not '<sha256>  <file>'")
+        digest, name = match.groups()
+        _member(directory, name, f"{path}, line {number}")
+        if name in sums:
+            raise BundleError(f"{path}: {name} is listed twice")
+        sums[name] = digest
+    if MANIFEST not in sums:
+        raise BundleError(f"{path}: does not list {MANIFEST}")
+    return sums
+
+
+_REQUIRED = object()  # manifest_value's "no default": the key must be there
+
+
+def _kind_error(key: str, value, wanted: str) -> BundleError:
+    return BundleError(f"{MANIFEST}: key {key!r} must be {wanted}, not {value!r}")
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+# what the manifest's values must be: a predicate and its description
+KINDS = {
+    "text": (lambda v: isinstance(v, str) and v != "", "a non-empty string"),
+    "name": (lambda v: isinstance(v, str) and bool(_NAME.fullmatch(v)), "a file name inside the bundle"),
+    "mapping": (lambda v: isinstance(v, Mapping), "an object"),
+    "bool": (lambda v: isinstance(v, bool), "true or false"),
+    "int": (_is_int, "an integer"),
+    "count": (lambda v: _is_int(v) and v >= 0, "an integer >= 0"),
+    "positive": (lambda v: _is_int(v) and v > 0, "an integer > 0"),
+    "number": (_is_number, "a finite number"),
+    "rate": (lambda v: _is_number(v) and v > 0, "a finite number > 0"),
+    "numbers": (lambda v: isinstance(v, list) and len(v) > 0 and all(map(_is_number, v)), "a list of finite numbers"),
+    "ints": (lambda v: isinstance(v, list) and len(v) > 0 and all(map(_is_int, v)), "a list of integers"),
+    "texts": (lambda v: isinstance(v, list) and all(isinstance(s, str) and s for s in v), "a list of strings"),
+    "shape": (lambda v: isinstance(v, list) and len(v) > 0 and all(_is_int(s) and s > 0 for s in v),
+              "a list of integers > 0"),
+    "sha256s": (lambda v: isinstance(v, Mapping) and all(isinstance(d, str) and re.fullmatch("[0-9a-f]{64}", d)
+                                                         for d in v.values()), "an object of sha256 digests"),
+    "range": (lambda v: v is None or _is_number(v) and v > 0, "null or a finite number > 0"),
+}  # fmt: skip
+
+
+def manifest_value(manifest: Mapping, key: str, kind: str, default=_REQUIRED):
+    """``manifest``'s value at the dotted ``key``, checked to be of ``kind`` (``KINDS``); a
+    BundleError naming the key if it is missing (and has no ``default``) or of another kind."""
+    node, parts = manifest, key.split(".")
+    for depth, part in enumerate(parts):
+        if not isinstance(node, Mapping):
+            raise _kind_error(".".join(parts[:depth]), node, KINDS["mapping"][1])
+        if part not in node:
+            if default is not _REQUIRED:
+                return default
+            raise BundleError(f"{MANIFEST}: key {'.'.join(parts[: depth + 1])!r} is missing")
+        node = node[part]
+    ok, wanted = KINDS[kind]
+    if not ok(node):
+        raise _kind_error(key, node, wanted)
+    return node
+
+
+REQUIRED = {
+    "policy_id": "text", "chapter": "text", "control_hz": "rate",
+    "model.onnx": "name", "model.torchscript": "name", "model.inputs": "mapping", "model.outputs": "mapping",
+    "model.standardisation": "mapping",
+    "observation.horizon": "positive", "observation.readings": "texts",
+    "observation.image.key": "text", "observation.image.shape": "shape",
+    "observation.proprio.keys": "texts", "observation.proprio.features": "texts",
+    "action.names": "texts", "action.low": "numbers", "action.high": "numbers",
+    "action.close_threshold": "number", "action.exec_horizon": "positive",
+    "parity.file": "name", "parity.tolerance": "number", "parity.keys": "texts",
+    "files": "sha256s",
+}  # fmt: skip
+OPTIONAL = {"observation.history_padding": "bool", "controller": "mapping", "model.sampler": "mapping"}
+CONTROLLER = {"controller.k_p": "number", "controller.delta_m": "number", "controller.max_speed_m_s": "rate"}
+SAMPLER = {
+    "model.sampler.denoiser_onnx": "name", "model.sampler.denoiser_torchscript": "name",
+    "model.sampler.seed": "count", "model.sampler.chunk_shape": "shape", "model.sampler.exec_start": "count",
+    "model.sampler.timesteps": "ints", "model.sampler.alpha_prod_t": "numbers",
+    "model.sampler.alpha_prod_prev": "numbers",
+    "model.standardisation.action_mean": "numbers", "model.standardisation.action_std": "numbers",
+}  # fmt: skip
+
+
+def check_manifest(manifest) -> None:
+    """Every key the runner reads, there and of the right kind; else a BundleError naming it."""
+    if not isinstance(manifest, Mapping):
+        raise BundleError(f"{MANIFEST}: not a JSON object")
+    for key, kind in REQUIRED.items():
+        manifest_value(manifest, key, kind)
+    for key, kind in OPTIONAL.items():
+        manifest_value(manifest, key, kind, None)
+    if "controller" in manifest:
+        for key, kind in CONTROLLER.items():
+            manifest_value(manifest, key, kind)
+    if "sampler" in manifest["model"]:
+        for key, kind in SAMPLER.items():
+            manifest_value(manifest, key, kind)
+        manifest_value(manifest, "model.sampler.clip_sample_range", "range", None)
+        prediction = manifest_value(manifest, "model.sampler.prediction", "text", "epsilon")
+        if prediction not in PREDICTIONS:
+            raise _kind_error("model.sampler.prediction", prediction, f"one of {PREDICTIONS}")
+    if not manifest["model"]["outputs"]:
+        raise _kind_error("model.outputs", {}, "an object naming the network's output")
+    action = manifest["action"]
+    if not len(action["names"]) == len(action["low"]) == len(action["high"]):
+        raise BundleError(f"{MANIFEST}: action.names, action.low and action.high differ in length")
+    if any(lo > hi for lo, hi in zip(action["low"], action["high"], strict=True)):
+        raise BundleError(f"{MANIFEST}: action.low is above action.high")
+    if len(manifest["observation"]["image"]["shape"]) != 3:
+        raise _kind_error("observation.image.shape", manifest["observation"]["image"]["shape"], "(H, W, C)")
+    unknown = [k for k in manifest["observation"]["proprio"]["keys"] if k not in FEATURES]
+    if unknown:
+        raise BundleError(f"{MANIFEST}: observation.proprio.keys asks for {unknown}, which this runner does not know")
+    if "sampler" in manifest["model"]:
+        sampler = manifest["model"]["sampler"]
+        steps = {len(sampler[k]) for k in ("timesteps", "alpha_prod_t", "alpha_prod_prev")}
+        if len(steps) != 1:
+            raise BundleError(f"{MANIFEST}: model.sampler's timesteps and alphas differ in length")
+        if len(sampler["chunk_shape"]) != 2:
+            raise _kind_error("model.sampler.chunk_shape", sampler["chunk_shape"], "[steps, action size]")
+
+
+def named_files(manifest: Mapping) -> dict:
+    """The files the manifest has the runner load: key -> file name."""
+    names = {"model.onnx": manifest["model"]["onnx"], "model.torchscript": manifest["model"]["torchscript"],
+             "parity.file": manifest["parity"]["file"]}  # fmt: skip
+    sampler = manifest["model"].get("sampler")
+    if sampler:
+        names["model.sampler.denoiser_onnx"] = sampler["denoiser_onnx"]
+        names["model.sampler.denoiser_torchscript"] = sampler["denoiser_torchscript"]
+    return names
+
+
+class Bundle:
+    """A checked bundle: its folder, its SHA256SUMS (``files``: name -> sha256), the digest of
+    SHA256SUMS and the manifest.  ``read`` gives a listed file's bytes, checked as they are read."""
+
+    def __init__(self, directory: str | Path, expected_sha256: str | None = None):
+        self.directory = directory = Path(directory)
+        if not directory.is_dir():
+            raise BundleError(f"{directory}: not a folder; not a policy bundle")
+        sums_path = directory / CHECKSUMS
+        if sums_path.is_symlink() or not sums_path.is_file():
+            raise BundleError(
+                f"{sums_path}: missing; not a policy bundle of format {FORMAT_VERSION} (bundles of format 2 and "
+                f"earlier leave their manifest unhashed and are refused: export them again)"
+            )
+        data = sums_path.read_bytes()
+        self.digest = hashlib.sha256(data).hexdigest()
+        if expected_sha256 is not None and self.digest != expected_sha256.strip().lower():
+            raise BundleError(f"{sums_path}: sha256 {self.digest} is not the expected {expected_sha256}")
+        self.files = _parse_checksums(directory, data)
+        for name in sorted(self.files):
+            if name != MANIFEST:
+                self._check(name, sha256_file(directory / name))
+        try:
+            self.manifest = json.loads(self.read(MANIFEST))
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise BundleError(f"{directory / MANIFEST}: not valid JSON ({err})") from err
+        self._check_manifest()
+
+    def _check(self, name: str, actual: str) -> None:
+        expected = self.files[name]
         if actual != expected:
-            raise BundleError(f"{file}: sha256 {actual} does not match the manifest's {expected}")
-    return manifest
+            raise BundleError(f"{self.directory / name}: sha256 {actual} does not match {CHECKSUMS}'s {expected}")
+
+    def _check_manifest(self) -> None:
+        manifest, path = self.manifest, self.directory / MANIFEST
+        if not isinstance(manifest, Mapping):
+            raise BundleError(f"{path}: not a JSON object")
+        fmt, version = manifest.get("format"), manifest.get("format_version")
+        if fmt != FORMAT or not _is_int(version) or version != FORMAT_VERSION:
+            raise BundleError(
+                f"{path}: format {fmt!r} v{version}; this runner reads {FORMAT} v{FORMAT_VERSION}"
+                + (" (export it again)" if fmt == FORMAT and _is_int(version) and version < FORMAT_VERSION else "")
+            )
+        check_manifest(manifest)
+        listed = {name: d for name, d in self.files.items() if name != MANIFEST}
+        if dict(manifest["files"]) != listed:
+            differ = sorted(set(manifest["files"]).symmetric_difference(listed)) or sorted(
+                n for n in listed if manifest["files"][n] != listed[n]
+            )
+            raise BundleError(f"{path}: its files do not match {CHECKSUMS} ({', '.join(differ)})")
+        for key, name in named_files(manifest).items():
+            if name not in listed:
+                raise BundleError(f"{path}: {key} names {name!r}, which {CHECKSUMS} does not list")
+
+    def read(self, name: str) -> bytes:
+        """The bytes of the listed file ``name``, with the sha256 SHA256SUMS lists; else a BundleError."""
+        if name not in self.files:
+            raise BundleError(f"{self.directory}: {name!r} is not listed in {CHECKSUMS}")
+        data = _member(self.directory, name, str(self.directory / CHECKSUMS)).read_bytes()
+        self._check(name, hashlib.sha256(data).hexdigest())
+        return data
+
+
+def verify_bundle(directory: str | Path, expected_sha256: str | None = None) -> dict:
+    """The manifest, once SHA256SUMS (and ``expected_sha256``, its own sha256, if given) holds for
+    every file and the manifest has every key the runner reads; else a BundleError naming the
+    file or the key."""
+    return Bundle(directory, expected_sha256).manifest
 
 
 def _reading(observation: Mapping, key: str) -> float:
@@ -168,18 +419,19 @@ def ddim_sample(denoise, cond: np.ndarray, noise: np.ndarray, sampler: Mapping) 
 class PolicyRunner:
     """One bundle's policy at batch 1 on the CPU; ``step`` is what a robot controller calls."""
 
-    def __init__(self, directory: str | Path, threads: int = 1):
+    def __init__(self, directory: str | Path, threads: int = 1, expected_sha256: str | None = None):
         import onnxruntime as ort
 
         self.directory = Path(directory)
-        self.manifest = verify_bundle(self.directory)
+        self.bundle = Bundle(self.directory, expected_sha256)  # checked before anything is loaded
+        self.manifest = self.bundle.manifest
         options = ort.SessionOptions()
         options.intra_op_num_threads = int(threads)
         options.inter_op_num_threads = 1
         model = self.manifest["model"]
 
-        def session(name):
-            return ort.InferenceSession(str(self.directory / name), options, providers=["CPUExecutionProvider"])
+        def session(name):  # from the bytes whose sha256 was checked
+            return ort.InferenceSession(self.bundle.read(name), options, providers=["CPUExecutionProvider"])
 
         self.session = session(model["onnx"])
         self.output_name = next(iter(model["outputs"]))
@@ -194,6 +446,8 @@ class PolicyRunner:
         self.obs_horizon = int(obs["horizon"])
         self.pad_history = bool(obs.get("history_padding", True))  # BeT reads a short history as it is
         self.exec_horizon = int(act["exec_horizon"])
+        self.action_names = list(act["names"])
+        self.low, self.high = np.asarray(act["low"], np.float32), np.asarray(act["high"], np.float32)
         self.reset()
 
     @property
@@ -248,8 +502,9 @@ class PolicyRunner:
             return chunk[start : start + self.exec_horizon] * std + mean
         return out[0, : self.exec_horizon]
 
-    def step(self, observation: Mapping, noise: np.ndarray | None = None) -> np.ndarray:
-        """One command (A,) for this control step (``noise``: the chunk a plan made now starts from)."""
+    def policy_command(self, observation: Mapping, noise: np.ndarray | None = None) -> np.ndarray:
+        """The policy's command for this control step as it is, before ``step``'s check
+        (``noise``: the chunk a plan made now starts from)."""
         self.frames.append(self._image(observation))
         self.proprio.append(proprio_features(observation, self.proprio_keys))
         if not self.queue:
@@ -261,6 +516,21 @@ class PolicyRunner:
         if self.controller:
             return servo_command(output, self.controller)
         return np.asarray(output, np.float32)
+
+    def check_command(self, command) -> np.ndarray:
+        """``command`` as it may leave the runner: the manifest's action size, every entry finite
+        (else a CommandError), clipped to ``action.low`` / ``action.high``."""
+        command = np.asarray(command, np.float32)
+        if command.shape != self.low.shape:
+            raise CommandError(f"the policy commanded shape {command.shape}; the manifest's action is {self.low.shape}")
+        bad = [name for name, ok in zip(self.action_names, np.isfinite(command), strict=True) if not ok]
+        if bad:
+            raise CommandError(f"the policy commanded a non-finite {', '.join(bad)} ({command.tolist()}); refused")
+        return np.clip(command, self.low, self.high)
+
+    def step(self, observation: Mapping, noise: np.ndarray | None = None) -> np.ndarray:
+        """One command (A,) for this control step, checked (``check_command``) before it is returned."""
+        return self.check_command(self.policy_command(observation, noise))
 
     __call__ = step
 
@@ -285,7 +555,8 @@ class Robot(Protocol):
 def drive(runner: PolicyRunner, robot: Robot, max_steps: int | None = None, *, realtime: bool = False) -> int:
     """Run one episode: observe, step, send at the bundle's control rate until the robot is
     done or ``max_steps``; ``realtime`` sleeps out each control period (a real robot).
-    Returns the control steps taken."""
+    Returns the control steps taken.  A command ``step`` refuses (``CommandError``) is never
+    sent: the robot is stopped and the error raised."""
     runner.reset()
     period, steps = 1.0 / runner.control_hz, 0
     try:
@@ -302,11 +573,15 @@ def drive(runner: PolicyRunner, robot: Robot, max_steps: int | None = None, *, r
 
 def replay_parity(directory: str | Path, threads: int = 1, runner: PolicyRunner | None = None) -> dict:
     """Run the bundle's recorded observations through a fresh runner (``runner``, else one on the
-    ONNX graph), episode by episode, and compare its commands with the trained policy's: the
-    maximum absolute difference."""
+    ONNX graph), episode by episode, and compare its commands (``policy_command``, before the
+    limits) with the trained policy's: the maximum absolute difference (NaN fails it too)."""
     runner = runner or PolicyRunner(directory, threads)
-    with np.load(Path(directory) / runner.manifest["parity"]["file"]) as data:
+    parity = runner.manifest["parity"]
+    with np.load(io.BytesIO(runner.bundle.read(parity["file"]))) as data:
         record = {k: data[k] for k in data.files}
+    missing = sorted({*parity["keys"], "actions", "episode_start"} - set(record))
+    if missing:
+        raise BundleError(f"{directory}: the parity record {parity['file']} lacks {missing}")
     if runner.sampler and "noise" not in record:
         raise BundleError(f"{directory}: a sampling policy's parity record without the noise its plans started from")
     errors = []
@@ -315,7 +590,7 @@ def replay_parity(directory: str | Path, threads: int = 1, runner: PolicyRunner 
             runner.reset()
         observation = {k: record[k][i] for k in runner.manifest["parity"]["keys"]}
         noise = record["noise"][i] if "noise" in record else None
-        errors.append(np.abs(runner.step(observation, noise) - record["actions"][i]).max())
+        errors.append(np.abs(runner.policy_command(observation, noise) - record["actions"][i]).max())
     return {"observations": len(errors), "max_abs_error": float(np.max(errors))}
 
 
@@ -323,17 +598,18 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="reap-policy", description=__doc__.split("\n\n")[0])
     parser.add_argument("bundle", help="a bundle folder (manifest.json, policy.onnx, ...)")
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--sha256", default=None, help="the sha256 SHA256SUMS must have (pins the whole bundle)")
     args = parser.parse_args(argv)
     try:
-        manifest = verify_bundle(args.bundle)
-        parity = replay_parity(args.bundle, args.threads)
+        runner = PolicyRunner(args.bundle, args.threads, expected_sha256=args.sha256)
+        parity = replay_parity(args.bundle, runner=runner)
     except BundleError as err:
-        print(f"reap-policy: {err}", file=sys.stderr)
-        return 2
-    tolerance = float(manifest["parity"]["tolerance"])
-    report = {"policy": manifest["policy_id"], **parity, "tolerance": tolerance}
+        print(f"reap-policy: refused: {err}", file=sys.stderr)
+        return EXIT_REFUSED
+    tolerance = float(runner.manifest["parity"]["tolerance"])
+    report = {"policy": runner.manifest["policy_id"], "sha256": runner.bundle.digest, **parity, "tolerance": tolerance}
     print(json.dumps(report, indent=2))
-    return 0 if parity["max_abs_error"] <= tolerance else 1
+    return 0 if parity["max_abs_error"] <= tolerance else EXIT_PARITY
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
@@ -19,22 +20,24 @@ import numpy as np
 import torch
 
 from reap.bundle.adapters import adapter_for
-from reap.bundle.runner import PolicyRunner, drive, replay_parity, verify_bundle
+from reap.bundle.runner import PolicyRunner, bundle_digest, drive, replay_parity, verify_bundle
 from reap.core.benchmark import latency_ms
 from reap.core.io import write_json_atomic
 
 
 class TorchScriptRunner(PolicyRunner):
     """The runner's history, queue, sampler and servo law around the bundle's TorchScript
-    graphs instead of ONNX."""
+    graphs instead of ONNX, loaded as the ONNX ones are: only files SHA256SUMS lists, from the
+    bytes whose sha256 was checked."""
 
     def __init__(self, directory, threads: int = 1):
         super().__init__(directory, threads)
         model = self.manifest["model"]
-        self.graph = torch.jit.load(str(self.directory / model["torchscript"]))
-        self.ts_denoiser = (
-            torch.jit.load(str(self.directory / self.sampler["denoiser_torchscript"])) if self.sampler else None
-        )
+        self.graph = self._load(model["torchscript"])
+        self.ts_denoiser = self._load(self.sampler["denoiser_torchscript"]) if self.sampler else None
+
+    def _load(self, name: str):
+        return torch.jit.load(io.BytesIO(self.bundle.read(name)))
 
     @torch.no_grad()
     def network(self, inputs: dict) -> np.ndarray:
@@ -91,6 +94,7 @@ def verify(bundle_dir, model_path, eval_json, out_json, *, trials: int | None = 
     adapter.prepare(policy, eval_record)
     report = {
         "policy_id": manifest["policy_id"],
+        "bundle_sha256": bundle_digest(bundle_dir),  # what a robot's configuration pins (reap-policy --sha256)
         "parity": {
             "observations": onnx["observations"],
             "tolerance": tolerance,

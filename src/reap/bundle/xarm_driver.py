@@ -7,7 +7,9 @@ own frame (its yaw), v_z vertical, all m/s of the TCP; omega_yaw in rad/s; and a
 trigger.  The SDK's cartesian velocity mode (mode 5) takes [x, y, z] in mm/s in the base
 frame and [rx, ry, rz] in rad/s with ``is_radian=True``.  So each command is
 
-1. clipped to the manifest's limits (``action.low`` / ``action.high``);
+1. checked: a command that is not the manifest's action size or not finite (NaN, inf)
+   stops the arm and raises ``RobotError`` (``np.clip`` would pass a NaN on); a finite one
+   is clipped to the manifest's limits (``action.low`` / ``action.high``);
 2. turned from the gripper frame into the base frame by the yaw last measured;
 3. sent with ``vc_set_cartesian_velocity([1000 v_x, 1000 v_y, 1000 v_z, 0, 0, omega],
    is_radian=True, is_tool_coord=False, duration=...)``: roll and pitch stay at rest, as in
@@ -16,8 +18,9 @@ frame and [rx, ry, rz] in rad/s with ``is_radian=True``.  So each command is
 4. the gripper is closed (``set_gripper_position(closed)``) when the trigger crosses the
    manifest's ``close_threshold``, opened when it falls back, and left alone otherwise.
 
-Any controller error, or an SDK call that returns a non-zero code, stops the arm (zero
-velocity, then state 4) and raises ``RobotError``; so does ``stop()`` at the end of driving.
+Any controller error, an SDK call that returns a non-zero code, or a command or reading
+that is not finite stops the arm (zero velocity, then state 4) and raises ``RobotError``;
+``stop()`` at the end of driving stops it too.
 
 Readings: ``get_position(is_radian=True)`` gives the TCP in mm and its yaw; the policy's z
 is above the table, so ``table_z_mm`` (the table's height in the base frame) is
@@ -65,6 +68,8 @@ class XArmDriver:
         self.arm, self.camera, self.settings = arm, camera, settings or XArmSettings()
         action = manifest["action"]
         self.low, self.high = np.asarray(action["low"], np.float64), np.asarray(action["high"], np.float64)
+        if self.low.shape != self.high.shape or not np.all(np.isfinite([*self.low, *self.high])):
+            raise ValueError(f"the manifest's action limits {action['low']} .. {action['high']} are not finite bounds")
         self.close_threshold = float(action["close_threshold"])
         self.duration = self.settings.command_periods / float(manifest["control_hz"])
         self.done = False
@@ -127,13 +132,25 @@ class XArmDriver:
             "grip": np.array([min(max(opening, 0.0), 1.0)], np.float32),
         }
 
+    def _refuse(self, why: str) -> RobotError:
+        self._halt()
+        return RobotError(f"{why}; the arm is stopped")
+
     def send(self, command) -> None:
         if self._yaw is None:
             raise RobotError("send() before observe(): the gripper's yaw is not known")
         self._check()
-        a = np.clip(np.asarray(command, np.float64).reshape(len(self.low)), self.low, self.high)
+        try:
+            a = np.asarray(command, np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise self._refuse(f"command {command!r} is not numbers") from None
+        if a.shape != self.low.shape or not np.all(np.isfinite(a)):
+            raise self._refuse(f"command {a.tolist()} is not {len(self.low)} finite numbers")
+        a = np.clip(a, self.low, self.high)
         v_x, v_y = gripper_to_base(a[0], a[1], self._yaw)
         speeds = [1000.0 * v_x, 1000.0 * v_y, 1000.0 * a[2], 0.0, 0.0, float(a[3])]
+        if not all(math.isfinite(v) for v in speeds):  # a yaw reading that was not finite
+            raise self._refuse(f"velocities {speeds} are not finite (yaw {self._yaw})")
         self._call("vc_set_cartesian_velocity", speeds, is_radian=True, is_tool_coord=False, duration=self.duration)
         self._set_gripper(bool(a[4] > self.close_threshold))
 

@@ -82,7 +82,7 @@ def evaluate_policy(
             "steps": steps,
             "inference_ms_mean": float(np.mean(act_ms)),
             "inference_ms_p95": float(np.percentile(act_ms, 95)),
-            **evaluation_provenance(run, checkpoint.get("meta")),
+            **evaluation_provenance(run, checkpoint.get("meta"), model=policy.model),
         }
         run.log_metrics(
             {

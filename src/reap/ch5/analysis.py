@@ -19,6 +19,7 @@ import numpy as np
 
 from reap.core.figures import agent_label, draw_trace_panels, load_npz, load_trace, save_figure
 from reap.core.io import atomic_write_text
+from reap.core.stats import wilson_interval
 from reap.core.tables import (
     csv_text,
     format_number,
@@ -26,7 +27,6 @@ from reap.core.tables import (
     load_eval,
     mean_std,
     success_rate,
-    wilson_interval,
 )
 
 MOCKUP_IDS = (1, 2, 3, 4, 5)
@@ -173,6 +173,8 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
             "encoder_pretrained": ";".join(pretrained),
             "eval_seeds": sorted({int(r["eval_seed"]) for r in recs if r.get("eval_seed") is not None}),
             "threads": sorted({int(r["threads"]) for r in recs if r.get("threads") is not None}),
+            # where each seed's policy ran (eval.json's device; None: recorded before it was)
+            "devices": sorted({str(r.get("device")) for r in recs if r.get("inference_ms_batch1") is not None}),
             "max_seconds": sorted({float(r["max_seconds"]) for r in recs if r.get("max_seconds") is not None}),
             # (planned, executed) actions per policy call, as the evaluation recorded them
             "horizons": sorted(
@@ -210,6 +212,24 @@ def _csv_text(rows: Sequence[Mapping]) -> str:
 
 def _unpretrained(row: Mapping) -> bool:
     return "false" in str(row["encoder_pretrained"]).split(";")
+
+
+def _device_label(device: str) -> str:
+    if device == "cpu":
+        return "the evaluating machine's CPU"
+    if device.startswith("cuda"):
+        name = device.removeprefix("cuda").strip(" ()")
+        return f"the GPU {name}" if name else "a GPU"
+    return "a device the evaluation did not record" if device == "None" else device
+
+
+def _devices_text(rows: Sequence[Mapping]) -> str:
+    """Where the timed policies ran, from their eval.json records; by row when rows differ."""
+    devices = sorted({d for r in rows for d in r.get("devices", [])})
+    if len(devices) <= 1:
+        return _device_label(devices[0]) if devices else "the evaluating machine"
+    by_device = {d: [r["variant"] for r in rows if d in r.get("devices", [])] for d in devices}
+    return " and ".join(f"{_device_label(d)} ({', '.join(v)})" for d, v in by_device.items())
 
 
 def _md_text(rows: Sequence[Mapping]) -> str:
@@ -281,7 +301,9 @@ def _md_text(rows: Sequence[Mapping]) -> str:
         "Parameters: every parameter of the policy (encoder, bottleneck, head; a frozen encoder "
         "included). Epochs (steps): the training each row was given, in passes over the training "
         "windows and optimiser steps; rows differ because an epoch of BeT (3 frames a window) or "
-        "Diffusion Policy (2 frames and a U-Net) costs several Dense epochs on a CPU. Inference: median wall time of one batch-1 policy call on the evaluating machine's CPU"
+        "Diffusion Policy (2 frames and a U-Net) costs several Dense epochs on a CPU. Inference: median "
+        "wall time of one batch-1 policy call on "
+        + _devices_text(rows)
         + (f" with {', '.join(map(str, threads))} torch thread(s)" if threads else "")
         + chunking
         + (f", with {', '.join(dp_steps)} denoising step(s)" if dp_steps else "")

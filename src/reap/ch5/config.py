@@ -114,6 +114,10 @@ def semantic_errors(config: Mapping) -> list[str]:
     rollout = (config.get("tune", {}) or {}).get("rollout", {}) or {}
     if "episode_seed" in rollout and rollout["episode_seed"] == (ch5.get("eval", {}) or {}).get("eval_seed"):
         errors.append("tune.rollout.episode_seed: equals ch5.eval.eval_seed; tuning must not see the evaluation trials")
+    from reap.ch5.spec import NOT_A_TRAINING_SETTING
+
+    trains = {"ch5.train": ch5.get("train")} | {f"ch5.variants.{n}.train": e.get("train") for n, e in variants.items()}
+    errors += [f"{key}.device: {NOT_A_TRAINING_SETTING}" for key, train in trains.items() if "device" in (train or {})]
     # Architectures are checked by the model builder itself, so the config and the CLI
     # accept exactly the same specs; this reports a bad one before any job runs.
     from reap.ch5.models import variant_spec

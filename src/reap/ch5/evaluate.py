@@ -30,7 +30,7 @@ from reap.ch5.models import (
     policy_from_checkpoint,
 )
 from reap.ch5.rollout import EVAL_CONTROL_HZ, EXPERT_RECORD_HZ, evaluation_trials, expert_trace_ch5, rollout_ch5
-from reap.core.device import resolve_device
+from reap.core.device import evaluated_on, resolve_device
 from reap.core.io import write_json_atomic, write_trace_atomic
 from reap.core.nn.heads import set_inference_steps as set_head_inference_steps
 from reap.core.provenance import evaluation_provenance, run_provenance
@@ -137,8 +137,8 @@ def evaluate_ch5(
     inference_ms_per_step (that, amortised over the executed actions), act_ms_mean (per
     control step during the rollouts), parameters (count_parameters), encoder_pretrained,
     encoder_weights, tags, threads, wall_seconds, provenance (this run's: commit, code,
-    config and input hashes, MLflow run id) and train_provenance (the model's training run's,
-    from its checkpoint).
+    config and input hashes, MLflow run id), train_provenance (the model's training run's,
+    from its checkpoint) and device (where the policy ran: "cpu" or "cuda (<GPU name>)").
     The trace (.npz) is trial 0: t, x, y, z, yaw, close, success, mockup_id, trial.
     The embeddings (.npz): embeddings (T, D) float32, step (T,), trial (T,), mockup_id (T,).
     """
@@ -216,7 +216,7 @@ def evaluate_ch5(
                 "encoder_weights": tags["encoder_weights"],
                 "tags": tags,
                 "threads": int(threads),
-                **evaluation_provenance(run, ckpt.get("meta")),
+                **evaluation_provenance(run, ckpt.get("meta"), model=policy),
             }
             write_trace_atomic(trace_path, first_trace or {})
             write_trace_atomic(embeddings_path, _embeddings(policy, embedded))
@@ -302,6 +302,7 @@ def evaluate_expert(trials: int, eval_seed: int, out_json: str, trace_path: str,
         # The expert trains nothing and reads no file: its record is the code and settings.
         "provenance": run_provenance("ch5", {"trials": trials, "eval_seed": eval_seed, "max_seconds": max_seconds}),
         "train_provenance": None,
+        "device": evaluated_on(None),  # no network: the rule-based expert computes on the CPU
     }
     write_trace_atomic(trace_path, first or {})
     write_json_atomic(out_json, result)

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from reap.core.nn.heads import executed_action_error, most_likely_bins
-from reap.core.seeding import derived_seed
+from reap.core.seeding import derived_seed, forked_rng
 
 _VAL_LOSS_TAG, _VAL_ACT_TAG = 0x7A11, 0x7A12
 
@@ -164,8 +164,7 @@ def validation_loss(policy, batches: WindowBatches, seed: int, batch_size: int =
     totals: dict = {}
     n = 0
     try:
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(derived_seed(seed, _VAL_LOSS_TAG))
+        with forked_rng(derived_seed(seed, _VAL_LOSS_TAG)):  # the CPU's and CUDA's generators restored after
             for i in range(0, len(batches), batch_size):
                 rows = torch.arange(i, min(i + batch_size, len(batches)))
                 _, parts = policy.loss(batches.batch(rows))

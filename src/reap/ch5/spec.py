@@ -2,7 +2,7 @@
 
     model:  overrides of the variant's architecture (reap.ch5.models.variant_spec), e.g.
             {head: {n_bins: 24}, bottleneck: {beta: 0.5}, resnet18_weights: path}
-    train:  batch_size, lr, weight_decay, epochs, threads, val_fraction, device,
+    train:  batch_size, lr, weight_decay, epochs, threads, val_fraction,
             val_action_windows, grad_clip, lr_schedule, checkpoint, augment, demonstrations
 
 The resolved spec (every default filled in, the model's full architecture included) is
@@ -25,8 +25,6 @@ DEFAULT_TRAIN = {
     "epochs": 10,
     "threads": 1,
     "val_fraction": 0.1,
-    # "cpu" (the deterministic reference), "cuda", or "auto" (cuda when available).
-    "device": "cpu",
     # Validation windows whose predicted action is scored (val_action_mse); a fixed,
     # evenly spread subset, because Diffusion Policy must run its whole reverse process.
     "val_action_windows": 256,
@@ -47,7 +45,9 @@ DEFAULT_TRAIN = {
 }
 AUGMENT_KEYS = ("shift", "brightness", "contrast")
 CHECKPOINTS = ("best", "last")
-DEVICES = ("cpu", "cuda", "auto")
+# Where a model trains is no part of what it computes, so no spec names it (a spec's
+# settings make its config hash and its jobs' params: changing one retrains).
+NOT_A_TRAINING_SETTING = "not a training setting: the config's top-level `device` (REAP_DEVICE) says where models run"
 
 
 def resolve_train_spec(variant: str, spec: dict, seed: int) -> dict:
@@ -59,6 +59,8 @@ def resolve_train_spec(variant: str, spec: dict, seed: int) -> dict:
     model = copy.deepcopy(dict(spec.get("model") or {}))
     model["seed"] = int(seed)
     train = dict(spec.get("train") or {})
+    if "device" in train:
+        raise ValueError(f"spec.train.device: {NOT_A_TRAINING_SETTING}")
     bad = set(train) - set(DEFAULT_TRAIN)
     if bad:
         raise ValueError(f"unknown keys in spec.train: {sorted(bad)}")
@@ -90,8 +92,6 @@ def _check(t: dict) -> None:
         raise ValueError("spec.train.weight_decay must be non-negative")
     if not 0.0 < float(t["val_fraction"]) < 1.0:
         raise ValueError("spec.train.val_fraction must lie strictly between 0 and 1")
-    if t["device"] not in DEVICES:
-        raise ValueError(f"spec.train.device must be one of {DEVICES}, got {t['device']!r}")
     if t["grad_clip"] is not None and not float(t["grad_clip"]) > 0:
         raise ValueError("spec.train.grad_clip must be null or positive")
     if t["demonstrations"] is not None:

@@ -94,7 +94,7 @@ def train_ch5_variant(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     shard_paths = [str(p) for p in shard_paths]
-    device = resolve_device(t["device"])  # REAP_DEVICE (config `device`) wins
+    device = resolve_device()  # REAP_DEVICE (config `device`)
 
     seed_everything(seed, torch_threads=t["threads"])
     data = first_demonstrations(load_ch5_frames(shard_paths), t["demonstrations"])

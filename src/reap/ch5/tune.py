@@ -85,8 +85,8 @@ def tune_ch5_variant(
     """Run (or resume) the variant's study; write tuned.yaml and summary.json + history plots.
 
     ``tune_cfg``: n_trials, seed, pruner (median | hyperband | none), objective (see
-    DIRECTIONS; default val_action_mse), storage (RDB URL; default a SQLite file in
-    results_dir), results_dir; for rollout also rollout_trials, rollout_eval_seed and
+    DIRECTIONS; default val_action_mse), storage (RDB URL; default REAP_TUNE_STORAGE,
+    else a SQLite file in results_dir: reap.core.tune.stage.tune_storage), results_dir; for rollout also rollout_trials, rollout_eval_seed and
     optionally max_seconds, num_inference_steps.  tuned.yaml's ``params`` use full spec
     keys (model.head.n_bins, train.lr), ready for apply_ch5_params.
     """

@@ -7,6 +7,8 @@
   and checked (the online source);
 * ``experts`` and ``generate`` -- scripted OSC waypoint experts and the raw robomimic files
   recorded from them (the offline source);
+* ``source`` -- the ``data_source`` record (download: URL and SHA-256; generated: seed)
+  that the data, training and evaluation records carry, and ``auto``'s kept choice;
 * ``observations`` -- states to observations, as robomimic's ``dataset_states_to_obs``:
   both cameras, proprioception and the train/valid filter keys, readable by robomimic's
   ``SequenceDataset``;

@@ -2,9 +2,9 @@
 
 Table 7.1: each pipeline's success rate on each task, mean ± std over training seeds
 beside the thesis's, a Wilson interval over all episodes, and each RepL pipeline paired
-with its ResNet18 twin on the shared episodes (exact McNemar test, since both were
-rolled out from the same initial states; a hierarchical bootstrap interval of the
-difference over seeds and episodes).
+with its ResNet18 twin on the shared episodes (both were rolled out from the same initial
+states): the sign-flip test over episodes and the crossed seed x episode bootstrap interval
+of ``reap.core.stats``, with McNemar's counts of the episodes only one of them solved.
 
 Figs 7.6-7.8: for one timestep of one task, the three highest-scoring patches of each of
 the four slots on both cameras; Fig 7.9: one slot's top patches across an episode of
@@ -16,17 +16,19 @@ Inputs are what evaluation writes (``reap.ch7a.evaluate``); nothing here rolls o
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from reap.ch7a.source import describe as describe_source
 from reap.core.figures import save_figure
 from reap.core.io import atomic_write_text
 from reap.core.slots import draw_patches, slot_colour, top_patches
-from reap.core.stats import paired_comparison
-from reap.core.tables import csv_text, load_eval, mean_std, success_rate, wilson_interval
+from reap.core.stats import paired_comparison, wilson_interval
+from reap.core.tables import csv_text, load_eval, mean_std, success_rate
 
 # Thesis Table 7.1 (success over 50 rollouts; robomimic's proficient-human data).
 THESIS_TABLE_7_1 = {
@@ -57,7 +59,7 @@ CSV_COLUMNS = [
     "twin_difference_ci_high",
     "mcnemar_only_this",
     "mcnemar_only_twin",
-    "mcnemar_p",
+    "paired_p",
     "inference_ms_mean",
 ]
 
@@ -84,6 +86,25 @@ def _check_shared_episodes(groups: Mapping) -> None:
             raise ValueError(f"{task}: the evaluations did not start from the same initial states: {sorted(starts)}")
 
 
+def _source_key(record: Mapping | None) -> str | None:
+    return json.dumps(record, sort_keys=True) if record else None
+
+
+def _check_one_source(groups: Mapping) -> None:
+    """Every pipeline and seed of a task must have learnt from the same demonstrations (eval.json's
+    ``data_source``): rows of one task on different data would compare datasets, not pipelines."""
+    for task in sorted({t for t, _ in groups}):
+        sources: dict[str | None, list[str]] = {}
+        for (t, p), seeds in sorted(groups.items()):
+            for s, r in sorted(seeds.items()) if t == task else ():
+                sources.setdefault(_source_key(r.get("data_source")), []).append(f"{p} seed {s}")
+        if len(sources) > 1:
+            mixed = "; ".join(
+                f"{', '.join(runs)}: {describe_source(json.loads(k) if k else None)}" for k, runs in sources.items()
+            )
+            raise ValueError(f"{task}: the evaluations come from different demonstrations ({mixed})")
+
+
 def _order(groups: Mapping, tasks: Sequence[str]) -> list[tuple[str, str]]:
     pipelines = list(THESIS_TABLE_7_1) + sorted({p for _, p in groups} - set(THESIS_TABLE_7_1))
     task_order = list(tasks) + sorted({t for t, _ in groups} - set(tasks))
@@ -93,6 +114,7 @@ def _order(groups: Mapping, tasks: Sequence[str]) -> list[tuple[str, str]]:
 def summarise(eval_paths: Sequence[str | os.PathLike], tasks: Sequence[str] = tuple(TASK_LABEL)) -> list[dict]:
     groups = _group(eval_paths)
     _check_shared_episodes(groups)
+    _check_one_source(groups)
     rows = []
     for task, pipeline in _order(groups, tasks):
         seeds = groups[(task, pipeline)]
@@ -115,13 +137,14 @@ def summarise(eval_paths: Sequence[str | os.PathLike], tasks: Sequence[str] = tu
             "thesis_success": thesis,
             "difference": None if thesis is None else mean - thesis,
             "inference_ms_mean": float(np.mean(latency)) if latency else None,
+            "data_source": next(iter(seeds.values())).get("data_source"),  # one per task (_check_one_source)
             "twin": TWINS.get(pipeline, ""),
             "twin_difference": None,
             "twin_difference_ci_low": None,
             "twin_difference_ci_high": None,
             "mcnemar_only_this": None,
             "mcnemar_only_twin": None,
-            "mcnemar_p": None,
+            "paired_p": None,
         }
         twin = groups.get((task, row["twin"]))
         if twin:
@@ -134,7 +157,7 @@ def summarise(eval_paths: Sequence[str | os.PathLike], tasks: Sequence[str] = tu
                 twin_difference_ci_high=pair["ci_high"],
                 mcnemar_only_this=pair["only_a"],
                 mcnemar_only_twin=pair["only_b"],
-                mcnemar_p=pair["p_value"],
+                paired_p=pair["p_value"],
             )
         rows.append(row)
     return rows
@@ -147,6 +170,19 @@ def _pct(value) -> str:
 def _cell(row: Mapping) -> str:
     spread = "" if math.isnan(row["success_std"]) else f" ± {100 * row['success_std']:.0f}"
     return f"{100 * row['success_mean']:.0f}{spread}% ({_pct(row['ci95_low'])}–{_pct(row['ci95_high'])})"
+
+
+def _data_text(rows: Sequence[Mapping]) -> str:
+    """The footnote's sentence on what the reproduced rows learnt from, per task (eval.json's
+    ``data_source``); it says so when the tasks' data differ in kind."""
+    by_task = {r["task"]: r.get("data_source") for r in rows}
+    texts = {t: describe_source(src) for t, src in by_task.items()}
+    if len(set(texts.values())) == 1:
+        return f"Reproduced rows' data: {next(iter(texts.values()))}."
+    kinds = {(src or {}).get("kind") for src in by_task.values()}
+    per_task = "; ".join(f"{TASK_LABEL.get(t, t)}, {text}" for t, text in texts.items())
+    mixed = " The tasks' data are of different kinds, so their rows are not alike." if len(kinds) > 1 else ""
+    return f"Reproduced rows' data: {per_task}.{mixed}"
 
 
 def _md_text(rows: Sequence[Mapping]) -> str:
@@ -170,7 +206,9 @@ def _md_text(rows: Sequence[Mapping]) -> str:
             cells += [_cell(r) if r else "—", _pct(THESIS_TABLE_7_1.get(p, {}).get(t))]
         lines.append(f"| {p} | " + " | ".join(cells) + " |")
     lines += ["", "**RepL against the encoder it replaces**, on the same episodes:", ""]
-    lines += ["| Task | Pair | Δ success (bootstrap 95% CI) | Only RepL / only ResNet18 succeeded | McNemar p |"]
+    lines += [
+        "| Task | Pair | Δ success (bootstrap 95% CI) | Only RepL / only ResNet18 succeeded | sign-flip p (scenes) |"
+    ]
     lines += ["|---|---|---:|---:|---:|"]
     for r in rows:
         if r["twin_difference"] is None:
@@ -179,7 +217,7 @@ def _md_text(rows: Sequence[Mapping]) -> str:
         lines.append(
             f"| {TASK_LABEL.get(r['task'], r['task'])} | {r['pipeline']} − {r['twin']} | "
             f"{100 * r['twin_difference']:+.0f} pp ({ci}) | {r['mcnemar_only_this']} / {r['mcnemar_only_twin']} | "
-            f"{r['mcnemar_p']:.3g} |"
+            f"{r['paired_p']:.3g} |"
         )
     seeds = sorted({r["n_seeds"] for r in rows})
     episodes = sorted({e for r in rows for e in str(r["episodes_per_seed"]).split(";")})
@@ -189,14 +227,17 @@ def _md_text(rows: Sequence[Mapping]) -> str:
             f"Reproduced: mean ± sample standard deviation (ddof = 1) over {'/'.join(map(str, seeds))} training "
             f"seed(s) of each seed's success rate over {'/'.join(episodes)} rollouts; in brackets the Wilson 95% "
             "interval over all rollouts of all seeds pooled. A rollout succeeds when the task's own success check "
-            "holds within the horizon. Thesis: Table 7.1 (50 rollouts, robomimic's proficient-human data)."
+            "holds within the horizon. Thesis: Table 7.1 (50 rollouts, robomimic's proficient-human data). "
+            + _data_text(rows)
         ),
         "",
         (
             "Every pipeline and seed of a task starts its rollouts from the same seeded initial states (checked "
             "by their state hashes), so a RepL pipeline and its ResNet18 twin pair up episode by episode: "
-            "McNemar's exact test on the discordant episodes pooled over seeds; the interval resamples seeds, "
-            "then episodes within them (pairs kept)."
+            "the sign-flip test over episodes (each episode's mean over seeds of the paired difference; an "
+            "episode's start is shared by every seed, so it is the unit), and the interval resamples seeds and "
+            "episodes as crossed factors (Owen's pigeonhole bootstrap). The counts are the (seed, episode) pairs "
+            "only one of the two solved."
         ),
         "",
     ]

@@ -30,28 +30,60 @@ def _link_or_copy(src: Path, out: Path) -> None:
     atomic_write(out, write)
 
 
+def _auto_source(args) -> tuple[str, str | None, str]:
+    """``auto``'s source for ``args.task``: the one kept from its first decision, else a cached
+    download, else a probe of the URL; with the path of the kept choice (None when this run
+    decides) and the reason."""
+    from reap.ch7a.download import cache_path, is_reachable, registry_url
+    from reap.ch7a.source import choice_path, recorded_choice
+
+    kept = recorded_choice(args.cache_dir, args.task)
+    if kept is not None:
+        say(
+            f"ch7a-source {args.task}: source auto -> {kept['source']}, as decided on {kept['decided']} "
+            f"({kept['reason']}); kept in {choice_path(args.cache_dir, args.task)}, delete it to choose again"
+        )
+        return kept["source"], str(choice_path(args.cache_dir, args.task)), kept["reason"]
+    url = args.url or registry_url(args.task)
+    if cache_path(args.cache_dir, args.task, url).exists():
+        source, reason = "download", f"{url} is in the cache"
+    elif is_reachable(url):
+        source, reason = "download", f"{url} answered"
+    else:
+        source, reason = "generate", f"{url} did not answer"
+    say(f"ch7a-source {args.task}: source auto -> {source} ({reason})")
+    return source, None, reason
+
+
 def _ch7a_source(args) -> None:
-    from reap.ch7a.download import fetch, is_reachable, registry_url
+    from reap.ch7a.download import DownloadError, fetch, registry_url, sha256
     from reap.ch7a.generate import generate_raw
+    from reap.ch7a.source import download_record, record_choice, sidecar_path, write_sidecar
 
     t0 = time.perf_counter()
-    source = args.source
-    if source == "auto":
-        url = args.url or registry_url(args.task)
-        source = "download" if is_reachable(url) else "generate"
-        say(
-            f"ch7a-source {args.task}: source auto -> {source} ({url} {'answers' if source == 'download' else 'is unreachable'})"
-        )
+    source, kept, reason = _auto_source(args) if args.source == "auto" else (args.source, None, "")
+    needs_url = source == "download" or args.source == "auto"  # auto's kept choice names the URL it probed
+    url = (args.url or registry_url(args.task)) if needs_url else None
     if source == "download":
-        cached = fetch(args.task, args.cache_dir, url=args.url, expected_sha256=args.expected_sha256)
+        try:
+            cached = fetch(args.task, args.cache_dir, url=url, expected_sha256=args.expected_sha256)
+        except DownloadError as error:
+            if kept is None:
+                raise
+            raise DownloadError(f"{error}\n  (auto chose download earlier, as {kept} records)") from None
         _link_or_copy(cached, Path(args.out))
+        write_sidecar(args.out, download_record(url, sha256(args.out)))
         say(f"ch7a-source {args.task}: robomimic ph dataset {cached}, {time.perf_counter() - t0:.1f} s -> {args.out}")
     else:
+        sidecar_path(args.out).unlink(missing_ok=True)  # a download's record, from an earlier run
         s = generate_raw(args.task, args.demos, args.seed, args.out)
         say(
             f"ch7a-source {args.task}: {s['demos']} scripted demonstrations in {s['attempts']} attempts "
             f"(mean {s['mean_length']:.0f} steps), seed {args.seed}, {time.perf_counter() - t0:.1f} s -> {args.out}"
         )
+    if args.source == "auto" and kept is None:  # the raw file exists: keep the choice that made it
+        path = record_choice(args.cache_dir, args.task, source, url, reason)
+        say(f"ch7a-source {args.task}: auto's choice ({source}) kept in {path}; later runs read it")
 
 
 def _ch7a_obs(args) -> None:

@@ -15,7 +15,9 @@ sees what it was trained on: both cameras and the proprioception over its last
 again.
 
 The first episode is also written as a trace for the slot figures: both cameras' frames
-and, for RepL encoders, each slot's transport weights over the patches.
+and, for RepL encoders, each slot's transport weights over the patches.  eval.json (and
+the MLflow run) carry the observation file's ``data_source``, which Table 7.1 and the
+findings read, and the ``device`` the policy ran on.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from tqdm import tqdm
 from reap.ch7a.env import CAMERAS, flat_state, make_env, seed_reset
 from reap.ch7a.models.policy import CAMERA_KEYS, PROPRIO_KEYS, Ch7aPolicy
 from reap.ch7a.observations import observation
+from reap.ch7a.source import data_source
 from reap.ch7a.train import load_policy
 from reap.core.hdf5 import open_readable
 from reap.core.io import atomic_write, atomic_write_text
@@ -143,21 +146,25 @@ def evaluate_ch7a(
     steps_used = set_inference_steps(policy.head, num_inference_steps)
     with open_readable(obs_path) as f:
         env_args = json.loads(f["data"].attrs["env_args"])
-    env = make_env(env_args, cameras=CAMERAS, image_size=policy.image_size)
+    source = data_source(obs_path)
     seeds = episode_seeds(episode_seed, episodes)
     sampling = make_generator(int(meta["seed"]), _SAMPLING_TAG)
     task, pipeline = meta["task"], meta["pipeline"]
     results, trace = [], {"frames": [], "plans": []}
     params = {"task": task, "pipeline": pipeline, "episodes": episodes, "episode_seed": episode_seed,
-              "horizon": horizon, "num_inference_steps": steps_used}  # fmt: skip
+              "horizon": horizon, "num_inference_steps": steps_used, "data_source": source}  # fmt: skip
     with maybe_tracked_run(
         track, chapter="ch7a", variant=f"{task}-{pipeline}", seed=int(meta["seed"]), job="evaluate",
         params=params, inputs={"model": [model_path]},
     ) as run:  # fmt: skip
+        run.set_tags({"data_source": source["kind"]})
+        env = make_env(env_args, cameras=CAMERAS, image_size=policy.image_size)
         wall0 = time.perf_counter()
-        for i, seed in enumerate(tqdm(seeds, desc=f"rollouts {task} {pipeline}", unit="ep", file=sys.stderr)):
-            results.append(run_episode(env, policy, seed, horizon, sampling, trace=trace if i == 0 else None))
-        env.close()
+        try:
+            for i, seed in enumerate(tqdm(seeds, desc=f"rollouts {task} {pipeline}", unit="ep", file=sys.stderr)):
+                results.append(run_episode(env, policy, seed, horizon, sampling, trace=trace if i == 0 else None))
+        finally:
+            env.close()
         successes = [int(r["success"]) for r in results]
         act = np.concatenate([r["act_seconds"] for r in results])
         record = {
@@ -166,6 +173,7 @@ def evaluate_ch7a(
             "pipeline": pipeline,
             "variant": f"{task}/{pipeline}",
             "seed": int(meta["seed"]),
+            "data_source": source,
             "episodes": len(results),
             "episode_seed": int(episode_seed),
             "horizon": int(horizon),
@@ -176,7 +184,7 @@ def evaluate_ch7a(
             "initial_state_sha256": [r["initial_state_sha256"] for r in results],
             "inference_ms_mean": float(act.mean() * 1e3) if act.size else None,
             "seconds": time.perf_counter() - wall0,
-            **evaluation_provenance(run, meta),
+            **evaluation_provenance(run, meta, model=policy),
         }
         run.log_metrics(
             {"success_rate": record["success_rate"], "inference_ms_mean": record["inference_ms_mean"] or 0.0}

@@ -2,7 +2,8 @@
 
 The layout is robomimic's raw one, the same as its downloadable ``demo_v141.hdf5``::
 
-    data/                     attrs: env_args (JSON), env, total, source = "generated"
+    data/                     attrs: env_args (JSON), env, total, source = "generated",
+                                     data_source (JSON: kind, task, seed, demos, attempts)
       demo_N/                 attrs: model_file (MuJoCo XML), num_samples, episode_seed
         states (T, S)         MuJoCo's flattened state before each action
         actions (T, 7)        OSC_POSE delta action, gripper
@@ -25,6 +26,7 @@ from tqdm import tqdm
 from reap.ch7a.env import env_args, flat_state, make_env, seed_reset
 from reap.ch7a.experts import make_expert
 from reap.ch7a.raw import terminal_dones
+from reap.ch7a.source import DATA_SOURCE_ATTR, generated_record
 from reap.ch7a.tasks import task as get_task
 from reap.core.io import atomic_write
 from reap.core.seeding import derived_seed
@@ -103,10 +105,19 @@ def generate_raw(task: str, n_demos: int, seed: int, out: str | Path, max_attemp
             data.attrs[RAW_SOURCE_ATTR] = "generated"
             data.attrs["expert_attempts"] = attempts
             data.attrs["expert_successes"] = len(demos)
+            data.attrs[DATA_SOURCE_ATTR] = json.dumps(
+                generated_record(task, seed, len(demos), attempts), sort_keys=True
+            )
             f.create_group("mask").create_dataset(
                 "successful", data=np.array([f"demo_{i}" for i in range(len(demos))], dtype="S")
             )
 
     atomic_write(Path(out), write)
     lengths = [len(ep["actions"]) for _, ep in demos]
-    return {"task": task, "demos": len(demos), "attempts": attempts, "mean_length": float(np.mean(lengths))}
+    return {
+        "task": task,
+        "demos": len(demos),
+        "attempts": attempts,
+        "mean_length": float(np.mean(lengths)),
+        "data_source": generated_record(task, seed, len(demos), attempts),
+    }

@@ -9,11 +9,16 @@ reads::
     data/demo_N/obs/robot0_eef_pos (T, 3), robot0_eef_quat (T, 4), robot0_gripper_qpos (T, 2),
                     object (T, D)                                 float
     data/demo_N/{actions, rewards, dones, states}                as in the source
+    data.attrs["data_source"]                                     where the demonstrations came from
     mask/train, mask/valid                                        robomimic's split filter keys
 
 Only the stored states are rendered (the cost of this chapter is rendering, ~5 frames/s
 with two 84x84 cameras on a 2-core CPU), so a demonstration's frames match its states
 exactly.  ``demos`` limits how many source demonstrations are converted (the first N).
+
+``data_source`` is the raw file's record (``reap.ch7a.source``: downloaded, with its URL and
+SHA-256, or generated, with its seed) and the number of demonstrations converted; training
+and evaluation copy it into their records.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from tqdm import tqdm
 
 from reap.ch7a.env import CAMERAS, make_env, reset_to
 from reap.ch7a.raw import raw_demo_names, terminal_dones
+from reap.ch7a.source import DATA_SOURCE_ATTR, raw_source
 from reap.core.hdf5 import DatasetError, open_readable
 from reap.core.io import atomic_write
 from reap.core.seeding import derived_seed
@@ -102,6 +108,7 @@ def states_to_obs(
             }
         env.close()
         source_kind = str(f["data"].attrs.get("source", "robomimic"))
+        record = {**raw_source(source, f), "demos": len(names)}
     masks = split_masks(names, valid_fraction, seed)
 
     def write(tmp: Path) -> None:
@@ -122,6 +129,7 @@ def states_to_obs(
             data.attrs["total"] = total
             data.attrs["env_args"] = json.dumps(env_args)
             data.attrs["source"] = source_kind
+            data.attrs[DATA_SOURCE_ATTR] = json.dumps(record, sort_keys=True)
             data.attrs["image_size"] = int(image_size)
             renamed = {name: f"demo_{i}" for i, name in enumerate(names)}
             for key, members in masks.items():
@@ -134,5 +142,6 @@ def states_to_obs(
         "train": len(masks["train"]),
         "valid": len(masks["valid"]),
         "source": source_kind,
+        "data_source": record,
         "frames": frames,
     }

@@ -7,7 +7,8 @@ actions' error there (``val_action_mse``, comparable across heads and BeT bin co
 tuning objective).  Seeds reach
 torch, the batch order and MESH's tie-breaking noise, so a seed gives the same weights on
 the CPU.  Writes ``model.pt`` (weights, spec, statistics; ``weights_only`` loadable) and
-``train_metrics.json``, and logs one MLflow run.
+``train_metrics.json``, and logs one MLflow run; both records carry the observation file's
+``data_source`` (``reap.ch7a.source``: robomimic's download or scripted demonstrations).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from pathlib import Path
 
 from reap.ch7a.dataset import WindowBatches, load_demonstrations
 from reap.ch7a.models.policy import Ch7aPolicy
+from reap.ch7a.source import data_source
 from reap.core.checkpoint import load_checkpoint
 from reap.core.hdf5 import DatasetError
 from reap.core.nn.fit import train_and_save
@@ -59,6 +61,7 @@ def train_ch7a_pipeline(
     """
     t, wall0 = spec["train"], time.perf_counter()
     seed_everything(seed, torch_threads=int(t.get("threads", 1)))
+    source = data_source(obs_path)
     train = load_demonstrations(obs_path, "train")
     try:
         valid = load_demonstrations(obs_path, "valid")
@@ -77,6 +80,7 @@ def train_ch7a_pipeline(
         "pipeline": pipeline,
         "seed": seed,
         "spec": spec,
+        "data_source": source,
         "data": {
             "train_demonstrations": len(train.names),
             "valid_demonstrations": len(valid.names) if valid else 0,
@@ -86,11 +90,12 @@ def train_ch7a_pipeline(
         "parameters": int(sum(p.numel() for p in policy.parameters())),
         "epochs": [],
     }
-    params = {"task": task, "pipeline": pipeline, **spec}
+    params = {"task": task, "pipeline": pipeline, "data_source": source, **spec}
     with maybe_tracked_run(
         track, chapter="ch7a", variant=f"{task}-{pipeline}", seed=seed, job=job, params=params,
         inputs={"train": [obs_path]}, run_name=run_name,
     ) as run:  # fmt: skip
+        run.set_tags({"data_source": source["kind"]})
         model_path = train_and_save(
             policy, train_b, valid_b, t, seed, run=run, metrics=metrics, out_dir=out_dir, started=wall0,
             checkpoint={

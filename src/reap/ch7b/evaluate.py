@@ -30,6 +30,7 @@ from reap.ch7b.data import GoalObserver, TrackerConfig, layout_json
 from reap.ch7b.models import Ch7bPolicy
 from reap.ch7b.scene import MISSED, PICKED, WRONG, GoalSceneConfig, goal_outcome, sample_goal_layout
 from reap.ch7b.train import load_policy
+from reap.core.device import evaluated_on
 from reap.core.io import atomic_write, atomic_write_text
 from reap.core.nn.heads import set_inference_steps
 from reap.core.nn.repl import RePLModule
@@ -214,6 +215,7 @@ def evaluate_ch7b(
             "wall_seconds": time.perf_counter() - wall0,
             "provenance": run.provenance,
             "train_provenance": meta.get("provenance"),
+            "device": evaluated_on(policy),
         }
         run.log_metrics({k: summary[k] for k in ("success_rate", "wrong_mushroom_rate", "missed_rate")})
         atomic_write_text(out_json, json.dumps(summary, indent=2, sort_keys=True) + "\n")

@@ -19,7 +19,16 @@ def atomic_torch_save(obj, path) -> None:
 
 def load_checkpoint(path, checkpoint_format: str, version: int) -> dict:
     """The checkpoint dict in ``path``, checked to be ``checkpoint_format`` at ``version``."""
-    ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except OSError:
+        raise  # missing or unreadable: the error names the file already
+    except Exception as err:  # UnpicklingError, EOFError, RuntimeError (zip), ...: torch's name no file
+        first = (str(err).strip().splitlines() or [""])[0]
+        raise ValueError(
+            f"{path}: not a readable checkpoint (corrupt, truncated or not written by torch.save):"
+            f" {type(err).__name__}: {first}"
+        ) from err
     if not isinstance(ckpt, dict) or ckpt.get("format") != checkpoint_format:
         raise ValueError(f"{path}: not a {checkpoint_format} checkpoint")
     if ckpt.get("format_version") != version:

@@ -44,6 +44,14 @@ def _describe(error) -> list[str]:
     """One or more readable messages for one jsonschema error."""
     path = list(error.absolute_path)
     instance = error.instance
+    if isinstance(error.schema, Mapping) and error.schema.get("writeOnly"):
+        # A value that may hold a secret (a storage URL's password): the key and the rule only.
+        rule = {"pattern": "must match", "type": "must be of type", "enum": "must be one of"}.get(
+            error.validator, f"fails {error.validator}"
+        )
+        value = error.validator_value
+        shown = value if isinstance(value, str) else repr(value)
+        return [f"{_key_path(path)}: {rule} {shown} (the value is not shown: it may hold a password)"]
     if error.validator == "additionalProperties" and error.validator_value is False:
         known = set(error.schema.get("properties", {}))
         unknown = sorted(k for k in instance if k not in known) if isinstance(instance, Mapping) else []

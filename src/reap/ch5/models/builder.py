@@ -39,6 +39,7 @@ from reap.core.checkpoint import atomic_torch_save
 from reap.core.mappings import deep_merge
 from reap.core.nn.heads import build_head
 from reap.core.nn.heads.diffusion import setting_errors as diffusion_setting_errors
+from reap.core.seeding import forked_rng
 from reap.sims.xarm.proprio import DEFAULT_PROPRIO, check_proprio_keys, proprio_dim
 
 CHECKPOINT_FORMAT = "reap.ch5_policy"
@@ -181,8 +182,7 @@ def build_policy(spec: dict, fit_actions=None, *, load_encoder_weights: bool = T
     """
     spec = resolve_spec(spec)
     c, h, w = spec["image_shape"]
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(spec["seed"])
+    with forked_rng(spec["seed"]):
         encoder = build_encoder(spec["encoder"], spec["image_shape"], load_encoder_weights)
         was = encoder.training
         encoder.eval()

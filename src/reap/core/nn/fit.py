@@ -25,14 +25,15 @@ from reap.core.checkpoint import atomic_torch_save
 from reap.core.device import OnDevice, describe, resolve_device
 from reap.core.io import atomic_write_text
 from reap.core.nn.heads import executed_action_error, most_likely_bins
-from reap.core.seeding import make_generator
+from reap.core.seeding import forked_rng, make_generator
 
 
 def mean_loss(policy, batches, batch_size: int, seed: int) -> float:
     policy.eval()
     total, n = 0.0, 0
-    with torch.no_grad(), torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)  # DP draws noise and timesteps: the same ones every epoch
+    # DP draws noise and timesteps: the same ones every epoch, and the training's own
+    # generators (CPU and CUDA) carry on afterwards as if validation had not run
+    with torch.no_grad(), forked_rng(seed):
         for i in range(0, len(batches), batch_size):
             rows = np.arange(i, min(i + batch_size, len(batches)))
             loss, _ = policy.loss(batches.batch(rows))

@@ -25,6 +25,8 @@ from pathlib import Path
 from reap.core.provenance import run_provenance
 from reap.core.tracking.dblock import file_lock
 
+log = logging.getLogger(__name__)
+
 # No telemetry (the machines running this are often offline) and no INFO chatter on DB
 # creation; set before mlflow is first imported.
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
@@ -230,16 +232,22 @@ def tracked_run(
             client.log_inputs(run.info.run_id, datasets=_dataset_inputs(provenance["inputs"]))
     handle = RunHandle(client, run.info.run_id, exp_id, uri, lock, artifact_uri=run.info.artifact_uri, job=tags["job"])
     handle.provenance = {**provenance, "mlflow_run_id": run.info.run_id}
-    status = RunStatus.to_string(RunStatus.FINISHED)
+
+    def terminate(status: str) -> None:
+        with file_lock(lock):
+            client.set_terminated(run.info.run_id, status=status)
+
     try:
         yield handle
     except BaseException as exc:
         pruned = type(exc).__name__ == "TrialPruned" or isinstance(exc, KeyboardInterrupt)
         status = RunStatus.to_string(RunStatus.KILLED if pruned else RunStatus.FAILED)
+        try:  # a failure to record the run's end must not hide why the run failed
+            terminate(status)
+        except Exception:
+            log.exception("MLflow run %s: marking it %s failed; the job's own error follows", run.info.run_id, status)
         raise
-    finally:
-        with file_lock(lock):
-            client.set_terminated(run.info.run_id, status=status)
+    terminate(RunStatus.to_string(RunStatus.FINISHED))
 
 
 def _dataset_inputs(inputs: Mapping[str, Mapping[str, str]]) -> list:

@@ -75,6 +75,22 @@ def training_objective(
     return objective
 
 
+# How the workflow hands config tune.storage to its tune jobs: in their environment, not
+# their params or command lines, so moving the storage reruns nothing and a password in the
+# URL stays out of the printed commands and Snakemake's records (workflow/rules/common.smk).
+STORAGE_ENV = "REAP_TUNE_STORAGE"
+
+
+def tune_storage(tune_cfg: dict) -> str:
+    """The Optuna storage URL of a tune job: ``storage`` in its settings (a --tune JSON
+    given by hand), else REAP_TUNE_STORAGE, else results_dir's optuna.db."""
+    return (
+        tune_cfg.get("storage")
+        or os.environ.get(STORAGE_ENV)
+        or default_storage(tune_cfg.get("results_dir", "results"))
+    )
+
+
 def safe_storage(url: str) -> str:
     """The storage URL without a password, for the record."""
     if "@" in url and "://" in url:
@@ -99,7 +115,7 @@ def run_variant_study(
 ) -> dict:
     """One MLflow run for the study (trials nest under it), summary.json + history plot, tuned.yaml.
 
-    tune_cfg: n_trials, seed, pruner, storage (null: results/optuna.db), results_dir,
+    tune_cfg: n_trials, seed, pruner, storage (see tune_storage), results_dir,
     batch (trials proposed together, default 1), worker_out (set: this job is one of the
     study's tune.workers workers; it runs trials and writes only that marker).
     data_paths: the files the trials train on; their content digests name the study.
@@ -118,7 +134,7 @@ def run_variant_study(
     if batch != 1:  # batch 1 is the sequential study, named as it always was
         identity["batch"] = batch
     name = study_name(chapter, variant, space, objective_name, identity)
-    storage = tune_cfg.get("storage") or default_storage(tune_cfg.get("results_dir", "results"))
+    storage = tune_storage(tune_cfg)
     seed = int(tune_cfg["seed"])
     # Each study draws its own proposals: the sampler seed combines tune.seed with the
     # study's name, so the variants do not all try the same points.

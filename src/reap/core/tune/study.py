@@ -13,12 +13,19 @@
   killed and resumed, and whether one worker ran it or several at once.
 * Workers: any number of processes, on any machines sharing the storage, may run one
   study; they share out each generation's trials (see run_study).
+* Claims: a worker claims a proposed trial by turning it from WAITING to RUNNING, which
+  only one worker may do. PostgreSQL locks the trial's row for it; SQLite ignores row
+  locks, so there the claim is taken under the same flock as proposing (storage_lock).
 * Heartbeats: every running trial beats every `heartbeat` seconds in the storage. A trial
   whose heartbeat stopped for `grace` seconds (its process was killed, its machine lost)
-  is marked FAIL and tried again with the same parameters (Optuna's
-  RetryHeartbeatStaleTrialCallback); a live trial, here or on another machine sharing the
+  is marked FAIL and queued again with the same parameters, generation and slot (rerun,
+  at most MAX_DEATHS times); a live trial, here or on another machine sharing the
   storage, is never touched. The three timings (see Timings) are settings: environment
   variables, so that every tune job and worker of a run, on any node, reads the same.
+* Interruptions: a trial stopped by KeyboardInterrupt (Ctrl-C, or SIGTERM from Snakemake
+  or a SLURM time limit or preemption, which the reap CLI turns into one) is queued again
+  at once, with the same parameters, then marked FAIL; the resumed study runs it first and
+  so equals one never interrupted.
 """
 
 from __future__ import annotations
@@ -36,7 +43,7 @@ from pathlib import Path
 
 import optuna
 from optuna.storages._heartbeat import get_heartbeat_thread
-from optuna.trial import TrialState
+from optuna.trial import FrozenTrial, TrialState
 
 from reap.core.io import atomic_write
 from reap.core.tracking.dblock import file_lock
@@ -85,6 +92,10 @@ class Timings:
 
 
 GENERATION, SLOT = "generation", "slot"  # user attributes of every proposed trial
+MAX_DEATHS = 3  # reruns of a trial whose process died (an interrupted trial is always rerun)
+# System attributes of a rerun: those of Optuna's RetryHeartbeatStaleTrialCallback (the
+# first trial of the chain, every trial before it) and how many of those died.
+FAILED_TRIAL, RETRY_HISTORY, DIED = "failed_trial", "retry_history", "died"
 
 
 def default_storage(results_dir: str | Path = "results") -> str:
@@ -101,7 +112,7 @@ def open_storage(url: str, timings: Timings | None = None) -> optuna.storages.Ba
     heartbeat = {
         "heartbeat_interval": timings.heartbeat,
         "grace_period": timings.grace,
-        "heartbeat_stale_trial_callback": optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=3),
+        "heartbeat_stale_trial_callback": rerun,
     }
     if url.startswith("sqlite:///"):
         Path(url[len("sqlite:///") :]).parent.mkdir(parents=True, exist_ok=True)
@@ -166,11 +177,45 @@ class GenerationPruner(optuna.pruners.BasePruner):
         return self.base.prune(_EarlierGenerations(study, generation_of(trial)), trial)
 
 
+def rerun(study: optuna.Study, trial: FrozenTrial, *, died: bool = True) -> None:
+    """Queue ``trial``, which did not finish, again: a WAITING trial with its parameters,
+    user attributes (generation, slot) and system attributes (the proposal's fixed
+    parameters), which the next free worker claims first.
+
+    The storage's stale-trial callback (``died``: its process was lost) and what an
+    interrupted trial gets (``died=False``). A trial is queued again once however often
+    this is called for it, so a trial that was interrupted and then went stale as well is
+    not run twice. A trial whose process died MAX_DEATHS times (it kills its worker: out
+    of memory, say) is given up; interruptions, not the trial's doing, do not count.
+    """
+    if any(trial.number in t.system_attrs.get(RETRY_HISTORY, ()) for t in study.get_trials(deepcopy=False)):
+        return
+    deaths = int(trial.system_attrs.get(DIED, 0)) + int(died)
+    if deaths > MAX_DEATHS:
+        log.warning("study %s: trial %d died %d times; not run again", study.study_name, trial.number, deaths)
+        return
+    study.add_trial(
+        optuna.create_trial(
+            state=TrialState.WAITING,
+            params=trial.params,
+            distributions=trial.distributions,
+            user_attrs=trial.user_attrs,
+            system_attrs={
+                **trial.system_attrs,
+                FAILED_TRIAL: trial.system_attrs.get(FAILED_TRIAL, trial.number),
+                RETRY_HISTORY: [*trial.system_attrs.get(RETRY_HISTORY, ()), trial.number],
+                DIED: deaths,
+            },
+        )
+    )
+
+
 @contextlib.contextmanager
 def storage_lock(storage: str, key: str) -> Iterator[None]:
     """One proposer at a time per study: an flock beside a SQLite file, a PostgreSQL
     advisory lock on a shared server (held by its own connection, freed if the holder
-    dies)."""
+    dies). On SQLite the flock also makes claims and stale-trial checks exclusive
+    (claim_lock)."""
     if storage.startswith("sqlite:///"):
         with file_lock(storage[len("sqlite:///") :] + ".propose.lock"):
             yield
@@ -183,14 +228,31 @@ def storage_lock(storage: str, key: str) -> Iterator[None]:
         try:
             with engine.connect() as connection:
                 connection.execute(sqlalchemy.text("SELECT pg_advisory_lock(:k)"), {"k": lock_id})
+                unlock = sqlalchemy.text("SELECT pg_advisory_unlock(:k)")
                 try:
                     yield
-                finally:
-                    connection.execute(sqlalchemy.text("SELECT pg_advisory_unlock(:k)"), {"k": lock_id})
+                except BaseException:
+                    try:  # a failed unlock must not hide why the block failed (closing frees the lock anyway)
+                        connection.execute(unlock, {"k": lock_id})
+                    except Exception:
+                        log.exception("study %s: releasing the proposal lock failed; the error under it follows", key)
+                    raise
+                connection.execute(unlock, {"k": lock_id})
         finally:
             engine.dispose()
         return
     raise ValueError(f"tune storage {storage.split(':', 1)[0]!r}: only sqlite and postgresql can be shared by workers")
+
+
+def claim_lock(storage: str, key: str) -> contextlib.AbstractContextManager:
+    """What makes a change of a trial's state from what a worker just read exclusive.
+
+    Optuna's RDB storage reads the trial ``SELECT ... FOR UPDATE`` before changing its
+    state: on PostgreSQL a second worker waits for the row and then sees the first one's
+    change. SQLite ignores the clause and two workers both read WAITING (or both RUNNING,
+    when failing a stale trial) and both change it, so there it is the proposers' flock.
+    """
+    return storage_lock(storage, key) if storage.startswith("sqlite:///") else contextlib.nullcontext()
 
 
 def _propose_generation(
@@ -211,36 +273,52 @@ def _propose_generation(
         study.enqueue_trial(proposal.params, user_attrs={GENERATION: generation, SLOT: slot})
 
 
-def _claim_waiting_trial(study: optuna.Study) -> optuna.Trial | None:
-    """A proposed (or re-enqueued) trial, now RUNNING for this worker; None if none is left.
-    The storage's row lock makes the claim exclusive among workers."""
-    for trial in study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
-        try:
-            if study._storage.set_trial_state_values(trial._trial_id, TrialState.RUNNING):
-                return optuna.Trial(study, trial._trial_id)
-        except optuna.exceptions.UpdateFinishedTrialError:
-            continue
+def _claim_waiting_trial(study: optuna.Study, storage: str) -> optuna.Trial | None:
+    """A proposed (or queued again) trial, now RUNNING for this worker; None if none is
+    left. claim_lock makes the claim exclusive among workers.
+
+    The trial's first heartbeat is stored before it is claimed: Optuna's heartbeat thread
+    may not have run yet, and a process killed right after claiming would otherwise leave
+    a RUNNING trial with no heartbeat, never taken for stale, blocking its generation for
+    good. (A beat on a trial another worker claimed first only refreshes a fresh one.)
+    """
+    with claim_lock(storage, study.study_name):
+        for trial in study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
+            try:
+                study._storage.record_heartbeat(trial._trial_id)
+                if study._storage.set_trial_state_values(trial._trial_id, TrialState.RUNNING):
+                    return optuna.Trial(study, trial._trial_id)
+            except optuna.exceptions.UpdateFinishedTrialError:
+                continue
     return None
 
 
 def _run_claimed(study: optuna.Study, trial: optuna.Trial, objective, space: dict) -> None:
     """Run one claimed trial with heartbeats and tell the study how it ended.
 
-    Its first heartbeat is stored before the objective starts: Optuna's heartbeat thread
-    may not have run yet, and a process killed in that window would leave a RUNNING trial
-    with no heartbeat, never taken for stale, blocking its generation for good.
+    Interrupted (KeyboardInterrupt: Ctrl-C, or SIGTERM as the reap CLI raises it), the
+    trial is queued again with its parameters before it is marked FAIL, so that at no
+    moment does its generation look finished to another worker; the resumed study runs it
+    again instead of proposing from a history that lacks it. A second signal or a kill in
+    between leaves it RUNNING, to be rerun once it goes stale (rerun queues it once).
     """
     storage = study._storage
-    storage.record_heartbeat(trial._trial_id)
-    with get_heartbeat_thread(trial._trial_id, storage):
-        try:
+    try:
+        with get_heartbeat_thread(trial._trial_id, storage):
             value = objective(trial, suggest(trial, space))
-        except optuna.TrialPruned:
-            study.tell(trial, state=TrialState.PRUNED)
-            return
-        except BaseException:
+    except optuna.TrialPruned:
+        study.tell(trial, state=TrialState.PRUNED)
+        return
+    except KeyboardInterrupt:
+        running = storage.get_trial(trial._trial_id)
+        if running.state == TrialState.RUNNING:
+            rerun(study, running, died=False)
             study.tell(trial, state=TrialState.FAIL)
-            raise
+            log.warning("study %s: trial %d interrupted, queued again", study.study_name, trial.number)
+        raise
+    except BaseException:
+        study.tell(trial, state=TrialState.FAIL)
+        raise
     study.tell(trial, value)
 
 
@@ -272,15 +350,16 @@ def run_study(
     """
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     timings = Timings.from_env()
-    study = optuna.create_study(
-        study_name=name,
-        storage=open_storage(storage, timings),
-        direction=direction,
-        pruner=GenerationPruner(make_pruner(pruner)),
-        load_if_exists=True,
-    )
+    with claim_lock(storage, name):  # workers starting at once on a new SQLite file would all create its tables
+        study = optuna.create_study(
+            study_name=name,
+            storage=open_storage(storage, timings),
+            direction=direction,
+            pruner=GenerationPruner(make_pruner(pruner)),
+            load_if_exists=True,
+        )
     while True:
-        trial = _claim_waiting_trial(study)
+        trial = _claim_waiting_trial(study, storage)
         if trial is not None:
             _run_claimed(study, trial, objective, space)
             log.info("study %s: trial %d done", name, trial.number)
@@ -288,7 +367,8 @@ def run_study(
         if study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
             # Another worker's trial, or a dead one's: failed and re-enqueued with the same
             # parameters once its heartbeat is `grace` old. Wait for the generation.
-            optuna.storages.fail_stale_trials(study)
+            with claim_lock(storage, name):
+                optuna.storages.fail_stale_trials(study)
             time.sleep(timings.poll)
             continue
         with storage_lock(storage, name):
