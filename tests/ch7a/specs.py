@@ -1,4 +1,8 @@
-"""Small chapter-7a pipelines for the tests: a BeT behind ResNet18 and a Diffusion Policy behind RepL."""
+"""Small chapter-7a pipelines for the tests (a BeT behind ResNet18 and a Diffusion Policy behind
+RepL), and a minimal raw dataset file."""
+
+import h5py
+import numpy as np
 
 SIZE = 28  # camera side of the test observation file (4 x 4 RepL patches)
 TRAIN = {
@@ -30,3 +34,15 @@ PIPELINES = {
         },
     },
 }
+
+
+def raw_file(path):
+    """A minimal file in robomimic's raw layout, as robomimic serves it (no data_source attribute)."""
+    with h5py.File(path, "w") as f:
+        data = f.create_group("data")
+        data.attrs["env_args"] = '{"env_name": "Lift", "type": 1, "env_kwargs": {}}'
+        g = data.create_group("demo_0")
+        g.create_dataset("states", data=np.zeros((3, 32)))
+        g.create_dataset("actions", data=np.zeros((3, 7)))
+        g.attrs["model_file"] = "<mujoco/>"
+    return path

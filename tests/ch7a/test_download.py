@@ -3,23 +3,12 @@
 from __future__ import annotations
 
 import h5py
-import numpy as np
 import pytest
 
 from reap.ch7a.download import DownloadError, cache_path, fetch, registry_url
 from reap.core.hdf5 import DatasetError
 
-
-def _raw_file(path):
-    """A minimal file in robomimic's raw layout (what the download is checked against)."""
-    with h5py.File(path, "w") as f:
-        data = f.create_group("data")
-        data.attrs["env_args"] = '{"env_name": "Lift", "type": 1, "env_kwargs": {}}'
-        g = data.create_group("demo_0")
-        g.create_dataset("states", data=np.zeros((3, 32)))
-        g.create_dataset("actions", data=np.zeros((3, 7)))
-        g.attrs["model_file"] = "<mujoco/>"
-    return path
+from .specs import raw_file
 
 
 def test_the_urls_come_from_robomimics_registry():
@@ -29,7 +18,7 @@ def test_the_urls_come_from_robomimics_registry():
 
 
 def test_a_download_is_checked_cached_and_reused(tmp_path):
-    served = _raw_file(tmp_path / "demo_v141.hdf5")
+    served = raw_file(tmp_path / "demo_v141.hdf5")
     url = served.as_uri()
     got = fetch("lift", tmp_path / "cache", url=url)
     assert got == cache_path(tmp_path / "cache", "lift", url) and got.read_bytes() == served.read_bytes()
@@ -48,14 +37,14 @@ def test_a_corrupt_download_is_named_and_not_cached(tmp_path):
 
 
 def test_a_download_with_the_wrong_hash_is_refused(tmp_path):
-    url = _raw_file(tmp_path / "demo_v141.hdf5").as_uri()
+    url = raw_file(tmp_path / "demo_v141.hdf5").as_uri()
     with pytest.raises(DatasetError, match="is not the expected"):
         fetch("lift", tmp_path / "cache", url=url, expected_sha256="0" * 64)
     assert not any((tmp_path / "cache").rglob("*.hdf5"))
 
 
 def test_a_cached_file_that_changed_is_named(tmp_path):
-    url = _raw_file(tmp_path / "demo_v141.hdf5").as_uri()
+    url = raw_file(tmp_path / "demo_v141.hdf5").as_uri()
     got = fetch("lift", tmp_path / "cache", url=url)
     with h5py.File(got, "a") as f:
         f["data"].attrs["tampered"] = 1
@@ -82,7 +71,7 @@ def test_offline_the_registry_download_fails_at_once_with_the_same_message(tmp_p
 def test_the_source_command_links_the_cached_download_into_results(tmp_path):
     from reap.cli import main
 
-    url = _raw_file(tmp_path / "demo_v141.hdf5").as_uri()
+    url = raw_file(tmp_path / "demo_v141.hdf5").as_uri()
     out = tmp_path / "results" / "lift" / "raw.hdf5"
     argv = ["ch7a-source", "--task", "lift", "--source", "download", "--cache-dir", str(tmp_path / "cache")]
     main([*argv, "--url", url, "--demos", "5", "--seed", "0", "--out", str(out)])

@@ -11,7 +11,6 @@ import time
 from pathlib import Path
 
 import h5py
-import numpy as np
 import pytest
 import yaml
 
@@ -21,19 +20,7 @@ from reap.ch7a.download import DownloadError, cache_path, fetch
 from reap.ch7a.source import choice_path, data_source, raw_source, sidecar_path
 from reap.cli import main
 
-from .specs import PIPELINES, TRAIN
-
-
-def _raw_file(path):
-    """A minimal file in robomimic's raw layout, as robomimic serves it (no data_source)."""
-    with h5py.File(path, "w") as f:
-        data = f.create_group("data")
-        data.attrs["env_args"] = '{"env_name": "Lift", "type": 1, "env_kwargs": {}}'
-        g = data.create_group("demo_0")
-        g.create_dataset("states", data=np.zeros((3, 32)))
-        g.create_dataset("actions", data=np.zeros((3, 7)))
-        g.attrs["model_file"] = "<mujoco/>"
-    return path
+from .specs import PIPELINES, TRAIN, raw_file
 
 
 def _source(tmp_path, source, url, out="raw.hdf5"):
@@ -46,7 +33,7 @@ def _fake_generate(calls):
     def generate_raw(task, n_demos, seed, out):
         calls.append(out)
         Path(out).parent.mkdir(parents=True, exist_ok=True)
-        _raw_file(out)
+        raw_file(out)
         with h5py.File(out, "a") as f:
             f["data"].attrs["source"] = "generated"
         return {"demos": n_demos, "attempts": n_demos, "mean_length": 3.0}
@@ -59,7 +46,7 @@ def test_auto_decides_once_per_task_and_later_runs_keep_its_choice(tmp_path, mon
 
     calls = []
     monkeypatch.setattr(reap.ch7a.generate, "generate_raw", _fake_generate(calls))
-    served = _raw_file(tmp_path / "demo_v141.hdf5")
+    served = raw_file(tmp_path / "demo_v141.hdf5")
     url = served.as_uri()
     monkeypatch.setattr(download, "is_reachable", lambda url, timeout=5.0: False)  # offline at first
     _source(tmp_path, "auto", url)
@@ -83,14 +70,14 @@ def test_auto_decides_once_per_task_and_later_runs_keep_its_choice(tmp_path, mon
     assert len(calls) == 2
 
 
-def test_a_download_records_its_url_and_sha256_beside_the_raw_file(tmp_path):
-    url = _raw_file(tmp_path / "demo_v141.hdf5").as_uri()
+def test_a_download_records_its_url_and_sha256_beside_theraw_file(tmp_path):
+    url = raw_file(tmp_path / "demo_v141.hdf5").as_uri()
     raw = _source(tmp_path, "download", url)
     digest = download.sha256(raw)
     assert json.loads(sidecar_path(raw).read_text()) == {"kind": "download", "url": url, "sha256": digest}
     with h5py.File(raw) as f:
         assert raw_source(raw, f) == {"kind": "download", "url": url, "sha256": digest}
-    other = _raw_file(tmp_path / "other.hdf5")  # bytes the record does not describe
+    other = raw_file(tmp_path / "other.hdf5")  # bytes the record does not describe
     with h5py.File(other, "a") as f:
         f["data/demo_0/actions"][0, 0] = 1.0
     sidecar_path(other).write_text(sidecar_path(raw).read_text())
@@ -132,7 +119,7 @@ def test_a_stalled_download_gives_up_after_its_timeout(tmp_path):
 
 
 def test_the_digest_is_in_place_before_the_download_is(tmp_path, monkeypatch):
-    url = _raw_file(tmp_path / "demo_v141.hdf5").as_uri()
+    url = raw_file(tmp_path / "demo_v141.hdf5").as_uri()
     target = cache_path(tmp_path / "cache", "lift", url)
     seen, written = [], []
     real_replace, real_write = download.os.replace, download.atomic_write_text

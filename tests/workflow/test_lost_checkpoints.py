@@ -12,20 +12,9 @@ import os
 import re
 import time
 
-from conftest import copy_workflow, run_snakemake
+from conftest import copy_workflow, job_counts, run_snakemake
 
 SMOKE = ("--configfile", "config/smoke.yaml")
-
-
-def _job_counts(output: str) -> dict[str, int]:
-    block = output.split("Job stats:", 1)[1] if "Job stats:" in output else ""
-    counts = {}
-    for line in block.splitlines()[3:]:
-        m = re.match(r"^(\S+)\s+(\d+)$", line.strip())
-        if not m:
-            break
-        counts[m.group(1)] = int(m.group(2))
-    return counts
 
 
 def _complete_layout(root):
@@ -60,7 +49,7 @@ def test_the_plain_command_retrains_every_lost_checkpoint_and_what_follows(tmp_p
             (root / path).unlink()
     dry = run_snakemake("-n", "-p", *SMOKE, cwd=root)
     assert dry.returncode == 0, dry.stdout[-3000:]
-    counts = _job_counts(dry.stdout)
+    counts = job_counts(dry.stdout)
     for chapter in lost:
         assert counts.get(f"{chapter}_train") == counts.get(f"{chapter}_evaluate") == 1, (chapter, counts)
     for rule in ("ch4_table", "ch5_table", "ch6_table", "ch7a_table", "ch7b_tables", "findings", "report"):

@@ -13,7 +13,7 @@ import pytest
 import torch
 import yaml
 
-from conftest import PROFILES, copy_workflow, run_snakemake
+from conftest import PROFILES, copy_workflow, job_counts, run_snakemake
 
 N_VARIANTS = 8
 N_SEEDS = len(yaml.safe_load(PROFILES["smoke"].read_text())["seeds"])
@@ -49,18 +49,6 @@ CH7B_RUNS = [
 CH7B_OUTPUTS = ["ch7b/table_7_2.csv", "ch7b/table_7_2.md", "ch7b/table_7_2_pairs.csv"] + [
     f"ch7b/{stem}.{ext}" for stem in ("fig_7_5", "fig_7_drift", "fig_7_10", "fig_7_11") for ext in ("png", "pdf")
 ]
-
-
-def job_counts(output: str) -> dict[str, int]:
-    """The 'Job stats' table of a Snakemake run as {rule: count}."""
-    counts: dict[str, int] = {}
-    block = output.split("Job stats:", 1)[1]
-    for line in block.splitlines()[3:]:
-        m = re.match(r"^(\S+)\s+(\d+)$", line.strip())
-        if not m:
-            break
-        counts[m.group(1)] = int(m.group(2))
-    return counts
 
 
 @pytest.fixture(scope="module")
