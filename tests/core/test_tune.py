@@ -376,6 +376,8 @@ INTERRUPTED = textwrap.dedent("""
     from reap.cli import stop_on_sigterm
     from reap.core.tune.study import run_study
     stop_on_sigterm()  # as every reap job does: SIGTERM unwinds as KeyboardInterrupt
+    # Ctrl-C as in a terminal: a child of a background (CI) shell starts with SIGINT ignored
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     def objective(trial, params):
         if trial.number == 2:
             pathlib.Path({ready!r}).touch()
