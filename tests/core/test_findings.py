@@ -124,3 +124,14 @@ def test_a_finding_says_what_data_its_runs_were_trained_on(tmp_path):
     paths = [_eval(tmp_path, "ch9", v, s, r, data_source=source) for v in "ab" for s, r in enumerate(rows)]
     row = write_findings([BEATS], paths, tmp_path / "f.json", tmp_path / "f.md")[0]
     assert row["data_source"] == source
+
+
+def test_failure_shares_refuse_causes_read_against_different_thresholds(tmp_path):
+    tolerances = [{"xy_mm": 5.0, "z_above_mm": 4.0, "z_below_mm": 6.0, "source": "envelope.json"}, None]
+    paths = [
+        _eval(tmp_path, "ch9", "fails", seed, [0, 1, 0], ["z", None, "xy"], cause_tolerances=t)
+        for seed, t in enumerate(tolerances)
+    ]
+    finding = MostFailures("e", "ch9", "9.1", "failures in z", ("fails",), "z")
+    with pytest.raises(ValueError, match="different thresholds"):
+        write_findings([finding], paths, tmp_path / "f.json", tmp_path / "f.md")

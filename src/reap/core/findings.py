@@ -250,6 +250,7 @@ def _most_failures(finding: MostFailures, outcomes: Mapping) -> dict:
         return _not_run(finding, f"not evaluated: {', '.join(finding.variants)}", SHARE_TEST)
     check_same_scenes(*groups)
     records = [r for g in groups for r in g.values()]
+    tolerances = _one_cause_tolerance(records)
     scenes = len(records[0]["successes"])
     of_cause, failed = np.zeros(scenes, int), np.zeros(scenes, int)
     for record in records:
@@ -288,8 +289,17 @@ def _most_failures(finding: MostFailures, outcomes: Mapping) -> dict:
         "test": SHARE_TEST + "; effect = share - 1/2",
         "interval": "percentile bootstrap over scenes",
         # the thresholds a relabelled chapter read its causes against (chapter 6: the run's envelope)
-        **({"cause_tolerances": records[0]["cause_tolerances"]} if records[0].get("cause_tolerances") else {}),
+        **({"cause_tolerances": tolerances} if tolerances else {}),
     }
+
+
+def _one_cause_tolerance(records: Sequence[dict]) -> dict | None:
+    """The thresholds every record's causes were read against; records relabelled against
+    different thresholds cannot be pooled into one share."""
+    seen = {json.dumps(r.get("cause_tolerances"), sort_keys=True) for r in records}
+    if len(seen) > 1:
+        raise ValueError(f"failure causes read against different thresholds: {sorted(seen)}")
+    return records[0].get("cause_tolerances")
 
 
 Relabel = Callable[[dict], dict]
