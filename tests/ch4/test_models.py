@@ -19,6 +19,7 @@ from reap.ch4.models.vae_bc import (
     load_policy,
     save_checkpoint,
 )
+from reap.core.train import Recipe, fit
 
 
 def _model(seed=0, **kw):
@@ -86,9 +87,15 @@ def test_joint_stage_gradient_reaches_encoder_not_decoder():
 
     m.zero_grad(set_to_none=True)
     enc, dec, head = _snapshot(m.encoder), _snapshot(m.decoder), _snapshot(m.head)
-    opt = torch.optim.Adam(loops.bc_parameters(m), lr=1e-3)
     loader = loops.make_loader((x, a), 3, torch.Generator().manual_seed(0))
-    loops.train_bc_epoch(m, loader, opt)
+    fit(
+        m,
+        Recipe(epochs=1, lr=1e-3),
+        loops.sized(loader),
+        loops.bc_step(m),
+        steps_per_epoch=2,
+        params=loops.bc_parameters(m),
+    )
     assert _changed(enc, m.encoder) and _changed(head, m.head)
     assert not _changed(dec, m.decoder)
 
@@ -97,10 +104,12 @@ def test_vae_stage_does_not_touch_head():
     m = _model()
     x = torch.rand(6, 1, 61, 89)
     enc, dec, head = _snapshot(m.encoder), _snapshot(m.decoder), _snapshot(m.head)
-    opt = torch.optim.Adam(loops.vae_parameters(m), lr=1e-3)
     loader = loops.make_loader((x,), 3, torch.Generator().manual_seed(0))
-    out = loops.train_vae_epoch(m, loader, opt, 1.0, torch.Generator().manual_seed(1))
-    assert out["samples"] == 6 and np.isfinite(out["loss"])
+    step = loops.vae_step(m, 1.0, torch.Generator().manual_seed(1))
+    out = fit(
+        m, Recipe(epochs=1, lr=1e-3), loops.sized(loader), step, steps_per_epoch=2, params=loops.vae_parameters(m)
+    )
+    assert out.samples == 6 and np.isfinite(out.epochs[0]["train_loss"])
     assert _changed(enc, m.encoder) and _changed(dec, m.decoder)
     assert not _changed(head, m.head)
     assert all(p.grad is None for p in m.head.parameters())

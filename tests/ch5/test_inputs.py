@@ -159,7 +159,7 @@ def test_first_demonstrations_keeps_whole_demonstrations_in_order():
 
 
 def test_cosine_schedule_decays_to_zero_over_the_run():
-    from reap.ch5.loops import make_lr_schedule
+    from reap.core.train import make_lr_schedule
 
     opt = torch.optim.Adam([torch.nn.Parameter(torch.zeros(1))], lr=1e-3)
     sched = make_lr_schedule(opt, "cosine", 10)

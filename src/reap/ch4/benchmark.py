@@ -68,8 +68,9 @@ def model_figures(seconds: float, threads: int) -> dict:
     """Training samples/s of the stage-3 loop against a bare loop, and batch-1 latency."""
     import torch
 
-    from reap.ch4.loops import make_loader, train_bc_epoch
+    from reap.ch4.loops import bc_step, make_loader, sized
     from reap.ch4.models.vae_bc import VAEBC, ModelConfig, Policy, bc_loss, count_parameters
+    from reap.core.train import Recipe, fit
 
     seed_everything(0, torch_threads=threads)
     model = VAEBC(ModelConfig())
@@ -78,8 +79,8 @@ def model_figures(seconds: float, threads: int) -> dict:
     images, actions = torch.rand(64 * batches, 1, IMAGE_HEIGHT, IMAGE_WIDTH), torch.randn(64 * batches, 8)
     loader = make_loader((images, actions), 64, torch.Generator().manual_seed(0))
 
-    def train_loop() -> int:
-        return int(train_bc_epoch(model, loader, optimiser)["samples"])
+    def train_loop() -> int:  # one epoch of the core loop, as stage 3 runs it
+        return fit(model, Recipe(epochs=1, lr=1e-3), sized(loader), bc_step(model), steps_per_epoch=batches).samples
 
     def bare_loop() -> int:
         for start in range(0, len(images), 64):

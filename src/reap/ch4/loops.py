@@ -1,4 +1,5 @@
-"""Epoch loops for the two kinds of stage: VAE (stages 1-2) and joint BC (stage 3).
+"""The two kinds of stage, VAE (stages 1-2) and joint BC (stage 3): their batches, losses,
+parameters and validation; the epochs are reap.core.train's.
 
 Which parameters a stage may change is decided here, by what each optimiser holds:
 the VAE stages optimise encoder + decoder (the head never sees a gradient), the joint
@@ -11,7 +12,6 @@ noise from another, so a run is a pure function of (data, spec, seed) on the CPU
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 from torch.utils.data import BatchSampler, DataLoader, RandomSampler, SequentialSampler, TensorDataset
 
@@ -44,49 +44,34 @@ def bc_parameters(model: VAEBC) -> list[torch.nn.Parameter]:
     return list(model.encoder.parameters()) + list(model.head.parameters())
 
 
-def train_vae_epoch(
-    model: VAEBC, loader, optimizer, kl_weight: float, noise: torch.Generator, progress=None
-) -> dict[str, float]:
-    """One pass minimising L_VAE; returns sample-weighted mean loss, reconstruction and KL."""
-    model.train()
-    totals = np.zeros(3)
-    n = 0
-    device = _device_of(model)
-    for (x,) in loader:
-        x = x.to(device)
+def sized(loader):
+    """One epoch of ``loader`` as (samples, batch) pairs, for reap.core.train.fit.  Batches
+    live on the CPU (they are small images); each step takes its own to the model."""
+    return lambda: ((len(batch[0]), batch) for batch in loader)
+
+
+def vae_step(model: VAEBC, kl_weight: float, noise: torch.Generator):
+    """The loss of one VAE batch, L_VAE, and its reconstruction and KL parts."""
+
+    def step(batch):
+        (x,) = batch
+        x = x.to(_device_of(model))
         recon, mu, logvar = model.forward_vae(x, noise)
         loss, rec, kl = vae_loss(x, recon, mu, logvar, kl_weight)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-        b = x.shape[0]
-        totals += b * np.array([loss.item(), rec.item(), kl.item()])
-        n += b
-        if progress is not None:
-            progress.update(1)
-            progress.set_postfix(loss=f"{loss.item():.4g}", refresh=False)
-    loss, rec, kl = totals / max(n, 1)
-    return {"loss": float(loss), "recon": float(rec), "kl": float(kl), "samples": n}
+        return loss, {"loss": loss.item(), "recon": rec.item(), "kl": kl.item()}
+
+    return step
 
 
-def train_bc_epoch(model: VAEBC, loader, optimizer, progress=None) -> dict[str, float]:
-    """One pass minimising L_BC through encoder mean and head."""
-    model.train()
-    total, n = 0.0, 0
-    device = _device_of(model)
-    for x, a in loader:
-        x, a = x.to(device), a.to(device)
+def bc_step(model: VAEBC):
+    """The loss of one joint batch, L_BC through the encoder mean and the head."""
+
+    def step(batch):
+        x, a = (t.to(_device_of(model)) for t in batch)
         loss = bc_loss(model(x), a)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-        b = x.shape[0]
-        total += b * loss.item()
-        n += b
-        if progress is not None:
-            progress.update(1)
-            progress.set_postfix(loss=f"{loss.item():.4g}", refresh=False)
-    return {"loss": total / max(n, 1), "samples": n}
+        return loss, {"bc_loss": loss.item()}
+
+    return step
 
 
 @torch.no_grad()

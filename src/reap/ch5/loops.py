@@ -1,7 +1,8 @@
-"""Chapter-5 epoch loops: one loss for every variant, two validation figures.
+"""Chapter-5 batches, augmentation and validation: what chapter 5 hands the core loop.
 
 Every variant trains on ``policy.loss(batch)`` (head loss plus the bottleneck's own term:
-commitment for VQ, KL for VE), end to end through the encoder unless it is frozen.
+commitment for VQ, KL for VE), end to end through the encoder unless it is frozen; the
+epochs themselves are ``reap.core.train``'s (reap.ch5.train says which recipe).
 
 Validation reports two numbers, because they answer different questions:
 
@@ -100,60 +101,6 @@ def augment_images(
 def _accumulate(totals: dict, parts: dict, weight: int) -> None:
     for k, v in parts.items():
         totals[k] = totals.get(k, 0.0) + weight * float(v)
-
-
-def make_lr_schedule(optimizer, kind: str, total_steps: int):
-    """Per-step learning-rate schedule: "cosine" decays from lr to 0 over ``total_steps``
-    (as diffusion_policy and most BC recipes do; the last epochs then settle instead of
-    jumping about the minimum), "constant" keeps lr.  None for constant."""
-    if kind == "constant" or total_steps <= 0:
-        return None
-    if kind == "cosine":
-        return torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=int(total_steps))
-    raise ValueError(f"unknown learning-rate schedule {kind!r} (cosine, constant)")
-
-
-def train_epoch(
-    policy,
-    batches: WindowBatches,
-    batch_size: int,
-    optimizer,
-    generator: torch.Generator,
-    grad_clip: float | None = None,
-    progress=None,
-    augment: dict | None = None,
-    scheduler=None,
-) -> dict:
-    """One shuffled pass; returns sample-weighted means of every loss part and the count.
-
-    ``augment`` ({shift, brightness, contrast}) perturbs the training images
-    (``augment_images``, drawing from ``generator``); cached features are never augmented.
-    """
-    policy.train()
-    order = torch.randperm(len(batches), generator=generator)
-    params = policy.trainable_parameters()
-    augment = {k: v for k, v in (augment or {}).items() if v}
-    totals: dict = {}
-    n = 0
-    for i in range(0, len(order), batch_size):
-        rows = order[i : i + batch_size]
-        batch = batches.batch(rows)
-        if augment and "obs" in batch:
-            batch["obs"] = augment_images(batch["obs"], generator, **augment)
-        loss, parts = policy.loss(batch)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        if grad_clip:
-            torch.nn.utils.clip_grad_norm_(params, float(grad_clip))
-        optimizer.step()
-        if scheduler is not None:
-            scheduler.step()
-        _accumulate(totals, parts, len(rows))
-        n += len(rows)
-        if progress is not None:
-            progress.update(1)
-            progress.set_postfix(loss=f"{parts['total']:.4g}", refresh=False)
-    return {**{k: v / max(n, 1) for k, v in totals.items()}, "samples": n}
 
 
 @torch.no_grad()

@@ -17,12 +17,9 @@ is one MLflow run (job "train") tagged with the policy's own tags, among them
 
 from __future__ import annotations
 
-import json
 import math
 import sys
-import time
-from collections.abc import Callable
-from pathlib import Path
+from typing import Unpack
 
 import numpy as np
 import torch
@@ -37,13 +34,11 @@ from reap.ch5.dataset import (
     spread_subset,
     window_shape,
 )
-from reap.ch5.loops import WindowBatches, make_lr_schedule, train_epoch, validation_action_mse, validation_loss
+from reap.ch5.loops import WindowBatches, augment_images, validation_action_mse, validation_loss
 from reap.ch5.models import build_policy, count_parameters, save_checkpoint
 from reap.ch5.spec import resolve_train_spec
-from reap.core.device import describe, resolve_device
-from reap.core.io import atomic_write_text
-from reap.core.seeding import derived_seed, make_generator, seed_everything
-from reap.core.tracking import maybe_tracked_run
+from reap.core.seeding import derived_seed, make_generator
+from reap.core.train import Fit, JobOptions, Recipe, TrainingJob, shuffled, with_total
 
 _SPLIT_TAG, _ORDER_TAG = 0x5915, 0x0D5E
 
@@ -66,37 +61,22 @@ def _mockup_counts(data, mask) -> dict:
     return {str(int(i)): int(c) for i, c in zip(ids, counts)}
 
 
-def train_ch5_variant(
-    variant: str,
-    spec: dict,
-    shard_paths,
-    seed: int,
-    out_dir,
-    *,
-    callback: Callable[[int, dict], None] | None = None,
-    track: bool = True,
-    run_name: str | None = None,
-    job: str = "train",
-) -> dict:
+def train_ch5_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir, **options: Unpack[JobOptions]) -> dict:
     """Train one chapter-5 variant; write ``model.pt`` and ``train_metrics.json`` in ``out_dir``.
 
     ``spec`` = {"model": architecture overrides, "train": settings} (reap.ch5.spec).
-    ``callback(epoch, row)`` runs after every epoch (epochs count from 1) with that epoch's
-    metrics (``val_loss``, ``val_action_mse``, ...); raising from it stops training and
-    marks the tracked run KILLED (Optuna pruning).  ``job``/``run_name`` label the MLflow
-    run; ``track=False`` records nothing.  Returns the metrics written plus
-    ``model_path``, ``metrics_path`` and ``run_id``.
+    ``options`` (reap.core.train.JobOptions): ``callback(epoch, row)`` runs after every epoch
+    (epochs count from 1) with that epoch's metrics (``val_loss``, ``val_action_mse``, ...),
+    raising from it stops training and marks the tracked run KILLED (Optuna pruning);
+    ``job``/``run_name`` label the MLflow run; ``track=False`` records nothing.  Returns the
+    metrics written plus ``model_path``, ``metrics_path`` and ``run_id``.
     """
-    wall0 = time.perf_counter()
     seed = int(seed)
     resolved = resolve_train_spec(variant, spec, seed)
     t = resolved["train"]
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     shard_paths = [str(p) for p in shard_paths]
-    device = resolve_device()  # REAP_DEVICE (config `device`)
+    job = TrainingJob("ch5", variant, seed, out_dir, threads=t["threads"], **options)
 
-    seed_everything(seed, torch_threads=t["threads"])
     data = first_demonstrations(load_ch5_frames(shard_paths), t["demonstrations"])
     train_traj, val_traj = split_by_demonstration(
         data, float(t["val_fraction"]), np.random.default_rng(derived_seed(seed, _SPLIT_TAG))
@@ -111,7 +91,7 @@ def train_ch5_variant(
     policy.set_proprio_stats(*action_stats(proprio[train_steps]))
     proprio = torch.from_numpy(proprio)
     policy.fit_head_to_actions(norm_actions[torch.from_numpy(train_steps)].numpy())
-    policy.to(device)
+    policy.to(job.device)
     shape = window_shape(policy)
     tr_obs, tr_act = make_windows(data, train_traj, shape)
     va_obs, va_act = make_windows(data, val_traj, shape)
@@ -121,12 +101,11 @@ def train_ch5_variant(
             f"{max(shape.obs_horizon, shape.action_horizon)} steps in {shard_paths}"
         )
     frozen = bool(getattr(policy.encoder, "frozen", False))
-    source = _features(policy, data.frames, device) if frozen else torch.from_numpy(data.frames)
-    train_b = WindowBatches(source, norm_actions, tr_obs, tr_act, device, features=frozen, proprio=proprio)
-    val_b = WindowBatches(source, norm_actions, va_obs, va_act, device, features=frozen, proprio=proprio)
+    source = _features(policy, data.frames, job.device) if frozen else torch.from_numpy(data.frames)
+    train_b = WindowBatches(source, norm_actions, tr_obs, tr_act, job.device, features=frozen, proprio=proprio)
+    val_b = WindowBatches(source, norm_actions, va_obs, va_act, job.device, features=frozen, proprio=proprio)
     val_rows = spread_subset(len(val_b), int(t["val_action_windows"]))
     tags = policy.tags()
-
     metrics = {
         "chapter": "ch5",
         "variant": variant,
@@ -161,126 +140,87 @@ def train_ch5_variant(
         "timing": {},
     }
     del data  # the frames live on in `source` (or are no longer needed at all)
-
-    with maybe_tracked_run(
-        track,
-        chapter="ch5",
-        variant=variant,
-        seed=seed,
-        job=job,
-        params=resolved,
-        run_name=run_name,
-        inputs={"train": shard_paths},
-    ) as run:
-        metrics["provenance"] = run.provenance
-        run.set_tags(tags)
-        run.log_params(
-            {
-                "data": {
-                    k: metrics["data"][k]
-                    for k in ("n_steps", "n_train_windows", "n_val_windows", "n_demonstrations", "n_val_trajectories")
-                },
-                "parameters": metrics["parameters"],
-            }
-        )
-        optimizer = torch.optim.Adam(
-            policy.trainable_parameters(), lr=float(t["lr"]), weight_decay=float(t["weight_decay"])
-        )
-        order = make_generator(seed, _ORDER_TAG)
-        epochs, bs = int(t["epochs"]), int(t["batch_size"])
-        total_steps = epochs * math.ceil(len(train_b) / bs)  # optimiser steps of the whole run
-        scheduler = make_lr_schedule(optimizer, t["lr_schedule"], total_steps)
+    logged = {
+        "data": {
+            k: metrics["data"][k]
+            for k in ("n_steps", "n_train_windows", "n_val_windows", "n_demonstrations", "n_val_trajectories")
+        },
+        "parameters": metrics["parameters"],
+    }
+    with job.tracked(metrics, params=resolved, inputs={"train": shard_paths}, tags=tags, logged=logged):
         augment = {} if frozen else dict(t["augment"])  # cached ResNet18 features cannot be augmented
         metrics["augment_applied"] = augment
-        seconds, samples = 0.0, 0
-        best_state, best_epoch, best_score = None, 0, math.inf
-        with tqdm(
-            total=total_steps,
-            desc=f"{variant} s{seed}",
-            file=sys.stderr,
-            mininterval=1.0,
-            dynamic_ncols=True,
-            leave=False,
-        ) as bar:
-            for epoch in range(1, epochs + 1):
-                t0 = time.perf_counter()
-                tr = train_epoch(policy, train_b, bs, optimizer, order, t["grad_clip"], bar, augment, scheduler)
-                seconds += time.perf_counter() - t0
-                samples += tr.pop("samples")
-                val = validation_loss(policy, val_b, seed)
-                row = {
-                    "epoch": epoch,
-                    **{f"train_{k}": v for k, v in tr.items()},
-                    **{f"val_{k}": v for k, v in val.items()},
-                    "val_loss": val["total"],
-                    "val_action_mse": validation_action_mse(policy, val_b, val_rows, seed),
-                }
-                row["train_loss"] = row["train_total"]
-                metrics["epochs"].append(row)
-                if t["checkpoint"] == "best" and row["val_action_mse"] < best_score:
-                    best_score, best_epoch = row["val_action_mse"], epoch
-                    best_state = {k: v.detach().cpu().clone() for k, v in policy.state_dict().items()}
-                run.log_metrics({k: v for k, v in row.items() if k != "epoch"}, step=epoch)
-                bar.write(
-                    f"[{variant} s{seed}] epoch {epoch}/{epochs} loss {row['train_loss']:.5g} "
-                    f"val {row['val_loss']:.5g} val_action_mse {row['val_action_mse']:.5g}",
-                    file=sys.stderr,
-                )
-                if callback is not None:
-                    callback(epoch, row)  # may raise (optuna.TrialPruned) to stop early
-
-        if metrics["epochs"]:
-            last = metrics["epochs"][-1]
-            metrics["val_loss"], metrics["val_action_mse"] = last["val_loss"], last["val_action_mse"]
-        else:  # epochs: 0 -- an untrained policy, still scored
-            metrics["val_loss"] = validation_loss(policy, val_b, seed)["total"]
-            metrics["val_action_mse"] = validation_action_mse(policy, val_b, val_rows, seed)
-        metrics["best_val_loss"] = min([r["val_loss"] for r in metrics["epochs"]] or [metrics["val_loss"]])
-        metrics["best_val_action_mse"] = min(
-            [r["val_action_mse"] for r in metrics["epochs"]] or [metrics["val_action_mse"]]
-        )
-        metrics["timing"] = {
-            "train_seconds": seconds,
-            "train_samples": samples,
-            "samples_per_s": samples / seconds if seconds > 0 else None,
-            "seconds_per_epoch": seconds / epochs if epochs else None,
-            "total_seconds": time.perf_counter() - wall0,
-            "device": describe(device),
-        }
-
-        model_path, metrics_path = out_dir / "model.pt", out_dir / "train_metrics.json"
-        policy.cpu()
-        if best_state is not None:
-            policy.load_state_dict(best_state)
+        validate = lambda: _validate(policy, val_b, val_rows, seed)  # noqa: E731
+        fit = _fit(job, policy, train_b, validate, t, seed, {k: v for k, v in augment.items() if v})
+        metrics["epochs"] = fit.epochs
+        last = fit.last(validate)  # epochs: 0 -- an untrained policy, still scored
+        metrics["val_loss"], metrics["val_action_mse"] = last["val_loss"], last["val_action_mse"]
+        metrics["best_val_loss"] = fit.lowest("val_loss", last)
+        metrics["best_val_action_mse"] = fit.lowest("val_action_mse", last)
+        metrics["timing"] = {**fit.timing(), "total_seconds": job.seconds(), "device": job.device_name}
+        kept = fit.best_state is not None
         metrics["checkpoint"] = {
             "kind": t["checkpoint"],
-            "epoch": best_epoch if best_state is not None else len(metrics["epochs"]),
-            "val_action_mse": best_score if best_state is not None else metrics["val_action_mse"],
+            "epoch": fit.best_epoch if kept else len(fit.epochs),
+            "val_action_mse": fit.best_score if kept else metrics["val_action_mse"],
         }
-        save_checkpoint(
-            model_path,
+        meta = {
+            "chapter": "ch5",
+            "variant": variant,
+            "seed": seed,
+            "spec": resolved,
+            "n_demonstrations": metrics["data"]["n_demonstrations"],
+            # what the training was given, so Table 5.1 can say it per row
+            "epochs": int(t["epochs"]),
+            "optimiser_steps": fit.steps,
+            "provenance": job.run.provenance,
+        }
+        summary = {k: metrics[k] for k in ("val_loss", "val_action_mse", "best_val_loss", "best_val_action_mse")}
+        return job.save(
             policy,
-            meta={
-                "chapter": "ch5",
-                "variant": variant,
-                "seed": seed,
-                "spec": resolved,
-                "n_demonstrations": metrics["data"]["n_demonstrations"],
-                # what the training was given, so Table 5.1 can say it per row
-                "epochs": epochs,
-                "optimiser_steps": total_steps,
-                "provenance": run.provenance,
-            },
+            metrics,
+            lambda path: save_checkpoint(path, policy, meta=meta),
+            best=fit,
+            summary=summary,
+            spec=resolved,
         )
-        atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
-        run.log_metrics({k: metrics[k] for k in ("val_loss", "val_action_mse", "best_val_loss", "best_val_action_mse")})
-        run.log_checkpoint(model_path)
-        run.log_artifact(metrics_path)
-        run.log_dict(resolved, "spec.json")
 
+
+def _validate(policy, val_b: WindowBatches, val_rows: np.ndarray, seed: int) -> dict:
+    """The held-out loss parts (``val_<part>``, ``val_loss`` their total) and ``val_action_mse``."""
+    val = validation_loss(policy, val_b, seed)
     return {
-        **metrics,
-        "model_path": str(model_path),
-        "metrics_path": str(metrics_path),
-        "run_id": getattr(run, "run_id", None),
+        **{f"val_{k}": v for k, v in val.items()},
+        "val_loss": val["total"],
+        "val_action_mse": validation_action_mse(policy, val_b, val_rows, seed),
     }
+
+
+def _fit(job: TrainingJob, policy, train_b: WindowBatches, validate, t: dict, seed: int, augment: dict) -> Fit:
+    """The epochs: Adam on the trainable parameters, ``lr_schedule`` per optimiser step, the
+    batch order and the augmentation drawn from one generator, ``checkpoint: best`` kept by
+    ``val_action_mse`` (the figure that means the same for every head)."""
+    order = make_generator(seed, _ORDER_TAG)
+    bs = int(t["batch_size"])
+
+    def epoch():
+        for rows in shuffled(len(train_b), bs, order):
+            yield len(rows), train_b.batch(rows)
+
+    def step(batch: dict):
+        if augment and "obs" in batch:  # cached features are never augmented
+            batch["obs"] = augment_images(batch["obs"], order, **augment)
+        return with_total(*policy.loss(batch))
+
+    return job.fit(
+        policy,
+        Recipe.from_settings(t, optimiser="adam", lr_schedule=t["lr_schedule"]),
+        epoch,
+        step,
+        steps_per_epoch=math.ceil(len(train_b) / bs),
+        params=policy.trainable_parameters(),
+        validate=validate,
+        best="val_action_mse" if t["checkpoint"] == "best" else None,
+        desc=f"{job.variant} s{seed}",
+        show=("train_loss", "val_loss", "val_action_mse"),
+    )

@@ -15,24 +15,18 @@ on the CPU.  One MLflow run (job "train").
 
 from __future__ import annotations
 
-import json
 import math
-import sys
-import time
-from collections.abc import Callable
-from pathlib import Path
+from typing import Unpack
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from reap.ch6.dataset import PairBatches, load_pairs, split_segments
 from reap.ch6.models import build_model, count_parameters, save_checkpoint
 from reap.ch6.spec import resolve_train_spec
-from reap.core.device import describe, resolve_device, to_device
-from reap.core.io import atomic_write_text
-from reap.core.seeding import derived_seed, make_generator, seed_everything
-from reap.core.tracking import maybe_tracked_run
+from reap.core.device import to_device
+from reap.core.seeding import derived_seed, make_generator
+from reap.core.train import Fit, JobOptions, Recipe, TrainingJob, shuffled, with_total
 
 _SPLIT_TAG, _ORDER_TAG, _AUG_TAG = 0x6501, 0x6502, 0x6503
 
@@ -44,39 +38,6 @@ def _accumulate(totals: dict, parts: dict, weight: int) -> None:
 
 def _device_of(model) -> torch.device:
     return next(model.parameters()).device
-
-
-def train_epoch(
-    model,
-    batches: PairBatches,
-    t: dict,
-    augment: dict,
-    optimizer,
-    order: torch.Generator,
-    rng: np.random.Generator,
-    progress=None,
-) -> dict:
-    """One shuffled pass (or a random `max_train_windows` of it); sample-weighted mean loss parts."""
-    model.train()
-    perm = torch.randperm(len(batches), generator=order).numpy()
-    if t["max_train_windows"]:
-        perm = perm[: int(t["max_train_windows"])]
-    totals, n, bs = {}, 0, int(t["batch_size"])
-    for i in range(0, len(perm), bs):
-        rows = perm[i : i + bs]
-        reverse = rng.uniform(size=len(rows)) < float(augment["reverse_prob"])
-        loss, parts = model.loss(to_device(batches.batch(rows, reverse, augment, rng), _device_of(model)))
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        if t["grad_clip"]:
-            torch.nn.utils.clip_grad_norm_(model.parameters(), float(t["grad_clip"]))
-        optimizer.step()
-        _accumulate(totals, parts, len(rows))
-        n += len(rows)
-        if progress is not None:
-            progress.update(1)
-            progress.set_postfix(loss=f"{parts['total']:.4g}", err_mm=f"{parts['tp_error_mm']:.1f}", refresh=False)
-    return {**{k: v / max(n, 1) for k, v in totals.items()}, "samples": n}
 
 
 @torch.no_grad()
@@ -97,37 +58,24 @@ def validate(model, batches: PairBatches, batch_size: int = 128) -> dict:
     return {k: v / max(n, 1) for k, v in totals.items()}
 
 
-def train_ch6_variant(
-    variant: str,
-    spec: dict,
-    shard_paths,
-    seed: int,
-    out_dir,
-    *,
-    callback: Callable[[int, dict], None] | None = None,
-    track: bool = True,
-    run_name: str | None = None,
-    job: str = "train",
-) -> dict:
+def train_ch6_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir, **options: Unpack[JobOptions]) -> dict:
     """Train one variant and seed; write model.pt and train_metrics.json; return the metrics.
 
-    ``callback(epoch, row)`` runs after every epoch; raising from it (optuna.TrialPruned)
-    stops training and marks the run KILLED.
+    ``options`` (reap.core.train.JobOptions): ``callback(epoch, row)`` runs after every
+    epoch, raising from it (optuna.TrialPruned) stops training and marks the run KILLED;
+    ``job``/``run_name`` label the MLflow run; ``track=False`` records nothing.
     """
-    wall0 = time.perf_counter()
     seed = int(seed)
     resolved = resolve_train_spec(variant, spec, seed)
     t, augment = resolved["train"], resolved["augment"]
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     shard_paths = [str(p) for p in shard_paths]
-    seed_everything(seed, torch_threads=t["threads"])
+    job = TrainingJob("ch6", variant, seed, out_dir, threads=t["threads"], **options)
     data = load_pairs(shard_paths)
     segment, val_segments = split_segments(
         data, float(t["val_fraction"]), np.random.default_rng(derived_seed(seed, _SPLIT_TAG))
     )
     is_val = val_segments[segment]
-    model = build_model(resolved["model"]).to(resolve_device())  # REAP_DEVICE (config `device`)
+    model = build_model(resolved["model"]).to(job.device)
     train_b = PairBatches(data, np.flatnonzero(~is_val), segment, model.history)
     val_b = PairBatches(data, np.flatnonzero(is_val), segment, model.history)
     metrics = {
@@ -153,90 +101,54 @@ def train_ch6_variant(
         "ch6_reconstruction": str(bool(resolved["model"].get("reconstruction", False))).lower(),
         "ch6_vq": str(resolved["model"]["kind"] == "vq").lower(),
     }
-    with maybe_tracked_run(
-        track,
-        chapter="ch6",
-        variant=variant,
-        seed=seed,
-        job=job,
-        params=resolved,
-        run_name=run_name,
-        inputs={"train": [str(p) for p in shard_paths]},
-    ) as run:
-        metrics["provenance"] = run.provenance
-        run.set_tags(tags)
-        run.log_params(
-            {
-                "data": {k: metrics["data"][k] for k in ("n_pairs", "n_spirals", "n_train_windows", "n_val_windows")},
-                "parameters": metrics["parameters"],
-            }
-        )
-        optimizer = torch.optim.Adam(model.parameters(), lr=float(t["lr"]), weight_decay=float(t["weight_decay"]))
-        order = make_generator(seed, _ORDER_TAG)
-        rng = np.random.default_rng(derived_seed(seed, _AUG_TAG))
-        epochs, bs = int(t["epochs"]), int(t["batch_size"])
-        per_epoch = min(len(train_b), int(t["max_train_windows"] or len(train_b)))
-        seconds, samples = 0.0, 0
-        with tqdm(
-            total=epochs * math.ceil(per_epoch / bs),
-            desc=f"{variant} s{seed}",
-            file=sys.stderr,
-            mininterval=1.0,
-            dynamic_ncols=True,
-            leave=False,
-        ) as bar:
-            for epoch in range(1, epochs + 1):
-                t0 = time.perf_counter()
-                tr = train_epoch(model, train_b, t, augment, optimizer, order, rng, bar)
-                seconds += time.perf_counter() - t0
-                samples += tr.pop("samples")
-                val = validate(model, val_b)
-                row = {
-                    "epoch": epoch,
-                    **{f"train_{k}": v for k, v in tr.items()},
-                    **{f"val_{k}": v for k, v in val.items()},
-                }
-                row["train_loss"], row["val_loss"] = row["train_total"], row["val_total"]
-                metrics["epochs"].append(row)
-                run.log_metrics({k: v for k, v in row.items() if k != "epoch"}, step=epoch)
-                bar.write(
-                    f"[{variant} s{seed}] epoch {epoch}/{epochs} loss {row['train_loss']:.4g} "
-                    f"val {row['val_loss']:.4g} val error {row['val_tp_error_mm']:.2f} mm",
-                    file=sys.stderr,
-                )
-                if callback is not None:
-                    callback(epoch, row)
-        last = (
-            metrics["epochs"][-1] if metrics["epochs"] else {f"val_{k}": v for k, v in validate(model, val_b).items()}
-        )
-        metrics["val_loss"] = last.get("val_loss", last.get("val_total"))
-        metrics["val_tp_error_mm"] = last["val_tp_error_mm"]
-        metrics["best_val_tp_error_mm"] = min(
-            [r["val_tp_error_mm"] for r in metrics["epochs"]] or [metrics["val_tp_error_mm"]]
-        )
-        metrics["timing"] = {
-            "train_seconds": seconds,
-            "train_samples": samples,
-            "samples_per_s": samples / seconds if seconds > 0 else None,
-            "seconds_per_epoch": seconds / epochs if epochs else None,
-            "total_seconds": time.perf_counter() - wall0,
-        }
-        metrics["device"] = describe(_device_of(model))
-        model.to("cpu")  # checkpoints load anywhere, a robot's CPU included
-        model_path, metrics_path = out_dir / "model.pt", out_dir / "train_metrics.json"
-        save_checkpoint(
-            model_path,
-            model,
-            meta={"chapter": "ch6", "variant": variant, "seed": seed, "spec": resolved, "provenance": run.provenance},
-        )
-        atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
-        run.log_metrics({k: metrics[k] for k in ("val_loss", "val_tp_error_mm", "best_val_tp_error_mm")})
-        run.log_checkpoint(model_path)
-        run.log_artifact(metrics_path)
-        run.log_dict(resolved, "spec.json")
-    return {
-        **metrics,
-        "model_path": str(model_path),
-        "metrics_path": str(metrics_path),
-        "run_id": getattr(run, "run_id", None),
+    logged = {
+        "data": {k: metrics["data"][k] for k in ("n_pairs", "n_spirals", "n_train_windows", "n_val_windows")},
+        "parameters": metrics["parameters"],
     }
+    with job.tracked(metrics, params=resolved, inputs={"train": shard_paths}, tags=tags, logged=logged):
+        fit = _fit(job, model, train_b, val_b, t, augment, seed)
+        metrics["epochs"] = fit.epochs
+        last = fit.last(lambda: _validate(model, val_b))  # epochs: 0 -- the untrained model, still scored
+        metrics["val_loss"] = last["val_loss"]
+        metrics["val_tp_error_mm"] = last["val_tp_error_mm"]
+        metrics["best_val_tp_error_mm"] = fit.lowest("val_tp_error_mm", last)
+        metrics["timing"] = {**fit.timing(), "total_seconds": job.seconds()}
+        metrics["device"] = job.device_name
+        meta = {"chapter": "ch6", "variant": variant, "seed": seed, "spec": resolved, "provenance": job.run.provenance}
+        summary = {k: metrics[k] for k in ("val_loss", "val_tp_error_mm", "best_val_tp_error_mm")}
+        return job.save(
+            model, metrics, lambda path: save_checkpoint(path, model, meta=meta), summary=summary, spec=resolved
+        )
+
+
+def _validate(model, val_b: PairBatches) -> dict:
+    """The held-out loss parts as ``val_<part>``, ``val_loss`` their total."""
+    val = {f"val_{k}": v for k, v in validate(model, val_b).items()}
+    return {**val, "val_loss": val["val_total"]}
+
+
+def _fit(job: TrainingJob, model, train_b: PairBatches, val_b: PairBatches, t: dict, augment: dict, seed: int) -> Fit:
+    """The epochs: Adam at a constant rate; each a shuffled pass (or a random
+    ``max_train_windows`` of it), every window shown reversed with ``reverse_prob`` and
+    augmented, both drawn from the chapter's own generator."""
+    order = make_generator(seed, _ORDER_TAG)
+    rng = np.random.default_rng(derived_seed(seed, _AUG_TAG))
+    bs = int(t["batch_size"])
+    limit = int(t["max_train_windows"]) if t["max_train_windows"] else None
+
+    def epoch():
+        for rows in shuffled(len(train_b), bs, order, limit):
+            rows = rows.numpy()
+            reverse = rng.uniform(size=len(rows)) < float(augment["reverse_prob"])
+            yield len(rows), to_device(train_b.batch(rows, reverse, augment, rng), job.device)
+
+    return job.fit(
+        model,
+        Recipe.from_settings(t, optimiser="adam", lr_schedule="constant"),
+        epoch,
+        lambda batch: with_total(*model.loss(batch)),
+        steps_per_epoch=math.ceil(min(len(train_b), limit or len(train_b)) / bs),
+        validate=lambda: _validate(model, val_b),
+        desc=f"{job.variant} s{seed}",
+        show=("train_loss", "val_loss", "val_tp_error_mm"),
+    )

@@ -14,22 +14,16 @@ run (chapter ch6, variant yolo-vs, job "train").
 
 from __future__ import annotations
 
-import json
 import math
-import sys
-import time
-from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from reap.ch6.data import augment_images, read_detection_dataset
 from reap.ch6.models import average_precision, build_model, count_parameters, save_checkpoint
 from reap.ch6.spec import resolve_detector_spec
-from reap.core.io import atomic_write_text
-from reap.core.seeding import derived_seed, make_generator, seed_everything
-from reap.core.tracking import maybe_tracked_run
+from reap.core.seeding import derived_seed, make_generator
+from reap.core.train import Recipe, TrainingJob, shuffled
 
 _SPLIT_TAG, _ORDER_TAG, _AUG_TAG = 0x6D01, 0x6D02, 0x6D03
 
@@ -65,13 +59,12 @@ def evaluate_detector(model, images: np.ndarray, boxes: list) -> dict:
 
 
 def train_ch6_detector(spec: dict, data_path, seed: int, out_dir, *, track: bool = True) -> dict:
-    wall0 = time.perf_counter()
     seed = int(seed)
     resolved = resolve_detector_spec(spec, seed)
     t, augment = resolved["train"], resolved["augment"]
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    seed_everything(seed, torch_threads=t["threads"])
+    # On the CPU whatever the config's device: its batches (images and lists of boxes) and
+    # its AP scoring stay there, and the detector is small.
+    job = TrainingJob("ch6", "yolo-vs", seed, out_dir, threads=t["threads"], track=track, device="cpu")
     data = read_detection_dataset(data_path)
     images, boxes = data["images"], data["boxes_per_image"]
     n = len(images)
@@ -96,76 +89,48 @@ def train_ch6_detector(spec: dict, data_path, seed: int, out_dir, *, track: bool
         "parameters": count_parameters(model),
         "epochs": [],
     }
-    with maybe_tracked_run(
-        track, chapter="ch6", variant="yolo-vs", seed=seed, job="train", params=resolved, inputs={"train": [data_path]}
-    ) as run:
-        metrics["provenance"] = run.provenance
-        run.set_tags({"ch6_kind": "detector"})
-        optimizer = torch.optim.AdamW(model.parameters(), lr=float(t["lr"]), weight_decay=float(t["weight_decay"]))
-        epochs, bs = int(t["epochs"]), int(t["batch_size"])
-        sched = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=max(1, epochs))
+    with job.tracked(metrics, params=resolved, inputs={"train": [data_path]}, tags={"ch6_kind": "detector"}):
         order = make_generator(seed, _ORDER_TAG)
         rng = np.random.default_rng(derived_seed(seed, _AUG_TAG))
-        seconds = 0.0
-        with tqdm(total=epochs, desc=f"yolo-vs s{seed}", file=sys.stderr, mininterval=1.0, leave=False) as bar:
-            for epoch in range(1, epochs + 1):
-                t0 = time.perf_counter()
-                model.train()
-                totals, count = {}, 0
-                rows = train_idx[torch.randperm(len(train_idx), generator=order).numpy()]
-                for i in range(0, len(rows), bs):
-                    sel = rows[i : i + bs]
-                    x, b = _batch(images[sel], [boxes[j] for j in sel], augment, rng)
-                    loss, parts = model.loss(x, b)
-                    optimizer.zero_grad(set_to_none=True)
-                    loss.backward()
-                    if t["grad_clip"]:
-                        torch.nn.utils.clip_grad_norm_(model.parameters(), float(t["grad_clip"]))
-                    optimizer.step()
-                    for k, v in parts.items():
-                        totals[k] = totals.get(k, 0.0) + v * len(sel)
-                    count += len(sel)
-                sched.step()
-                seconds += time.perf_counter() - t0
-                model.eval()
-                with torch.no_grad():
-                    xv, bv = _batch(images[val_idx], [boxes[j] for j in val_idx], None, None)
-                    _, vparts = model.loss(xv, bv)
-                row = {
-                    "epoch": epoch,
-                    **{f"train_{k}": v / max(count, 1) for k, v in totals.items()},
-                    **{f"val_{k}": v for k, v in vparts.items()},
-                }
-                metrics["epochs"].append(row)
-                run.log_metrics({k: v for k, v in row.items() if k != "epoch"}, step=epoch)
-                bar.update(1)
-                bar.set_postfix(loss=f"{row['train_total']:.4g}", val=f"{row['val_total']:.4g}", refresh=False)
+        bs = int(t["batch_size"])
+
+        def epoch():
+            for rows in shuffled(len(train_idx), bs, order):
+                sel = train_idx[rows.numpy()]
+                yield len(sel), _batch(images[sel], [boxes[j] for j in sel], augment, rng)
+
+        @torch.no_grad()
+        def validate() -> dict:
+            model.eval()
+            _, parts = model.loss(*_batch(images[val_idx], [boxes[j] for j in val_idx], None, None))
+            return {f"val_{k}": v for k, v in parts.items()}
+
+        recipe = Recipe.from_settings(t, optimiser="adamw", lr_schedule="cosine", schedule_every="epoch")
+        fit = job.fit(
+            model,
+            recipe,
+            epoch,
+            lambda batch: model.loss(*batch),
+            steps_per_epoch=math.ceil(len(train_idx) / bs),
+            validate=validate,
+            desc=f"yolo-vs s{seed}",
+        )
+        metrics["epochs"] = fit.epochs
         metrics["val"] = evaluate_detector(model, images[val_idx], [boxes[j] for j in val_idx])
         metrics["train_fit"] = evaluate_detector(model, images[train_idx], [boxes[j] for j in train_idx])
-        metrics["timing"] = {
-            "train_seconds": seconds,
-            "seconds_per_epoch": seconds / epochs if epochs else None,
-            "total_seconds": time.perf_counter() - wall0,
+        timing = fit.timing()
+        metrics["timing"] = {k: timing[k] for k in ("train_seconds", "seconds_per_epoch")}
+        metrics["timing"]["total_seconds"] = job.seconds()
+        meta = {
+            "chapter": "ch6",
+            "variant": "yolo-vs",
+            "seed": seed,
+            "spec": resolved,
+            "provenance": job.run.provenance,
         }
-        model_path, metrics_path = out_dir / "model.pt", out_dir / "train_metrics.json"
-        save_checkpoint(
-            model_path,
-            model,
-            meta={"chapter": "ch6", "variant": "yolo-vs", "seed": seed, "spec": resolved, "provenance": run.provenance},
-        )
-        atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
-        run.log_metrics(
-            {
-                f"val_{k}": float(v)
-                for k, v in metrics["val"].items()
-                if isinstance(v, (int, float)) and not (isinstance(v, float) and math.isnan(v))
-            }
-        )
-        run.log_checkpoint(model_path)
-        run.log_artifact(metrics_path)
-    return {
-        **metrics,
-        "model_path": str(model_path),
-        "metrics_path": str(metrics_path),
-        "run_id": getattr(run, "run_id", None),
-    }
+        summary = {
+            f"val_{k}": float(v)
+            for k, v in metrics["val"].items()
+            if isinstance(v, (int, float)) and not (isinstance(v, float) and math.isnan(v))
+        }
+        return job.save(model, metrics, lambda path: save_checkpoint(path, model, meta=meta), summary=summary)

@@ -13,18 +13,15 @@ the CPU.  Writes ``model.pt`` (weights, spec, statistics; ``weights_only`` loada
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
 from pathlib import Path
+from typing import Unpack
 
 from reap.ch7a.dataset import WindowBatches, load_demonstrations
 from reap.ch7a.models.policy import Ch7aPolicy
 from reap.ch7a.source import data_source
-from reap.core.checkpoint import load_checkpoint
 from reap.core.hdf5 import DatasetError
-from reap.core.nn.fit import train_and_save
-from reap.core.seeding import seed_everything
-from reap.core.tracking import maybe_tracked_run
+from reap.core.nn.fit import load_trained, train_and_save
+from reap.core.train import JobOptions, TrainingJob
 
 # 2: Diffusion Policy's prediction_type and clip range buffer
 CHECKPOINT_FORMAT, CHECKPOINT_VERSION = "reap.ch7a_policy", 2
@@ -33,11 +30,12 @@ _ORDER_TAG, _MESH_TAG, _VAL_ACT_TAG = 0x7A0D, 0x7A3E, 0x7AAC
 
 def load_policy(path: str | Path) -> tuple[Ch7aPolicy, dict]:
     """A trained pipeline in eval mode, and its checkpoint's meta."""
-    ckpt = load_checkpoint(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION)
-    policy = Ch7aPolicy(ckpt["spec"], ckpt["image_size"], seed=ckpt["meta"]["seed"])
-    policy.load_state_dict(ckpt["state_dict"])
-    policy.seed_mesh(ckpt["meta"]["seed"])
-    return policy.eval(), ckpt["meta"]
+    return load_trained(
+        path,
+        CHECKPOINT_FORMAT,
+        CHECKPOINT_VERSION,
+        lambda ckpt: Ch7aPolicy(ckpt["spec"], ckpt["image_size"], seed=ckpt["meta"]["seed"]),
+    )
 
 
 def train_ch7a_pipeline(
@@ -47,20 +45,17 @@ def train_ch7a_pipeline(
     obs_path: str | Path,
     seed: int,
     out_dir: str | Path,
-    *,
-    track: bool = True,
-    callback: Callable[[int, dict], None] | None = None,
-    job: str = "train",
-    run_name: str | None = None,
+    **options: Unpack[JobOptions],
 ) -> dict:
     """``spec`` = {"model": {encoder, head}, "train": {epochs, batch_size, lr, weight_decay, grad_clip,
     val_action_windows}}.
 
-    ``callback(epoch, row)`` runs after every epoch with its metrics; raising from it stops the
-    training (Optuna pruning).  ``job`` and ``run_name`` label the MLflow run (tuning trials).
+    ``options`` (reap.core.train.JobOptions): ``callback(epoch, row)`` runs after every epoch
+    with its metrics, raising from it stops the training (Optuna pruning); ``job`` and
+    ``run_name`` label the MLflow run (tuning trials); ``track=False`` records nothing.
     """
-    t, wall0 = spec["train"], time.perf_counter()
-    seed_everything(seed, torch_threads=int(t.get("threads", 1)))
+    t = spec["train"]
+    job = TrainingJob("ch7a", f"{task}-{pipeline}", seed, out_dir, threads=int(t.get("threads", 1)), **options)
     source = data_source(obs_path)
     train = load_demonstrations(obs_path, "train")
     try:
@@ -73,7 +68,6 @@ def train_ch7a_pipeline(
     policy.fit_statistics(train.actions, train.proprio)
     train_b = WindowBatches(train, policy.obs_horizon, policy.action_horizon)
     valid_b = WindowBatches(valid, policy.obs_horizon, policy.action_horizon) if valid else None
-    out_dir = Path(out_dir)
     metrics = {
         "chapter": "ch7a",
         "task": task,
@@ -91,13 +85,9 @@ def train_ch7a_pipeline(
         "epochs": [],
     }
     params = {"task": task, "pipeline": pipeline, "data_source": source, **spec}
-    with maybe_tracked_run(
-        track, chapter="ch7a", variant=f"{task}-{pipeline}", seed=seed, job=job, params=params,
-        inputs={"train": [obs_path]}, run_name=run_name,
-    ) as run:  # fmt: skip
-        run.set_tags({"data_source": source["kind"]})
-        model_path = train_and_save(
-            policy, train_b, valid_b, t, seed, run=run, metrics=metrics, out_dir=out_dir, started=wall0,
+    with job.tracked(metrics, params=params, inputs={"train": [obs_path]}, tags={"data_source": source["kind"]}):
+        return train_and_save(
+            job, policy, train_b, valid_b, t, seed, metrics=metrics,
             checkpoint={
                 "format": CHECKPOINT_FORMAT,
                 "format_version": CHECKPOINT_VERSION,
@@ -105,6 +95,5 @@ def train_ch7a_pipeline(
                 "image_size": image_size,
                 "meta": {"chapter": "ch7a", "task": task, "pipeline": pipeline, "seed": seed},
             },
-            order_tag=_ORDER_TAG, val_action_tag=_VAL_ACT_TAG, callback=callback, desc=f"{task} {pipeline} s{seed}",
+            order_tag=_ORDER_TAG, val_action_tag=_VAL_ACT_TAG, desc=f"{task} {pipeline} s{seed}",
         )  # fmt: skip
-    return {**metrics, "model_path": str(model_path)}

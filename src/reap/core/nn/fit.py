@@ -1,31 +1,26 @@
-"""Behavioural cloning of a windowed policy: the epochs of chapters 7a and 7b.
+"""Behavioural cloning of a windowed policy: what chapters 7a and 7b hand the core loop.
 
 A policy here has ``loss(batch)``, ``embed_batch(batch)``, ``normalise_actions`` and a
-``head`` (``reap.core.nn.heads``); ``batches`` has ``len`` and ``batch(rows)``.  Training:
-AdamW with a cosine schedule over every optimiser step, gradient clipping, the batch
-order from its own seeded generator; after every epoch the validation loss (the noise
-and timesteps a Diffusion Policy draws are the same every epoch) and the executed
-actions' error (``executed_action_error``, comparable across heads and BeT bin counts).
+``head`` (``reap.core.nn.heads``); ``batches`` has ``len`` and ``batch(rows)``.  The epochs
+are ``reap.core.train``'s: AdamW with a cosine schedule over every optimiser step, gradient
+clipping, the batch order from its own seeded generator.  What is this module's: after every
+epoch the validation loss (the noise and timesteps a Diffusion Policy draws are the same
+every epoch) and the executed actions' error (``executed_action_error``, comparable across
+heads and BeT bin counts), and the checkpoint's layout.
 """
 
 from __future__ import annotations
 
-import json
 import math
-import sys
-import time
-from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
-from reap.core.checkpoint import atomic_torch_save
-from reap.core.device import OnDevice, describe, resolve_device
-from reap.core.io import atomic_write_text
+from reap.core.checkpoint import atomic_torch_save, load_checkpoint
+from reap.core.device import OnDevice
 from reap.core.nn.heads import executed_action_error, most_likely_bins
 from reap.core.seeding import forked_rng, make_generator
+from reap.core.train import Recipe, TrainingJob, shuffled
 
 
 def mean_loss(policy, batches, batch_size: int, seed: int) -> float:
@@ -58,106 +53,71 @@ def val_action_mse(policy, batches, windows: int, batch_size: int, generator: to
     return total / max(len(rows), 1)
 
 
-def fit_epochs(
-    policy,
-    train_batches,
-    valid_batches,
-    settings: dict,
-    seed: int,
-    *,
-    order_tag: int,
-    val_action_tag: int,
-    log_metrics: Callable[[dict, int], None],
-    callback: Callable[[int, dict], None] | None = None,
-    desc: str = "train",
-) -> list[dict]:
-    """Train ``policy`` in place for ``settings["epochs"]``; one metrics row per epoch.
-
-    ``settings``: epochs, batch_size, lr, weight_decay, grad_clip, val_action_windows.
-    ``callback(epoch, row)`` may raise to stop early (Optuna pruning).
-    """
-    optimizer = torch.optim.AdamW(
-        policy.parameters(), lr=float(settings["lr"]), weight_decay=float(settings["weight_decay"])
-    )
-    epochs, bs = int(settings["epochs"]), int(settings["batch_size"])
-    steps = epochs * math.ceil(len(train_batches) / bs)
-    scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=max(steps, 1))
-    order = make_generator(seed, order_tag)
-    rows_out = []
-    policy.train()
-    with tqdm(total=steps, desc=desc, file=sys.stderr, mininterval=1.0, leave=False) as bar:
-        for epoch in range(1, epochs + 1):
-            total, n = 0.0, 0
-            for rows in torch.randperm(len(train_batches), generator=order).split(bs):
-                loss, _ = policy.loss(train_batches.batch(rows.numpy()))
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(policy.parameters(), float(settings["grad_clip"]))
-                optimizer.step()
-                scheduler.step()
-                total, n = total + float(loss.detach()) * len(rows), n + len(rows)
-                bar.update(1)
-            row = {"epoch": epoch, "train_loss": total / max(n, 1)}
-            if valid_batches is not None:
-                row["val_loss"] = mean_loss(policy, valid_batches, bs, seed)
-                row["val_action_mse"] = val_action_mse(
-                    policy,
-                    valid_batches,
-                    int(settings["val_action_windows"]),
-                    bs,
-                    make_generator(seed, val_action_tag),
-                )
-            rows_out.append(row)
-            log_metrics({k: v for k, v in row.items() if k != "epoch"}, epoch)
-            if callback is not None:
-                callback(epoch, row)
-    return rows_out
-
-
 def train_and_save(
+    job: TrainingJob,
     policy,
     train_batches,
     valid_batches,
     settings: dict,
     seed: int,
     *,
-    run,
     metrics: dict,
     checkpoint: dict,
-    out_dir: str | Path,
-    started: float,
     order_tag: int,
     val_action_tag: int,
-    callback: Callable[[int, dict], None] | None = None,
     desc: str = "train",
-) -> Path:
-    """``fit_epochs`` inside the MLflow ``run``, then ``model.pt`` (``checkpoint`` with the
+) -> dict:
+    """Train ``policy`` inside ``job``'s open run; write ``model.pt`` (``checkpoint`` with the
     weights and the run's provenance) and ``train_metrics.json`` (``metrics`` with the epochs,
-    the last validation figures and the seconds since ``started``), both atomic and logged."""
-    device = resolve_device()
-    metrics["provenance"] = run.provenance
-    metrics["device"] = describe(device)
-    policy.to(device)
-    metrics["epochs"] = fit_epochs(
+    the last validation figures and the job's seconds).  Returns what ``job.save`` returns."""
+    bs = int(settings["batch_size"])
+    train_b = OnDevice(train_batches, job.device)
+    valid_b = None if valid_batches is None else OnDevice(valid_batches, job.device)
+    order = make_generator(seed, order_tag)
+
+    def epoch():
+        for rows in shuffled(len(train_b), bs, order):
+            yield len(rows), train_b.batch(rows.numpy())
+
+    def step(batch):
+        loss, _ = policy.loss(batch)
+        return loss, {"loss": loss.detach()}
+
+    def validate() -> dict:
+        windows, generator = int(settings["val_action_windows"]), make_generator(seed, val_action_tag)
+        return {
+            "val_loss": mean_loss(policy, valid_b, bs, seed),
+            "val_action_mse": val_action_mse(policy, valid_b, windows, bs, generator),
+        }
+
+    metrics["device"] = job.device_name
+    fit = job.fit(
         policy,
-        OnDevice(train_batches, device),
-        None if valid_batches is None else OnDevice(valid_batches, device),
-        settings,
-        seed,
-        order_tag=order_tag,
-        val_action_tag=val_action_tag,
-        log_metrics=lambda row, step: run.log_metrics(row, step=step),
-        callback=callback,
+        Recipe.from_settings(settings, optimiser="adamw", lr_schedule="cosine"),
+        epoch,
+        step,
+        steps_per_epoch=math.ceil(len(train_b) / bs),
+        validate=None if valid_b is None else validate,
         desc=desc,
     )
-    last = metrics["epochs"][-1] if metrics["epochs"] else {}
+    metrics["epochs"] = fit.epochs
+    last = fit.epochs[-1] if fit.epochs else {}
     metrics.update({k: last[k] for k in ("val_loss", "val_action_mse") if k in last})
-    metrics["seconds"] = time.perf_counter() - started
-    policy.to("cpu")  # checkpoints load anywhere, a robot's CPU included
-    model_path, metrics_path = Path(out_dir) / "model.pt", Path(out_dir) / "train_metrics.json"
-    meta = {**checkpoint["meta"], "provenance": run.provenance}
-    atomic_torch_save({**checkpoint, "state_dict": policy.state_dict(), "meta": meta}, model_path)
-    atomic_write_text(metrics_path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
-    run.log_checkpoint(model_path)
-    run.log_artifact(metrics_path)
-    return model_path
+    metrics["seconds"] = job.seconds()
+
+    def write(path):
+        meta = {**checkpoint["meta"], "provenance": job.run.provenance}
+        atomic_torch_save({**checkpoint, "state_dict": policy.state_dict(), "meta": meta}, path)
+
+    return job.save(policy, metrics, write)
+
+
+def load_trained(path, checkpoint_format: str, version: int, build) -> tuple:
+    """A policy ``train_and_save`` wrote, in eval mode, and its checkpoint's meta; ``build(ckpt)``
+    makes the chapter's untrained network from the checkpoint's spec.  MESH's tie-breaking
+    noise is reseeded with the training's seed, as it was when the policy trained."""
+    ckpt = load_checkpoint(path, checkpoint_format, version)
+    policy = build(ckpt)
+    policy.load_state_dict(ckpt["state_dict"])
+    policy.seed_mesh(ckpt["meta"]["seed"])
+    return policy.eval(), ckpt["meta"]
