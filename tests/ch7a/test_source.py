@@ -190,9 +190,10 @@ class _Runs:
 def test_training_and_evaluation_records_carry_the_observations_data_source(obs_file, tmp_path, monkeypatch):
     import reap.ch7a.evaluate
     import reap.ch7a.train
+    import reap.core.train.job
 
     runs = _Runs()
-    monkeypatch.setattr(reap.ch7a.train, "maybe_tracked_run", runs)
+    monkeypatch.setattr(reap.core.train.job, "maybe_tracked_run", runs)  # where every training opens its run
     monkeypatch.setattr(reap.ch7a.evaluate, "maybe_tracked_run", runs)
     source = data_source(obs_file)
     assert {k: v for k, v in source.items() if k != "attempts"} == {

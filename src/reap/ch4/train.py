@@ -72,10 +72,15 @@ def _stage(job: TrainingJob, name: str, model, loader, step, params, t: dict, va
 
 
 def _vae_stage(job, name, model, images, val_images, t, seed, stage_idx) -> tuple[list, dict]:
+    """Stage 1 or 2: L_VAE on ``images`` with the stage's own batch order and reparameterisation
+    noise, scored on the held-out expert images."""
     kl = float(t["kl_weight"])
     loader = loops.make_loader((images,), t["batch_size"], make_generator(seed, stage_idx))
     step = loops.vae_step(model, kl, make_generator(seed, stage_idx, _NOISE_TAG))
-    validate = lambda: {"val_vae_loss": loops.eval_vae(model, val_images, kl, seed)}  # noqa: E731
+
+    def validate() -> dict:
+        return {"val_vae_loss": loops.eval_vae(model, val_images, kl, seed)}
+
     fit, timing = _stage(job, name, model, loader, step, loops.vae_parameters(model), t, validate)
     return fit.epochs, timing
 
@@ -169,7 +174,11 @@ def train_variant(
         metrics["timing"]["expert_vae"] = timing
 
         loader = loops.make_loader((train_x, train_a), t["batch_size"], make_generator(seed, 3))
-        validate = lambda: {"val_bc_loss": loops.eval_bc(model, val_x, val_a)}  # noqa: E731
+
+        def validate() -> dict:
+            return {"val_bc_loss": loops.eval_bc(model, val_x, val_a)}
+
+        # only the joint stage reports, with the figure tuning prunes on
         report = None if callback is None else lambda epoch, row: callback(epoch, row["val_bc_loss"])
         params = loops.bc_parameters(model)
         fit, timing = _stage(job, "joint", model, loader, loops.bc_step(model), params, t, validate, report)

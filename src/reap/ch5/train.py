@@ -17,6 +17,7 @@ is one MLflow run (job "train") tagged with the policy's own tags, among them
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 from typing import Unpack
@@ -150,7 +151,7 @@ def train_ch5_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir,
     with job.tracked(metrics, params=resolved, inputs={"train": shard_paths}, tags=tags, logged=logged):
         augment = {} if frozen else dict(t["augment"])  # cached ResNet18 features cannot be augmented
         metrics["augment_applied"] = augment
-        validate = lambda: _validate(policy, val_b, val_rows, seed)  # noqa: E731
+        validate = functools.partial(_validate, policy, val_b, val_rows, seed)
         fit = _fit(job, policy, train_b, validate, t, seed, {k: v for k, v in augment.items() if v})
         metrics["epochs"] = fit.epochs
         last = fit.last(validate)  # epochs: 0 -- an untrained policy, still scored

@@ -8,9 +8,10 @@ rest, in one order for every chapter, so that an epoch means the same in every t
     every epoch    model.train(); the chapter's batches, each: step, zero_grad, backward,
                    gradient clipping (when the recipe names a norm), optimiser step, the
                    per-step learning rate; then the per-epoch learning rate
-    after it       validation (the chapter's hook, which forks the RNG it draws from), the
-                   epoch's row, the best weights so far (when asked), the row to MLflow, the
-                   epoch's line on stderr, and last ``callback(epoch, row)``, which may
+    after it       validation (the chapter's hook: any noise it draws comes from its own
+                   or a forked generator, so the training's stream does not depend on it),
+                   the epoch's row, the best weights so far (when asked), the row to MLflow,
+                   the epoch's line on stderr, and last ``callback(epoch, row)``, which may
                    raise to stop (Optuna pruning)
 
 Nothing here draws a random number: the batch order comes from the chapter's own generator
