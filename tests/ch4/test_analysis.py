@@ -14,8 +14,8 @@ from reap.ch4.analysis import (
     THESIS_TABLE_4_2,
     make_table,
     make_trajectory_figure,
-    wilson_interval,
 )
+from reap.core.stats import wilson_interval
 
 
 def write_eval(dirpath, variant, seed, successes, *, episode_seed=12345, inference_ms=0.8, **extra):

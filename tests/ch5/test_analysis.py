@@ -17,9 +17,9 @@ from reap.ch5.analysis import (
     make_table,
     pca_2d,
     summarise,
-    wilson_interval,
 )
 from reap.cli import main
+from reap.core.stats import wilson_interval
 
 MOCKUPS = [1 + i % 5 for i in range(10)]  # 10 trials, 2 per mock-up
 

@@ -10,10 +10,10 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from reap.core import tables
 from reap.core.figures import agent_label, draw_trace_panels, load_trace, save_figure
 from reap.core.io import atomic_write_text
-from reap.core.stats import wilson_interval
-from reap.core.tables import csv_text, format_number, group_by_variant, load_eval
+from reap.core.tables import markdown as md
 
 APPROACHES = ("expert_only", "random_expert")
 RANDOMISATIONS = ("partial", "full")
@@ -42,10 +42,7 @@ CSV_COLUMNS = [
     "n_seeds",
     "episodes_per_seed",
     "episodes_total",
-    "success_mean_pct",
-    "success_std_pct",
-    "ci95_low_pct",
-    "ci95_high_pct",
+    *tables.success_columns("_pct"),
     "thesis_success_pct",
     "difference_pct",
     "inference_ms_mean",
@@ -66,7 +63,7 @@ EVAL_KEYS = ("variant", "seed", "randomisation", "observation", "successes")
 
 def summarise(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
     """One row per variant: success over seeds, pooled Wilson interval, thesis value."""
-    grouped = group_by_variant(load_eval(path, EVAL_KEYS) for path in eval_paths)
+    grouped = tables.group_by_variant(tables.load_eval(path, EVAL_KEYS) for path in eval_paths)
     rows = []
     for variant, recs in grouped.items():
         for key in ("randomisation", "observation"):
@@ -76,13 +73,7 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
         approach = _approach_of(recs[0])
         randomisation, observation = recs[0]["randomisation"], recs[0]["observation"]
 
-        per_seed = np.array([float(np.mean(r["successes"])) for r in recs]) * 100.0
-        episodes = [len(r["successes"]) for r in recs]
-        k = int(sum(int(s) for r in recs for s in r["successes"]))
-        n = int(sum(episodes))
-        low, high = wilson_interval(k, n)
-        mean = float(per_seed.mean())
-        std = float(per_seed.std(ddof=1)) if len(per_seed) > 1 else math.nan
+        success = tables.success_over_seeds(recs, scale=100.0)  # Table 4.2 is in percent
         thesis = THESIS_TABLE_4_2.get((approach, randomisation, observation))
         inference = [float(r["inference_ms_mean"]) for r in recs if r.get("inference_ms_mean") is not None]
         rows.append(
@@ -91,18 +82,13 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
                 "approach": approach,
                 "randomisation": randomisation,
                 "observation": observation,
-                "seeds": ";".join(str(int(r["seed"])) for r in recs),
+                "seeds": success.seeds_text(),
                 "n_seeds": len(recs),
-                "episodes_per_seed": (
-                    str(episodes[0]) if len(set(episodes)) == 1 else f"{min(episodes)}-{max(episodes)}"
-                ),
-                "episodes_total": n,
-                "success_mean_pct": mean,
-                "success_std_pct": std,
-                "ci95_low_pct": low * 100.0,
-                "ci95_high_pct": high * 100.0,
+                "episodes_per_seed": success.trials_span(),
+                "episodes_total": success.total,
+                **success.columns("_pct"),
                 "thesis_success_pct": thesis,
-                "difference_pct": (mean - thesis) if thesis is not None else None,
+                "difference_pct": tables.versus_thesis(success.mean, thesis),
                 "inference_ms_mean": float(np.mean(inference)) if inference else None,
                 "episode_seeds": sorted({r.get("episode_seed") for r in recs if r.get("episode_seed") is not None}),
             }
@@ -122,16 +108,11 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
     return sorted(rows, key=order)
 
 
-def _num(value, digits: int = 1) -> str:
-    return format_number(value, digits)
-
-
 def _csv_text(rows: Sequence[Mapping]) -> str:
-    return csv_text(rows, CSV_COLUMNS, lambda col: 3 if col == "inference_ms_mean" else 2)
+    return tables.csv_text(rows, CSV_COLUMNS, lambda col: 3 if col == "inference_ms_mean" else 2)
 
 
 def _md_text(rows: Sequence[Mapping]) -> str:
-    dash = "—"
     lines = [
         (
             "**Table 4.2** Success rate of the VAE + MLP behavioural-cloning agents in the simulated "
@@ -145,27 +126,21 @@ def _md_text(rows: Sequence[Mapping]) -> str:
         "|---|---|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
-        std = _num(r["success_std_pct"])
-        success = f"{_num(r['success_mean_pct'])} ± {std}" if std else _num(r["success_mean_pct"])
-        thesis = r["thesis_success_pct"]
-        diff = r["difference_pct"]
         lines.append(
-            "| "
-            + " | ".join(
+            md.row(
                 [
                     APPROACH_LABEL.get(r["approach"], r["variant"]),
                     RANDOMISATION_LABEL.get(r["randomisation"], r["randomisation"]),
                     OBSERVATION_LABEL.get(r["observation"], r["observation"]),
-                    success,
-                    f"{_num(r['ci95_low_pct'])}–{_num(r['ci95_high_pct'])}",
+                    md.plus_minus(r["success_mean_pct"], r["success_std_pct"], 1),
+                    md.interval(r["ci95_low_pct"], r["ci95_high_pct"], 1),
                     str(r["n_seeds"]),
                     str(r["episodes_per_seed"]),
-                    f"{thesis:.0f}" if thesis is not None else dash,
-                    f"{diff:+.1f}" if diff is not None else dash,
-                    _num(r["inference_ms_mean"], 2) or dash,
+                    md.number(r["thesis_success_pct"], 0),
+                    md.signed(r["difference_pct"], 1),
+                    md.number(r["inference_ms_mean"], 2),
                 ]
             )
-            + " |"
         )
     episode_seeds = sorted({s for r in rows for s in r["episode_seeds"]})
     if len(episode_seeds) == 1:
@@ -182,7 +157,7 @@ def _md_text(rows: Sequence[Mapping]) -> str:
         "Success: mean ± sample standard deviation (ddof = 1) over seeds of each seed's success "
         "rate. 95% CI: Wilson score interval over all episodes of all seeds pooled. "
         "Thesis: Table 4.2 (grayscale input, 50 rollouts, one number per row); the thesis gives no "
-        f'number for depth input (only "high success rates"), hence {dash}. '
+        f'number for depth input (only "high success rates"), hence {md.DASH}. '
         "Δ: reproduced mean − thesis, in percentage points. Inference: mean batch-1 policy "
         f"latency during the rollouts. {pairing}".rstrip(),
         "",
@@ -194,8 +169,7 @@ def make_table(
     eval_paths: Sequence[str | os.PathLike], out_csv: str | os.PathLike, out_md: str | os.PathLike
 ) -> list[dict]:
     """Table 4.2 from per-seed eval.json files, as CSV and Markdown (each written atomically)."""
-    if not eval_paths:
-        raise ValueError("make_table: no eval.json files given")
+    tables.require_evals(eval_paths, "make_table")
     rows = summarise(eval_paths)
     atomic_write_text(out_csv, _csv_text(rows))
     atomic_write_text(out_md, _md_text(rows))

@@ -17,17 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
+from reap.core import tables
 from reap.core.figures import agent_label, draw_trace_panels, load_npz, load_trace, save_figure
 from reap.core.io import atomic_write_text
-from reap.core.stats import wilson_interval
-from reap.core.tables import (
-    csv_text,
-    format_number,
-    group_by_variant,
-    load_eval,
-    mean_std,
-    success_rate,
-)
+from reap.core.tables import markdown as md
 
 MOCKUP_IDS = (1, 2, 3, 4, 5)
 HELD_OUT = 5
@@ -58,10 +51,7 @@ CSV_COLUMNS = [
     "n_seeds",
     "trials_per_seed",
     "trials_total",
-    "success_mean",
-    "success_std",
-    "ci95_low",
-    "ci95_high",
+    *tables.SUCCESS_COLUMNS,
     "thesis_success_mean",
     "thesis_success_std",
     "difference",
@@ -85,21 +75,23 @@ EVAL_KEYS = ("variant", "seed", "successes", "mockup_ids")
 
 
 def _load_eval(path) -> dict:
-    record = load_eval(path, EVAL_KEYS)
+    record = tables.load_eval(path, EVAL_KEYS)
     if len(record["successes"]) != len(record["mockup_ids"]):
         raise ValueError(f"{path}: {len(record['successes'])} successes but {len(record['mockup_ids'])} mock-up ids")
     return record
 
 
 def _group(eval_paths) -> dict[str, list[dict]]:
-    return group_by_variant((_load_eval(path) for path in eval_paths), order=[EXPERT_VARIANT, *THESIS_TABLE_5_1])
+    return tables.group_by_variant((_load_eval(path) for path in eval_paths), order=[EXPERT_VARIANT, *THESIS_TABLE_5_1])
 
 
 def mockup_rates(recs: Sequence[Mapping]) -> dict[int, list[float]]:
     """Per mock-up, each seed's success rate on that mock-up's trials (NaN when it had none)."""
     out = {}
     for m in MOCKUP_IDS:
-        out[m] = [success_rate([s for s, mid in zip(r["successes"], r["mockup_ids"]) if int(mid) == m]) for r in recs]
+        out[m] = [
+            tables.success_rate([s for s, mid in zip(r["successes"], r["mockup_ids"]) if int(mid) == m]) for r in recs
+        ]
     return out
 
 
@@ -108,8 +100,8 @@ def split_rates(recs: Sequence[Mapping]) -> tuple[list[float], list[float]]:
     seen, held = [], []
     for r in recs:
         pairs = list(zip(r["successes"], r["mockup_ids"]))
-        seen.append(success_rate([s for s, mid in pairs if int(mid) != HELD_OUT]))
-        held.append(success_rate([s for s, mid in pairs if int(mid) == HELD_OUT]))
+        seen.append(tables.success_rate([s for s, mid in pairs if int(mid) != HELD_OUT]))
+        held.append(tables.success_rate([s for s, mid in pairs if int(mid) == HELD_OUT]))
     return seen, held
 
 
@@ -133,12 +125,7 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
     """One row per variant: success over seeds, pooled Wilson interval, thesis value, cost."""
     rows = []
     for variant, recs in _group(eval_paths).items():
-        per_seed = [success_rate(r["successes"]) for r in recs]
-        trials = [len(r["successes"]) for r in recs]
-        k = int(sum(int(s) for r in recs for s in r["successes"]))
-        n = int(sum(trials))
-        low, high = wilson_interval(k, n)
-        mean, std = mean_std(per_seed)
+        success = tables.success_over_seeds(recs)
         thesis = THESIS_TABLE_5_1.get(variant)
         params = [r.get("parameters", {}).get("total") for r in recs]
         trainable = [r.get("parameters", {}).get("trainable") for r in recs]
@@ -151,17 +138,14 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
             ),
             "bottleneck": _label(recs, "bottleneck", BOTTLENECK_LABEL, thesis[0] if thesis else ""),
             "head": _label(recs, "head", HEAD_LABEL, thesis[1] if thesis else ""),
-            "seeds": ";".join(str(int(r["seed"])) for r in recs),
+            "seeds": success.seeds_text(),
             "n_seeds": len(recs),
-            "trials_per_seed": str(trials[0]) if len(set(trials)) == 1 else f"{min(trials)}-{max(trials)}",
-            "trials_total": n,
-            "success_mean": mean,
-            "success_std": std,
-            "ci95_low": low,
-            "ci95_high": high,
+            "trials_per_seed": success.trials_span(),
+            "trials_total": success.total,
+            **success.columns(),
             "thesis_success_mean": thesis[2] if thesis else None,
             "thesis_success_std": thesis[3] if thesis else None,
-            "difference": (mean - thesis[2]) if thesis and not math.isnan(mean) else None,
+            "difference": tables.versus_thesis(success.mean, thesis[2] if thesis else None),
             "parameters": params[0] if params and params[0] is not None else None,
             "parameters_trainable": trainable[0] if trainable and trainable[0] is not None else None,
             # what each row's training was given (rows differ: a Dense epoch is cheaper than DP's)
@@ -186,28 +170,23 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
             ),
         }
         seen, held = split_rates(recs)
-        row["success_seen_mean"], row["success_seen_std"] = mean_std(seen)
-        row["success_held_out_mean"], row["success_held_out_std"] = mean_std(held)
+        row["success_seen_mean"], row["success_seen_std"] = tables.mean_std(seen)
+        row["success_held_out_mean"], row["success_held_out_std"] = tables.mean_std(held)
         for m, rates in mockup_rates(recs).items():
-            row[f"success_mockup{m}"] = mean_std(rates)[0]
+            row[f"success_mockup{m}"] = tables.mean_std(rates)[0]
         if variant == EXPERT_VARIANT:
             row.update(encoder="privileged state", bottleneck="—", head="rule-based")
         rows.append(row)
     return rows
 
 
-def _num(value, digits: int = 2) -> str:
-    return format_number(value, digits)
-
-
 def _pm(mean, std) -> str:
-    """'mean ± std', or the mean alone when there is no spread (one seed)."""
-    spread = _num(std)
-    return f"{_num(mean)} ± {spread}" if spread else _num(mean)
+    """'mean ± std' to two decimals (the mean alone for one seed), a dash where there is no mean."""
+    return md.plus_minus(mean, std, 2) or md.DASH
 
 
 def _csv_text(rows: Sequence[Mapping]) -> str:
-    return csv_text(rows, CSV_COLUMNS, lambda col: 3 if col.startswith("inference") else 4)
+    return tables.csv_text(rows, CSV_COLUMNS, lambda col: 3 if col.startswith("inference") else 4)
 
 
 def _unpretrained(row: Mapping) -> bool:
@@ -233,7 +212,6 @@ def _devices_text(rows: Sequence[Mapping]) -> str:
 
 
 def _md_text(rows: Sequence[Mapping]) -> str:
-    dash = "—"
     lines = [
         (
             "**Table 5.1** Success rate of the eight architectures in the simulated xArm6 mock-up picking "
@@ -252,35 +230,25 @@ def _md_text(rows: Sequence[Mapping]) -> str:
         mark = ""
         if _unpretrained(r):
             mark, any_unpretrained = "†", True
-        success = _pm(r["success_mean"], r["success_std"])
-        thesis = (
-            f"{r['thesis_success_mean']:.2f} ± {r['thesis_success_std']:.2f}"
-            if r["thesis_success_mean"] is not None
-            else dash
-        )
-        diff = f"{r['difference']:+.2f}" if r["difference"] is not None else dash
-        params = f"{int(r['parameters']):,}" if r["parameters"] is not None else dash
         lines.append(
-            "| "
-            + " | ".join(
+            md.row(
                 [
                     f"{r['variant']}{mark}",
                     r["encoder"],
                     r["bottleneck"],
                     r["head"],
-                    success,
-                    f"{_num(r['ci95_low'])}–{_num(r['ci95_high'])}",
-                    thesis,
-                    diff,
-                    _pm(r["success_seen_mean"], r["success_seen_std"]) or dash,
-                    _pm(r["success_held_out_mean"], r["success_held_out_std"]) or dash,
+                    _pm(r["success_mean"], r["success_std"]),
+                    md.interval(r["ci95_low"], r["ci95_high"], 2),
+                    _pm(r["thesis_success_mean"], r["thesis_success_std"]),
+                    md.signed(r["difference"], 2),
+                    _pm(r["success_seen_mean"], r["success_seen_std"]),
+                    _pm(r["success_held_out_mean"], r["success_held_out_std"]),
                     f"{r['n_seeds']} × {r['trials_per_seed']}",
-                    params,
-                    f"{r['epochs']} ({r['optimiser_steps']})" if r.get("epochs") else dash,
-                    _num(r["inference_ms_batch1"], 1) or dash,
+                    md.count(r["parameters"]),
+                    f"{r['epochs']} ({r['optimiser_steps']})" if r.get("epochs") else md.DASH,
+                    md.number(r["inference_ms_batch1"], 1),
                 ]
             )
-            + " |"
         )
     eval_seeds = sorted({s for r in rows for s in r["eval_seeds"]})
     threads = sorted({t for r in rows for t in r["threads"]})
@@ -328,14 +296,12 @@ def _md_text(rows: Sequence[Mapping]) -> str:
             "ImageNet weights file was given and none is downloaded, whereas the thesis (after "
             "Shafiullah et al.) used pretrained weights."
         )
-    paragraphs = [n for note in notes for n in (note, "")]
-    return "\n".join(lines + [""] + paragraphs)
+    return "\n".join(lines + [""] + md.paragraphs(notes))
 
 
 def make_table(eval_paths: Sequence[str | os.PathLike], out_csv, out_md) -> list[dict]:
     """Table 5.1 from per-seed eval.json files, as CSV and Markdown (each written atomically)."""
-    if not eval_paths:
-        raise ValueError("make_table: no eval.json files given")
+    tables.require_evals(eval_paths, "make_table")
     rows = summarise(eval_paths)
     atomic_write_text(out_csv, _csv_text(rows))
     atomic_write_text(out_md, _md_text(rows))
@@ -357,7 +323,7 @@ def make_mockup_figure(eval_paths: Sequence[str | os.PathLike], out_png, out_pdf
     grouped = _group(eval_paths)
     if not grouped:
         raise ValueError("make_mockup_figure: no eval.json files given")
-    stats = {v: {m: mean_std(r) for m, r in mockup_rates(recs).items()} for v, recs in grouped.items()}
+    stats = {v: {m: tables.mean_std(r) for m, r in mockup_rates(recs).items()} for v, recs in grouped.items()}
     n_seeds = sorted({len(recs) for recs in grouped.values()})
     variants = list(stats)
     width = 0.8 / len(MOCKUP_IDS)

@@ -27,7 +27,7 @@ from reap.ch5.analysis import split_rates
 from reap.core.figures import save_figure
 from reap.core.io import atomic_write_text
 from reap.core.stats import paired_comparison
-from reap.core.tables import csv_text, mean_std, success_rate
+from reap.core.tables import csv_text, mean_std, success_rate, successes_by_seed
 
 COLUMNS = [
     "variant",
@@ -83,8 +83,8 @@ def summarise_scaling(eval_paths: Sequence[str | os.PathLike]) -> list[dict]:
         for row in rows:
             if row["variant"] != second:
                 continue
-            mine = {int(r["seed"]): r["successes"] for r in groups[(second, row["n_demonstrations"])]}
-            other = {int(r["seed"]): r["successes"] for r in groups.get((first, row["n_demonstrations"]), [])}
+            mine = successes_by_seed(groups[(second, row["n_demonstrations"])])
+            other = successes_by_seed(groups.get((first, row["n_demonstrations"]), []))
             if not set(mine) & set(other):
                 continue
             pair = paired_comparison(mine, other)

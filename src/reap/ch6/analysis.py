@@ -1,12 +1,11 @@
-"""Chapter 6 outputs: Table 6.2 (success of yolo-vs, cnn-c2f, vq-norec, vq-rec beside the
-thesis's numbers), the failure-cause breakdown (x-y vs z), Fig 6.8 (offline predictions on
-the expert demonstration), Fig 6.9 (expert vs agent rollout from the same start) and
-Fig 6.10 (t-SNE of the embeddings the target-position decoder reads).
+"""Chapter 6's tables: Table 6.2 (success of yolo-vs, cnn-c2f, vq-norec, vq-rec and the
+image-free baselines beside the thesis's numbers) and the failure-cause breakdown (x-y vs z).
 
-Inputs are the files reap.ch6.evaluate writes: one eval.json per approach and seed, and
-per approach its trace.npz, offline.npz and embeddings.npz.  Nothing here trains or
-rolls out.  The failure causes are counted after every record is relabelled against the
-grasp envelope measured in the same run (envelope.json, ``reap.ch6.causes``).
+Inputs are the eval.json files reap.ch6.evaluate writes, one per approach and seed.
+Nothing here trains or rolls out.  The failure causes are counted after every record is
+relabelled against the grasp envelope measured in the same run (envelope.json,
+``reap.ch6.causes``).  The figures are ``reap.ch6.figures`` (Figs 6.8, 6.9) and
+``reap.ch6.tsne`` (Fig 6.10).
 """
 
 from __future__ import annotations
@@ -14,19 +13,15 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 
 import numpy as np
 
-from reap.ch6.causes import CAUSES, PROVISIONAL, FailureTolerances, load_tolerances, relabel_causes
-from reap.core.figures import EXPERT_COLOUR, load_npz, save_figure
+from reap.ch6.causes import CAUSES, PROVISIONAL, FailureTolerances, count_causes, load_tolerances, relabel_causes
+from reap.ch6.servoing import CLUSTER_SIZES
+from reap.core import tables
 from reap.core.io import atomic_write_text
-from reap.core.stats import wilson_interval
-from reap.core.tables import csv_text, format_number, group_by_variant, load_eval, mean_std
+from reap.core.tables import markdown as md
 
-AGENT_COLOUR = "#5fb4e6"  # sky blue, as in chapter 5's figures
-
-CLUSTER_SIZES = (2, 3, 4, 5)
 # Thesis Table 6.2: (vector quantisation, image reconstruction, success rate over 50 real trials).
 # The table's VQ and reconstruction columns come from the evaluated models (eval.json "architecture"),
 # not from here: a variant whose config changes shows what it now is.
@@ -46,10 +41,7 @@ CSV_COLUMNS = [
     "n_seeds",
     "trials_per_seed",
     "trials_total",
-    "success_mean",
-    "success_std",
-    "ci95_low",
-    "ci95_high",
+    *tables.SUCCESS_COLUMNS,
     "thesis_success",
     "difference",
     *[f"success_n{n}" for n in CLUSTER_SIZES],
@@ -80,8 +72,8 @@ EVAL_KEYS = ("variant", "seed", "successes", "trial_results")
 
 
 def _group(eval_paths) -> dict[str, list[dict]]:
-    return group_by_variant(
-        (load_eval(path, EVAL_KEYS) for path in eval_paths), order=list(THESIS_TABLE_6_2), what="approach"
+    return tables.group_by_variant(
+        (tables.load_eval(path, EVAL_KEYS) for path in eval_paths), order=list(THESIS_TABLE_6_2), what="approach"
     )
 
 
@@ -117,29 +109,23 @@ def summarise(
     limits = tolerances.as_record()
     for variant, recs in _group(eval_paths).items():
         recs = [relabel_causes(r, tolerances) for r in recs]
-        per_seed = [float(np.mean(r["successes"])) for r in recs]  # load_eval refuses a seed without trials
-        trials = [len(r["successes"]) for r in recs]
-        k, n = int(sum(sum(r["successes"]) for r in recs)), int(sum(trials))
-        low, high = wilson_interval(k, n)
-        mean, std = mean_std(per_seed)
+        success = tables.success_over_seeds(recs)  # tables.load_eval refuses a seed without trials
+        n = success.total
         thesis = THESIS_TABLE_6_2.get(variant)
         all_trials = _trials(recs)
         failed = [t for t in all_trials if not t["success"]]
-        counts = {c: sum(1 for t in failed if t["cause"] == c) for c in CAUSES}
+        counts = count_causes(failed)
         row = {
             "approach": variant,
             "vq": _model_flag(recs, "vq"),
             "reconstruction": _model_flag(recs, "reconstruction"),
-            "seeds": ";".join(str(int(r["seed"])) for r in recs),
+            "seeds": success.seeds_text(),
             "n_seeds": len(recs),
-            "trials_per_seed": str(trials[0]) if len(set(trials)) == 1 else f"{min(trials)}-{max(trials)}",
+            "trials_per_seed": success.trials_span(),
             "trials_total": n,
-            "success_mean": mean,
-            "success_std": std,
-            "ci95_low": low,
-            "ci95_high": high,
+            **success.columns(),
             "thesis_success": thesis[2] if thesis else None,
-            "difference": (mean - thesis[2]) if thesis and not math.isnan(mean) else None,
+            "difference": tables.versus_thesis(success.mean, thesis[2] if thesis else None),
             "failures": len(failed),
             **{f"failures_{c}": counts[c] for c in CAUSES},
             "mean_abs_z_error_mm": float(np.mean([abs(t["z_error"]) for t in all_trials]) * 1e3),
@@ -181,10 +167,6 @@ def _digits(col: str) -> int:
     return 2 if col.endswith("_mm") or col.startswith("inference") else 4
 
 
-def _num(v, d=2) -> str:
-    return format_number(v, d)
-
-
 def _causes_note(tolerances: FailureTolerances) -> str:
     """How Table 6.2 reads a failure's cause, with the thresholds it used and where they came from."""
     rule = "The error furthest beyond its threshold names the cause; a failure with both inside is other."
@@ -202,7 +184,6 @@ def _causes_note(tolerances: FailureTolerances) -> str:
 
 
 def _md(rows: Sequence[Mapping], cause_rows: Sequence[Mapping], tolerances: FailureTolerances = PROVISIONAL) -> str:
-    dash = "—"
     lines = [
         (
             "**Table 6.2** Success rate in grasping and lifting the target mushroom (simulated gantry with a "
@@ -217,26 +198,22 @@ def _md(rows: Sequence[Mapping], cause_rows: Sequence[Mapping], tolerances: Fail
         "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
-        std = _num(r["success_std"])
-        success = f"{_num(r['success_mean'])} ± {std}" if std else _num(r["success_mean"])
         lines.append(
-            "| "
-            + " | ".join(
+            md.row(
                 [
                     r["approach"],
-                    r["vq"] or dash,
-                    r["reconstruction"] or dash,
-                    success,
-                    f"{_num(r['ci95_low'])}–{_num(r['ci95_high'])}",
-                    _num(r["thesis_success"]) if r["thesis_success"] is not None else dash,
-                    f"{r['difference']:+.2f}" if r["difference"] is not None else dash,
+                    r["vq"] or md.DASH,
+                    r["reconstruction"] or md.DASH,
+                    md.plus_minus(r["success_mean"], r["success_std"], 2),
+                    md.interval(r["ci95_low"], r["ci95_high"], 2),
+                    md.number(r["thesis_success"], 2),
+                    md.signed(r["difference"], 2),
                     f"{r['n_seeds']} × {r['trials_per_seed']}",
                     f"{r['failures_xy']} / {r['failures_z']} / {r['failures_other']}",
-                    f"{int(r['parameters']):,}" if r["parameters"] is not None else dash,
-                    _num(r["inference_ms_batch1"], 1) or dash,
+                    md.count(r["parameters"]),
+                    md.number(r["inference_ms_batch1"], 1),
                 ]
             )
-            + " |"
         )
     eval_seeds = sorted({s for r in rows for s in r["eval_seeds"]})
     notes = [
@@ -262,7 +239,7 @@ def _md(rows: Sequence[Mapping], cause_rows: Sequence[Mapping], tolerances: Fail
         )
     if len(eval_seeds) == 1:
         notes.append(f"Every approach and seed meets the same trials (evaluation seed {eval_seeds[0]}): paired.")
-    lines += [""] + [p for n in notes for p in (n, "")]
+    lines += [""] + md.paragraphs(notes)
     lines += [
         f"**Failure causes** per approach (all seeds pooled; {tolerances.describe()}).",
         "",
@@ -274,8 +251,7 @@ def _md(rows: Sequence[Mapping], cause_rows: Sequence[Mapping], tolerances: Fail
     ]
     for c in cause_rows:
         lines.append(
-            "| "
-            + " | ".join(
+            md.row(
                 [
                     c["approach"],
                     str(c["trials_total"]),
@@ -283,12 +259,11 @@ def _md(rows: Sequence[Mapping], cause_rows: Sequence[Mapping], tolerances: Fail
                     str(c["failures_xy"]),
                     str(c["failures_z"]),
                     str(c["failures_other"]),
-                    _num(c["share_z"]) or dash,
-                    _num(c["failed_mean_abs_z_error_mm"], 1) or dash,
+                    md.number(c["share_z"], 2),
+                    md.number(c["failed_mean_abs_z_error_mm"], 1),
                     f"{c['failed_too_high']} / {c['failed_too_low']}",
                 ]
             )
-            + " |"
         )
     return "\n".join(lines) + "\n"
 
@@ -301,172 +276,11 @@ def make_table(
     ``envelope``: the run's envelope.json, whose tolerances every failure's cause is read
     against; without it the fixed provisional thresholds are used, and the notes say so.
     """
-    if not eval_paths:
-        raise ValueError("make_table: no eval.json files given")
+    tables.require_evals(eval_paths, "make_table")
     tolerances = load_tolerances(envelope) if envelope is not None else PROVISIONAL
     rows, cause_rows = summarise(eval_paths, tolerances)
-    atomic_write_text(out_csv, csv_text(rows, CSV_COLUMNS, _digits))
+    atomic_write_text(out_csv, tables.csv_text(rows, CSV_COLUMNS, _digits))
     atomic_write_text(out_md, _md(rows, cause_rows, tolerances))
     if out_causes_csv:
-        atomic_write_text(out_causes_csv, csv_text(cause_rows, CAUSE_COLUMNS, _digits))
+        atomic_write_text(out_causes_csv, tables.csv_text(cause_rows, CAUSE_COLUMNS, _digits))
     return rows, cause_rows
-
-
-# --------------------------------------------------------------------------------------
-# Figures
-# --------------------------------------------------------------------------------------
-VARIANT_COLOURS = {"yolo-vs": "#8172b2", "cnn-c2f": "#c44e52", "vq-norec": "#55a868", "vq-rec": AGENT_COLOUR}
-AXES = (("x", 0), ("y", 1), ("z", 2))
-
-
-def _variant(data: Mapping, fallback: str) -> str:
-    v = data.get("variant")
-    return str(v) if v is not None and np.asarray(v).ndim == 0 else fallback
-
-
-def make_offline_figure(offline: Mapping[str, str | os.PathLike], out_png, out_pdf) -> dict:
-    """Fig 6.8: each model's offline prediction of the target position on the expert demo, x/y/z.
-
-    `offline` maps approach -> offline.npz.  Only the servoing part is drawn (the
-    predictions steer nothing after it).  Returns the servo-phase RMS error (mm) per approach.
-    """
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(7.0, 7.5), layout="constrained")
-    axes = fig.subplots(3, 1, sharex=True)
-    errors, truth = {}, None
-    for name, path in offline.items():
-        d = load_npz(path)
-        n = int(d["servo_steps"]) if int(d["servo_steps"]) > 0 else len(d["t"])
-        t, pred = d["t"][:n], d["prediction"][:n] * 1e3
-        truth = (t, d["target_rel"][:n] * 1e3)
-        errors[name] = float(np.sqrt(np.mean(np.sum((pred - truth[1]) ** 2, axis=1)))) if n else math.nan
-        for ax, (_label, i) in zip(axes, AXES):
-            ax.plot(
-                t,
-                pred[:, i],
-                color=VARIANT_COLOURS.get(name),
-                lw=1.5,
-                label=f"{name} (RMS error {errors[name]:.1f} mm)",
-            )
-    if truth is not None:
-        for ax, (label, i) in zip(axes, AXES):
-            ax.plot(truth[0], truth[1][:, i], color="black", lw=1.2, ls="--", label="ground truth")
-            ax.set_ylabel(f"target {label} rel. gripper [mm]")
-            ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize="small", frameon=False)
-    axes[-1].set_xlabel("time along the expert demonstration [s]")
-    fig.suptitle("Fig 6.8: offline target-position predictions on the expert demonstration's frames")
-    save_figure(fig, out_png, out_pdf)
-    return errors
-
-
-def make_rollout_figure(trace, out_png, out_pdf, *, agent: str = "vq-rec") -> dict:
-    """Fig 6.9: gripper x, y, z and twist over time, expert (orange) vs agent (sky blue), same start."""
-    from matplotlib.figure import Figure
-
-    d = load_npz(trace) if isinstance(trace, (str, os.PathLike)) else dict(trace)
-    agent_t = np.concatenate([d["t"], d["replay_t"]])
-    agent_xyz = np.concatenate([d["tcp"], np.stack([d["replay_x"], d["replay_y"], d["replay_z"]], 1)])
-    agent_yaw = np.concatenate([d["yaw"], d["replay_yaw"]])
-    fig = Figure(figsize=(6.4, 7.6), layout="constrained")
-    axes = fig.subplots(4, 1, sharex=True)
-    panels = [(f"{k} [mm]", d["expert_tcp"][:, i] * 1e3, agent_xyz[:, i] * 1e3) for k, i in AXES]
-    panels.append(("twist [deg]", np.degrees(d["expert_yaw"]), np.degrees(agent_yaw)))
-    for ax, (label, expert, agent_v) in zip(axes, panels):
-        ax.plot(d["expert_t"][: len(expert)], expert, color=EXPERT_COLOUR, lw=1.8, label="expert")
-        ax.plot(agent_t[: len(agent_v)], agent_v, color=AGENT_COLOUR, lw=1.8, label=f"agent ({agent})")
-        ax.axvline(d["t"][-1], color="0.6", lw=0.8, ls=":")
-        ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize="small", frameon=False)
-    axes[-1].set_xlabel("time [s] (dotted: the agent's servoing ends, the replayed grasp-twist-lift starts)")
-    outcome = (
-        f"expert {'succeeded' if bool(d['expert_success']) else 'failed'}, agent "
-        f"{'succeeded' if bool(d['success']) else 'failed'}"
-    )
-    fig.suptitle(f"Fig 6.9: expert vs trained agent from the same start ({outcome})", fontsize=10)
-    save_figure(fig, out_png, out_pdf)
-    return {"success": bool(d["success"]), "expert_success": bool(d["expert_success"])}
-
-
-def tsne_2d(x: np.ndarray, perplexity: float = 5.0, random_state: int = 0) -> np.ndarray:
-    """sklearn's t-SNE of rows of x (perplexity capped below the sample count)."""
-    from sklearn.manifold import TSNE
-
-    x = np.asarray(x, np.float64)
-    if x.shape[0] < 3:
-        return np.zeros((x.shape[0], 2))
-    p = min(float(perplexity), (x.shape[0] - 1) / 3.0)
-    return TSNE(n_components=2, perplexity=p, random_state=random_state, init="pca").fit_transform(x)
-
-
-def make_embedding_figure(
-    embeddings: Mapping[str, str | os.PathLike], out_png, out_pdf, *, perplexity: float = 5.0, random_state: int = 0
-) -> dict:
-    """Fig 6.10: t-SNE (perplexity 5) of each IL model's embeddings of the expert demo, coloured by step."""
-    from matplotlib.figure import Figure
-
-    names = list(embeddings)
-    fig = Figure(figsize=(4.2 * max(1, len(names)), 4.4), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(1, max(1, len(names))))
-    out, scatter = {}, None
-    for ax, name in zip(axes, names):
-        d = load_npz(embeddings[name])
-        emb, step = d["embeddings"], d["step"]
-        if emb.ndim != 2 or emb.shape[0] < 3:
-            ax.text(0.5, 0.5, "no embeddings", ha="center", va="center", transform=ax.transAxes)
-            ax.set_title(name)
-            continue
-        xy = tsne_2d(emb, perplexity, random_state)
-        ax.plot(xy[:, 0], xy[:, 1], color="0.75", lw=0.6, zorder=1)
-        scatter = ax.scatter(xy[:, 0], xy[:, 1], c=step, cmap="viridis", s=16, edgecolors="none", zorder=2)
-        gaps = np.linalg.norm(np.diff(xy, axis=0), axis=1)
-        out[name] = {
-            "frames": int(emb.shape[0]),
-            "dim": int(emb.shape[1]),
-            "mean_step_gap_over_spread": float(gaps.mean() / (xy.std() + 1e-12)),
-        }
-        ax.set_title(f"{name}: {emb.shape[0]} frames, {emb.shape[1]}-D")
-        ax.set_xlabel("t-SNE 1")
-        ax.set_ylabel("t-SNE 2")
-    if scatter is not None:
-        fig.colorbar(scatter, ax=list(axes), label="step of the expert demonstration (15 Hz)", shrink=0.85)
-    fig.suptitle(f"Fig 6.10: t-SNE (perplexity {perplexity:g}) of the embeddings the target-position decoder reads")
-    save_figure(fig, out_png, out_pdf)
-    return out
-
-
-FIGURE_NAMES = ("fig_6_8", "fig_6_9", "fig_6_10")
-
-
-def _by_variant(paths) -> dict[str, str]:
-    """approach -> file, the approach read from the file (embeddings) or its path (offline)."""
-    out = {}
-    for p in paths:
-        name = None
-        with np.load(p) as npz:
-            if "variant" in npz.files:
-                name = str(npz["variant"])
-        if name is None:
-            name = next((v for v in sorted(THESIS_TABLE_6_2, key=len, reverse=True) if v in str(p)), Path(p).stem)
-        out.setdefault(name, str(p))
-    order = list(THESIS_TABLE_6_2)
-    return dict(sorted(out.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order else len(order)))
-
-
-def make_figures(offline_paths, agent_trace, embedding_paths, out_dir, *, agent: str = "vq-rec") -> list[str]:
-    """Figs 6.8-6.10 as out_dir/fig_6_{8,9,10}.{png,pdf}.
-
-    offline_paths / embedding_paths: one file per IL approach (the approach is read from
-    the embeddings file, and from the path for offline files); yolo-vs is left out of
-    both, as in the thesis.
-    """
-    out_dir = Path(out_dir)
-    paths = {n: (out_dir / f"{n}.png", out_dir / f"{n}.pdf") for n in FIGURE_NAMES}
-    offline = {k: v for k, v in _by_variant(offline_paths).items() if k != "yolo-vs"}
-    embeddings = {k: v for k, v in _by_variant(embedding_paths).items() if k != "yolo-vs"}
-    make_offline_figure(offline, *paths["fig_6_8"])
-    make_rollout_figure(agent_trace, *paths["fig_6_9"], agent=agent)
-    make_embedding_figure(embeddings, *paths["fig_6_10"])
-    return [str(p) for pair in paths.values() for p in pair]

@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 CAUSES = ("xy", "z", "other")
@@ -153,6 +153,12 @@ def classify_failure(
     return cause if ratios[cause] >= 1.0 else "other"
 
 
+def count_causes(trials: Iterable[Mapping]) -> dict[str, int]:
+    """{cause: how many of ``trials`` failed of it}, every cause of CAUSES present (successes count for none)."""
+    causes = [t["cause"] for t in trials]
+    return {c: causes.count(c) for c in CAUSES}
+
+
 def relabel_causes(record: Mapping, tolerances: FailureTolerances) -> dict:
     """A copy of a chapter-6 eval record (approach or baseline) with every failed trial's cause
     re-read from its stored ``xy_error`` and ``z_error`` against ``tolerances``.
@@ -180,6 +186,6 @@ def relabel_causes(record: Mapping, tolerances: FailureTolerances) -> dict:
         if "causes_per_trial" in record:
             out["causes_per_trial"] = [t["cause"] for t in relabelled]
         if "causes" in record:
-            out["causes"] = {c: sum(1 for t in relabelled if t["cause"] == c) for c in CAUSES}
+            out["causes"] = count_causes(relabelled)
     out["cause_tolerances"] = tolerances.as_record()
     return out

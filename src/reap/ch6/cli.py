@@ -144,7 +144,7 @@ def _ch6_table(args) -> None:
 
 
 def _ch6_figures(args) -> None:
-    from reap.ch6.analysis import make_figures
+    from reap.ch6.figures import make_figures
 
     paths = make_figures(args.offline, args.agent_trace, args.embeddings, args.out_dir, agent=args.agent)
     say(f"ch6-figures: wrote {len(paths)} files -> {args.out_dir}")

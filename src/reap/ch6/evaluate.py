@@ -32,13 +32,14 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from reap.ch6.causes import count_causes
 from reap.ch6.data import load_expert_demo
 from reap.ch6.env import GantryPickEnv
 from reap.ch6.expert import expert_demo_rng
 from reap.ch6.models import count_parameters
 from reap.ch6.models.builder import load_checkpoint, model_from_checkpoint
 from reap.ch6.predictors import baseline_predictor, make_predictor
-from reap.ch6.servoing import CAUSES, CLUSTER_SIZES, HISTORY, MAX_SERVO_SECONDS, run_trials, servo_rollout
+from reap.ch6.servoing import CLUSTER_SIZES, HISTORY, MAX_SERVO_SECONDS, run_trials, servo_rollout
 from reap.core.io import write_json_atomic, write_trace_atomic
 from reap.core.provenance import evaluation_provenance
 from reap.core.seeding import seed_everything
@@ -148,7 +149,7 @@ def _breakdowns(results: list[dict]) -> tuple[dict, dict]:
             "successes": int(sum(hits)),
             "success_rate": float(np.mean(hits)) if hits else None,
         }
-    causes = {c: sum(1 for r in results if r["cause"] == c) for c in CAUSES}
+    causes = count_causes(results)
     return per_size, causes
 
 

@@ -33,13 +33,13 @@ approach, with the four cluster sizes in turn.
 from __future__ import annotations
 
 import time
-from collections import Counter, deque
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from reap.ch6.causes import CAUSES, classify_failure
+from reap.ch6.causes import classify_failure, count_causes
 from reap.ch6.replay import ManipulationSegment, replay
 from reap.core.seeding import episode_rng
 
@@ -252,12 +252,11 @@ def run_trials(
     finally:
         if owned:
             env.close()
-    causes = Counter(r["cause"] for r in results if r["cause"] is not None)
     return {
         "results": results,
         "successes": sum(r["success"] for r in results),
         "trials": len(results),
         "success_rate": sum(r["success"] for r in results) / max(1, len(results)),
-        "causes": {cause: causes.get(cause, 0) for cause in CAUSES},
+        "causes": count_causes(results),
         "stopped": sum(r["stopped"] for r in results),
     }

@@ -17,18 +17,17 @@ Inputs are what evaluation writes (``reap.ch7a.evaluate``); nothing here rolls o
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from reap.ch7a.source import describe as describe_source
+from reap.core import tables
 from reap.core.figures import save_figure
 from reap.core.io import atomic_write_text
 from reap.core.slots import draw_patches, slot_colour, top_patches
-from reap.core.stats import paired_comparison, wilson_interval
-from reap.core.tables import csv_text, load_eval, mean_std, success_rate
+from reap.core.tables import markdown as md
 
 # Thesis Table 7.1 (success over 50 rollouts; robomimic's proficient-human data).
 THESIS_TABLE_7_1 = {
@@ -47,10 +46,7 @@ CSV_COLUMNS = [
     "pipeline",
     "n_seeds",
     "episodes_per_seed",
-    "success_mean",
-    "success_std",
-    "ci95_low",
-    "ci95_high",
+    *tables.SUCCESS_COLUMNS,
     "thesis_success",
     "difference",
     "twin",
@@ -62,17 +58,6 @@ CSV_COLUMNS = [
     "paired_p",
     "inference_ms_mean",
 ]
-
-
-def _group(eval_paths) -> dict[tuple[str, str], dict[int, dict]]:
-    groups: dict[tuple[str, str], dict[int, dict]] = {}
-    for path in eval_paths:
-        rec = load_eval(path, EVAL_KEYS)
-        seeds = groups.setdefault((rec["task"], rec["pipeline"]), {})
-        if int(rec["seed"]) in seeds:
-            raise ValueError(f"{path}: a second eval.json for {rec['task']} {rec['pipeline']} seed {rec['seed']}")
-        seeds[int(rec["seed"])] = rec
-    return groups
 
 
 def _check_shared_episodes(groups: Mapping) -> None:
@@ -112,30 +97,23 @@ def _order(groups: Mapping, tasks: Sequence[str]) -> list[tuple[str, str]]:
 
 
 def summarise(eval_paths: Sequence[str | os.PathLike], tasks: Sequence[str] = tuple(TASK_LABEL)) -> list[dict]:
-    groups = _group(eval_paths)
+    groups = tables.group_by_seed((tables.load_eval(path, EVAL_KEYS) for path in eval_paths), ("task", "pipeline"))
     _check_shared_episodes(groups)
     _check_one_source(groups)
     rows = []
     for task, pipeline in _order(groups, tasks):
         seeds = groups[(task, pipeline)]
-        rates = [success_rate(r["successes"]) for r in seeds.values()]
-        mean, std = mean_std(rates)
-        k = sum(sum(r["successes"]) for r in seeds.values())
-        n = sum(len(r["successes"]) for r in seeds.values())
-        lo, hi = wilson_interval(k, n)
+        success = tables.success_over_seeds(seeds.values())
         thesis = THESIS_TABLE_7_1.get(pipeline, {}).get(task)
         latency = [r["inference_ms_mean"] for r in seeds.values() if r.get("inference_ms_mean") is not None]
         row = {
             "task": task,
             "pipeline": pipeline,
             "n_seeds": len(seeds),
-            "episodes_per_seed": ";".join(sorted({str(len(r["successes"])) for r in seeds.values()})),
-            "success_mean": mean,
-            "success_std": std,
-            "ci95_low": lo,
-            "ci95_high": hi,
+            "episodes_per_seed": success.trials_listed(),
+            **success.columns(),
             "thesis_success": thesis,
-            "difference": None if thesis is None else mean - thesis,
+            "difference": tables.versus_thesis(success.mean, thesis),
             "inference_ms_mean": float(np.mean(latency)) if latency else None,
             "data_source": next(iter(seeds.values())).get("data_source"),  # one per task (_check_one_source)
             "twin": TWINS.get(pipeline, ""),
@@ -148,9 +126,7 @@ def summarise(eval_paths: Sequence[str | os.PathLike], tasks: Sequence[str] = tu
         }
         twin = groups.get((task, row["twin"]))
         if twin:
-            pair = paired_comparison(
-                {s: r["successes"] for s, r in seeds.items()}, {s: r["successes"] for s, r in twin.items()}
-            )
+            pair = tables.paired_cells(seeds.values(), twin.values())
             row.update(
                 twin_difference=pair["difference"],
                 twin_difference_ci_low=pair["ci_low"],
@@ -161,15 +137,6 @@ def summarise(eval_paths: Sequence[str | os.PathLike], tasks: Sequence[str] = tu
             )
         rows.append(row)
     return rows
-
-
-def _pct(value) -> str:
-    return "—" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{100 * value:.0f}%"
-
-
-def _cell(row: Mapping) -> str:
-    spread = "" if math.isnan(row["success_std"]) else f" ± {100 * row['success_std']:.0f}"
-    return f"{100 * row['success_mean']:.0f}{spread}% ({_pct(row['ci95_low'])}–{_pct(row['ci95_high'])})"
 
 
 def _data_text(rows: Sequence[Mapping]) -> str:
@@ -203,29 +170,28 @@ def _md_text(rows: Sequence[Mapping]) -> str:
         cells = []
         for t in tasks:
             r = by.get((t, p))
-            cells += [_cell(r) if r else "—", _pct(THESIS_TABLE_7_1.get(p, {}).get(t))]
-        lines.append(f"| {p} | " + " | ".join(cells) + " |")
+            cell = (
+                md.success_percent(r["success_mean"], r["success_std"], r["ci95_low"], r["ci95_high"]) if r else md.DASH
+            )
+            cells += [cell, md.percent(THESIS_TABLE_7_1.get(p, {}).get(t))]
+        lines.append(md.row([p, *cells]))
     lines += ["", "**RepL against the encoder it replaces**, on the same episodes:", ""]
+    lines += md.pairs_head("Task", "Only RepL / only ResNet18 succeeded")
     lines += [
-        "| Task | Pair | Δ success (bootstrap 95% CI) | Only RepL / only ResNet18 succeeded | sign-flip p (scenes) |"
-    ]
-    lines += ["|---|---|---:|---:|---:|"]
-    for r in rows:
-        if r["twin_difference"] is None:
-            continue
-        ci = f"{100 * r['twin_difference_ci_low']:+.0f} to {100 * r['twin_difference_ci_high']:+.0f}"
-        lines.append(
-            f"| {TASK_LABEL.get(r['task'], r['task'])} | {r['pipeline']} − {r['twin']} | "
-            f"{100 * r['twin_difference']:+.0f} pp ({ci}) | {r['mcnemar_only_this']} / {r['mcnemar_only_twin']} | "
-            f"{r['paired_p']:.3g} |"
+        md.pair_row(
+            TASK_LABEL.get(r["task"], r["task"]), f"{r['pipeline']} − {r['twin']}", r["twin_difference"],
+            r["twin_difference_ci_low"], r["twin_difference_ci_high"], r["mcnemar_only_this"], r["mcnemar_only_twin"],
+            r["paired_p"],
         )
-    seeds = sorted({r["n_seeds"] for r in rows})
-    episodes = sorted({e for r in rows for e in str(r["episodes_per_seed"]).split(";")})
+        for r in rows
+        if r["twin_difference"] is not None
+    ]  # fmt: skip
+    seeds, episodes = md.seeds_and_trials(rows, "episodes_per_seed")
     lines += [
         "",
         (
-            f"Reproduced: mean ± sample standard deviation (ddof = 1) over {'/'.join(map(str, seeds))} training "
-            f"seed(s) of each seed's success rate over {'/'.join(episodes)} rollouts; in brackets the Wilson 95% "
+            f"Reproduced: mean ± sample standard deviation (ddof = 1) over {seeds} training "
+            f"seed(s) of each seed's success rate over {episodes} rollouts; in brackets the Wilson 95% "
             "interval over all rollouts of all seeds pooled. A rollout succeeds when the task's own success check "
             "holds within the horizon. Thesis: Table 7.1 (50 rollouts, robomimic's proficient-human data). "
             + _data_text(rows)
@@ -246,10 +212,9 @@ def _md_text(rows: Sequence[Mapping]) -> str:
 
 def make_table(eval_paths: Sequence[str | os.PathLike], out_csv, out_md, tasks: Sequence[str] = tuple(TASK_LABEL)):
     """Table 7.1 from per-seed eval.json files, as CSV and Markdown (each written atomically)."""
-    if not eval_paths:
-        raise ValueError("make_table: no eval.json files given")
+    tables.require_evals(eval_paths, "make_table")
     rows = summarise(eval_paths, tasks)
-    atomic_write_text(out_csv, csv_text(rows, CSV_COLUMNS, lambda col: 2 if col.startswith("inference") else 4))
+    atomic_write_text(out_csv, tables.csv_text(rows, CSV_COLUMNS, lambda col: 2 if col.startswith("inference") else 4))
     atomic_write_text(out_md, _md_text(rows))
     return rows
 

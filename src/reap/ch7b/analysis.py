@@ -21,9 +21,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from reap.core import tables
 from reap.core.io import atomic_write_text
-from reap.core.stats import paired_comparison, wilson_interval
-from reap.core.tables import csv_text, load_eval, mean_std, success_rate
+from reap.core.tables import markdown as md
 
 MODES = ("map", "drawn", "coords")
 MODE_LABEL = {"map": "Distance map", "drawn": "Pixel drawn", "coords": "Pixel coordinates"}
@@ -47,10 +47,7 @@ CSV_COLUMNS = [
     "mode",
     "n_seeds",
     "trials_per_seed",
-    "success_mean",
-    "success_std",
-    "ci95_low",
-    "ci95_high",
+    *tables.SUCCESS_COLUMNS,
     "wrong_mushroom_rate",
     "missed_rate",
     "thesis_sim",
@@ -70,13 +67,7 @@ PAIR_COLUMNS = [
 
 
 def _group(eval_paths) -> dict[tuple[str, str], dict[int, dict]]:
-    groups: dict[tuple[str, str], dict[int, dict]] = {}
-    for path in eval_paths:
-        rec = load_eval(path, EVAL_KEYS)
-        seeds = groups.setdefault((rec["pipeline"], rec["mode"]), {})
-        if int(rec["seed"]) in seeds:
-            raise ValueError(f"{path}: a second eval.json for {rec['pipeline']} {rec['mode']} seed {rec['seed']}")
-        seeds[int(rec["seed"])] = rec
+    groups = tables.group_by_seed((tables.load_eval(path, EVAL_KEYS) for path in eval_paths), ("pipeline", "mode"))
     scenes = {r["scenes_sha256"] for seeds in groups.values() for r in seeds.values()}
     if len(scenes) > 1:
         raise ValueError("the evaluations were not rolled out on the same scenes (scenes_sha256 differ)")
@@ -94,21 +85,15 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> tuple[list[dict], list
     rows = []
     for pipeline, mode in known + sorted(set(groups) - set(known)):
         seeds = groups[(pipeline, mode)]
-        mean, std = mean_std([success_rate(r["successes"]) for r in seeds.values()])
-        k = sum(sum(r["successes"]) for r in seeds.values())
-        n = sum(len(r["successes"]) for r in seeds.values())
+        success = tables.success_over_seeds(seeds.values())
         outcomes = [o for r in seeds.values() for o in r["outcomes"]]
-        lo, hi = wilson_interval(k, n)
         rows.append(
             {
                 "pipeline": pipeline,
                 "mode": mode,
                 "n_seeds": len(seeds),
-                "trials_per_seed": ";".join(sorted({str(len(r["successes"])) for r in seeds.values()})),
-                "success_mean": mean,
-                "success_std": std,
-                "ci95_low": lo,
-                "ci95_high": hi,
+                "trials_per_seed": success.trials_listed(),
+                **success.columns(),
                 "wrong_mushroom_rate": _rate(outcomes, "wrong mushroom"),
                 "missed_rate": _rate(outcomes, "missed"),
                 "thesis_sim": THESIS_TABLE_7_2.get(pipeline, {}).get(mode),
@@ -121,9 +106,7 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> tuple[list[dict], list
             a, b = groups.get((this, mode)), groups.get((other, mode))
             if not (a and b):
                 continue
-            pair = paired_comparison(
-                {s: r["successes"] for s, r in a.items()}, {s: r["successes"] for s, r in b.items()}
-            )
+            pair = tables.paired_cells(a.values(), b.values())
             pairs.append(
                 {
                     "mode": mode,
@@ -142,17 +125,16 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> tuple[list[dict], list
 
 def _pct(value) -> str:
     """A percentage to the thesis's precision: 97.5% stays 97.5%, 0.55 is 55%."""
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "—"
-    return f"{100 * value:.1f}".removesuffix(".0") + "%"
+    return md.percent(value, decimals=1)
 
 
 def _cell(row: Mapping | None) -> str:
     if row is None:
-        return "—"
-    spread = "" if math.isnan(row["success_std"]) else f" ± {100 * row['success_std']:.0f}"
+        return md.DASH
     failures = f"wrong {_pct(row['wrong_mushroom_rate'])}, missed {_pct(row['missed_rate'])}"
-    return f"{100 * row['success_mean']:.0f}{spread}% ({_pct(row['ci95_low'])}–{_pct(row['ci95_high'])}; {failures})"
+    return md.success_percent(
+        row["success_mean"], row["success_std"], row["ci95_low"], row["ci95_high"], decimals=1, note=f"; {failures}"
+    )
 
 
 def _grid(rows, modes, thesis: Mapping, thesis_label: str, title: str) -> list[str]:
@@ -166,7 +148,7 @@ def _grid(rows, modes, thesis: Mapping, thesis_label: str, title: str) -> list[s
         if not any((p, m) in by for m in modes):
             continue
         cells = [c for m in modes for c in (_cell(by.get((p, m))), _pct(thesis.get(p, {}).get(m)))]
-        lines.append(f"| {PIPELINE_LABEL.get(p, p)} | " + " | ".join(cells) + " |")
+        lines.append(md.row([PIPELINE_LABEL.get(p, p), *cells]))
     return lines
 
 
@@ -183,26 +165,23 @@ def _md_text(rows: Sequence[Mapping], pairs: Sequence[Mapping]) -> str:
     )  # fmt: skip
     if pairs:
         lines += ["", "**Pairs on the same trials**:", ""]
-        lines += [
-            "| Goal mode | Pair | Δ success (bootstrap 95% CI) | Only first / only second picked | sign-flip p (scenes) |"
-        ]
-        lines += ["|---|---|---:|---:|---:|"]
+        lines += md.pairs_head("Goal mode", "Only first / only second picked")
         for r in pairs:
-            ci = f"{100 * r['ci95_low']:+.0f} to {100 * r['ci95_high']:+.0f}"
             label = (
                 f"{PIPELINE_LABEL.get(r['pipeline'], r['pipeline'])} − {PIPELINE_LABEL.get(r['versus'], r['versus'])}"
             )
             lines.append(
-                f"| {MODE_LABEL.get(r['mode'], r['mode'])} | {label} | {100 * r['difference']:+.0f} pp ({ci}) | "
-                f"{r['only_this']} / {r['only_other']} | {r['paired_p']:.3g} |"
-            )
-    seeds = sorted({r["n_seeds"] for r in rows})
-    trials = sorted({t for r in rows for t in str(r["trials_per_seed"]).split(";")})
+                md.pair_row(
+                    MODE_LABEL.get(r["mode"], r["mode"]), label, r["difference"], r["ci95_low"], r["ci95_high"],
+                    r["only_this"], r["only_other"], r["paired_p"],
+                )
+            )  # fmt: skip
+    seeds, trials = md.seeds_and_trials(rows, "trials_per_seed")
     lines += [
         "",
         (
-            f"Reproduced: mean ± sample standard deviation (ddof = 1) over {'/'.join(map(str, seeds))} training "
-            f"seed(s) of each seed's success over {'/'.join(trials)} trials; in brackets the Wilson 95% interval "
+            f"Reproduced: mean ± sample standard deviation (ddof = 1) over {seeds} training "
+            f"seed(s) of each seed's success over {trials} trials; in brackets the Wilson 95% interval "
             "over all trials pooled and the failures split into picking another mock-up (wrong) and picking none "
             "within the time limit (missed). Every pipeline meets the same seeded scenes (checked by their hash), "
             "so pairs are compared scene by scene: the sign-flip test over scenes (each scene's mean over seeds "
@@ -217,10 +196,9 @@ def _md_text(rows: Sequence[Mapping], pairs: Sequence[Mapping]) -> str:
 
 def make_tables(eval_paths: Sequence[str | os.PathLike], out_csv, out_pairs_csv, out_md) -> tuple[list, list]:
     """Tables 7.2 and 7.3 from per-seed eval.json files: cells CSV, pairs CSV, Markdown."""
-    if not eval_paths:
-        raise ValueError("make_tables: no eval.json files given")
+    tables.require_evals(eval_paths, "make_tables")
     rows, pairs = summarise(eval_paths)
-    atomic_write_text(out_csv, csv_text(rows, CSV_COLUMNS, lambda col: 4))
-    atomic_write_text(out_pairs_csv, csv_text(pairs, PAIR_COLUMNS, lambda col: 4))
+    atomic_write_text(out_csv, tables.csv_text(rows, CSV_COLUMNS, lambda col: 4))
+    atomic_write_text(out_pairs_csv, tables.csv_text(pairs, PAIR_COLUMNS, lambda col: 4))
     atomic_write_text(out_md, _md_text(rows, pairs))
     return rows, pairs

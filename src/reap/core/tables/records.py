@@ -1,40 +1,20 @@
-"""What every reproduced table shares: reading the per-seed eval.json files, the statistics
-over seeds, the interval it reports and how numbers are written."""
+"""Reading the per-seed eval.json files a table is made from, and grouping them into cells."""
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import os
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
 
-def format_number(value, digits: int) -> str:
-    """`value` with `digits` decimals; empty for a missing value or NaN."""
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return ""
-    return f"{value:.{digits}f}"
-
-
-def csv_text(rows: Sequence[Mapping], columns: Sequence[str], digits: Callable[[str], int]) -> str:
-    """CSV of `rows`; floats (and missing values) written with `digits(column)` decimals."""
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(columns), lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow(
-            {
-                col: format_number(row[col], digits(col))
-                if isinstance(row[col], float) or row[col] is None
-                else row[col]
-                for col in columns
-            }
-        )
-    return buf.getvalue()
+def require_evals(eval_paths: Sequence, what: str) -> None:
+    """Refuse (naming ``what``) a table of no eval.json files: that is a rule that lost its
+    inputs, not an empty table."""
+    if not eval_paths:
+        raise ValueError(f"{what}: no eval.json files given")
 
 
 def load_eval(path: str | os.PathLike, required: Sequence[str]) -> dict:
@@ -81,14 +61,19 @@ def group_by_variant(records: Iterable[Mapping], order: Sequence[str] = (), what
     return dict(sorted(groups.items(), key=lambda kv: (order.index(kv[0]) if kv[0] in order else len(order), kv[0])))
 
 
-def success_rate(successes) -> float:
-    """Fraction of successes; NaN for no trials."""
-    return float(np.mean(successes)) if len(successes) else math.nan
+def group_by_seed(records: Iterable[Mapping], keys: Sequence[str]) -> dict[tuple, dict[int, Mapping]]:
+    """Records grouped by their values of ``keys`` (a task and a pipeline, say), each group
+    as {seed: record} in the order the records came.
 
-
-def mean_std(values) -> tuple[float, float]:
-    """Mean and sample standard deviation (ddof 1) over seeds, NaNs left out; NaN where undefined."""
-    v = np.asarray([x for x in values if not math.isnan(x)], dtype=float)
-    if v.size == 0:
-        return math.nan, math.nan
-    return float(v.mean()), (float(v.std(ddof=1)) if v.size > 1 else math.nan)
+    Where a cell is named by two fields rather than a variant.  A second record for one
+    seed is an error naming its file: it would count that seed twice.
+    """
+    groups: dict[tuple, dict[int, Mapping]] = {}
+    for rec in records:
+        cell = tuple(rec[k] for k in keys)
+        seeds = groups.setdefault(cell, {})
+        seed = int(rec["seed"])
+        if seed in seeds:
+            raise ValueError(f"{rec['_path']}: a second eval.json for {' '.join(map(str, cell))} seed {rec['seed']}")
+        seeds[seed] = rec
+    return groups
