@@ -12,6 +12,7 @@ import importlib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from reap.core import cli as core_cli
 from reap.core import config as core_config
 
 CHAPTERS = (
@@ -48,8 +49,9 @@ def load_config_file(path: str | Path, schema_path: str | Path) -> dict:
 
 
 def register_cli(subparsers) -> None:
+    """Each chapter's ``reap chN-*`` subcommands, as its cli.py declares them (``COMMANDS``)."""
     for name in CHAPTERS:
-        submodule(name, "cli").register(subparsers)
+        core_cli.register(subparsers, submodule(name, "cli").COMMANDS)
 
 
 def benchmark_cases() -> list:

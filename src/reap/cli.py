@@ -9,6 +9,7 @@ import sys
 
 from reap import chapters
 from reap.bundle import cli as bundle_cli
+from reap.core.cli import arg, command, keywords, register
 
 
 def _report(args) -> None:
@@ -42,12 +43,66 @@ def _mlflow_server(args) -> None:
     from reap.core.tracking.server import serve
 
     serve(
-        backend_store_uri=args.backend_store_uri,
-        artifacts_destination=args.artifacts_destination,
-        host=args.host,
-        port=args.port,
-        workers=args.workers,
+        **keywords(args, "backend_store_uri", "artifacts_destination", "host", "port", "workers"),
         extra=args.mlflow_args,
+    )
+
+
+def _commands() -> tuple:
+    """The subcommands that are no chapter's: the MLflow server, the report, the findings,
+    a table's provenance and the benchmark."""
+    from reap.core.tracking.server import DEFAULT_ARTIFACTS, DEFAULT_BACKEND
+
+    return (
+        command(
+            "mlflow-server",
+            "an MLflow tracking server for jobs on many machines (they log to MLFLOW_TRACKING_URI=http://HOST:PORT)",
+            _mlflow_server,
+            arg(
+                "--backend-store-uri", default=DEFAULT_BACKEND, help="sqlite:///FILE or postgresql://USER@HOST:PORT/DB"
+            ),
+            arg("--artifacts-destination", default=DEFAULT_ARTIFACTS, help="folder (or URI) the artifacts go to"),
+            arg("--host", default="127.0.0.1", help="0.0.0.0 to serve the cluster's nodes (see --allowed-hosts)"),
+            arg("--port", type=int, default=5000),
+            arg("--workers", type=int, default=2),
+            arg("mlflow_args", nargs="*", help="after --: more `mlflow server` options, e.g. --allowed-hosts"),
+        ),
+        command(
+            "report",
+            "gather tables and figures into one report",
+            _report,
+            arg("--inputs", nargs="+"),
+            arg("--out"),
+        ),
+        command(
+            "findings",
+            "test each thesis finding on the evaluations (paired tests)",
+            _findings,
+            arg("--evals", nargs="+", help="eval.json files of every chapter"),
+            arg("--out-json"),
+            arg("--out-md"),
+            arg(
+                "--ch6-envelope",
+                default=None,
+                help="chapter 6's envelope.json: its eval records' failure causes are re-read against its tolerances",
+            ),
+        ),
+        command(
+            "provenance",
+            "a table's <table>.provenance.json: the runs behind each row",
+            _provenance,
+            arg("--chapter", help="chapter package of the table (ch4, ch5, ...)"),
+            arg("--table", help="the table's name, e.g. table_4_2"),
+            arg("--evals", nargs="+", help="the table's eval.json files"),
+            arg("--out"),
+        ),
+        command(
+            "benchmark",
+            "simulator, render, training and inference speed",
+            _benchmark,
+            arg("--seconds", type=float, default=3.0, help="time spent on each measurement"),
+            arg("--out", default=None, help="also write the figures as JSON here"),
+        ),
     )
 
 
@@ -55,53 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="reap", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True)
-
     chapters.register_cli(sub)  # each chapter's reap chN-* subcommands
-    bundle_cli.register(sub)  # reap bundle-export, bundle-verify
-
-    from reap.core.tracking.server import DEFAULT_ARTIFACTS, DEFAULT_BACKEND
-
-    p = sub.add_parser(
-        "mlflow-server",
-        help="an MLflow tracking server for jobs on many machines (they log to MLFLOW_TRACKING_URI=http://HOST:PORT)",
-    )
-    p.add_argument(
-        "--backend-store-uri", default=DEFAULT_BACKEND, help="sqlite:///FILE or postgresql://USER@HOST:PORT/DB"
-    )
-    p.add_argument("--artifacts-destination", default=DEFAULT_ARTIFACTS, help="folder (or URI) the artifacts go to")
-    p.add_argument("--host", default="127.0.0.1", help="0.0.0.0 to serve the cluster's nodes (see --allowed-hosts)")
-    p.add_argument("--port", type=int, default=5000)
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("mlflow_args", nargs="*", help="after --: more `mlflow server` options, e.g. --allowed-hosts")
-    p.set_defaults(func=_mlflow_server)
-
-    p = sub.add_parser("report", help="gather tables and figures into one report")
-    p.add_argument("--inputs", nargs="+", required=True)
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=_report)
-
-    p = sub.add_parser("findings", help="test each thesis finding on the evaluations (paired tests)")
-    p.add_argument("--evals", nargs="+", required=True, help="eval.json files of every chapter")
-    p.add_argument("--out-json", required=True)
-    p.add_argument("--out-md", required=True)
-    p.add_argument(
-        "--ch6-envelope",
-        default=None,
-        help="chapter 6's envelope.json: its eval records' failure causes are re-read against its tolerances",
-    )
-    p.set_defaults(func=_findings)
-
-    p = sub.add_parser("provenance", help="a table's <table>.provenance.json: the runs behind each row")
-    p.add_argument("--chapter", required=True, help="chapter package of the table (ch4, ch5, ...)")
-    p.add_argument("--table", required=True, help="the table's name, e.g. table_4_2")
-    p.add_argument("--evals", nargs="+", required=True, help="the table's eval.json files")
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=_provenance)
-
-    p = sub.add_parser("benchmark", help="simulator, render, training and inference speed")
-    p.add_argument("--seconds", type=float, default=3.0, help="time spent on each measurement")
-    p.add_argument("--out", default=None, help="also write the figures as JSON here")
-    p.set_defaults(func=_benchmark)
+    register(sub, bundle_cli.COMMANDS)  # reap bundle-export, bundle-verify
+    register(sub, _commands())
     return parser
 
 

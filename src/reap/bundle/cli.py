@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from reap.core.cli import say
+from reap.core.cli import arg, command, say
 
 
 def _export(args) -> None:
@@ -34,20 +34,26 @@ def _verify(args) -> None:
         raise SystemExit(f"bundle-verify {r['policy_id']}: parity above tolerance {r['parity']['tolerance']:g}")
 
 
-def register(sub) -> None:
-    p = sub.add_parser("bundle-export", help="a trained policy as a deployment bundle (ONNX, TorchScript, manifest)")
-    p.add_argument("--model", required=True, help="the policy's model.pt")
-    p.add_argument("--eval", required=True, help="its eval.json (the success it reached, the trials)")
-    p.add_argument("--out-dir", required=True)
-    p.add_argument("--policy-id", required=True, help="<chapter>/<variant>/seed<k>")
-    p.add_argument("--parity-episodes", type=int, default=1, help="evaluation trials recorded for the parity check")
-    p.add_argument("--parity-seconds", type=float, default=10.0, help="seconds recorded of each")
-    p.set_defaults(func=_export)
-
-    p = sub.add_parser("bundle-verify", help="a bundle's parity, closed-loop success and latency")
-    p.add_argument("--bundle", required=True)
-    p.add_argument("--model", required=True)
-    p.add_argument("--eval", required=True)
-    p.add_argument("--trials", type=int, default=None, help="closed-loop trials (default: all of the evaluation's)")
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=_verify)
+COMMANDS = (
+    command(
+        "bundle-export",
+        "a trained policy as a deployment bundle (ONNX, TorchScript, manifest)",
+        _export,
+        arg("--model", help="the policy's model.pt"),
+        arg("--eval", help="its eval.json (the success it reached, the trials)"),
+        arg("--out-dir"),
+        arg("--policy-id", help="<chapter>/<variant>/seed<k>"),
+        arg("--parity-episodes", type=int, default=1, help="evaluation trials recorded for the parity check"),
+        arg("--parity-seconds", type=float, default=10.0, help="seconds recorded of each"),
+    ),
+    command(
+        "bundle-verify",
+        "a bundle's parity, closed-loop success and latency",
+        _verify,
+        arg("--bundle"),
+        arg("--model"),
+        arg("--eval"),
+        arg("--trials", type=int, default=None, help="closed-loop trials (default: all of the evaluation's)"),
+        arg("--out"),
+    ),
+)

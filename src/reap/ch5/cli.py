@@ -6,10 +6,9 @@ glance what a job did.
 
 from __future__ import annotations
 
-import json
 import time
 
-from reap.core.cli import add_tune_arguments, run_tune, say
+from reap.core.cli import FIGURE_FILES, TABLE_FILES, TUNED, arg, command, keywords, run_tune, say, tune_args, tuned_spec
 
 
 def _ch5_generate(args) -> None:
@@ -26,17 +25,11 @@ def _ch5_generate(args) -> None:
     )
 
 
-def _spec(args) -> dict:
-    from reap.ch5.tune import apply_ch5_params
-    from reap.core.tune.stage import load_tuned
-
-    return apply_ch5_params(json.loads(args.spec), load_tuned(args.tuned))
-
-
 def _ch5_train(args) -> None:
     from reap.ch5.train import train_ch5_variant
+    from reap.ch5.tune import apply_ch5_params
 
-    m = train_ch5_variant(args.variant, _spec(args), args.data, args.seed, args.out_dir)
+    m = train_ch5_variant(args.variant, tuned_spec(args, apply_ch5_params), args.data, args.seed, args.out_dir)
     say(
         f"ch5-train {args.variant} seed {args.seed}: val_loss {m['val_loss']:.5g}, val_action_mse "
         f"{m['val_action_mse']:.5g} after {len(m['epochs'])} epoch(s), {m['data']['n_train_windows']} windows, "
@@ -62,10 +55,7 @@ def _ch5_evaluate(args) -> None:
         args.trace,
         args.embeddings,
         args.seed,
-        max_seconds=args.max_seconds,
-        num_inference_steps=args.num_inference_steps,
-        embedding_trials=args.embedding_trials,
-        threads=args.threads,
+        **keywords(args, "max_seconds", "num_inference_steps", "embedding_trials", "threads"),
     )
     per = ", ".join(f"{k}: {v['successes']}/{v['trials']}" for k, v in r["per_mockup"].items())
     say(
@@ -126,18 +116,21 @@ def _ch5_probe_diffusion(args) -> None:
     r = run_probe(
         args.config,
         args.out,
-        demos=args.demos,
-        steps=args.steps,
-        recipes=args.recipes,
-        trials=args.trials,
-        down_dims=args.down_dims,
-        obs_feature_dim=args.obs_feature_dim,
-        seed=args.seed,
-        batch_size=args.batch_size,
-        lr=args.lr,
         inference_steps=args.num_inference_steps,
-        max_seconds=args.max_seconds,
-        threads=args.threads,
+        **keywords(
+            args,
+            "demos",
+            "steps",
+            "recipes",
+            "trials",
+            "down_dims",
+            "obs_feature_dim",
+            "seed",
+            "batch_size",
+            "lr",
+            "max_seconds",
+            "threads",
+        ),  # fmt: skip
     )
     rows = "; ".join(
         f"{row['recipe']}@{row['steps']}: {row['heldout_error']:.3f}, {row['successes']}/{row['trials']}"
@@ -149,118 +142,120 @@ def _ch5_probe_diffusion(args) -> None:
     )
 
 
-def register(sub) -> None:
-    """Add the chapter-5 subcommands to the `reap` parser."""
-    p = sub.add_parser("ch5-generate", help="expert demonstrations on the xArm6 mock-ups, one HDF5 shard")
-    p.add_argument("--mockups", type=int, nargs="+", required=True, help="mock-up ids (1-4; 5 is held out)")
-    p.add_argument("--episodes", type=int, required=True, help="recorded demonstrations in this shard")
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--out", required=True)
-    p.add_argument(
-        "--offsets-per-demo",
-        type=int,
-        default=0,
-        help="sub-sampled 3 Hz trajectories kept per demonstration (0: all 10-13)",
-    )
-    p.set_defaults(func=_ch5_generate)
+RECIPES = ["dense", "dp-epsilon", "dp-sample", "dp-v_prediction"]  # ch5-probe-diffusion's
 
-    p = sub.add_parser("ch5-train", help="end-to-end training of one Table 5.1 variant and seed")
-    p.add_argument("--variant", required=True)
-    p.add_argument("--spec", required=True, help='{"model": {...overrides}, "train": {...}}, as JSON')
-    p.add_argument("--data", nargs="+", required=True, help="chapter-5 demonstration shards")
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--out-dir", required=True)
-    p.add_argument("--tuned", default=None, help="tuned.yaml whose best parameters override the spec")
-    p.set_defaults(func=_ch5_train)
-
-    p = sub.add_parser("ch5-tune", help="Optuna study of one variant; writes tuned.yaml")
-    add_tune_arguments(
-        p,
-        spec_help="the variant's spec, as JSON",
-        space_help="search space, as JSON (keys like head.n_bins, train.lr)",
-        tune_help="n_trials, seed, pruner, objective (val_action_mse | val_loss | rollout), storage, JSON",
-    )
-    p.add_argument("--data", nargs="+", required=True)
-    p.set_defaults(func=_ch5_tune)
-
-    p = sub.add_parser("ch5-evaluate", help="success on the shared trials (10 per mock-up), latency, trace")
-    p.add_argument("--variant", required=True)
-    p.add_argument("--model", required=True)
-    p.add_argument("--trials", type=int, required=True, help="thesis: 50 (10 per mock-up)")
-    p.add_argument("--eval-seed", type=int, required=True, help="the same for every variant and seed")
-    p.add_argument("--seed", type=int, required=True, help="training seed of the model")
-    p.add_argument("--out", required=True, help="eval.json")
-    p.add_argument("--trace", required=True, help="trace.npz of trial 0 (Fig 5.7)")
-    p.add_argument("--embeddings", required=True, help="embeddings.npz of the first trial(s) (Fig 5.9)")
-    p.add_argument("--max-seconds", type=float, default=30.0)
-    p.add_argument(
-        "--num-inference-steps",
-        type=int,
-        default=None,
-        help="denoising steps per Diffusion Policy plan (default: as trained)",
-    )
-    p.add_argument("--embedding-trials", type=int, default=1)
-    p.add_argument("--threads", type=int, default=1, help="torch threads (latency is reported for this)")
-    p.set_defaults(func=_ch5_evaluate)
-
-    p = sub.add_parser("ch5-expert-trace", help="the expert on an evaluation trial (Fig 5.7), or on all of them")
-    p.add_argument("--eval-seed", type=int, required=True)
-    p.add_argument("--trial", type=int, default=0)
-    p.add_argument("--trials", type=int, default=50, help="with --out-eval: trials the expert is scored on")
-    p.add_argument(
-        "--out-eval",
-        default=None,
-        help="eval.json of the expert on trials 0..N-1 (Table 5.1's expert row); --out gets trial 0",
-    )
-    p.add_argument("--max-seconds", type=float, default=30.0)
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=_ch5_expert_trace)
-
-    p = sub.add_parser("ch5-table", help="Table 5.1 from eval.json files")
-    p.add_argument("--evals", nargs="+", required=True)
-    p.add_argument("--out-csv", required=True)
-    p.add_argument("--out-md", required=True)
-    p.set_defaults(func=_ch5_table)
-
-    p = sub.add_parser("ch5-figures", help="Figs 5.7, 5.8, 5.9 as fig_5_{7,8,9}.{png,pdf}")
-    p.add_argument("--evals", nargs="+", required=True, help="every eval.json (Fig 5.8)")
-    p.add_argument("--agent-trace", required=True, help="trace.npz of the Fig 5.7 agent")
-    p.add_argument("--expert-trace", required=True)
-    p.add_argument("--embeddings-vq", required=True, help="embeddings.npz of ConvVQDense (Fig 5.9, top)")
-    p.add_argument("--embeddings-plain", required=True, help="embeddings.npz of ConvDense (Fig 5.9, bottom)")
-    p.add_argument("--out-dir", required=True)
-    p.set_defaults(func=_ch5_figures)
-
-    p = sub.add_parser("ch5-scaling-figure", help="success vs number of demonstrations (fig_5_scaling)")
-    p.add_argument("--evals", nargs="+", required=True, help="the scaling study's eval.json files")
-    p.add_argument("--out-png", required=True)
-    p.add_argument("--out-pdf", required=True)
-    p.add_argument("--out-csv", required=True)
-    p.set_defaults(func=_ch5_scaling_figure)
-
-    p = sub.add_parser(
+COMMANDS = (
+    command(
+        "ch5-generate",
+        "expert demonstrations on the xArm6 mock-ups, one HDF5 shard",
+        _ch5_generate,
+        arg("--mockups", type=int, nargs="+", help="mock-up ids (1-4; 5 is held out)"),
+        arg("--episodes", type=int, help="recorded demonstrations in this shard"),
+        arg("--seed", type=int),
+        arg("--out"),
+        arg(
+            "--offsets-per-demo",
+            type=int,
+            default=0,
+            help="sub-sampled 3 Hz trajectories kept per demonstration (0: all 10-13)",
+        ),
+    ),
+    command(
+        "ch5-train",
+        "end-to-end training of one Table 5.1 variant and seed",
+        _ch5_train,
+        arg("--variant"),
+        arg("--spec", help='{"model": {...overrides}, "train": {...}}, as JSON'),
+        arg("--data", nargs="+", help="chapter-5 demonstration shards"),
+        arg("--seed", type=int),
+        arg("--out-dir"),
+        TUNED,
+    ),
+    command(
+        "ch5-tune",
+        "Optuna study of one variant; writes tuned.yaml",
+        _ch5_tune,
+        tune_args(
+            spec_help="the variant's spec, as JSON",
+            space_help="search space, as JSON (keys like head.n_bins, train.lr)",
+            tune_help="n_trials, seed, pruner, objective (val_action_mse | val_loss | rollout), storage, JSON",
+        ),
+        arg("--data", nargs="+"),
+    ),
+    command(
+        "ch5-evaluate",
+        "success on the shared trials (10 per mock-up), latency, trace",
+        _ch5_evaluate,
+        arg("--variant"),
+        arg("--model"),
+        arg("--trials", type=int, help="thesis: 50 (10 per mock-up)"),
+        arg("--eval-seed", type=int, help="the same for every variant and seed"),
+        arg("--seed", type=int, help="training seed of the model"),
+        arg("--out", help="eval.json"),
+        arg("--trace", help="trace.npz of trial 0 (Fig 5.7)"),
+        arg("--embeddings", help="embeddings.npz of the first trial(s) (Fig 5.9)"),
+        arg("--max-seconds", type=float, default=30.0),
+        arg(
+            "--num-inference-steps",
+            type=int,
+            default=None,
+            help="denoising steps per Diffusion Policy plan (default: as trained)",
+        ),
+        arg("--embedding-trials", type=int, default=1),
+        arg("--threads", type=int, default=1, help="torch threads (latency is reported for this)"),
+    ),
+    command(
+        "ch5-expert-trace",
+        "the expert on an evaluation trial (Fig 5.7), or on all of them",
+        _ch5_expert_trace,
+        arg("--eval-seed", type=int),
+        arg("--trial", type=int, default=0),
+        arg("--trials", type=int, default=50, help="with --out-eval: trials the expert is scored on"),
+        arg(
+            "--out-eval",
+            default=None,
+            help="eval.json of the expert on trials 0..N-1 (Table 5.1's expert row); --out gets trial 0",
+        ),
+        arg("--max-seconds", type=float, default=30.0),
+        arg("--out"),
+    ),
+    command("ch5-table", "Table 5.1 from eval.json files", _ch5_table, TABLE_FILES),
+    command(
+        "ch5-figures",
+        "Figs 5.7, 5.8, 5.9 as fig_5_{7,8,9}.{png,pdf}",
+        _ch5_figures,
+        arg("--evals", nargs="+", help="every eval.json (Fig 5.8)"),
+        arg("--agent-trace", help="trace.npz of the Fig 5.7 agent"),
+        arg("--expert-trace"),
+        arg("--embeddings-vq", help="embeddings.npz of ConvVQDense (Fig 5.9, top)"),
+        arg("--embeddings-plain", help="embeddings.npz of ConvDense (Fig 5.9, bottom)"),
+        arg("--out-dir"),
+    ),
+    command(
+        "ch5-scaling-figure",
+        "success vs number of demonstrations (fig_5_scaling)",
+        _ch5_scaling_figure,
+        arg("--evals", nargs="+", help="the scaling study's eval.json files"),
+        FIGURE_FILES,
+        arg("--out-csv"),
+    ),
+    command(
         "ch5-probe-diffusion",
-        help="Diffusion Policy's recipe (target, steps) on a low-dimensional proxy of the picking task",
-    )
-    p.add_argument(
-        "--config", default="config/config.yaml", help="profile whose ch5 demonstrations and trials are used"
-    )
-    p.add_argument("--demos", type=int, default=None, help="first N demonstrations (default: all the profile's)")
-    p.add_argument("--steps", type=int, nargs="+", default=[200, 1000], help="optimiser-step checkpoints")
-    p.add_argument(
-        "--recipes",
-        nargs="+",
-        default=["dense", "dp-epsilon", "dp-sample", "dp-v_prediction"],
-        choices=["dense", "dp-epsilon", "dp-sample", "dp-v_prediction"],
-    )
-    p.add_argument("--trials", type=int, default=20, help="closed-loop trials (Table 5.1's, from the start)")
-    p.add_argument("--down-dims", type=int, nargs="+", default=[64, 128, 256], help="the U-Net's widths")
-    p.add_argument("--obs-feature-dim", type=int, default=256)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--batch-size", type=int, default=64)
-    p.add_argument("--lr", type=float, default=1e-3)
-    p.add_argument("--num-inference-steps", type=int, default=None, help="DDIM steps (default: ch5.eval's)")
-    p.add_argument("--max-seconds", type=float, default=None, help="trial length (default: ch5.eval's)")
-    p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--out", default="results/probes/diffusion_lowdim.json", help="JSON; the table goes beside it (.md)")
-    p.set_defaults(func=_ch5_probe_diffusion)
+        "Diffusion Policy's recipe (target, steps) on a low-dimensional proxy of the picking task",
+        _ch5_probe_diffusion,
+        arg("--config", default="config/config.yaml", help="profile whose ch5 demonstrations and trials are used"),
+        arg("--demos", type=int, default=None, help="first N demonstrations (default: all the profile's)"),
+        arg("--steps", type=int, nargs="+", default=[200, 1000], help="optimiser-step checkpoints"),
+        arg("--recipes", nargs="+", default=list(RECIPES), choices=RECIPES),
+        arg("--trials", type=int, default=20, help="closed-loop trials (Table 5.1's, from the start)"),
+        arg("--down-dims", type=int, nargs="+", default=[64, 128, 256], help="the U-Net's widths"),
+        arg("--obs-feature-dim", type=int, default=256),
+        arg("--seed", type=int, default=0),
+        arg("--batch-size", type=int, default=64),
+        arg("--lr", type=float, default=1e-3),
+        arg("--num-inference-steps", type=int, default=None, help="DDIM steps (default: ch5.eval's)"),
+        arg("--max-seconds", type=float, default=None, help="trial length (default: ch5.eval's)"),
+        arg("--threads", type=int, default=1),
+        arg("--out", default="results/probes/diffusion_lowdim.json", help="JSON; the table goes beside it (.md)"),
+    ),
+)

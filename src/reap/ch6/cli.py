@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import time
 
-from reap.core.cli import add_tune_arguments, run_tune, say
+from reap.core.cli import FIGURE_FILES, TABLE_FILES, TUNED, arg, command, keywords, run_tune, say, tune_args, tuned_spec
 
 
 def _ch6_spiral(args) -> None:
@@ -48,17 +48,11 @@ def _ch6_detection_data(args) -> None:
     )
 
 
-def _spec(args) -> dict:
-    from reap.ch6.tune import apply_ch6_params
-    from reap.core.tune.stage import load_tuned
-
-    return apply_ch6_params(json.loads(args.spec), load_tuned(args.tuned))
-
-
 def _ch6_train(args) -> None:
     from reap.ch6.train import train_ch6_variant
+    from reap.ch6.tune import apply_ch6_params
 
-    m = train_ch6_variant(args.variant, _spec(args), args.data, args.seed, args.out_dir)
+    m = train_ch6_variant(args.variant, tuned_spec(args, apply_ch6_params), args.data, args.seed, args.out_dir)
     say(
         f"ch6-train {args.variant} seed {args.seed}: val error {m['val_tp_error_mm']:.2f} mm (best "
         f"{m['best_val_tp_error_mm']:.2f}) after {len(m['epochs'])} epoch(s), {m['data']['n_train_windows']} "
@@ -98,8 +92,7 @@ def _ch6_evaluate(args) -> None:
         args.trace,
         args.offline,
         args.embeddings,
-        max_servo_seconds=args.max_servo_seconds,
-        threads=args.threads,
+        **keywords(args, "max_servo_seconds", "threads"),
     )
     per = ", ".join(f"{k}: {v['successes']}/{v['trials']}" for k, v in r["per_cluster_size"].items() if v["trials"])
     causes = ", ".join(f"{k} {v}" for k, v in r["causes"].items())
@@ -121,8 +114,6 @@ def _ch6_evaluate_baseline(args) -> None:
 
 
 def _ch6_envelope(args) -> None:
-    import json
-
     from reap.ch6.data import load_expert_demo
     from reap.ch6.envelope import envelope_record, grasp_envelope, make_envelope_figure
     from reap.core.io import write_json_atomic
@@ -150,107 +141,129 @@ def _ch6_figures(args) -> None:
     say(f"ch6-figures: wrote {len(paths)} files -> {args.out_dir}")
 
 
-def register(sub) -> None:
-    """Add the chapter-6 subcommands to the `reap` parser."""
-    p = sub.add_parser("ch6-spiral", help="conical-spiral training pairs (§6.3), one HDF5 shard")
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--indices", type=int, nargs="+", required=True, help="spiral indices of this shard")
-    p.add_argument("--pairs", type=int, required=True, help="pairs per spiral (thesis: ~981)")
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=_ch6_spiral)
+LEARNED = ["vq-rec", "vq-norec", "cnn-c2f"]  # the approaches trained by ch6-train
+DEMO = arg("--demo", help="expert demo (ch6-expert-demo): its manipulation is replayed")
 
-    p = sub.add_parser("ch6-expert-demo", help="the single expert demonstration (servo, grasp, twist, lift)")
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--n-mushrooms", type=int, default=None, help="cluster size (default: drawn, 2-5)")
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=_ch6_expert_demo)
-
-    p = sub.add_parser("ch6-detection-data", help="labelled images for yolo-vs's detector (thesis: 200)")
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--images", type=int, required=True)
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=_ch6_detection_data)
-
-    p = sub.add_parser("ch6-train", help="train vq-rec, vq-norec or cnn-c2f (one seed) on spiral shards")
-    p.add_argument("--variant", required=True, choices=["vq-rec", "vq-norec", "cnn-c2f"])
-    p.add_argument("--spec", required=True, help='{"model": {...}, "loss": {...}, "train": {...}, "augment": {...}}')
-    p.add_argument("--data", nargs="+", required=True, help="spiral shards")
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--out-dir", required=True)
-    p.add_argument("--tuned", default=None, help="tuned.yaml whose best parameters override the spec")
-    p.set_defaults(func=_ch6_train)
-
-    p = sub.add_parser("ch6-train-detector", help="train yolo-vs's detector on a detection set")
-    p.add_argument("--spec", required=True, help='{"model": {"detector": {...}}, "train": {...}, "augment": {...}}')
-    p.add_argument("--data", required=True, help="detection set (ch6-detection-data)")
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--out-dir", required=True)
-    p.set_defaults(func=_ch6_train_detector)
-
-    p = sub.add_parser("ch6-tune", help="Optuna study of one learned variant (val_tp_error_mm); writes tuned.yaml")
-    add_tune_arguments(
-        p,
-        variants=["vq-rec", "vq-norec", "cnn-c2f"],
-        spec_help="the variant's spec, as JSON",
-        space_help="search space, JSON (train.lr, loss.beta, loss.lambda_rec, ...)",
-        tune_help="n_trials, seed, pruner, storage, results_dir, as JSON",
-    )
-    p.add_argument("--data", nargs="+", required=True)
-    p.set_defaults(func=_ch6_tune)
-
-    p = sub.add_parser("ch6-evaluate", help="servo + replay on the shared trials; Figs 6.8-6.10 inputs")
-    p.add_argument("--variant", required=True, choices=["yolo-vs", "cnn-c2f", "vq-norec", "vq-rec"])
-    p.add_argument("--model", required=True, help="model.pt (ch6-train or ch6-train-detector)")
-    p.add_argument("--demo", required=True, help="expert demo (ch6-expert-demo): its manipulation is replayed")
-    p.add_argument("--trials", type=int, required=True, help="thesis: 50")
-    p.add_argument("--eval-seed", type=int, required=True, help="the same for every approach and seed")
-    p.add_argument("--seed", type=int, required=True, help="training seed of the model")
-    p.add_argument("--out", required=True, help="eval.json")
-    p.add_argument("--trace", required=True, help="trace.npz: rollout from the demo's start (Fig 6.9)")
-    p.add_argument("--offline", required=True, help="offline.npz: predictions on the demo (Fig 6.8)")
-    p.add_argument("--embeddings", required=True, help="embeddings.npz of the demo's frames (Fig 6.10)")
-    p.add_argument("--max-servo-seconds", type=float, default=30.0)
-    p.add_argument("--threads", type=int, default=1, help="torch threads (latency is reported for this)")
-    p.set_defaults(func=_ch6_evaluate)
-
-    p = sub.add_parser("ch6-evaluate-baseline", help="an image-free baseline of Table 6.2 on the shared trials")
-    p.add_argument("--baseline", required=True, choices=["straight-down", "cluster-centre"])
-    p.add_argument("--demo", required=True, help="expert demo (ch6-expert-demo): its manipulation is replayed")
-    p.add_argument("--trials", type=int, required=True)
-    p.add_argument("--eval-seed", type=int, required=True, help="the same as the approaches'")
-    p.add_argument("--out", required=True, help="eval.json")
-    p.add_argument("--max-servo-seconds", type=float, default=30.0)
-    p.set_defaults(func=_ch6_evaluate_baseline)
-
-    p = sub.add_parser("ch6-envelope", help="the grasp envelope: replayed-grasp success vs the servo end point")
-    p.add_argument("--demo", required=True, help="expert demo (ch6-expert-demo): its manipulation is replayed")
-    p.add_argument("--dxy-mm", type=float, nargs="+", required=True, help="horizontal offsets (mm), 0 included")
-    p.add_argument("--dz-mm", type=float, nargs="+", required=True, help="height offsets (mm, + too high), 0 included")
-    p.add_argument("--trials", type=int, required=True, help="clusters per grid cell")
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--threshold", type=float, default=0.5, help="success rate that counts as holding")
-    p.add_argument("--out-json", required=True)
-    p.add_argument("--out-png", required=True)
-    p.add_argument("--out-pdf", required=True)
-    p.set_defaults(func=_ch6_envelope)
-
-    p = sub.add_parser("ch6-table", help="Table 6.2 and the failure-cause table from eval.json files")
-    p.add_argument("--evals", nargs="+", required=True)
-    p.add_argument("--out-csv", required=True)
-    p.add_argument("--out-md", required=True)
-    p.add_argument("--out-causes", default=None, help="failure causes as CSV")
-    p.add_argument(
-        "--envelope",
-        default=None,
-        help="the run's envelope.json (ch6-envelope): failure causes are read against its tolerances "
-        "(without it: the fixed provisional thresholds)",
-    )
-    p.set_defaults(func=_ch6_table)
-
-    p = sub.add_parser("ch6-figures", help="Figs 6.8, 6.9, 6.10 as fig_6_{8,9,10}.{png,pdf}")
-    p.add_argument("--offline", nargs="+", required=True, help="offline.npz of each IL approach (Fig 6.8)")
-    p.add_argument("--agent-trace", required=True, help="trace.npz of the Fig 6.9 agent")
-    p.add_argument("--agent", default="vq-rec", help="label of that agent")
-    p.add_argument("--embeddings", nargs="+", required=True, help="embeddings.npz of each IL approach (Fig 6.10)")
-    p.add_argument("--out-dir", required=True)
-    p.set_defaults(func=_ch6_figures)
+COMMANDS = (
+    command(
+        "ch6-spiral",
+        "conical-spiral training pairs (§6.3), one HDF5 shard",
+        _ch6_spiral,
+        arg("--seed", type=int),
+        arg("--indices", type=int, nargs="+", help="spiral indices of this shard"),
+        arg("--pairs", type=int, help="pairs per spiral (thesis: ~981)"),
+        arg("--out"),
+    ),
+    command(
+        "ch6-expert-demo",
+        "the single expert demonstration (servo, grasp, twist, lift)",
+        _ch6_expert_demo,
+        arg("--seed", type=int),
+        arg("--n-mushrooms", type=int, default=None, help="cluster size (default: drawn, 2-5)"),
+        arg("--out"),
+    ),
+    command(
+        "ch6-detection-data",
+        "labelled images for yolo-vs's detector (thesis: 200)",
+        _ch6_detection_data,
+        arg("--seed", type=int),
+        arg("--images", type=int),
+        arg("--out"),
+    ),
+    command(
+        "ch6-train",
+        "train vq-rec, vq-norec or cnn-c2f (one seed) on spiral shards",
+        _ch6_train,
+        arg("--variant", choices=list(LEARNED)),
+        arg("--spec", help='{"model": {...}, "loss": {...}, "train": {...}, "augment": {...}}'),
+        arg("--data", nargs="+", help="spiral shards"),
+        arg("--seed", type=int),
+        arg("--out-dir"),
+        TUNED,
+    ),
+    command(
+        "ch6-train-detector",
+        "train yolo-vs's detector on a detection set",
+        _ch6_train_detector,
+        arg("--spec", help='{"model": {"detector": {...}}, "train": {...}, "augment": {...}}'),
+        arg("--data", help="detection set (ch6-detection-data)"),
+        arg("--seed", type=int),
+        arg("--out-dir"),
+    ),
+    command(
+        "ch6-tune",
+        "Optuna study of one learned variant (val_tp_error_mm); writes tuned.yaml",
+        _ch6_tune,
+        tune_args(
+            variants=list(LEARNED),
+            spec_help="the variant's spec, as JSON",
+            space_help="search space, JSON (train.lr, loss.beta, loss.lambda_rec, ...)",
+            tune_help="n_trials, seed, pruner, storage, results_dir, as JSON",
+        ),
+        arg("--data", nargs="+"),
+    ),
+    command(
+        "ch6-evaluate",
+        "servo + replay on the shared trials; Figs 6.8-6.10 inputs",
+        _ch6_evaluate,
+        arg("--variant", choices=["yolo-vs", "cnn-c2f", "vq-norec", "vq-rec"]),
+        arg("--model", help="model.pt (ch6-train or ch6-train-detector)"),
+        DEMO,
+        arg("--trials", type=int, help="thesis: 50"),
+        arg("--eval-seed", type=int, help="the same for every approach and seed"),
+        arg("--seed", type=int, help="training seed of the model"),
+        arg("--out", help="eval.json"),
+        arg("--trace", help="trace.npz: rollout from the demo's start (Fig 6.9)"),
+        arg("--offline", help="offline.npz: predictions on the demo (Fig 6.8)"),
+        arg("--embeddings", help="embeddings.npz of the demo's frames (Fig 6.10)"),
+        arg("--max-servo-seconds", type=float, default=30.0),
+        arg("--threads", type=int, default=1, help="torch threads (latency is reported for this)"),
+    ),
+    command(
+        "ch6-evaluate-baseline",
+        "an image-free baseline of Table 6.2 on the shared trials",
+        _ch6_evaluate_baseline,
+        arg("--baseline", choices=["straight-down", "cluster-centre"]),
+        DEMO,
+        arg("--trials", type=int),
+        arg("--eval-seed", type=int, help="the same as the approaches'"),
+        arg("--out", help="eval.json"),
+        arg("--max-servo-seconds", type=float, default=30.0),
+    ),
+    command(
+        "ch6-envelope",
+        "the grasp envelope: replayed-grasp success vs the servo end point",
+        _ch6_envelope,
+        DEMO,
+        arg("--dxy-mm", type=float, nargs="+", help="horizontal offsets (mm), 0 included"),
+        arg("--dz-mm", type=float, nargs="+", help="height offsets (mm, + too high), 0 included"),
+        arg("--trials", type=int, help="clusters per grid cell"),
+        arg("--seed", type=int),
+        arg("--threshold", type=float, default=0.5, help="success rate that counts as holding"),
+        arg("--out-json"),
+        FIGURE_FILES,
+    ),
+    command(
+        "ch6-table",
+        "Table 6.2 and the failure-cause table from eval.json files",
+        _ch6_table,
+        TABLE_FILES,
+        arg("--out-causes", default=None, help="failure causes as CSV"),
+        arg(
+            "--envelope",
+            default=None,
+            help="the run's envelope.json (ch6-envelope): failure causes are read against its tolerances "
+            "(without it: the fixed provisional thresholds)",
+        ),
+    ),
+    command(
+        "ch6-figures",
+        "Figs 6.8, 6.9, 6.10 as fig_6_{8,9,10}.{png,pdf}",
+        _ch6_figures,
+        arg("--offline", nargs="+", help="offline.npz of each IL approach (Fig 6.8)"),
+        arg("--agent-trace", help="trace.npz of the Fig 6.9 agent"),
+        arg("--agent", default="vq-rec", help="label of that agent"),
+        arg("--embeddings", nargs="+", help="embeddings.npz of each IL approach (Fig 6.10)"),
+        arg("--out-dir"),
+    ),
+)

@@ -7,13 +7,12 @@ glance what a job did.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import time
 from pathlib import Path
 
-from reap.core.cli import add_tune_arguments, run_tune, say
+from reap.core.cli import TUNED, arg, command, keywords, run_tune, say, tune_args, tuned_spec
 from reap.core.io import atomic_write
 
 
@@ -90,14 +89,7 @@ def _ch7a_obs(args) -> None:
     from reap.ch7a.observations import states_to_obs
 
     t0 = time.perf_counter()
-    s = states_to_obs(
-        args.raw,
-        args.out,
-        image_size=args.image_size,
-        demos=args.demos,
-        valid_fraction=args.valid_fraction,
-        seed=args.seed,
-    )
+    s = states_to_obs(args.raw, args.out, **keywords(args, "image_size", "demos", "valid_fraction", "seed"))
     seconds = time.perf_counter() - t0
     say(
         f"ch7a-obs: {s['demos']} {s['source']} demonstrations ({s['train']} train, {s['valid']} valid), "
@@ -108,9 +100,8 @@ def _ch7a_obs(args) -> None:
 def _ch7a_train(args) -> None:
     from reap.ch7a.train import train_ch7a_pipeline
     from reap.ch7a.tune import apply_ch7a_params
-    from reap.core.tune.stage import load_tuned
 
-    spec = apply_ch7a_params(json.loads(args.spec), load_tuned(args.tuned))
+    spec = tuned_spec(args, apply_ch7a_params)
     m = train_ch7a_pipeline(args.task, args.pipeline, spec, args.obs, args.seed, args.out_dir)
     last = m["epochs"][-1] if m["epochs"] else {}
     say(
@@ -166,73 +157,91 @@ def _ch7a_figures(args) -> None:
     say(f"ch7a-figures: slot figures of {', '.join(args.tasks)} and one {task} slot across an episode -> {out}")
 
 
-def register(sub) -> None:
-    """Add the chapter-7a subcommands to the `reap` parser."""
-    p = sub.add_parser("ch7a-source", help="one task's raw robomimic dataset: downloaded (cached) or generated")
-    p.add_argument("--task", required=True, choices=("lift", "can", "square"))
-    p.add_argument("--source", required=True, choices=("auto", "download", "generate"))
-    p.add_argument("--cache-dir", required=True, help="where downloads are kept (outside results/)")
-    p.add_argument("--url", default=None, help="instead of robomimic's registry URL (e.g. a file:// mirror)")
-    p.add_argument("--expected-sha256", default=None)
-    p.add_argument("--demos", type=int, required=True, help="scripted demonstrations to record (generate)")
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=_ch7a_source)
+TASKS = ("lift", "can", "square")
+TASK = arg("--task", choices=TASKS)
+OBS = arg("--obs", help="the task's observation file (ch7a-obs)")
 
-    p = sub.add_parser("ch7a-obs", help="render a raw dataset's states into robomimic's image dataset")
-    p.add_argument("--raw", required=True)
-    p.add_argument("--image-size", type=int, required=True)
-    p.add_argument("--demos", type=int, default=None, help="convert the first N demonstrations only")
-    p.add_argument("--valid-fraction", type=float, required=True)
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=_ch7a_obs)
-
-    p = sub.add_parser("ch7a-train", help="behavioural cloning of one Table 7.1 pipeline on one task, one seed")
-    p.add_argument("--task", required=True, choices=("lift", "can", "square"))
-    p.add_argument("--pipeline", required=True)
-    p.add_argument("--spec", required=True, help='{"model": {encoder, head}, "train": {...}}, as JSON')
-    p.add_argument("--obs", required=True, help="the task's observation file (ch7a-obs)")
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--out-dir", required=True)
-    p.add_argument("--tuned", default=None, help="tuned.yaml whose best parameters override the spec")
-    p.set_defaults(func=_ch7a_train)
-
-    p = sub.add_parser("ch7a-tune", help="Optuna study of one pipeline on one task; writes tuned.yaml")
-    add_tune_arguments(
-        p,
-        spec_help="the pipeline's spec, as JSON",
-        space_help="search space, as JSON (keys like head.n_bins, train.lr)",
-        tune_help="n_trials, seed, pruner, objective (val_action_mse | val_loss), storage, as JSON",
-    )
-    p.add_argument("--task", required=True, choices=("lift", "can", "square"))
-    p.add_argument("--obs", required=True, help="the task's observation file (ch7a-obs)")
-    p.set_defaults(func=_ch7a_tune)
-
-    p = sub.add_parser("ch7a-evaluate", help="roll a trained pipeline out on its task's shared episodes")
-    p.add_argument("--model", required=True)
-    p.add_argument("--obs", required=True, help="the task's observation file: the environment it was recorded in")
-    p.add_argument("--episodes", type=int, required=True)
-    p.add_argument("--episode-seed", type=int, required=True, help="initial states shared by every pipeline")
-    p.add_argument("--horizon", type=int, required=True, help="steps before an episode counts as failed")
-    p.add_argument("--num-inference-steps", type=int, default=None, help="Diffusion Policy denoising steps")
-    p.add_argument("--out", required=True, help="eval.json")
-    p.add_argument("--trace", required=True, help="episode 0's frames and slot plans (.npz)")
-    p.set_defaults(func=_ch7a_evaluate)
-
-    p = sub.add_parser("ch7a-table", help="Table 7.1 from the evaluations")
-    p.add_argument("--evals", nargs="+", required=True)
-    p.add_argument("--tasks", nargs="+", required=True, help="column order")
-    p.add_argument("--out-csv", required=True)
-    p.add_argument("--out-md", required=True)
-    p.set_defaults(func=_ch7a_table)
-
-    p = sub.add_parser("ch7a-figures", help="Figs 7.6-7.9: the top-scoring patches of the RepL slots")
-    p.add_argument("--traces", nargs="+", required=True, help="a RepL pipeline's evaluation trace per task")
-    p.add_argument("--tasks", nargs="+", required=True, choices=("lift", "can", "square"))
-    p.add_argument("--sequence-task", default="square", help="Fig 7.9's task")
-    p.add_argument("--slot", type=int, default=1, help="Fig 7.9's slot (0-based; the thesis shows the second)")
-    p.add_argument("--frames", type=int, default=8)
-    p.add_argument("--top-k", type=int, default=3)
-    p.add_argument("--out-dir", required=True)
-    p.set_defaults(func=_ch7a_figures)
+COMMANDS = (
+    command(
+        "ch7a-source",
+        "one task's raw robomimic dataset: downloaded (cached) or generated",
+        _ch7a_source,
+        TASK,
+        arg("--source", choices=("auto", "download", "generate")),
+        arg("--cache-dir", help="where downloads are kept (outside results/)"),
+        arg("--url", default=None, help="instead of robomimic's registry URL (e.g. a file:// mirror)"),
+        arg("--expected-sha256", default=None),
+        arg("--demos", type=int, help="scripted demonstrations to record (generate)"),
+        arg("--seed", type=int),
+        arg("--out"),
+    ),
+    command(
+        "ch7a-obs",
+        "render a raw dataset's states into robomimic's image dataset",
+        _ch7a_obs,
+        arg("--raw"),
+        arg("--image-size", type=int),
+        arg("--demos", type=int, default=None, help="convert the first N demonstrations only"),
+        arg("--valid-fraction", type=float),
+        arg("--seed", type=int),
+        arg("--out"),
+    ),
+    command(
+        "ch7a-train",
+        "behavioural cloning of one Table 7.1 pipeline on one task, one seed",
+        _ch7a_train,
+        TASK,
+        arg("--pipeline"),
+        arg("--spec", help='{"model": {encoder, head}, "train": {...}}, as JSON'),
+        OBS,
+        arg("--seed", type=int),
+        arg("--out-dir"),
+        TUNED,
+    ),
+    command(
+        "ch7a-tune",
+        "Optuna study of one pipeline on one task; writes tuned.yaml",
+        _ch7a_tune,
+        tune_args(
+            spec_help="the pipeline's spec, as JSON",
+            space_help="search space, as JSON (keys like head.n_bins, train.lr)",
+            tune_help="n_trials, seed, pruner, objective (val_action_mse | val_loss), storage, as JSON",
+        ),
+        TASK,
+        OBS,
+    ),
+    command(
+        "ch7a-evaluate",
+        "roll a trained pipeline out on its task's shared episodes",
+        _ch7a_evaluate,
+        arg("--model"),
+        arg("--obs", help="the task's observation file: the environment it was recorded in"),
+        arg("--episodes", type=int),
+        arg("--episode-seed", type=int, help="initial states shared by every pipeline"),
+        arg("--horizon", type=int, help="steps before an episode counts as failed"),
+        arg("--num-inference-steps", type=int, default=None, help="Diffusion Policy denoising steps"),
+        arg("--out", help="eval.json"),
+        arg("--trace", help="episode 0's frames and slot plans (.npz)"),
+    ),
+    command(
+        "ch7a-table",
+        "Table 7.1 from the evaluations",
+        _ch7a_table,
+        arg("--evals", nargs="+"),
+        arg("--tasks", nargs="+", help="column order"),
+        arg("--out-csv"),
+        arg("--out-md"),
+    ),
+    command(
+        "ch7a-figures",
+        "Figs 7.6-7.9: the top-scoring patches of the RepL slots",
+        _ch7a_figures,
+        arg("--traces", nargs="+", help="a RepL pipeline's evaluation trace per task"),
+        arg("--tasks", nargs="+", choices=TASKS),
+        arg("--sequence-task", default="square", help="Fig 7.9's task"),
+        arg("--slot", type=int, default=1, help="Fig 7.9's slot (0-based; the thesis shows the second)"),
+        arg("--frames", type=int, default=8),
+        arg("--top-k", type=int, default=3),
+        arg("--out-dir"),
+    ),
+)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 
-from reap.core.cli import say
+from reap.core.cli import arg, command, figure_files, say
 
 
 def _scene_and_tracker(args):
@@ -97,71 +97,79 @@ def _ch7b_slot_figures(args) -> None:
     say(f"ch7b-slot-figures: Figs 7.10-7.11, slots' best patches ({shares}) -> {args.out_fig_png}")
 
 
-def _add_scene_tracker(p) -> None:
-    p.add_argument("--scene", required=True, help="GoalSceneConfig's fields, as JSON")
-    p.add_argument("--tracker", required=True, help="TrackerConfig's fields, as JSON")
+# The scene and the tracker, as the config's ch7b blocks give them (data and evaluation alike).
+SCENE_TRACKER = (
+    arg("--scene", help="GoalSceneConfig's fields, as JSON"),
+    arg("--tracker", help="TrackerConfig's fields, as JSON"),
+)
 
-
-def register(sub) -> None:
-    """Add the chapter-7b subcommands to the `reap` parser."""
-    p = sub.add_parser("ch7b-data", help="one shard of goal-conditioned expert demonstrations, target pixel tracked")
-    p.add_argument("--demos", type=int, required=True)
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--offsets-per-demo", type=int, default=None, help="sub-sampled trajectories kept per demonstration")
-    _add_scene_tracker(p)
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=_ch7b_data)
-
-    p = sub.add_parser("ch7b-train", help="behavioural cloning of one Table 7.2/7.3 pipeline and goal mode, one seed")
-    p.add_argument("--pipeline", required=True)
-    p.add_argument("--spec", required=True, help='{"model": {encoder, frames, goal, head}, "train": {...}}, as JSON')
-    p.add_argument("--shards", nargs="+", required=True)
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--out-dir", required=True)
-    p.set_defaults(func=_ch7b_train)
-
-    p = sub.add_parser("ch7b-evaluate", help="roll a trained pipeline out on the shared scenes, the tracker online")
-    p.add_argument("--model", required=True)
-    p.add_argument("--trials", type=int, required=True)
-    p.add_argument("--episode-seed", type=int, required=True, help="scenes shared by every pipeline")
-    p.add_argument("--max-seconds", type=float, required=True)
-    p.add_argument("--tracker-hz", type=int, required=True, help="camera frames per second the tracker sees")
-    p.add_argument("--num-inference-steps", type=int, default=None)
-    _add_scene_tracker(p)
-    p.add_argument("--out", required=True)
-    p.add_argument("--trace", required=True, help="trial 0's tracked and true pixels (.npz)")
-    p.set_defaults(func=_ch7b_evaluate)
-
-    p = sub.add_parser("ch7b-tables", help="Tables 7.2 and 7.3 from the evaluations")
-    p.add_argument("--evals", nargs="+", required=True)
-    p.add_argument("--out-csv", required=True)
-    p.add_argument("--out-pairs-csv", required=True)
-    p.add_argument("--out-md", required=True)
-    p.set_defaults(func=_ch7b_tables)
-
-    p = sub.add_parser("ch7b-figures", help="Fig 7.5 (the goal modes on a frame) and the tracker-drift figure")
-    p.add_argument("--shard", required=True, help="a demonstration shard (its first frame is drawn)")
-    p.add_argument("--alpha", type=float, required=True)
-    p.add_argument("--cross", type=int, required=True)
-    p.add_argument("--traces", nargs="+", required=True, help="evaluation traces (trial 0) whose drift is plotted")
-    p.add_argument("--labels", nargs="+", required=True)
-    p.add_argument("--out-goal-png", required=True)
-    p.add_argument("--out-goal-pdf", required=True)
-    p.add_argument("--out-drift-png", required=True)
-    p.add_argument("--out-drift-pdf", required=True)
-    p.set_defaults(func=_ch7b_figures)
-
-    p = sub.add_parser("ch7b-slot-figures", help="Figs 7.10-7.11: a RepL pipeline's slots, pixel drawn vs coordinates")
-    p.add_argument(
-        "--traces", nargs="+", required=True, help="evaluation traces (trial 0) with slot plans, one per mode"
-    )
-    p.add_argument("--modes", nargs="+", required=True, help="each trace's goal mode, in order")
-    p.add_argument("--slot", type=int, default=0, help="Fig 7.11's slot (0-based)")
-    p.add_argument("--frames", type=int, default=6, help="Fig 7.11's policy steps shown")
-    p.add_argument("--top-k", type=int, default=3)
-    p.add_argument("--cross", type=int, default=3, help="arm of the cross drawn at the target pixel, px")
-    p.add_argument("--out-fig-png", required=True)
-    p.add_argument("--out-fig-pdf", required=True)
-    p.add_argument("--out-seq-png", required=True)
-    p.add_argument("--out-seq-pdf", required=True)
-    p.set_defaults(func=_ch7b_slot_figures)
+COMMANDS = (
+    command(
+        "ch7b-data",
+        "one shard of goal-conditioned expert demonstrations, target pixel tracked",
+        _ch7b_data,
+        arg("--demos", type=int),
+        arg("--seed", type=int),
+        arg("--offsets-per-demo", type=int, default=None, help="sub-sampled trajectories kept per demonstration"),
+        SCENE_TRACKER,
+        arg("--out"),
+    ),
+    command(
+        "ch7b-train",
+        "behavioural cloning of one Table 7.2/7.3 pipeline and goal mode, one seed",
+        _ch7b_train,
+        arg("--pipeline"),
+        arg("--spec", help='{"model": {encoder, frames, goal, head}, "train": {...}}, as JSON'),
+        arg("--shards", nargs="+"),
+        arg("--seed", type=int),
+        arg("--out-dir"),
+    ),
+    command(
+        "ch7b-evaluate",
+        "roll a trained pipeline out on the shared scenes, the tracker online",
+        _ch7b_evaluate,
+        arg("--model"),
+        arg("--trials", type=int),
+        arg("--episode-seed", type=int, help="scenes shared by every pipeline"),
+        arg("--max-seconds", type=float),
+        arg("--tracker-hz", type=int, help="camera frames per second the tracker sees"),
+        arg("--num-inference-steps", type=int, default=None),
+        SCENE_TRACKER,
+        arg("--out"),
+        arg("--trace", help="trial 0's tracked and true pixels (.npz)"),
+    ),
+    command(
+        "ch7b-tables",
+        "Tables 7.2 and 7.3 from the evaluations",
+        _ch7b_tables,
+        arg("--evals", nargs="+"),
+        arg("--out-csv"),
+        arg("--out-pairs-csv"),
+        arg("--out-md"),
+    ),
+    command(
+        "ch7b-figures",
+        "Fig 7.5 (the goal modes on a frame) and the tracker-drift figure",
+        _ch7b_figures,
+        arg("--shard", help="a demonstration shard (its first frame is drawn)"),
+        arg("--alpha", type=float),
+        arg("--cross", type=int),
+        arg("--traces", nargs="+", help="evaluation traces (trial 0) whose drift is plotted"),
+        arg("--labels", nargs="+"),
+        figure_files("goal"),
+        figure_files("drift"),
+    ),
+    command(
+        "ch7b-slot-figures",
+        "Figs 7.10-7.11: a RepL pipeline's slots, pixel drawn vs coordinates",
+        _ch7b_slot_figures,
+        arg("--traces", nargs="+", help="evaluation traces (trial 0) with slot plans, one per mode"),
+        arg("--modes", nargs="+", help="each trace's goal mode, in order"),
+        arg("--slot", type=int, default=0, help="Fig 7.11's slot (0-based)"),
+        arg("--frames", type=int, default=6, help="Fig 7.11's policy steps shown"),
+        arg("--top-k", type=int, default=3),
+        arg("--cross", type=int, default=3, help="arm of the cross drawn at the target pixel, px"),
+        figure_files("fig"),
+        figure_files("seq"),
+    ),
+)
