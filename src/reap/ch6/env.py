@@ -37,6 +37,7 @@ from pybullet_utils import bullet_client
 
 from reap.ch6 import gripper as gg
 from reap.ch6.clusters import Cluster, ClusterConfig, cap_mesh_path, grasp_height, sample_cluster
+from reap.ch6.gantry_urdf import load_gantry
 from reap.sims.mushroom import ROOTED_BODY_LINK, apply_root_spring, load_mushroom, outroot
 from reap.sims.soil import soil_texture_path
 from reap.sims.xarm.pick import LightConfig
@@ -203,7 +204,7 @@ class GantryPickEnv(gym.Env):
         self.rooted = True
         self.peak_stress = 0.0
         self.outroot_time: float | None = None
-        self.gantry = gg.load_gantry(c, cfg.gripper)
+        self.gantry = load_gantry(c, cfg.gripper)
         for joint in _FINGER_JOINTS:
             c.setJointMotorControl2(self.gantry, joint, pb.VELOCITY_CONTROL, force=0)
         self.drift = gg.FingerDrift(layout.drift_ageing, layout.drift_widths, start_tcp[:2])
