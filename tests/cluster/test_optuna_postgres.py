@@ -12,7 +12,7 @@ from pathlib import Path
 
 import optuna
 
-from reap.core.tune.study import Timings
+from reap.core.tune.storage import Timings
 
 from conftest import REPO
 

@@ -7,7 +7,7 @@ import logging
 import pytest
 
 from reap.core.tracking import tracked_run
-from reap.core.tune.study import storage_lock
+from reap.core.tune.storage import storage_lock
 
 
 class _Connection:
@@ -38,7 +38,7 @@ def broken_unlock(monkeypatch):
 
 
 def test_a_failed_unlock_does_not_hide_the_error_raised_under_the_lock(broken_unlock, caplog):
-    with caplog.at_level(logging.ERROR, logger="reap.core.tune.study"):
+    with caplog.at_level(logging.ERROR, logger="reap.core.tune.storage"):
         with pytest.raises(ValueError, match="the proposal failed"):
             with storage_lock("postgresql://u:p@db/optuna", "study-s"):
                 raise ValueError("the proposal failed")

@@ -12,7 +12,8 @@ import optuna
 import pytest
 
 from reap.core.tune.space import apply_params, suggest
-from reap.core.tune.study import Timings, run_study, study_name
+from reap.core.tune.storage import Timings
+from reap.core.tune.study import run_study, study_name
 
 # The cluster's heartbeat timings (10 s beats, 30 s grace) shortened, so that the tests of
 # dead and live workers wait seconds, not minutes. Subprocesses inherit them.

@@ -299,7 +299,7 @@ properties:
       storage:
         description: >
           Optuna storage URL, sqlite:///<file> or postgresql://... (also postgres:// or
-          postgresql+<driver>://), the schemes whose proposal lock reap.core.tune.study
+          postgresql+<driver>://), the schemes whose proposal lock reap.core.tune.storage
           knows; null = sqlite:///results/optuna.db. Handed to the tune jobs as
           REAP_TUNE_STORAGE, not as a param: moving it reruns nothing, and its password
           stays out of the printed commands and Snakemake's records.

@@ -15,7 +15,9 @@ import optuna
 import yaml
 
 from reap.core.io import atomic_write_text, file_digest
-from reap.core.tune.study import best_params, default_storage, plot_history, run_study, study_name, summary
+from reap.core.tune.storage import default_storage
+from reap.core.tune.study import run_study, study_name
+from reap.core.tune.summary import best_params, plot_history, summary
 
 # make_objective(parent_run_id, seed) -> objective(trial, params) for reap.core.tune.study.run_study
 ObjectiveFactory = Callable[[str, int], Callable]
