@@ -11,7 +11,7 @@ from reap.ch7b.evaluate import evaluate_ch7b, evaluation_scenes, run_goal_episod
 from reap.ch7b.figures import make_goal_slot_figure, make_goal_slot_sequence_figure, slot_attention
 from reap.ch7b.scene import GoalSceneConfig
 from reap.ch7b.train import load_policy, train_ch7b_pipeline
-from reap.sims.xarm.pick import XArmPickConfig, XArmPickEnv
+from reap.sims.xarm.pick import ACTION_DIM, XArmPickConfig, XArmPickEnv
 
 HEAD = {"type": "diffusion", "obs_horizon": 2, "pred_horizon": 8, "action_steps": 4, "down_dims": [16, 32]}
 TRAIN = {"epochs": 1, "batch_size": 16, "lr": 1e-3, "weight_decay": 1e-6, "grad_clip": 1.0, "threads": 1}
@@ -145,3 +145,32 @@ def test_the_scenes_depend_on_the_episode_seed_only():
     assert scenes_digest(evaluation_scenes(config, scene, 3, 4)) != scenes_digest(
         evaluation_scenes(config, scene, 4, 4)
     )
+
+
+class _PixelSpy:
+    """A policy that holds still and keeps the goal pixels it was given at every plan."""
+
+    obs_horizon, proprio_keys, encoder = 1, (), None
+
+    def __init__(self):
+        self.pixels = []
+
+    def act(self, rgb, pixels, proprio, generator=None):
+        self.pixels.append(pixels[-1].copy())
+        return [np.zeros(ACTION_DIM, np.float32)]
+
+
+@pytest.mark.parametrize("goal_pixel, key", [("tracked", "tracked_px"), ("true", "true_px")])
+def test_the_policy_reads_the_tracked_pixel_or_for_diagnosis_the_true_one(goal_pixel, key):
+    config = XArmPickConfig(max_seconds=1.0)
+    ((layout, click),) = evaluation_scenes(config, GoalSceneConfig(), 5, 1)
+    env, spy = XArmPickEnv(config), _PixelSpy()
+    try:
+        out = run_goal_episode(
+            env, spy, layout, click, TrackerConfig(), torch.Generator(), tracker_hz=3, goal_pixel=goal_pixel
+        )
+    finally:
+        env.close()
+    np.testing.assert_array_equal(np.stack(spy.pixels), out["trace"][key][: len(spy.pixels)])
+    with pytest.raises(ValueError, match="goal_pixel must be one of"):
+        run_goal_episode(env, spy, layout, click, TrackerConfig(), torch.Generator(), goal_pixel="clicked")

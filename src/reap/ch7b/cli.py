@@ -56,7 +56,7 @@ def _ch7b_evaluate(args) -> None:
     r = evaluate_ch7b(
         args.model, args.out, args.trace, trials=args.trials, episode_seed=args.episode_seed,
         max_seconds=args.max_seconds, tracker_hz=args.tracker_hz, num_inference_steps=args.num_inference_steps,
-        scene=scene, tracker=tracker,
+        scene=scene, tracker=tracker, goal_pixel=args.goal_pixel,
     )  # fmt: skip
     counts = {o: r["outcomes"].count(o) for o in ("picked", "wrong mushroom", "missed")}
     say(
@@ -134,6 +134,12 @@ COMMANDS = (
         arg("--max-seconds", type=float),
         arg("--tracker-hz", type=int, help="camera frames per second the tracker sees"),
         arg("--num-inference-steps", type=int, default=None),
+        arg(
+            "--goal-pixel",
+            choices=["tracked", "true"],
+            default="tracked",
+            help="the pixel the policy reads: the tracker's (the tables), or the target's true one (diagnosis)",
+        ),
         SCENE_TRACKER,
         arg("--out"),
         arg("--trace", help="trial 0's tracked and true pixels (.npz)"),

@@ -40,6 +40,9 @@ from reap.sims.xarm.pick import XArmPickConfig, XArmPickEnv
 from reap.sims.xarm.proprio import observation_proprio
 
 CONTROL_HZ = 3
+# what the policy is given: the tracker's pixel (the thesis's setting) or, to measure the
+# tracker's share in the misses, the target's true pixel
+GOAL_PIXELS = ("tracked", "true")
 
 
 def evaluation_scenes(config: XArmPickConfig, scene: GoalSceneConfig, episode_seed: int, trials: int):
@@ -98,9 +101,14 @@ def run_goal_episode(
     *,
     tracker_hz: int = 30,
     with_slots: bool = False,
+    goal_pixel: str = "tracked",
 ) -> dict:
     """One trial; returns its outcome, steps, seconds and the tracker's record (with the slot
-    record of every policy step when ``with_slots`` and the encoder is RepL)."""
+    record of every policy step when ``with_slots`` and the encoder is RepL).  ``goal_pixel``
+    (``GOAL_PIXELS``) is the pixel the policy reads; the tracker runs and is recorded either way."""
+    if goal_pixel not in GOAL_PIXELS:
+        raise ValueError(f"goal_pixel must be one of {GOAL_PIXELS}, got {goal_pixel!r}")
+    pixel_key = "target_px" if goal_pixel == "tracked" else "target_px_true"
     if tracker_hz % CONTROL_HZ:
         raise ValueError(f"tracker_hz must be a multiple of the {CONTROL_HZ} Hz control rate, got {tracker_hz}")
     stride = tracker_hz // CONTROL_HZ
@@ -118,12 +126,12 @@ def run_goal_episode(
         truth.append(goal["target_px_true"])
         tracking.append(bool(goal["tracking"]))
         if frame % stride == 0:  # a policy step: the frame and pixel of this moment
-            history.push(obs["rgb"], goal["target_px"], observation_proprio(obs, policy.proprio_keys))
+            history.push(obs["rgb"], goal[pixel_key], observation_proprio(obs, policy.proprio_keys))
             if slots is not None:
                 slots["slot_frames"].append(obs["rgb"])
                 slots["slot_target_px"].append(goal["target_px"])
                 slots["slot_caps_px"].append(cap_pixels(env, info["state"]))
-                slots["slot_plans"].append(slot_plan(policy, obs["rgb"], goal["target_px"]))
+                slots["slot_plans"].append(slot_plan(policy, obs["rgb"], goal[pixel_key]))
             if not planned:
                 started = time.perf_counter()
                 planned.extend(policy.act(*history.arrays(), generator=generator))
@@ -168,8 +176,10 @@ def evaluate_ch7b(
     scene: GoalSceneConfig | None = None,
     tracker: TrackerConfig | None = None,
     track: bool = True,
+    goal_pixel: str = "tracked",
 ) -> dict:
-    """Roll ``model_path`` out on the shared trials; write eval.json and trial 0's tracker trace."""
+    """Roll ``model_path`` out on the shared trials; write eval.json and trial 0's tracker trace.
+    ``goal_pixel="true"``: the policy reads the target's true pixel (a diagnosis, never a table row)."""
     policy, meta = load_policy(model_path)
     steps = set_inference_steps(policy.head, num_inference_steps)
     config = XArmPickConfig(max_seconds=float(max_seconds))
@@ -178,7 +188,10 @@ def evaluate_ch7b(
     env = XArmPickEnv(config)
     generator = torch.Generator().manual_seed(int(meta["seed"]))
     wall0, results, first_trace = time.perf_counter(), [], None
-    params = {"pipeline": meta["pipeline"], "trials": trials, "episode_seed": episode_seed, "tracker_hz": tracker_hz}
+    params = {
+        "pipeline": meta["pipeline"], "trials": trials, "episode_seed": episode_seed, "tracker_hz": tracker_hz,
+        "goal_pixel": goal_pixel,
+    }  # fmt: skip
     with maybe_tracked_run(
         track, chapter="ch7b", variant=meta["pipeline"], seed=meta["seed"], job="eval", params=params,
         inputs={"model": [str(model_path)]},
@@ -186,8 +199,9 @@ def evaluate_ch7b(
         try:
             for i, (layout, click_rng) in enumerate(scenes):
                 out = run_goal_episode(
-                    env, policy, layout, click_rng, tracker, generator, tracker_hz=tracker_hz, with_slots=i == 0
-                )
+                    env, policy, layout, click_rng, tracker, generator,
+                    tracker_hz=tracker_hz, with_slots=i == 0, goal_pixel=goal_pixel,
+                )  # fmt: skip
                 first_trace = first_trace or out["trace"]
                 results.append({"index": i, **{k: v for k, v in out.items() if k not in ("trace", "act_seconds")}})
         finally:
@@ -205,6 +219,7 @@ def evaluate_ch7b(
             "episode_seed": int(episode_seed),
             "scenes_sha256": scenes_digest(scenes),
             "tracker_hz": int(tracker_hz),
+            "goal_pixel": goal_pixel,
             "num_inference_steps": steps,
             "successes": [int(o == PICKED) for o in outcomes],
             "outcomes": outcomes,
