@@ -26,6 +26,7 @@ rule all:
     input:
         CH4_TABLES,
         CH4_FIGURES,
+        CH4_PRETRAINING_FIGURE,
         CH5_TABLES,
         CH5_FIGURES,
         CH6_TABLES,

@@ -21,6 +21,7 @@ SIZE_KEYS = {
     "seeds",  # the smoke profile trains one seed, the others three
     "ch7a.data.source",  # the smoke profile generates its demonstrations: CI never touches the network
     "ch5.scaling.variants",  # how many curves the scaling study draws (smoke: one)
+    "ch4.probe.variants",  # how many variants the pre-training probe measures (smoke: one pair)
     "device",  # where models run (paper: auto), not what they compute
     "ch4.data.expert_episodes",
     "ch4.data.random_episodes",

@@ -74,8 +74,9 @@ def test_dry_run(profile, clean_copy):
     assert counts["ch4_generate"] == 2 * 2 * shards  # {partial, full} x {expert, random}
     assert counts["ch4_train"] == counts["ch4_evaluate"] == N_VARIANTS * N_SEEDS
     assert counts["ch4_tune"] == N_VARIANTS  # one study per variant
-    for rule in ("ch4_expert_trace", "ch4_table", "ch4_figure", "findings", "report", "all"):
+    for rule in ("ch4_expert_trace", "ch4_table", "ch4_figure", "ch4_pretraining_figure", "findings", "report", "all"):
         assert counts[rule] == 1, (rule, counts)
+    assert counts["ch4_probe"] == len(yaml.safe_load(PROFILES[profile].read_text())["ch4"]["probe"]["variants"])
     ch5 = yaml.safe_load(PROFILES[profile].read_text())["ch5"]
     assert counts["ch5_generate"] == ch5["data"]["shards"]
     assert counts["ch5_train"] == counts["ch5_evaluate"] == len(CH5_ARCHS) * N_SEEDS
@@ -230,6 +231,21 @@ STUB = textwrap.dedent(
     elif args.command == "ch4-figure":
         from reap.ch4.analysis import make_trajectory_figure
         make_trajectory_figure(args.agent, args.expert, args.out_png, args.out_pdf)
+    elif args.command == "ch4-probe":
+        model = json.loads(Path(args.model).read_text())
+        assert Path(args.metrics).parent == Path(args.model).parent
+        assert args.random_data, "coverage needs the random trajectories for every variant"
+        for f in args.random_data + args.expert_data:
+            assert json.loads(Path(f).read_text())["randomisation"] == model["spec"]["randomisation"]
+        assert {json.loads(Path(f).read_text())["kind"] for f in args.random_data} == {"random"}
+        Path(args.out).write_text(json.dumps({"variant": model["variant"], "seed": model["seed"]}))
+    elif args.command == "ch4-pretraining-figure":
+        probes = [json.loads(Path(f).read_text()) for f in args.probes]
+        assert len({p["seed"] for p in probes}) == 1  # one training seed probed
+        evals = {json.loads(Path(f).read_text())["variant"] for f in args.evals}
+        assert evals == {p["variant"] for p in probes}, (evals, probes)
+        for out in (args.out_png, args.out_pdf):
+            Path(out).write_bytes(b"figure")
     elif args.command == "ch5-generate":
         assert all(1 <= m <= 4 for m in args.mockups), args.mockups  # mock-up 5 is held out
         Path(args.out).write_text(json.dumps({k: v for k, v in vars(args).items() if k != "func"}))
@@ -440,6 +456,7 @@ def test_stub_dag_builds_every_output(stub_run):
     results = root / "results"
     for target in ("ch4/table_4_2.csv", "ch4/table_4_2.md", "ch4/fig_4_5.png", "ch4/fig_4_5.pdf", "report.md"):
         assert (results / target).is_file(), target
+    assert (results / "ch4/fig_4_pretraining.png").is_file() and (results / "ch4/fig_4_pretraining.pdf").is_file()
     assert len(list(results.glob("ch4/*/seed*/eval.json"))) == N_VARIANTS * STUB_SEEDS
     rows = (results / "ch4" / "table_4_2.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + N_VARIANTS
@@ -456,6 +473,8 @@ def test_stub_dag_builds_every_output(stub_run):
         "ch4_expert_trace",
         "ch4_table",
         "ch4_figure",
+        "ch4_probe",
+        "ch4_pretraining_figure",
         "ch5_generate",
         "ch5_tune",
         "ch5_train",

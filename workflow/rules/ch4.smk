@@ -5,6 +5,7 @@
 localrules:
     ch4_table,
     ch4_figure,
+    ch4_pretraining_figure,
 
 
 # ---------------------------------------------------------------- data ----------------
@@ -179,6 +180,35 @@ rule ch4_expert_trace:
         " --out {output} > {log} 2>&1"
 
 
+# ---------------------------------------------------------------- pre-training probe ----
+# Why random-trajectory pre-training helps (finding 1): the run's stages 1-2 trained again
+# without the joint stage, then a linear probe of both models' latents, their reconstruction,
+# and the random trajectories' coverage of the expert's states (reap.ch4.probe).
+
+
+rule ch4_probe:
+    input:
+        model=f"{RESULTS}/ch4/{{variant}}/seed{{seed}}/model.pt",
+        metrics=f"{RESULTS}/ch4/{{variant}}/seed{{seed}}/train_metrics.json",
+        random=ch4_probe_random_data,
+        expert=ch4_train_data("expert"),
+    output:
+        f"{RESULTS}/ch4/{{variant}}/seed{{seed}}/probe.json",
+    log:
+        f"{LOGS}/ch4_probe/{{variant}}-seed{{seed}}.log",
+    benchmark:
+        f"{BENCH}/ch4_probe/{{variant}}-seed{{seed}}.tsv"
+    conda:
+        REAP_ENV
+    threads: CH4["train"]["threads"]
+    resources:
+        **MODEL_JOB,
+        mem_mb=5000,  # the training's, and the expert frames (uint8) it probes beside them
+    shell:
+        "reap ch4-probe --model {input.model} --metrics {input.metrics}"
+        " --random-data {input.random} --expert-data {input.expert} --out {output} > {log} 2>&1"
+
+
 # ---------------------------------------------------------------- tables and figures ----
 # Plotting is kept apart from computing, so restyling a figure or a table reruns no
 # training or evaluation.
@@ -219,4 +249,24 @@ rule ch4_figure:
         mem_mb=500,
     shell:
         "reap ch4-figure --agent {input.agent} --expert {input.expert}"
+        " --out-png {output.png} --out-pdf {output.pdf} > {log} 2>&1"
+
+
+rule ch4_pretraining_figure:
+    input:
+        probes=CH4_PROBES,
+        evals=CH4_PROBE_EVALS,
+    output:
+        png=reported(CH4_PRETRAINING_FIGURE[0], 4),
+        pdf=CH4_PRETRAINING_FIGURE[1],
+    log:
+        f"{LOGS}/ch4_pretraining_figure/fig_4_pretraining.log",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        **CPU_JOB,
+        mem_mb=500,
+    shell:
+        "reap ch4-pretraining-figure --probes {input.probes} --evals {input.evals}"
         " --out-png {output.png} --out-pdf {output.pdf} > {log} 2>&1"

@@ -14,6 +14,7 @@ from snakemake.exceptions import WorkflowError  # noqa: E402
 
 from reap.ch4.config import (  # noqa: E402
     ch4_datasets,
+    ch4_probe_datasets,
     ch4_shard_episodes,
     ch4_shard_seed,
     ch4_tune_settings,
@@ -233,12 +234,30 @@ CH4_FIGURE_VARIANT = CH4["figure"]["variant"]
 CH4_FIGURE_SEED = CH4["figure"]["seed"]
 CH4_FIGURE_RANDOMISATION = CH4["variants"][CH4_FIGURE_VARIANT]["randomisation"]
 
+# The pre-training probe (rules/ch4.smk): one training seed of the variants named, and the figure
+# that reads their probes beside every seed's evaluation.
+CH4_PROBE_SEED = CH4["probe"]["seed"]
+CH4_PROBES = expand(f"{RESULTS}/ch4/{{variant}}/seed{CH4_PROBE_SEED}/probe.json", variant=CH4["probe"]["variants"])
+CH4_PROBE_EVALS = expand(
+    f"{RESULTS}/ch4/{{variant}}/seed{{seed}}/eval.json", variant=CH4["probe"]["variants"], seed=SEEDS
+)
+CH4_PRETRAINING_FIGURE = [f"{RESULTS}/ch4/fig_4_pretraining.png", f"{RESULTS}/ch4/fig_4_pretraining.pdf"]
+
+
+def ch4_probe_random_data(wildcards):
+    """Input function: the random trajectories of the variant's randomisation, for every variant:
+    an expert_only variant trains on none, but its coverage is measured against them."""
+    return ch4_shards(CH4["variants"][wildcards.variant]["randomisation"], "random")
+
+
 # Run times of every job, gathered into the report.
 CH4_BENCHMARKS = (
     [f"{BENCH}/ch4_generate/{r}-{k}-shard{s}.tsv" for r, k in ch4_datasets(config) for s in CH4_SHARDS]
     + ch4_runs(f"{BENCH}/ch4_train/{{variant}}-seed{{seed}}.tsv")
     + ch4_runs(f"{BENCH}/ch4_evaluate/{{variant}}-seed{{seed}}.tsv")
     + [f"{BENCH}/ch4_expert_trace/{CH4_FIGURE_RANDOMISATION}.tsv"]
+    + [f"{BENCH}/ch4_generate/{r}-{k}-shard{s}.tsv" for r, k in ch4_probe_datasets(config) for s in CH4_SHARDS]
+    + expand(f"{BENCH}/ch4_probe/{{variant}}-seed{CH4_PROBE_SEED}.tsv", variant=CH4["probe"]["variants"])
 )
 
 CH4_TUNE_SUMMARIES = expand(f"{RESULTS}/ch4/{{variant}}/tune/summary.json", variant=CH4_TUNED)

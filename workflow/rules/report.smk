@@ -61,6 +61,7 @@ rule report:
         TABLE_PROVENANCE,
         CH4_TABLES,
         CH4_FIGURES,
+        CH4_PRETRAINING_FIGURE,
         CH4_TUNE_SUMMARIES,
         CH4_BENCHMARKS,
         CH5_TABLES,

@@ -419,7 +419,7 @@ properties:
   ch4:
     type: object
     additionalProperties: false
-    required: [data, train, eval, figure, variants]
+    required: [data, train, eval, figure, probe, variants]
     properties:
       data:
         type: object
@@ -471,6 +471,27 @@ properties:
         properties:
           variant: {$ref: "#/$defs/name"}
           seed: {type: integer, minimum: 0}
+
+      probe:
+        description: >
+          The pre-training probe (results/ch4/<variant>/seed<k>/probe.json and
+          results/ch4/fig_4_pretraining.png): what the VAE's latent holds before and after the
+          joint stage, its reconstruction error, the joint stage's BC loss and whether the random
+          trajectories cover the expert's states, for one training seed of each variant named.
+        type: object
+        additionalProperties: false
+        required: [seed, variants]
+        properties:
+          seed:
+            description: The training seed whose models are probed (one of seeds).
+            type: integer
+            minimum: 0
+          variants:
+            description: Keys of ch4.variants to probe; the figure shows them side by side.
+            type: array
+            minItems: 1
+            uniqueItems: true
+            items: {$ref: "#/$defs/name"}
 
       variants:
         type: object

@@ -5,7 +5,8 @@ fails by von Mises stress (``env``), a rule-based expert and Ornstein-Uhlenbeck 
 trajectories (``expert``, ``ornstein_uhlenbeck``, ``data``), a VAE representation with an
 MLP behavioural-cloning head trained in three stages (``models``, ``train``), tuned with
 Optuna (``tune``), rolled out on shared episodes (``evaluate``) and tabulated against the
-thesis (``analysis``).  ``cli`` holds the ``reap ch4-*`` subcommands, ``config`` what the
+thesis (``analysis``); ``probe`` and ``pretraining_figure`` measure why pre-training on
+random trajectories helps.  ``cli`` holds the ``reap ch4-*`` subcommands, ``config`` what the
 workflow derives from ``config["ch4"]``.
 """
 
@@ -21,5 +22,11 @@ CAPTIONS = {
     "fig_4_5": (
         "Fig 4.5: x, z position, yaw and finger squeezing force over time, expert (orange) "
         "and trained agent (cyan) on the same evaluation episode."
+    ),
+    "fig_4_pretraining": (
+        "Pre-training on random trajectories: success beside Table 4.2, what a linear probe reads "
+        "from the VAE's latent (the mushroom's offset from the gripper and the gripper's yaw) and "
+        "its reconstruction error before and after the joint stage, the joint stage's BC loss, "
+        "the random trajectories' coverage of the expert's states, and the settings trained with."
     ),
 }

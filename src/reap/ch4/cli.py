@@ -52,6 +52,18 @@ def _ch4_figure(args) -> None:
     make_trajectory_figure(args.agent, args.expert, args.out_png, args.out_pdf)
 
 
+def _ch4_probe(args) -> None:
+    from reap.ch4.probe import probe_variant
+
+    probe_variant(args.model, args.metrics, args.random_data, args.expert_data, args.out)
+
+
+def _ch4_pretraining_figure(args) -> None:
+    from reap.ch4.pretraining_figure import make_pretraining_figure
+
+    make_pretraining_figure(args.probes, args.evals, args.out_png, args.out_pdf)
+
+
 RANDOMISATION = arg("--randomisation", choices=["partial", "full"])
 EPISODE_SEED, MAX_STEPS = arg("--episode-seed", type=int), arg("--max-steps", type=int)
 RANDOM_DATA, EXPERT_DATA = arg("--random-data", nargs="*", default=[]), arg("--expert-data", nargs="+")
@@ -122,6 +134,25 @@ COMMANDS = (
         _ch4_figure,
         arg("--agent"),
         arg("--expert"),
+        FIGURE_FILES,
+    ),
+    command(
+        "ch4-probe",
+        "what the VAE's latent holds before and after the joint stage, its reconstruction, and "
+        "whether the random trajectories cover the expert's states (probe.json)",
+        _ch4_probe,
+        arg("--model", help="the run's model.pt"),
+        arg("--metrics", help="the run's train_metrics.json"),
+        arg("--random-data", nargs="+", help="random-trajectory shards of the variant's randomisation (every variant)"),
+        arg("--expert-data", nargs="+", help="the expert shards the run trained on, in the same order"),
+        arg("--out"),
+    ),
+    command(
+        "ch4-pretraining-figure",
+        "why random-trajectory pre-training helps, from probe.json and eval.json files",
+        _ch4_pretraining_figure,
+        arg("--probes", nargs="+"),
+        arg("--evals", nargs="+"),
         FIGURE_FILES,
     ),
 )

@@ -70,6 +70,15 @@ def ch4_datasets(config: Mapping) -> list[tuple[str, str]]:
     return sorted(needed, key=lambda rk: (CH4_RANDOMISATIONS.index(rk[0]), CH4_KINDS.index(rk[1])))
 
 
+def ch4_probe_datasets(config: Mapping) -> list[tuple[str, str]]:
+    """The (randomisation, kind) data sets the probe reads beyond those training reads: the
+    random trajectories of every probed variant's randomisation, expert_only ones included."""
+    needed = set(ch4_datasets(config))
+    variants = config["ch4"]["variants"]
+    extra = {(variants[v]["randomisation"], "random") for v in config["ch4"]["probe"]["variants"]} - needed
+    return sorted(extra, key=lambda rk: CH4_RANDOMISATIONS.index(rk[0]))
+
+
 def ch4_shard_episodes(config: Mapping, kind: str, shard: int) -> int:
     data = config["ch4"]["data"]
     return split_evenly(data[f"{kind}_episodes"], data["shards"])[int(shard)]
@@ -118,6 +127,12 @@ def semantic_errors(config: Mapping) -> list[str]:
     seeds = config.get("seeds", [])
     if "seed" in figure and seeds and figure["seed"] not in seeds:
         errors.append(f"ch4.figure.seed: {figure['seed']!r} is not one of seeds {list(seeds)}")
+    probe = ch4.get("probe", {}) or {}
+    for name in probe.get("variants", []) or []:
+        if variants and name not in variants:
+            errors.append(f"ch4.probe.variants: {name!r} is not a key of ch4.variants")
+    if "seed" in probe and seeds and probe["seed"] not in seeds:
+        errors.append(f"ch4.probe.seed: {probe['seed']!r} is not one of seeds {list(seeds)}")
     data = ch4.get("data", {}) or {}
     shards = data.get("shards")
     if isinstance(shards, int):

@@ -23,6 +23,7 @@ set-resources:
   ch4_tune: {runtime: 1440}
   ch4_tune_worker: {runtime: 1440}
   ch4_evaluate: {runtime: 240}
+  ch4_probe: {runtime: 480}   # trains stages 1-2 again: about half of ch4_train's epochs
   ch5_generate: {runtime: 240}
   ch5_train: {runtime: 1440}
   ch5_tune: {runtime: 2880}
