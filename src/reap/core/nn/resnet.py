@@ -39,6 +39,10 @@ class SpatialSoftmax(nn.Module):
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         maps = self.keypoints(features)
         b, k, h, w = maps.shape
+        if h * w == 1:
+            # ResNet18 downsamples 32-fold: below ~33 px a side its last map is one position,
+            # where every keypoint sits at the same place and the output says nothing.
+            raise ValueError("spatial softmax over a 1x1 feature map carries no position; the image is too small")
         ys, xs = torch.meshgrid(
             torch.linspace(-1.0, 1.0, h, device=maps.device, dtype=maps.dtype),
             torch.linspace(-1.0, 1.0, w, device=maps.device, dtype=maps.dtype),
