@@ -96,7 +96,7 @@ ch4:
       joint: 8            # stage 3: encoder + BC head on L_BC
     threads: 1
   eval:
-    episodes: 40          # rollouts per trained model (thesis: 50); finding 1 needs 32 (README)
+    episodes: 40          # rollouts per trained model (thesis: 50); finding 1 needed 32 at 30 (README)
     episode_seed: 12345   # the same evaluation episodes for every variant
     max_steps: 200
   figure:                 # Fig 4.5: this agent beside the expert, first evaluation episode
