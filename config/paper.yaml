@@ -102,7 +102,7 @@ ch4:
   figure:                 # Fig 4.5: this agent beside the expert, first evaluation episode
     variant: random_expert-partial-gray
     seed: 0
-  probe:                  # fig_4_pretraining: why pre-training on random trajectories helps (README)
+  probe:                  # fig_4_pretraining: whether pre-training on random trajectories helps (README)
     seed: 0
     variants: [expert_only-partial-gray, expert_only-full-gray, random_expert-partial-gray, random_expert-full-gray]
   variants:

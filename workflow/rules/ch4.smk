@@ -181,7 +181,7 @@ rule ch4_expert_trace:
 
 
 # ---------------------------------------------------------------- pre-training probe ----
-# Why random-trajectory pre-training helps (finding 1): the run's stages 1-2 trained again
+# Whether random-trajectory pre-training helps (finding 1): the run's stages 1-2 trained again
 # without the joint stage, then a linear probe of both models' latents, their reconstruction,
 # and the random trajectories' coverage of the expert's states (reap.ch4.probe).
 

@@ -149,7 +149,7 @@ COMMANDS = (
     ),
     command(
         "ch4-pretraining-figure",
-        "why random-trajectory pre-training helps, from probe.json and eval.json files",
+        "whether random-trajectory pre-training helps, from probe.json and eval.json files",
         _ch4_pretraining_figure,
         arg("--probes", nargs="+"),
         arg("--evals", nargs="+"),

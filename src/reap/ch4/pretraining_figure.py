@@ -1,4 +1,4 @@
-"""Fig 4.pretraining: why pre-training on random trajectories helps, in six panels read from
+"""Fig 4.pretraining: whether pre-training on random trajectories helps, in six panels read from
 the per-variant probe.json files (reap.ch4.probe) and the variants' eval.json files.
 
     (a) success per variant, mean ± std over seeds, the thesis's Table 4.2 number beside it

@@ -1,4 +1,4 @@
-"""Why pre-training on random trajectories helps (Table 4.2, finding 1): what the VAE hands the
+"""Whether pre-training on random trajectories helps (Table 4.2, finding 1): what the VAE hands the
 joint stage, and what the joint stage makes of it, for one trained variant and seed.
 
     vae_stage  the model as the joint stage received it: stages 1-2 trained again with the
