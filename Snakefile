@@ -31,6 +31,7 @@ rule all:
         CH5_FIGURES,
         CH6_TABLES,
         CH6_FIGURE_FILES,
+        CH6_DIAGNOSES,
         CH7A_TABLES,
         CH7A_FIGURES,
         CH7B_TABLES,

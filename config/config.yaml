@@ -55,7 +55,7 @@ tune:
         head.n_bins: {type: int, low: 8, high: 48, step: 8}
   ch6:
     n_trials: 3
-    trial_epochs: 1       # null: the approach's own epochs
+    trial_epochs: 3       # null: the approach's own epochs
     space:                # objective: validation target-position error (mm)
       vq-rec:
         train.lr: {type: float, low: 3.0e-4, high: 3.0e-3, log: true}
@@ -205,6 +205,7 @@ ch6:
     seed: 3000            # the conical spirals (spiral i derives from this and i)
     spirals: 24            # trajectories (thesis: 17)
     pairs_per_spiral: 75  # (image, z, target) pairs per spiral (thesis: ~981)
+    depth_mm: 0           # start this far below the grasp pose (thesis: 0, at it); reap.ch6.spiral
     shards: 4             # HDF5 files (parallel jobs)
     demo_seed: 3001       # the one expert demonstration whose manipulation is replayed
     detection_seed: 3002  # rendered, automatically labelled images for yolo-vs's detector
@@ -212,11 +213,15 @@ ch6:
   train:                  # vq-rec, vq-norec and cnn-c2f (yolo-vs: its own detector defaults)
     batch_size: 32
     lr: 1.0e-3
-    epochs: 6
+    # ~1,300 optimiser steps: at 6 epochs of 1,000 windows (~190 steps) the models' height
+    # was still the labels' mean (README, "Chapter 6: why the learned servoing failed")
+    epochs: 30
     threads: 1
-    max_train_windows: 1000  # windows per epoch (null: all)
+    max_train_windows: null  # windows per epoch (null: all)
   eval:
-    trials: 10            # per model and seed, clusters of 2-5 (thesis: 50)
+    # per model and seed, clusters of 2-5 (thesis: 50); the paired test over scenes needs
+    # >= 6 scenes where two rows differ, which 10 scenes rarely give
+    trials: 30
     eval_seed: 6160       # the same trials for every approach
     max_servo_seconds: 15  # servoing gives up after this long
   figure:                 # Fig 6.9: this approach beside the expert

@@ -192,6 +192,7 @@ ch6:
     seed: 3000            # the conical spirals (spiral i derives from this and i)
     spirals: 17            # trajectories (thesis: 17)
     pairs_per_spiral: 981  # (image, z, target) pairs per spiral (thesis: ~981)
+    depth_mm: 0           # start this far below the grasp pose (thesis: 0, at it); reap.ch6.spiral
     shards: 17             # HDF5 files (parallel jobs)
     demo_seed: 3001       # the one expert demonstration whose manipulation is replayed
     detection_seed: 3002  # rendered, automatically labelled images for yolo-vs's detector

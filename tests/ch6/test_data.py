@@ -61,6 +61,18 @@ def test_spiral_is_a_cone_from_the_grasp_point():
     assert rise_per_turn == pytest.approx(spiral.slope, rel=0.01)
 
 
+def test_a_deep_spiral_starts_below_the_grasp_point_on_the_same_cone():
+    params = sample_spiral(episode_rng(2, 0), SpiralConfig(depth=0.006))
+    offsets = spiral_offsets(params, 981)
+    np.testing.assert_allclose(offsets[0], [0.0, 0.0, -0.006], atol=1e-12)  # straight under the grasp point
+    assert offsets[-1, 2] == pytest.approx(params.height)
+    radius = np.hypot(offsets[:, 0], offsets[:, 1])
+    np.testing.assert_allclose(radius, params.radius * (offsets[:, 2] + 0.006) / (params.height + 0.006), atol=1e-12)
+    assert params.turns == pytest.approx((params.height + 0.006) / params.slope)
+    below = offsets[:, 2] < 0
+    assert 0 < below.sum() < len(offsets) // 10  # a few percent of the pairs look up at the grasp point
+
+
 def test_a_short_recording_is_slowed_down_to_the_gantry_speed():
     spiral = sample_spiral(episode_rng(2, 0))
     assert recording_stride(spiral, 981, 15, 0.06) == 1

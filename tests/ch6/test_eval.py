@@ -101,10 +101,15 @@ def test_end_to_end_cli(tmp_path, mlflow_uri, capsys):
                 str(v / "offline.npz"),
                 "--embeddings",
                 str(v / "emb.npz"),
+                "--visited",
+                str(v / "visited.npz"),
                 "--max-servo-seconds",
                 "1.0",
             ]
         )
+        visited = np.load(v / "visited.npz")
+        assert list(visited["trial_index"]) == [0, 1] and visited["prediction"].shape == visited["target_rel"].shape
+        assert len(visited["step"]) == len(visited["tcp"]) and visited["step"][0] == 0
         evals.append(str(v / "eval.json"))
         r = json.loads((v / "eval.json").read_text())
         assert r["trials"] == 2 and r["cluster_sizes"] == [2, 3]
@@ -158,6 +163,21 @@ def test_end_to_end_cli(tmp_path, mlflow_uri, capsys):
     for name in ("fig_6_8", "fig_6_9", "fig_6_10"):
         for ext in ("png", "pdf"):
             assert (d / "figs" / f"{name}.{ext}").stat().st_size > 1000
+    diagnoses = []
+    for variant in ("cnn-c2f", "vq-norec", "vq-rec"):
+        v = d / variant
+        out = v / "diagnosis.json"
+        main(["ch6-diagnose", "--model", str(v / "model.pt"), "--visited", str(v / "visited.npz"),
+              "--data", str(d / "s.hdf5"), "--out", str(out)])  # fmt: skip
+        rec = json.loads(out.read_text())
+        assert rec["variant"] == variant and rec["offline"]["n_windows"] > 0
+        assert sum(b["n"] for b in rec["offline"]["descending"]) == rec["offline"]["n_windows"]
+        assert math.isfinite(rec["offline"]["reliance"]["z_reading_mm_per_10mm"])
+        assert [t["index"] for t in rec["closed_loop"]["trials"]] == [0, 1]
+        diagnoses.append(str(out))
+    main(["ch6-diagnosis-figure", "--diagnoses", *diagnoses, "--out-png", str(d / "diag.png"),
+          "--out-pdf", str(d / "diag.pdf")])  # fmt: skip
+    assert (d / "diag.png").stat().st_size > 1000
 
 
 def test_table_statistics(tmp_path):
@@ -203,3 +223,45 @@ def test_table_statistics(tmp_path):
     assert causes[0]["share_z"] == 1.0 and causes[0]["failed_too_high"] == 3
     assert math.isclose(rows[0]["success_n4"], 0.0)
     assert (rows[0]["vq"], rows[0]["reconstruction"]) == ("Yes", "No")
+
+
+def _eval_record(variant: str, seed: int, hits, kind: str = "vq") -> dict:
+    trials = [
+        {"index": i, "n_mushrooms": 2 + i % 4, "success": bool(h), "stopped": True, "servo_steps": 3,
+         "servo_seconds": 0.2, "xy_error": 0.002, "z_error": 0.0 if h else -0.006, "cause": None if h else "z",
+         "outrooted": bool(h)}
+        for i, h in enumerate(hits)
+    ]  # fmt: skip
+    return {
+        "variant": variant,
+        "seed": seed,
+        "eval_seed": 7,
+        "successes": list(hits),
+        "trial_results": trials,
+        "parameters": {"total": 10 if kind != "baseline" else 0},
+        "architecture": {"kind": kind, "vq": kind == "vq", "reconstruction": False},
+    }
+
+
+def test_every_approach_is_paired_with_straight_down_on_its_scenes(tmp_path):
+    from reap.ch6.analysis import make_table, versus_baseline
+
+    baseline = [1, 0] * 6  # picks half of 12 scenes
+    learned = {s: [1] * 12 for s in range(3)}  # every scene, every seed
+    records = [_eval_record("vq-rec", s, hits) for s, hits in learned.items()]
+    records.append(_eval_record("straight-down", 0, baseline, kind="baseline"))
+    paths = []
+    for i, rec in enumerate(records):
+        paths.append(tmp_path / f"e{i}.json")
+        paths[-1].write_text(json.dumps(rec))
+    rows, _ = make_table(paths, tmp_path / "t.csv", tmp_path / "t.md")
+    row = next(r for r in rows if r["approach"] == "vq-rec")
+    # The deterministic baseline's one evaluation stands for every seed: 6 scenes differ, all one way.
+    assert row["vs_straight-down_difference"] == pytest.approx(0.5)
+    assert row["vs_straight-down_p_value"] == pytest.approx(2 / 2**6)
+    assert row["vs_straight-down_verdict"] == "holds"
+    assert next(r for r in rows if r["approach"] == "straight-down")["vs_straight-down_verdict"] is None
+    assert "**Against straight-down**" in (tmp_path / "t.md").read_text()
+    # Five differing scenes cannot reach p < 0.05, whatever the seeds say.
+    few = versus_baseline(records[:3][:1], [_eval_record("straight-down", 0, [1, 0] * 5 + [1, 1], "baseline")])
+    assert few["verdict"] == "unresolved" and few["informative_scenes"] == 5

@@ -170,3 +170,20 @@ def test_chunked_quantiser_matches_chapter_5s(monkeypatch):
         zb, lb, _ = chunked(x)
         assert torch.allclose(za, zb, atol=1e-5) and float(la) == pytest.approx(float(lb), rel=1e-5)
     assert torch.allclose(dense.codebook, chunked.codebook, atol=1e-5)
+
+
+def test_the_z_reading_is_standardised_before_the_networks_read_it():
+    from reap.ch6.models import build_model
+    from reap.ch6.models.builder import Z_OFFSET, Z_SCALE, variant_spec
+
+    for variant in ("vq-norec", "cnn-c2f"):
+        model = build_model(variant_spec(variant, {}))
+        z = torch.tensor([Z_OFFSET, Z_OFFSET + Z_SCALE])
+        assert model.z_input(z).tolist() == pytest.approx([0.0, 1.0])
+    # A checkpoint written before the offset existed keeps reading z / z_scale.
+    from reap.ch6.models.builder import model_from_checkpoint
+
+    model = build_model(variant_spec("cnn-c2f", {"z_scale": 0.1}))
+    old = {k: v for k, v in model.spec.items() if k != "z_offset"}
+    loaded = model_from_checkpoint({"spec": old, "state_dict": model.state_dict()})
+    assert (loaded.z_offset, loaded.z_scale) == (0.0, 0.1)

@@ -32,6 +32,7 @@ CH6_OUTPUTS = (
     ["ch6/table_6_2.csv", "ch6/table_6_2.md", "ch6/table_6_2_causes.csv"]
     + [f"ch6/fig_6_{n}.{ext}" for n in (8, 9, 10) for ext in ("png", "pdf")]
     + ["ch6/fig_6_envelope.png", "ch6/fig_6_envelope.pdf", "ch6/envelope.json"]
+    + ["ch6/fig_6_diagnosis.png", "ch6/fig_6_diagnosis.pdf"]
 )
 CH7A_TASKS = ["lift"]  # the smoke profile's
 CH7A_PIPELINES = ["BeT", "ModifiedBeT", "DP", "ModifiedDP"]
@@ -314,8 +315,17 @@ STUB = textwrap.dedent(
         assert "n_mushrooms" in json.loads(Path(args.demo).read_text())  # the expert demo, not a shard
         Path(args.out).write_text(json.dumps({"chapter": "ch6", "variant": args.variant, "seed": args.seed,
                                               "trials": args.trials, "eval_seed": args.eval_seed}))
-        for path in (args.trace, args.offline, args.embeddings):
+        for path in (args.trace, args.offline, args.embeddings, args.visited):
             np.savez(path, x=np.zeros(3))
+    elif args.command == "ch6-diagnose":
+        model = json.loads(Path(args.model).read_text())
+        assert len(args.data) >= 1 and Path(args.visited).is_file()
+        Path(args.out).write_text(json.dumps({"variant": model["variant"], "seed": model["seed"]}))
+    elif args.command == "ch6-diagnosis-figure":
+        records = [json.loads(Path(f).read_text()) for f in args.diagnoses]
+        assert sorted(r["variant"] for r in records) == sorted(["vq-rec", "vq-norec", "cnn-c2f"])
+        for path in (args.out_png, args.out_pdf):
+            Path(path).write_bytes(b"figure")
     elif args.command == "ch6-evaluate-baseline":
         assert "n_mushrooms" in json.loads(Path(args.demo).read_text())  # the expert demo
         Path(args.out).write_text(json.dumps({"chapter": "ch6", "variant": args.baseline, "seed": 0,

@@ -5,6 +5,7 @@
 localrules:
     ch6_table,
     ch6_figures,
+    ch6_diagnosis_figure,
 
 
 # ---------------------------------------------------------------- data ----------------
@@ -31,9 +32,10 @@ rule ch6_spiral:
         seed=CH6["data"]["seed"],
         indices=lambda wc: " ".join(str(i) for i in ch6_shard_spirals(config, int(wc.shard))),
         pairs=CH6["data"]["pairs_per_spiral"],
+        depth_mm=CH6["data"]["depth_mm"],
     shell:
         "reap ch6-spiral --seed {params.seed} --indices {params.indices} --pairs {params.pairs}"
-        " --out {output} > {log} 2>&1"
+        " --depth-mm {params.depth_mm} --out {output} > {log} 2>&1"
 
 
 rule ch6_expert_demo:
@@ -202,6 +204,7 @@ rule ch6_evaluate:
         trace=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/trace.npz",
         offline=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/offline.npz",
         embeddings=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/embeddings.npz",
+        visited=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/visited.npz",
     log:
         f"{LOGS}/ch6_evaluate/{{approach}}-seed{{seed}}.log",
     benchmark:
@@ -220,7 +223,7 @@ rule ch6_evaluate:
         "reap ch6-evaluate --variant {wildcards.approach} --model {input.model} --demo {input.demo}"
         " --trials {params.trials} --eval-seed {params.eval_seed} --seed {wildcards.seed}"
         " --max-servo-seconds {params.max_servo_seconds} --out {output.eval} --trace {output.trace}"
-        " --offline {output.offline} --embeddings {output.embeddings} > {log} 2>&1"
+        " --offline {output.offline} --embeddings {output.embeddings} --visited {output.visited} > {log} 2>&1"
 
 
 # ---------------------------------------------------------------- tables and figures ----
@@ -279,6 +282,46 @@ rule ch6_envelope:
     shell:
         "reap ch6-envelope --demo {input.demo} --dxy-mm {params.dxy} --dz-mm {params.dz} --trials {params.trials}"
         " --seed {params.seed} --out-json {output.json} --out-png {output.png} --out-pdf {output.pdf} > {log} 2>&1"
+
+
+# Why a learned model fails: its height error along the descent, on the held-out spirals
+# and on the states its own rollouts visited, beside what the z reading alone gives.
+rule ch6_diagnose:
+    input:
+        model=f"{RESULTS}/ch6/{{learner}}/seed{{seed}}/model.pt",
+        visited=f"{RESULTS}/ch6/{{learner}}/seed{{seed}}/visited.npz",
+        data=CH6_SPIRALS,
+    output:
+        f"{RESULTS}/ch6/{{learner}}/seed{{seed}}/diagnosis.json",
+    log:
+        f"{LOGS}/ch6_diagnose/{{learner}}-seed{{seed}}.log",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        **CPU_JOB,
+        mem_mb=3000,
+    shell:
+        "reap ch6-diagnose --model {input.model} --visited {input.visited} --data {input.data}"
+        " --out {output} > {log} 2>&1"
+
+
+rule ch6_diagnosis_figure:
+    input:
+        [d for d in CH6_DIAGNOSES if f"/seed{CH6['figure']['seed']}/" in d],
+    output:
+        png=reported(CH6_DIAGNOSIS_FIGURE[0], 6),
+        pdf=CH6_DIAGNOSIS_FIGURE[1],
+    log:
+        f"{LOGS}/ch6_diagnosis_figure/fig_6_diagnosis.log",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        **CPU_JOB,
+        mem_mb=500,
+    shell:
+        "reap ch6-diagnosis-figure --diagnoses {input} --out-png {output.png} --out-pdf {output.pdf} > {log} 2>&1"
 
 
 # Failure causes are read against the grasp envelope measured in the same run.

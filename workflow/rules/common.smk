@@ -365,7 +365,11 @@ CH6_BASELINE_EVALS = [f"{RESULTS}/ch6/baselines/{b}/eval.json" for b in CH6["bas
 CH6_ENVELOPE = [f"{RESULTS}/ch6/fig_6_envelope.{ext}" for ext in ("png", "pdf")] + [f"{RESULTS}/ch6/envelope.json"]
 CH6_TABLES = [f"{RESULTS}/ch6/table_6_2.csv", f"{RESULTS}/ch6/table_6_2.md", f"{RESULTS}/ch6/table_6_2_causes.csv"]
 CH6_FIGURES = [f"{RESULTS}/ch6/fig_6_{n}.{ext}" for n in (8, 9, 10) for ext in ("png", "pdf")]
-CH6_FIGURE_FILES = CH6_FIGURES + CH6_ENVELOPE  # every figure of the chapter, the envelope among them
+# Where the height prediction goes wrong, offline and closed loop (reap.ch6.diagnose).
+CH6_DIAGNOSES = ch6_runs(f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/diagnosis.json", CH6_LEARNED)
+CH6_DIAGNOSIS_FIGURE = [f"{RESULTS}/ch6/fig_6_diagnosis.{ext}" for ext in ("png", "pdf")]
+# every figure of the chapter, the envelope and the diagnosis among them
+CH6_FIGURE_FILES = CH6_FIGURES + CH6_ENVELOPE + CH6_DIAGNOSIS_FIGURE
 CH6_TUNE_SUMMARIES = expand(f"{RESULTS}/ch6/{{learner}}/tune/summary.json", learner=CH6_TUNED)
 CH6_BENCHMARKS = (
     expand(f"{BENCH}/ch6_spiral/spirals{{shard}}.tsv", shard=range(CH6["data"]["shards"]))

@@ -615,7 +615,7 @@ properties:
       data:
         type: object
         additionalProperties: false
-        required: [seed, spirals, pairs_per_spiral, shards, demo_seed, detection_seed, detection_images]
+        required: [seed, spirals, pairs_per_spiral, depth_mm, shards, demo_seed, detection_seed, detection_images]
         properties:
           seed:
             description: Seed of the conical spirals (spiral i of every shard derives from it and i).
@@ -627,6 +627,13 @@ properties:
           pairs_per_spiral:
             description: (image, z, target) pairs recorded per spiral (about 981 in the thesis).
             $ref: "#/$defs/posint"
+          depth_mm:
+            description: >-
+              How far below the grasp pose each spiral starts, mm (the thesis starts at the grasp
+              pose, 0), so that the data holds views just below it with labels that point up.
+            type: number
+            minimum: 0
+            maximum: 8
           shards:
             description: Files (and parallel jobs) the spirals are split over.
             $ref: "#/$defs/posint"

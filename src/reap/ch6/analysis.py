@@ -20,6 +20,7 @@ from reap.ch6.causes import CAUSES, PROVISIONAL, FailureTolerances, count_causes
 from reap.ch6.servoing import CLUSTER_SIZES
 from reap.core import tables
 from reap.core.io import atomic_write_text
+from reap.core.stats import paired_comparison, paired_verdict
 from reap.core.tables import markdown as md
 
 # Thesis Table 6.2: (vector quantisation, image reconstruction, success rate over 50 real trials).
@@ -32,6 +33,9 @@ THESIS_TABLE_6_2 = {
     "vq-rec": ("Yes", "Yes", 1.00),
 }
 LEARNED = ("cnn-c2f", "vq-norec", "vq-rec")
+# The image-free row every approach must beat to show it uses the image (reap.ch6.predictors).
+REFERENCE_BASELINE = "straight-down"
+VERSUS_COLUMNS = [f"vs_{REFERENCE_BASELINE}_{k}" for k in ("difference", "ci_low", "ci_high", "p_value", "verdict")]
 
 CSV_COLUMNS = [
     "approach",
@@ -51,6 +55,7 @@ CSV_COLUMNS = [
     "mean_xy_error_mm",
     "parameters",
     "inference_ms_batch1",
+    *VERSUS_COLUMNS,
 ]
 CAUSE_COLUMNS = [
     "approach",
@@ -100,14 +105,41 @@ def _trials(recs) -> list[dict]:
     return [t for r in recs for t in r["trial_results"]]
 
 
+def versus_baseline(recs: Sequence[Mapping], baseline: Sequence[Mapping]) -> dict:
+    """An approach against an image-free baseline on the same scenes (reap.core.stats): the
+    difference in success, its crossed-bootstrap interval, the sign-flip p and the verdict.
+
+    A baseline reads no image and no learned weights, so its rollouts are a pure function of
+    the scene: its one evaluation stands for every seed of the approach, and each of the
+    approach's (seed, scene) outcomes is paired with the baseline's outcome on that scene.
+    """
+    (base,) = baseline
+    mine = {int(r["seed"]): r["successes"] for r in recs}
+    theirs = dict.fromkeys(mine, base["successes"])
+    pair = paired_comparison(mine, theirs)
+    return {
+        "difference": pair["difference"],
+        "ci_low": pair["ci_low"],
+        "ci_high": pair["ci_high"],
+        "p_value": pair["p_value"],
+        "verdict": paired_verdict(pair),
+        "informative_scenes": pair["informative_scenes"],
+        "scenes": pair["scenes"],
+    }
+
+
 def summarise(
     eval_paths: Sequence[str | os.PathLike], tolerances: FailureTolerances = PROVISIONAL
 ) -> tuple[list[dict], list[dict]]:
     """(Table 6.2 rows, failure-cause rows), one per approach, every failure's cause read
-    against ``tolerances`` (the run's grasp envelope; `PROVISIONAL` where there is none)."""
+    against ``tolerances`` (the run's grasp envelope; `PROVISIONAL` where there is none).
+    Each approach's row also holds its paired comparison with `REFERENCE_BASELINE` when that
+    baseline is among the records and was rolled out on the same scenes."""
     rows, cause_rows = [], []
     limits = tolerances.as_record()
-    for variant, recs in _group(eval_paths).items():
+    groups = _group(eval_paths)
+    reference = groups.get(REFERENCE_BASELINE)
+    for variant, recs in groups.items():
         recs = [relabel_causes(r, tolerances) for r in recs]
         success = tables.success_over_seeds(recs)  # tables.load_eval refuses a seed without trials
         n = success.total
@@ -141,6 +173,11 @@ def summarise(
         for size in CLUSTER_SIZES:
             hits = [int(t["success"]) for t in all_trials if int(t["n_mushrooms"]) == size]
             row[f"success_n{size}"] = float(np.mean(hits)) if hits else None
+        row.update(dict.fromkeys(VERSUS_COLUMNS))
+        if reference and variant != REFERENCE_BASELINE and _same_scenes(recs, reference):
+            versus = versus_baseline(recs, reference)
+            row.update({f"vs_{REFERENCE_BASELINE}_{k}": versus[k] for k in ("difference", "ci_low", "ci_high",
+                        "p_value", "verdict")})  # fmt: skip
         rows.append(row)
         cause_rows.append(
             {
@@ -161,6 +198,12 @@ def summarise(
             }
         )
     return rows, cause_rows
+
+
+def _same_scenes(recs: Sequence[Mapping], baseline: Sequence[Mapping]) -> bool:
+    """Whether every record met the baseline's scenes: one evaluation seed and trial count."""
+    keys = {(int(r["eval_seed"]), len(r["successes"])) for r in [*recs, *baseline]}
+    return len(keys) == 1
 
 
 def _digits(col: str) -> int:
@@ -240,6 +283,7 @@ def _md(rows: Sequence[Mapping], cause_rows: Sequence[Mapping], tolerances: Fail
     if len(eval_seeds) == 1:
         notes.append(f"Every approach and seed meets the same trials (evaluation seed {eval_seeds[0]}): paired.")
     lines += [""] + md.paragraphs(notes)
+    lines += _versus_baseline_md(rows)
     lines += [
         f"**Failure causes** per approach (all seeds pooled; {tolerances.describe()}).",
         "",
@@ -266,6 +310,41 @@ def _md(rows: Sequence[Mapping], cause_rows: Sequence[Mapping], tolerances: Fail
             )
         )
     return "\n".join(lines) + "\n"
+
+
+def _versus_baseline_md(rows: Sequence[Mapping]) -> list[str]:
+    """The paired comparison of every approach with the image-free reference baseline."""
+    key = f"vs_{REFERENCE_BASELINE}_"
+    compared = [r for r in rows if r.get(key + "verdict") is not None]
+    if not compared:
+        return []
+    lines = [
+        (
+            f"**Against {REFERENCE_BASELINE}** (the image-free baseline, on the same scenes): does the approach "
+            "earn its success from the image?"
+        ),
+        "",
+        "| Approach | Δ success | 95% CI | p | Verdict |",
+        "|---|---:|---:|---:|---|",
+    ]
+    for r in compared:
+        lines.append(
+            md.row(
+                [
+                    r["approach"],
+                    md.signed(r[key + "difference"], 2),
+                    md.interval(r[key + "ci_low"], r[key + "ci_high"], 2),
+                    md.number(r[key + "p_value"], 3),
+                    r[key + "verdict"],
+                ]
+            )
+        )
+    note = (
+        "Paired sign-flip test over scenes and the crossed (seeds x scenes) bootstrap interval "
+        "(`reap.core.stats`); `holds` needs both at alpha = 0.05 and at least six scenes where the two differ. "
+        f"{REFERENCE_BASELINE} reads neither image nor weights, so its one evaluation is paired with every seed."
+    )
+    return lines + [""] + md.paragraphs([note])
 
 
 def make_table(

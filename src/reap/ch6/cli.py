@@ -8,14 +8,17 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 
 from reap.core.cli import FIGURE_FILES, TABLE_FILES, TUNED, arg, command, keywords, run_tune, say, tune_args, tuned_spec
 
 
 def _ch6_spiral(args) -> None:
     from reap.ch6.data import generate_spiral_shard
+    from reap.ch6.spiral import SpiralConfig
 
-    s = generate_spiral_shard(args.out, args.seed, args.indices, args.pairs)
+    spiral_config = SpiralConfig(depth=args.depth_mm / 1e3)
+    s = generate_spiral_shard(args.out, args.seed, args.indices, args.pairs, spiral_config=spiral_config)
     say(
         f"ch6-spiral: spirals {s['spirals']} of seed {args.seed}, {s['samples']} pairs, "
         f"{s['seconds_per_spiral']:.1f} s per spiral ({s['pairs_per_second']:.0f} pairs/s) -> {args.out}"
@@ -92,6 +95,7 @@ def _ch6_evaluate(args) -> None:
         args.trace,
         args.offline,
         args.embeddings,
+        args.visited,
         **keywords(args, "max_servo_seconds", "threads"),
     )
     per = ", ".join(f"{k}: {v['successes']}/{v['trials']}" for k, v in r["per_cluster_size"].items() if v["trials"])
@@ -111,6 +115,28 @@ def _ch6_evaluate_baseline(args) -> None:
     )
     say(f"ch6-evaluate-baseline {args.baseline}: success {r['success_rate']:.2f} over {r['trials']} trials "
         f"(failures {r['causes']}) -> {args.out}")  # fmt: skip
+
+
+def _ch6_diagnose(args) -> None:
+    from reap.ch6.diagnose import diagnose_model
+    from reap.core.io import write_json_atomic
+
+    record = diagnose_model(args.model, args.data, args.visited)
+    write_json_atomic(args.out, record)
+    loop = record.get("closed_loop", {}).get("below_grasp", {})
+    say(
+        f"ch6-diagnose {record['variant']} seed {record['seed']}: "
+        f"{loop.get('steps_predicting_down', '-')} of {loop.get('steps', '-')} steps below the grasp point "
+        f"said 'further down' -> {args.out}"
+    )
+
+
+def _ch6_diagnosis_figure(args) -> None:
+    from reap.ch6.diagnose import make_diagnosis_figure
+
+    records = [json.loads(Path(p).read_text()) for p in args.diagnoses]
+    make_diagnosis_figure(records, args.out_png, args.out_pdf)
+    say(f"ch6-diagnosis-figure: {len(records)} approaches -> {args.out_png}")
 
 
 def _ch6_envelope(args) -> None:
@@ -152,6 +178,7 @@ COMMANDS = (
         arg("--seed", type=int),
         arg("--indices", type=int, nargs="+", help="spiral indices of this shard"),
         arg("--pairs", type=int, help="pairs per spiral (thesis: ~981)"),
+        arg("--depth-mm", type=float, default=0.0, help="start this far below the grasp pose (thesis: 0)"),
         arg("--out"),
     ),
     command(
@@ -216,6 +243,7 @@ COMMANDS = (
         arg("--trace", help="trace.npz: rollout from the demo's start (Fig 6.9)"),
         arg("--offline", help="offline.npz: predictions on the demo (Fig 6.8)"),
         arg("--embeddings", help="embeddings.npz of the demo's frames (Fig 6.10)"),
+        arg("--visited", help="visited.npz: every servo step's prediction and truth (ch6-diagnose)"),
         arg("--max-servo-seconds", type=float, default=30.0),
         arg("--threads", type=int, default=1, help="torch threads (latency is reported for this)"),
     ),
@@ -229,6 +257,22 @@ COMMANDS = (
         arg("--eval-seed", type=int, help="the same as the approaches'"),
         arg("--out", help="eval.json"),
         arg("--max-servo-seconds", type=float, default=30.0),
+    ),
+    command(
+        "ch6-diagnose",
+        "a learned model's height error along the descent, offline and closed loop",
+        _ch6_diagnose,
+        arg("--model", help="model.pt (ch6-train), with its train_metrics.json beside it"),
+        arg("--visited", help="visited.npz of its evaluation (ch6-evaluate --visited)"),
+        arg("--data", nargs="+", help="the spiral shards it trained on"),
+        arg("--out", help="diagnosis.json"),
+    ),
+    command(
+        "ch6-diagnosis-figure",
+        "Fig 6 diagnosis: the signed z error against the height above the grasp point",
+        _ch6_diagnosis_figure,
+        arg("--diagnoses", nargs="+", help="diagnosis.json of each approach"),
+        FIGURE_FILES,
     ),
     command(
         "ch6-envelope",

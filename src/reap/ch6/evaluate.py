@@ -17,6 +17,9 @@ Outputs:
                    offline (each step sees the demo's last 5 frames), with the truth.
   embeddings.npz   Fig 6.10: what the target-position decoder reads for every frame of
                    the expert demonstration, with its step index (empty for yolo-vs).
+  visited.npz      every servo step of every trial: what the predictor said and what was
+                   true there (`visited_states`), the closed-loop half of the diagnosis
+                   (reap.ch6.diagnose).
 One MLflow run (job "eval").
 """
 
@@ -110,6 +113,24 @@ def _flat_trace(result: dict, demo: dict) -> dict:
     return out
 
 
+def visited_states(results: list[dict]) -> dict:
+    """The servo steps of the trials, stacked: trial index, step, TCP (world, m), the
+    prediction and the true grasp point relative to the gripper (gripper frame, m), and
+    per trial whether the 1 mm rule ended servoing and whether it picked."""
+    traces = [r["trace"] for r in results]
+    steps = [len(tr["t"]) for tr in traces]
+    return {
+        "trial": np.concatenate([np.full(n, int(r["index"]), np.int64) for n, r in zip(steps, results)]),
+        "step": np.concatenate([np.arange(n, dtype=np.int64) for n in steps]),
+        "tcp": np.concatenate([tr["tcp"] for tr in traces]).reshape(-1, 3),
+        "prediction": np.concatenate([tr["prediction"] for tr in traces]).reshape(-1, 3),
+        "target_rel": np.concatenate([tr["target_rel"] for tr in traces]).reshape(-1, 3),
+        "trial_index": np.array([int(r["index"]) for r in results], np.int64),
+        "trial_stopped": np.array([bool(r["stopped"]) for r in results]),
+        "trial_success": np.array([bool(r["success"]) for r in results]),
+    }
+
+
 def latency_ms(predictor, repeats: int = 20, warmup: int = 3, history: int = HISTORY) -> float:
     """Median wall time of one predictor call at batch 1 (a 5-frame history of random images)."""
     g = np.random.default_rng(0)
@@ -190,6 +211,7 @@ def evaluate_ch6(
     trace_path,
     offline_path,
     embeddings_path,
+    visited_path=None,
     *,
     max_servo_seconds: float = MAX_SERVO_SECONDS,
     threads: int = 1,
@@ -197,7 +219,8 @@ def evaluate_ch6(
     track: bool = True,
     job: str = "eval",
 ) -> dict:
-    """Roll `trials` shared trials; write eval.json, trace.npz, offline.npz, embeddings.npz.
+    """Roll `trials` shared trials; write eval.json, trace.npz, offline.npz, embeddings.npz
+    and (given `visited_path`) visited.npz.
 
     eval.json: chapter, variant, seed, model, demo, eval_seed, trials, max_servo_seconds,
     successes (0/1 per trial), cluster_sizes, causes_per_trial (null for a success),
@@ -226,7 +249,7 @@ def evaluate_ch6(
         "spec": model.spec,
     }
     env = GantryPickEnv()
-    results, act_ms = [], []
+    results, act_ms, rollouts = [], [], []
     try:
         inputs = {"model": [model_path], "demonstration": [demo_path]}
         with maybe_tracked_run(
@@ -241,6 +264,7 @@ def evaluate_ch6(
                 )["results"][0]
                 act_ms.extend((np.asarray(out["act_seconds"]) * 1e3).tolist())
                 results.append(_trial_record(out))
+                rollouts.append({k: out[k] for k in ("index", "stopped", "success", "trace")})
             demo_run = servo_rollout(
                 predictor,
                 env,
@@ -252,6 +276,8 @@ def evaluate_ch6(
             write_trace_atomic(trace_path, _flat_trace(demo_run, demo))
             write_trace_atomic(offline_path, offline_predictions(predictor, demo, variant=variant))
             write_trace_atomic(embeddings_path, demo_embeddings(model, demo, variant))
+            if visited_path is not None:
+                write_trace_atomic(visited_path, visited_states(rollouts))
             result = {
                 "chapter": "ch6",
                 "variant": variant,
@@ -296,8 +322,9 @@ def evaluate_ch6(
                 },
             }
             run.log_metrics(metrics)
-            for path in (out_json, trace_path, offline_path, embeddings_path):
-                run.log_artifact(path)
+            for path in (out_json, trace_path, offline_path, embeddings_path, visited_path):
+                if path is not None:
+                    run.log_artifact(path)
     finally:
         env.close()
     return result

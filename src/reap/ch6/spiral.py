@@ -7,7 +7,16 @@ intervals.  The radius and the slope of the conical spiral are randomized."
 
 The spiral's apex is the grasp point; it climbs to `height` above it while its radius
 grows in proportion, to `radius` at the top (so the cone's half-angle is
-atan(radius / height)).  Its *slope* is the climb per turn (the pitch of the coil), so
+atan(radius / height)).
+
+Below the grasp pose (`depth`, a deviation from §6.3, off at 0).  The thesis's spirals
+start at the grasp pose, so no label ever says "up": a model that ends a descent a few
+millimetres low has never seen such a view and keeps predicting "down" (measured by
+reap.ch6.diagnose: every closed-loop step below the grasp point said "further down").
+With `depth` > 0 the cone's apex is that far below the grasp point, straight under it,
+and the coil passes through the grasp height with a radius of radius * depth /
+(height + depth), so the data holds the views just below the grasp and labels that
+point up.  The TCP never goes below the z slide's floor (GantryPickConfig.z_range).  Its *slope* is the climb per turn (the pitch of the coil), so
 a shallow spiral winds many times round the cone and a steep one few.  Samples are
 equally spaced in time at the control rate; the angle and the height grow uniformly,
 so the coil is denser near the apex, where the grasp is decided.
@@ -41,6 +50,7 @@ PAIRS_PER_SPIRAL = round(PAPER_PAIRS / PAPER_SPIRALS)  # 981
 @dataclass(frozen=True)
 class SpiralConfig:
     height: float = 0.13  # m above the grasp point; servoing starts 70-110 mm above it
+    depth: float = 0.0  # m below the grasp point where the spiral starts (thesis: 0)
     radius_range: tuple[float, float] = (0.01, 0.05)  # m, the cone's radius at the top
     slope_range: tuple[float, float] = (0.012, 0.030)  # m of climb per turn
     speed_margin: float = 0.9  # of the gantry's max speed
@@ -53,10 +63,11 @@ class SpiralParams:
     height: float
     phase: float  # rad, where the first turn starts
     direction: int  # +1 anticlockwise, -1 clockwise (seen from above)
+    depth: float = 0.0  # m below the grasp point where it starts
 
     @property
     def turns(self) -> float:
-        return self.height / self.slope
+        return (self.height + self.depth) / self.slope
 
     def to_dict(self) -> dict:
         return {
@@ -65,6 +76,7 @@ class SpiralParams:
             "height": self.height,
             "phase": self.phase,
             "direction": self.direction,
+            "depth": self.depth,
             "turns": self.turns,
         }
 
@@ -75,7 +87,7 @@ def sample_spiral(rng: np.random.Generator, config: SpiralConfig = SpiralConfig(
     slope = rng.uniform(*config.slope_range)
     phase = rng.uniform(-math.pi, math.pi)
     direction = 1 if rng.uniform() < 0.5 else -1
-    return SpiralParams(float(radius), float(slope), float(config.height), float(phase), direction)
+    return SpiralParams(float(radius), float(slope), float(config.height), float(phase), direction, float(config.depth))
 
 
 def spiral_offsets(params: SpiralParams, n: int) -> np.ndarray:
@@ -83,7 +95,8 @@ def spiral_offsets(params: SpiralParams, n: int) -> np.ndarray:
     u = np.linspace(0.0, 1.0, int(n))
     rho = params.radius * u
     angle = params.phase + params.direction * 2 * math.pi * params.turns * u
-    return np.stack([rho * np.cos(angle), rho * np.sin(angle), params.height * u], axis=1)
+    z = (params.height + params.depth) * u - params.depth
+    return np.stack([rho * np.cos(angle), rho * np.sin(angle), z], axis=1)
 
 
 def recording_stride(
@@ -128,7 +141,7 @@ def collect_spiral(
         cfg = env.config
         stride = recording_stride(spiral, n_pairs, cfg.control_hz, cfg.max_speed, spiral_config.speed_margin)
         waypoints = spiral_offsets(spiral, (n_pairs - 1) * stride + 1)
-        options = {"rng": layout_rng, "start": "grasp"}
+        options = {"rng": layout_rng, "start": waypoints[0] if spiral.depth else "grasp"}
         if n_mushrooms is not None:
             options["n_mushrooms"] = int(n_mushrooms)
         obs, info = env.reset(options=options)

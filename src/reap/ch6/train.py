@@ -58,6 +58,14 @@ def validate(model, batches: PairBatches, batch_size: int = 128) -> dict:
     return {k: v / max(n, 1) for k, v in totals.items()}
 
 
+def held_out(data: dict, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(segment id per sample, is-validation per sample): the split a run of `seed` trains on."""
+    segment, val_segments = split_segments(
+        data, float(val_fraction), np.random.default_rng(derived_seed(int(seed), _SPLIT_TAG))
+    )
+    return segment, val_segments[segment]
+
+
 def train_ch6_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir, **options: Unpack[JobOptions]) -> dict:
     """Train one variant and seed; write model.pt and train_metrics.json; return the metrics.
 
@@ -71,10 +79,7 @@ def train_ch6_variant(variant: str, spec: dict, shard_paths, seed: int, out_dir,
     shard_paths = [str(p) for p in shard_paths]
     job = TrainingJob("ch6", variant, seed, out_dir, threads=t["threads"], **options)
     data = load_pairs(shard_paths)
-    segment, val_segments = split_segments(
-        data, float(t["val_fraction"]), np.random.default_rng(derived_seed(seed, _SPLIT_TAG))
-    )
-    is_val = val_segments[segment]
+    segment, is_val = held_out(data, t["val_fraction"], seed)
     model = build_model(resolved["model"]).to(job.device)
     train_b = PairBatches(data, np.flatnonzero(~is_val), segment, model.history)
     val_b = PairBatches(data, np.flatnonzero(is_val), segment, model.history)

@@ -10,7 +10,8 @@ resolved spec is what a checkpoint stores)::
 
     name: vq-rec           kind: vq | cnn | detector
     image_shape: [3, 56, 84]   history: 5   seed: 0
-    target_scale: 0.01 (m per output unit)   z_scale: 0.1 (m per input unit)
+    target_scale: 0.01 (m per output unit)
+    z_offset: 0.08, z_scale: 0.04 (m): the networks read (z - z_offset) / z_scale (below)
     encoder: {channels: [20, 10], kernels: [5, 3], stride: 2}
     vq: {codebook_size: 1024, code_dim: 10, decay: 0.99, beta: 0.25, eps: 1.0e-5, init: data,
          restart_below: 0.05}                 # dead-code restart (reap.ch6.models.vq), 0 = off
@@ -64,16 +65,23 @@ BLOCKS = {
         "box_weight": 5.0,
     },
 }
+# The z reading standardised over the heights the spirals record: grasp heights of 13-22 mm
+# plus up to 130 mm of climb, so a mean near 80 mm and a spread near 40 mm (a uniform
+# 130 mm span has a standard deviation of 37.5 mm).  Read raw (z / 0.1 m: 0.13-1.5, never
+# centred) the one z input among thousands of image features was not used: the models'
+# height predictions were the labels' mean wherever the gripper was (reap.ch6.diagnose).
+Z_OFFSET, Z_SCALE = 0.08, 0.04
 KIND_KEYS = {
     "vq": {
         "history": 5,
         "target_scale": 0.01,
-        "z_scale": 0.1,
+        "z_scale": Z_SCALE,
+        "z_offset": Z_OFFSET,
         "reconstruction": True,
         "lambda_rec": 1.0,
         "blocks": ("encoder", "vq", "decoder", "image_decoder"),
     },
-    "cnn": {"history": 1, "target_scale": 0.01, "z_scale": 0.1, "blocks": ("cnn",)},
+    "cnn": {"history": 1, "target_scale": 0.01, "z_scale": Z_SCALE, "z_offset": Z_OFFSET, "blocks": ("cnn",)},
     "detector": {"blocks": ("detector",)},
 }
 VARIANTS = {
@@ -161,6 +169,10 @@ def load_model(path):
 
 def model_from_checkpoint(ckpt: dict):
     """The model a loaded checkpoint holds, in eval mode."""
-    model = build_model(ckpt["spec"])
+    spec = dict(ckpt["spec"])
+    if spec["kind"] in ("vq", "cnn"):
+        # Written before the z reading was centred: those models read z / z_scale.
+        spec.setdefault("z_offset", 0.0)
+    model = build_model(spec)
     model.load_state_dict(ckpt["state_dict"])
     return model.eval()

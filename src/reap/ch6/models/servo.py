@@ -1,8 +1,8 @@
 """Chapter-6 target-position models behind one interface: loss(batch), predict(history), embed(frames).
 
 Outputs are in units of `target_scale` metres (1 cm by default) and the z reading is
-divided by `z_scale`, so the regression works on numbers near one; `predict` returns
-metres, ready for Eq. 6.4 (reap.ch6.servoing).
+standardised, (z - z_offset) / z_scale, so the regression works on numbers near one;
+`predict` returns metres, ready for Eq. 6.4 (reap.ch6.servoing).
 
 A batch is {"images": (B, T, 3, H, W) float in [0, 1], "z": (B, T) m, "targets": (B, 3) m,
 the target at the last frame}.  T is the model's `history` (5 for the LSTM models, 1 for
@@ -44,6 +44,11 @@ class ServoModel(nn.Module):
         self.image_shape = tuple(spec["image_shape"])
         self.target_scale = float(spec["target_scale"])
         self.z_scale = float(spec["z_scale"])
+        self.z_offset = float(spec["z_offset"])
+
+    def z_input(self, z: torch.Tensor) -> torch.Tensor:
+        """The z reading as the networks read it: (z - z_offset) / z_scale."""
+        return (z - self.z_offset) / self.z_scale
 
     def forward_batch(
         self, images: torch.Tensor, z: torch.Tensor, reconstruct: bool = False
@@ -128,7 +133,7 @@ class VQServoNet(ServoModel):
     def forward_batch(self, images: torch.Tensor, z: torch.Tensor, reconstruct: bool = False) -> dict:
         b, t = images.shape[:2]
         q, vq_loss, parts = self.quantise(images.reshape(b * t, *images.shape[2:]))
-        seq = torch.cat([q.reshape(b, t, -1), (z / self.z_scale).reshape(b, t, 1)], dim=2)
+        seq = torch.cat([q.reshape(b, t, -1), self.z_input(z).reshape(b, t, 1)], dim=2)
         out = {"pred": self.decoder(seq), "vq_loss": vq_loss, "parts": parts, "recon": None}
         if self.image_decoder is not None and reconstruct:
             out["recon"] = self.image_decoder(q.reshape(b, t, *q.shape[1:])[:, -1])
@@ -165,7 +170,7 @@ class C2FServoNet(ServoModel):
         self.embedding_dim = self.net.feature_dim
 
     def forward_batch(self, images: torch.Tensor, z: torch.Tensor, reconstruct: bool = False) -> dict:
-        pred = self.net(images[:, -1], z[:, -1] / self.z_scale)
+        pred = self.net(images[:, -1], self.z_input(z[:, -1]))
         return {"pred": pred, "vq_loss": pred.new_zeros(()), "parts": {}, "recon": None}
 
     def embed_frames(self, frames: torch.Tensor) -> torch.Tensor:
