@@ -13,6 +13,9 @@ before anything is changed.  For one trained model (`diagnose_model`):
   predicted target z moves when every z reading of the window is raised by 10 mm (a model
   that reads the z slide as it should moves its target 10 mm down: -10), and the errors
   when the windows' images are shuffled among them (what the image contributes).
+  For the LSTM models also the spread (std over held-out frames, mean over gate units)
+  of what the image codes and the z reading each add to the LSTM's gate pre-activations:
+  a z term far below the codes' cannot move gates the codes hold saturated.
 * **The z reading alone.**  The least-squares line target_z = a + b * z fitted on the
   training spirals, scored on the same held-out bins: how much of the height the z
   reading determines without the image (the grasp height varies with the cap, 30-50 mm).
@@ -86,6 +89,25 @@ def _predict_windows(
     return np.concatenate(out) if out else np.zeros((0, 3))
 
 
+@torch.no_grad()
+def lstm_input_spread(model, batches: PairBatches, limit: int = 512) -> dict | None:
+    """What the codes and the z reading add to the first LSTM layer's gate pre-activations:
+    the std over frames, averaged over the gates (None for a model without an LSTM)."""
+    decoder = getattr(model, "decoder", None)
+    if decoder is None or not hasattr(decoder, "lstms"):
+        return None
+    rows = np.arange(min(limit, len(batches)))
+    b = batches.batch(rows)
+    frames = b["images"][:, -1]
+    codes = model.quantise(frames)[0].flatten(1)
+    z = model.z_input(b["z"][:, -1]).reshape(-1, 1)
+    weight = decoder.lstms[0].weight_ih_l0
+    return {
+        "image_codes": float((codes @ weight[:, :-1].T).std(0).mean()),
+        "z_reading": float((z @ weight[:, -1:].T).std(0).mean()),
+    }
+
+
 def reliance(model, batches: PairBatches, true: np.ndarray) -> dict:
     """The z-reading sensitivity (mm of predicted z per +10 mm of reading; ideal -10) and the
     mean z and x-y errors (mm) with the true images and with the images shuffled."""
@@ -100,6 +122,7 @@ def reliance(model, batches: PairBatches, true: np.ndarray) -> dict:
 
     (z_true, xy_true), (z_shuf, xy_shuf) = errors(base), errors(shuffled)
     return {
+        "lstm_input_spread": lstm_input_spread(model, batches),
         "z_reading_mm_per_10mm": float((shifted - base)[:, 2].mean() * 1e3 * (0.010 / Z_PROBE)),
         "abs_z_error_mm": z_true,
         "xy_error_mm": xy_true,
