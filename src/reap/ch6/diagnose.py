@@ -240,6 +240,9 @@ def make_diagnosis_figure(records: list[dict], out_png, out_pdf) -> None:
         ax.axhline(0.0, color="k", lw=0.8)
         ax.axvline(off["coverage_mm"]["min"], color="grey", ls=":", label="lowest training label")
         ax.set_xscale("symlog", linthresh=5.0)
+        ticks = [-10, 0, 5, 10, 30, 100]
+        ax.set_xticks(ticks, [str(t) for t in ticks])
+        ax.minorticks_off()
         ax.set_xlabel("gripper height above the grasp point (mm)")
         title = f"{rec['variant']} seed {rec['seed']}"
         if off.get("reliance"):
