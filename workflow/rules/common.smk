@@ -74,6 +74,8 @@ def reported(path, chapter):
     stem = Path(path).stem
     kind = "Tables" if stem.startswith("table") or Path(path).suffix == ".csv" else "Figures"
     caption = Path(workflow.basedir) / "workflow" / "report" / f"{stem}.rst"
+    if not caption.is_file():  # else only `snakemake --report`, after the whole run, finds out
+        raise WorkflowError(f"{path} is reported but its caption {caption} does not exist")
     return report(path, caption=str(caption), category=f"Chapter {chapter}", subcategory=kind)
 
 
