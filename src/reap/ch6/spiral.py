@@ -7,19 +7,21 @@ intervals.  The radius and the slope of the conical spiral are randomized."
 
 The spiral's apex is the grasp point; it climbs to `height` above it while its radius
 grows in proportion, to `radius` at the top (so the cone's half-angle is
-atan(radius / height)).
-
-Below the grasp pose (`depth`, a deviation from §6.3, off at 0).  The thesis's spirals
-start at the grasp pose, so no label ever says "up": a model that ends a descent a few
-millimetres low has never seen such a view and keeps predicting "down" (measured by
-reap.ch6.diagnose: every closed-loop step below the grasp point said "further down").
-With `depth` > 0 the cone's apex is that far below the grasp point, straight under it,
-and the coil passes through the grasp height with a radius of radius * depth /
-(height + depth), so the data holds the views just below the grasp and labels that
-point up.  The TCP never goes below the z slide's floor (GantryPickConfig.z_range).  Its *slope* is the climb per turn (the pitch of the coil), so
+atan(radius / height)).  Its *slope* is the climb per turn (the pitch of the coil), so
 a shallow spiral winds many times round the cone and a steep one few.  Samples are
 equally spaced in time at the control rate; the angle and the height grow uniformly,
 so the coil is denser near the apex, where the grasp is decided.
+
+Below the grasp pose (`depth`, a deviation from §6.3, 0 in every profile).  The thesis's
+spirals start at the grasp pose, so no label ever says "up": a model that ends a descent
+a few millimetres low has never seen such a view and keeps predicting "down" (measured
+by reap.ch6.diagnose: nearly every closed-loop step below the grasp point says "further
+down").  With `depth` > 0 the cone's apex is that far below the grasp point, straight
+under it, and the coil passes through the grasp height with a radius of
+radius * depth / (height + depth), so the data holds views just below the grasp with
+labels that point up.  At 6 mm and 75 pairs a spiral (~3 pairs below the grasp point) it
+changed neither that nor the success (README, chapter 6).  The TCP never goes below the
+z slide's floor (GantryPickConfig.z_range).
 
 The gripper follows the spiral through the physics (its fingers drift and brush the
 neighbours as they would), commanded by the velocity that reaches the next sample in

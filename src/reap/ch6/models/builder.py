@@ -70,6 +70,7 @@ BLOCKS = {
 # 130 mm span has a standard deviation of 37.5 mm).  Read raw (z / 0.1 m: 0.13-1.5, never
 # centred) the one z input among thousands of image features was not used: the models'
 # height predictions were the labels' mean wherever the gripper was (reap.ch6.diagnose).
+# Standardised, cnn-c2f reads it; the LSTM models still barely do (README, chapter 6).
 Z_OFFSET, Z_SCALE = 0.08, 0.04
 KIND_KEYS = {
     "vq": {
