@@ -35,7 +35,8 @@ THESIS_TABLE_6_2 = {
 LEARNED = ("cnn-c2f", "vq-norec", "vq-rec")
 # The image-free row every approach must beat to show it uses the image (reap.ch6.predictors).
 REFERENCE_BASELINE = "straight-down"
-VERSUS_COLUMNS = [f"vs_{REFERENCE_BASELINE}_{k}" for k in ("difference", "ci_low", "ci_high", "p_value", "verdict")]
+VERSUS_KEYS = ("difference", "ci_low", "ci_high", "p_value", "verdict")  # of `versus_baseline`, in the CSV
+VERSUS_COLUMNS = [f"vs_{REFERENCE_BASELINE}_{k}" for k in VERSUS_KEYS]
 
 CSV_COLUMNS = [
     "approach",
@@ -176,8 +177,7 @@ def summarise(
         row.update(dict.fromkeys(VERSUS_COLUMNS))
         if reference and variant != REFERENCE_BASELINE and _same_scenes(recs, reference):
             versus = versus_baseline(recs, reference)
-            row.update({f"vs_{REFERENCE_BASELINE}_{k}": versus[k] for k in ("difference", "ci_low", "ci_high",
-                        "p_value", "verdict")})  # fmt: skip
+            row.update({column: versus[k] for column, k in zip(VERSUS_COLUMNS, VERSUS_KEYS)})
         rows.append(row)
         cause_rows.append(
             {

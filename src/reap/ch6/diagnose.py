@@ -49,6 +49,7 @@ from reap.core.figures import save_figure
 
 # Height of the TCP above the grasp point, mm: below it (negative) the spirals never go.
 HEIGHT_BINS_MM = (-20.0, -5.0, -1.0, 1.0, 3.0, 6.0, 10.0, 20.0, 40.0, 80.0, 140.0)
+BELOW_GRASP_MM = 1.0  # a state counts as below the grasp point this far under it (the bins' edge)
 
 
 def _bin_rows(height_mm: np.ndarray, pred: np.ndarray, true: np.ndarray) -> list[dict]:
@@ -108,10 +109,10 @@ def lstm_input_spread(model, batches: PairBatches, limit: int = 512) -> dict | N
     }
 
 
-def reliance(model, batches: PairBatches, true: np.ndarray) -> dict:
+def reliance(model, batches: PairBatches, true: np.ndarray, base: np.ndarray) -> dict:
     """The z-reading sensitivity (mm of predicted z per +10 mm of reading; ideal -10) and the
-    mean z and x-y errors (mm) with the true images and with the images shuffled."""
-    base = _predict_windows(model, batches, True)
+    mean z and x-y errors (mm) with the true images and with the images shuffled; `base` is
+    the model's prediction on the descending windows as they are."""
     shifted = _predict_windows(model, batches, True, z_shift=Z_PROBE)
     order = np.random.default_rng(_SHUFFLE_SEED).permutation(len(batches))
     shuffled = _predict_windows(model, batches, True, order=order)
@@ -144,16 +145,15 @@ def offline_diagnosis(model, data: dict, segment: np.ndarray, val: np.ndarray) -
     batches = PairBatches(data, rows, segment, model.history)
     true = data["targets"][rows].astype(np.float64)
     height = -true[:, 2] * 1e3
-    out = {}
-    for name, reverse in (("rising", False), ("descending", True)):
-        pred = _predict_windows(model, batches, reverse)
-        out[name] = _bin_rows(height, pred, true)
+    directions = {"rising": False, "descending": True}
+    predictions = {name: _predict_windows(model, batches, reverse) for name, reverse in directions.items()}
+    out = {name: _bin_rows(height, pred, true) for name, pred in predictions.items()}
     train = ~val
     a, b = z_reading_fit(data["z"][train], data["targets"][train, 2])
     z_only = np.zeros_like(true)
     z_only[:, 2] = a + b * data["z"][rows]
     out["z_reading_only"] = {"a": a, "b": b, "bins": _bin_rows(height, z_only, true)}
-    out["reliance"] = reliance(model, batches, true) if len(rows) else None
+    out["reliance"] = reliance(model, batches, true, predictions["descending"]) if len(rows) else None
     train_height = -data["targets"][train, 2] * 1e3
     out["coverage_mm"] = {"min": float(train_height.min()), "max": float(train_height.max())}
     out["n_windows"] = int(len(rows))
@@ -164,11 +164,11 @@ def closed_loop_diagnosis(visited: dict) -> dict:
     """The visited states' bins, the steps below the grasp point and each trial's descent."""
     pred, true = np.asarray(visited["prediction"]), np.asarray(visited["target_rel"])
     height = -true[:, 2] * 1e3
-    below = height < -1.0
+    below = height < -BELOW_GRASP_MM
     trials = []
     for k, index in enumerate(np.asarray(visited["trial_index"])):
         m = np.asarray(visited["trial"]) == index
-        h, p, t = height[m], pred[m], true[m]
+        h, p, t, low = height[m], pred[m], true[m], below[m]
         trials.append(
             {
                 "index": int(index),
@@ -179,7 +179,7 @@ def closed_loop_diagnosis(visited: dict) -> dict:
                 "final_height_mm": float(h[-1]),
                 "final_xy_error_mm": float(np.hypot(t[-1, 0], t[-1, 1]) * 1e3),
                 "final_predicted_z_mm": float(p[-1, 2] * 1e3),
-                "first_step_below_grasp": int(np.argmax(h < -1.0)) if (h < -1.0).any() else None,
+                "first_step_below_grasp": int(np.argmax(low)) if low.any() else None,
             }
         )
     return {
@@ -200,7 +200,7 @@ def diagnose_model(model_path, shard_paths, visited_path=None) -> dict:
     steps_predicting_down, trials_reaching}, trials [...], stopped_by_rule} (given
     visited.npz), the spec's z_scale and target_scale, and the bins' edges (mm)."""
     checkpoint = load_checkpoint(model_path)
-    model = model_from_checkpoint(checkpoint).eval()
+    model = model_from_checkpoint(checkpoint)  # in eval mode
     metrics = json.loads(Path(model_path).with_name("train_metrics.json").read_text())
     data = load_pairs(shard_paths)
     segment, val = held_out(data, metrics["spec"]["train"]["val_fraction"], metrics["seed"])
