@@ -295,8 +295,8 @@ ch7a:
 ch7b:
   data:                   # the chapter-5 expert picking the target, tracked pixel on every frame
     seed: 7200
-    demos: 20             # recorded demonstrations (thesis: 200)
-    shards: 2
+    demos: 40             # recorded demonstrations (thesis: 200); 20 left DP imprecise (README)
+    shards: 4
     offsets_per_demo: 3   # sub-sampled 3 Hz trajectories kept per demonstration (null: all 10-13)
   scene:                  # reap.ch7b.scene.GoalSceneConfig
     mockups: 3            # in view, the target included
@@ -311,8 +311,8 @@ ch7b:
   goal:                   # how the pixel is given (reap.ch7b.goal): cross arm and distance-map breadth
     alpha: 0.1            # eq. 7.9, per pixel
     cross: 3              # px
-  train:                  # ~180 optimiser steps a run: sized to ~60 job-minutes, not to pick (README)
-    epochs: 1
+  train:                  # ~1,480 optimiser steps a run, where DP with the pixel drawn picks (README)
+    epochs: 4
     batch_size: 16        # twice the updates of 32 for the same compute (paper: 32)
     lr: 1.0e-3
     weight_decay: 1.0e-6
@@ -321,7 +321,7 @@ ch7b:
     valid_fraction: 0.1   # of the recorded demonstrations, held out whole
     val_action_windows: 32
   eval:                   # shared seeded scenes for every pipeline, mode and seed
-    trials: 5             # per pipeline, mode and seed (thesis: 40 in simulation)
+    trials: 10            # per pipeline, mode and seed (thesis: 40); a verdict needs >= 6 differing scenes
     episode_seed: 7300
     max_seconds: 30.0      # a trial without a pick is "missed" (thesis: 30 s, as chapter 5)
     num_inference_steps: 16  # DDIM steps per plan (null: as trained, 100)
@@ -331,10 +331,14 @@ ch7b:
     slot: 0               # Fig 7.11's slot (0-based)
     frames: 6
     top_k: 3              # highest-scoring patches drawn per slot
-  pipelines:              # Tables 7.2/7.3 rows; modes: the goal modes each is trained with
-    DPWithoutFrames: {encoder: {type: resnet18, norm: group}, frames: blank, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}}
-    DP: {encoder: {type: resnet18, norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}}
-    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 3, resnet_norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}}
+  # Tables 7.2/7.3 rows; modes: the goal modes each is trained with.  ResNet18 at width 16 (a
+  # quarter of torchvision's channels, in DP's encoder and in RepL's FiLM condition alike) and
+  # a 32-64-128 U-Net: ~0.14 CPU-s a step for DP instead of ~1.1, and a lower held-out error
+  # at equal steps on this data (README, chapter 7b "Sizes"); the paper profile keeps both full.
+  pipelines:
+    DPWithoutFrames: {encoder: {type: resnet18, norm: group, width: 16}, frames: blank, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample, down_dims: [32, 64, 128]}}
+    DP: {encoder: {type: resnet18, norm: group, width: 16}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample, down_dims: [32, 64, 128]}}
+    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 3, resnet_norm: group, resnet_width: 16}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample, down_dims: [32, 64, 128]}}
 
 bundle:                   # deployment bundles: results/bundles/<chapter>/<variant>/seed<k>/ (README)
   enabled: false          # true: `snakemake --cores all` builds and verifies them too (`snakemake bundles` always does)

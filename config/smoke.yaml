@@ -305,9 +305,9 @@ ch7b:
     frames: 6
     top_k: 3              # highest-scoring patches drawn per slot
   pipelines:              # every goal mode and both encoders once; default and paper: all of Tables 7.2 and 7.3
-    DPWithoutFrames: {encoder: {type: resnet18, norm: group}, frames: blank, modes: [drawn], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}}
-    DP: {encoder: {type: resnet18, norm: group}, modes: [map, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}}
-    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 3, resnet_norm: group}, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}}
+    DPWithoutFrames: {encoder: {type: resnet18, norm: group, width: 16}, frames: blank, modes: [drawn], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample, down_dims: [32, 64, 128]}}
+    DP: {encoder: {type: resnet18, norm: group, width: 16}, modes: [map, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample, down_dims: [32, 64, 128]}}
+    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 3, resnet_norm: group, resnet_width: 16}, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample, down_dims: [32, 64, 128]}}
 
 bundle:                   # deployment bundles: results/bundles/<chapter>/<variant>/seed<k>/ (README)
   enabled: true          # true: `snakemake --cores all` builds and verifies them too (`snakemake bundles` always does)

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from reap.ch7b.data import TrackerConfig, generate_ch7b_shard
-from reap.ch7b.evaluate import evaluate_ch7b, evaluation_scenes, run_goal_episode, scenes_digest
+from reap.ch7b.evaluate import evaluate_ch7b, evaluation_scenes, grasp_geometry, run_goal_episode, scenes_digest
 from reap.ch7b.figures import make_goal_slot_figure, make_goal_slot_sequence_figure, slot_attention
 from reap.ch7b.scene import GoalSceneConfig
 from reap.ch7b.train import load_policy, train_ch7b_pipeline
@@ -79,6 +79,7 @@ def test_rollouts_share_their_scenes_and_name_each_outcome(trained, tmp_path):
         assert summary["success_rate"] + summary["wrong_mushroom_rate"] + summary["missed_rate"] == pytest.approx(1)
         for trial in summary["trial_results"]:
             assert trial["seconds"] <= 2.0 + 1e-6 and trial["policy_steps"] >= 1
+            assert trial["closest_xy_mm"] >= 0.0 and "closed_at_step" in trial  # where the gripper went
     written = json.loads((tmp_path / "DP-without-frames.json").read_text())
     assert written["outcomes"] == b["outcomes"] and written["device"] == "cpu"  # where the policy ran
     trace = np.load(tmp_path / "DP-without-frames.npz")
@@ -174,3 +175,14 @@ def test_the_policy_reads_the_tracked_pixel_or_for_diagnosis_the_true_one(goal_p
     np.testing.assert_array_equal(np.stack(spy.pixels), out["trace"][key][: len(spy.pixels)])
     with pytest.raises(ValueError, match="goal_pixel must be one of"):
         run_goal_episode(env, spy, layout, click, TrackerConfig(), torch.Generator(), goal_pixel="clicked")
+
+
+def test_grasp_geometry_says_where_the_gripper_closed_and_which_cap_was_nearest():
+    caps = np.array([[0.0, 0.0, 0.05], [0.08, 0.0, 0.05], [0.0, 0.09, 0.05]])
+    tcp = np.array([[0.0, 0.0, 0.30], [0.06, 0.0, 0.20], [0.07, 0.0, 0.07], [0.07, 0.0, 0.30]])
+    out = grasp_geometry(tcp, caps, np.array([False, False, True, True]))
+    assert out == {
+        "closest_xy_mm": 0.0, "closed_at_step": 2, "close_xy_mm": 70.0, "close_z_mm": 20.0, "nearest_at_close": 1,
+    }  # fmt: skip
+    never = grasp_geometry(tcp, caps, np.zeros(4, bool))
+    assert never == {"closest_xy_mm": 0.0, "closed_at_step": None}

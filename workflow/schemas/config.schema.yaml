@@ -11,6 +11,14 @@ $defs:
     type: integer
     minimum: 1
 
+  resnet_width:
+    description: >
+      Channels of ResNet18's first stage (64, torchvision's; the stages have 1, 2, 4, 8 times
+      it). A multiple of 16, GroupNorm's group size (reap.core.nn.resnet).
+    type: integer
+    minimum: 16
+    multipleOf: 16
+
   name:
     type: string
     pattern: "^[A-Za-z0-9][A-Za-z0-9_.+-]*$"
@@ -784,6 +792,8 @@ properties:
               required: [type]
               properties:
                 type: {enum: [resnet18, repl]}
+                width: {$ref: "#/$defs/resnet_width"}
+                resnet_width: {$ref: "#/$defs/resnet_width"}
             head:
               type: object
               required: [type]
@@ -947,6 +957,8 @@ properties:
               required: [type]
               properties:
                 type: {enum: [resnet18, repl]}
+                width: {$ref: "#/$defs/resnet_width"}
+                resnet_width: {$ref: "#/$defs/resnet_width"}
             head:
               type: object
               required: [type]

@@ -85,10 +85,36 @@ def slot_plan(policy: Ch7bPolicy, rgb: np.ndarray, pixel: np.ndarray) -> np.ndar
     return plan.numpy().astype(np.float32)
 
 
+def cap_centres(state: dict) -> np.ndarray:
+    """(mock-ups, 3) every cap's centre in the world, the target's first."""
+    return np.asarray(state.get("caps", [state["cap_centre"]]), dtype=np.float64)
+
+
 def cap_pixels(env: XArmPickEnv, state: dict) -> np.ndarray:
     """(mock-ups, 2) true image positions of every cap, the target's first."""
     caps = state.get("caps", [state["cap_centre"]])
     return np.stack([env.project(c) for c in caps])
+
+
+def grasp_geometry(tcp: np.ndarray, caps: np.ndarray, closing: np.ndarray) -> dict:
+    """Where a trial's gripper went, from the TCP positions (T, 3), the caps (mock-ups, 3;
+    the target first) and whether each step commanded the gripper closed (T,): the TCP's
+    closest horizontal approach to the target, and at the first closing command the
+    horizontal and vertical offset from the target's cap and which mock-up was nearest
+    (0, the target).  It says whether a miss closed beside the target, on the way to
+    another mushroom, or never closed."""
+    xy = np.linalg.norm(tcp[:, None, :2] - caps[None, :, :2], axis=-1)  # (T, mock-ups)
+    out = {"closest_xy_mm": round(1000.0 * float(xy[:, 0].min()), 1), "closed_at_step": None}
+    closed = np.flatnonzero(closing)
+    if len(closed):
+        k = int(closed[0])
+        out.update(
+            closed_at_step=k,
+            close_xy_mm=round(1000.0 * float(xy[k, 0]), 1),
+            close_z_mm=round(1000.0 * float(tcp[k, 2] - caps[0, 2]), 1),
+            nearest_at_close=int(xy[k].argmin()),
+        )
+    return out
 
 
 def run_goal_episode(
@@ -113,9 +139,11 @@ def run_goal_episode(
         raise ValueError(f"tracker_hz must be a multiple of the {CONTROL_HZ} Hz control rate, got {tracker_hz}")
     stride = tracker_hz // CONTROL_HZ
     obs, info = env.reset(options={"layout": layout, "control_hz": float(tracker_hz)})
+    caps = cap_centres(info["state"])  # where they stand before anything is picked
     observer, history = GoalObserver(tracker, click_rng), _History(policy.obs_horizon)
     planned: deque = deque()
     tracked, truth, tracking, act_seconds = [], [], [], []
+    tcp, closing = [], []
     slots: dict[str, list] | None = None
     if with_slots and isinstance(policy.encoder, RePLModule):
         slots = {"slot_frames": [], "slot_target_px": [], "slot_caps_px": [], "slot_plans": []}
@@ -138,6 +166,8 @@ def run_goal_episode(
                 act_seconds.append(time.perf_counter() - started)
             action = planned.popleft()
         obs, _, terminated, truncated, info = env.step(action)
+        tcp.append(info["state"]["ee_pos"])
+        closing.append(bool(info["state"]["closed"]))
         frame, done = frame + 1, terminated or truncated
     outcome = goal_outcome(env)
     tracked, truth = np.asarray(tracked), np.asarray(truth)
@@ -153,6 +183,7 @@ def run_goal_episode(
         "seconds": float(env.elapsed),
         "tracking_at_end": bool(tracking[-1]),
         "drift_px_mean": float(np.linalg.norm(tracked - truth, axis=1).mean()),
+        **grasp_geometry(np.asarray(tcp), caps, np.asarray(closing)),
         "act_seconds": act_seconds,
         "trace": trace,
     }

@@ -121,6 +121,7 @@ class RePLModule(nn.Module):
         mesh_lr: float = 1.0,
         resnet_norm: str = "batch",
         in_channels: int = 3,
+        resnet_width: int = 64,
     ):
         super().__init__()
         height, width = (image_size, image_size) if isinstance(image_size, int) else tuple(image_size)
@@ -128,7 +129,7 @@ class RePLModule(nn.Module):
             raise ValueError(f"RepL: image {height}x{width} is smaller than one {patch_size}-pixel patch")
         self.patch_size, self.dim, self.slots = int(patch_size), int(dim), int(slots)
         self.mesh_steps, self.mesh_lr = int(mesh_steps), float(mesh_lr)
-        self.condition = ResNet18Encoder(resnet_norm, in_channels)
+        self.condition = ResNet18Encoder(resnet_norm, in_channels, width=resnet_width)
         self.patches = nn.Sequential(
             nn.Conv2d(int(in_channels), dim, patch_size, stride=patch_size), nn.GELU(), nn.BatchNorm2d(dim)
         )

@@ -7,6 +7,12 @@ the global average pooling by robomimic's spatial softmax (Finn et al. 2016's ke
 "to maintain spatial information" (``pool: spatial_softmax``).  The RepL module takes this
 same encoder's average-pooled 512-D output as the FiLM condition of its ConvMixer layers.
 No weights are downloaded: the networks start from random initialisation.
+
+``width`` is the first stage's channel count (torchvision's ResNet18: 64; the stages have
+``width``, 2, 4 and 8 times ``width`` channels).  The CPU profiles narrow it, as the thesis
+ran "a version of DiffusionPolicy-C with fewer neurons per layer" (§7.2): the depth, the
+strides and the blocks stay ResNet18's, so a narrow encoder is the same network with
+fewer channels, and ``width: 64`` builds torchvision's ``resnet18`` weight for weight.
 """
 
 from __future__ import annotations
@@ -14,12 +20,53 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-RESNET18_FEATURES = 512
+RESNET18_WIDTH = 64
 POOLS = ("average", "spatial_softmax")
 
 
 def _group_norm(channels: int) -> nn.GroupNorm:
     return nn.GroupNorm(num_groups=max(1, channels // 16), num_channels=channels)
+
+
+def resnet18(width: int = RESNET18_WIDTH, norm_layer=None) -> nn.Module:
+    """torchvision's ResNet18 (random weights) with ``width`` channels in its first stage.
+
+    Built by torchvision's own ``ResNet`` machinery (``_make_layer``, ``BasicBlock``, its
+    initialisation), only the stage widths scaled, so that at ``width: 64`` the modules are
+    created in torchvision's order and a seed gives ``torchvision.models.resnet18``'s weights."""
+    from torchvision.models.resnet import BasicBlock, ResNet
+
+    width = int(width)
+    if width < 16 or width % 16:
+        raise ValueError(f"ResNet18 width must be a positive multiple of 16 (GroupNorm's group), not {width}")
+    if width == RESNET18_WIDTH:
+        import torchvision
+
+        return torchvision.models.resnet18(weights=None, norm_layer=norm_layer)
+
+    class NarrowResNet18(ResNet):
+        def __init__(self):
+            nn.Module.__init__(self)
+            self._norm_layer = norm_layer or nn.BatchNorm2d
+            self.inplanes, self.dilation, self.groups, self.base_width = width, 1, 1, 64
+            self.conv1 = nn.Conv2d(3, width, kernel_size=7, stride=2, padding=3, bias=False)
+            self.bn1 = self._norm_layer(width)
+            self.relu = nn.ReLU(inplace=True)
+            self.maxpool = nn.MaxPool2d(kernel_size=3, stride=2, padding=1)
+            self.layer1 = self._make_layer(BasicBlock, width, 2)
+            self.layer2 = self._make_layer(BasicBlock, 2 * width, 2, stride=2)
+            self.layer3 = self._make_layer(BasicBlock, 4 * width, 2, stride=2)
+            self.layer4 = self._make_layer(BasicBlock, 8 * width, 2, stride=2)
+            self.avgpool = nn.AdaptiveAvgPool2d((1, 1))
+            self.fc = nn.Identity()
+            for m in self.modules():  # torchvision's initialisation
+                if isinstance(m, nn.Conv2d):
+                    nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
+                elif isinstance(m, (nn.BatchNorm2d, nn.GroupNorm)):
+                    nn.init.constant_(m.weight, 1)
+                    nn.init.constant_(m.bias, 0)
+
+    return NarrowResNet18()
 
 
 class SpatialSoftmax(nn.Module):
@@ -57,32 +104,37 @@ class SpatialSoftmax(nn.Module):
 class ResNet18Encoder(nn.Module):
     """(B, C, H, W) images in [0, 1] -> (B, out_features): ResNet18 without its classifier.
 
-    ``pool: average`` (torchvision's) gives the 512-D global average; ``spatial_softmax``
+    ``pool: average`` (torchvision's) gives the global average (512-D at ``width: 64``); ``spatial_softmax``
     gives ``keypoints`` keypoints' coordinates mapped by a linear layer to ``features``
     (robomimic's VisualCore: 32 keypoints, 64 features).  ``in_channels`` other than 3
     widens the first convolution (chapter 7b's fourth, distance-map channel)."""
 
     def __init__(
-        self, norm: str = "batch", in_channels: int = 3, pool: str = "average", keypoints: int = 32, features: int = 64
+        self,
+        norm: str = "batch",
+        in_channels: int = 3,
+        pool: str = "average",
+        keypoints: int = 32,
+        features: int = 64,
+        width: int = RESNET18_WIDTH,
     ):
         super().__init__()
-        import torchvision
-
         if norm not in ("batch", "group"):
             raise ValueError(f"ResNet18 norm must be 'batch' or 'group', not {norm!r}")
         if pool not in POOLS:
             raise ValueError(f"ResNet18 pool must be one of {POOLS}, not {pool!r}")
-        net = torchvision.models.resnet18(weights=None, norm_layer=_group_norm if norm == "group" else None)
+        net = resnet18(width, norm_layer=_group_norm if norm == "group" else None)
         if int(in_channels) != 3:
-            net.conv1 = nn.Conv2d(int(in_channels), 64, kernel_size=7, stride=2, padding=3, bias=False)
+            net.conv1 = nn.Conv2d(int(in_channels), int(width), kernel_size=7, stride=2, padding=3, bias=False)
         net.fc = nn.Identity()
+        map_channels = 8 * int(width)
         if pool == "spatial_softmax":
-            keypoint_layer = SpatialSoftmax(RESNET18_FEATURES, keypoints)
+            keypoint_layer = SpatialSoftmax(map_channels, keypoints)
             net.avgpool = nn.Sequential(keypoint_layer, nn.Linear(keypoint_layer.out_features, int(features)))
             self.out_features = int(features)
         else:
-            self.out_features = RESNET18_FEATURES
-        self.net, self.norm, self.pool = net, norm, pool
+            self.out_features = map_channels
+        self.net, self.norm, self.pool, self.width = net, norm, pool, int(width)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         return self.net(images)
