@@ -305,9 +305,9 @@ ch7b:
     frames: 6
     top_k: 3              # highest-scoring patches drawn per slot
   pipelines:              # Tables 7.2/7.3 rows; modes: the goal modes each is trained with
-    DPWithoutFrames: {encoder: {type: resnet18, norm: group}, frames: blank, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: epsilon}}
-    DP: {encoder: {type: resnet18, norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: epsilon}}
-    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 3, resnet_norm: group}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: epsilon}}
+    DPWithoutFrames: {encoder: {type: resnet18, norm: group, width: 64}, frames: blank, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: epsilon, down_dims: [64, 128, 256]}}
+    DP: {encoder: {type: resnet18, norm: group, width: 64}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: epsilon, down_dims: [64, 128, 256]}}
+    ModifiedDP: {encoder: {type: repl, layers: 4, slots: 3, resnet_norm: group, resnet_width: 64}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: epsilon, down_dims: [64, 128, 256]}}
 
 bundle:                   # deployment bundles: results/bundles/<chapter>/<variant>/seed<k>/ (README)
   enabled: false          # true: `snakemake --cores all` builds and verifies them too (`snakemake bundles` always does)

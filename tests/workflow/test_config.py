@@ -103,6 +103,9 @@ SIZE_KEYS = {
     *[f"ch7b.pipelines.{p}.head.prediction_type" for p in ("DPWithoutFrames", "DP", "ModifiedDP")],
     # Network sizes: the thesis's at the paper profile, smaller where a CPU must train them.
     *[f"ch5.variants.{v}.head.down_dims" for v in ("ConvDP", "ConvVQDP")],
+    *[f"ch7b.pipelines.{p}.head.down_dims" for p in ("DPWithoutFrames", "DP", "ModifiedDP")],
+    *[f"ch7b.pipelines.{p}.encoder.width" for p in ("DPWithoutFrames", "DP")],
+    "ch7b.pipelines.ModifiedDP.encoder.resnet_width",
     "ch6.approaches.vq-rec.model.decoder.hidden",
     "ch6.approaches.vq-rec.model.vq.codebook_size",
     "ch6.approaches.vq-norec.model.decoder.hidden",
@@ -340,6 +343,20 @@ def test_ch7a_keys_are_checked_by_name():
     config["ch7a"]["pipelines"]["DP"]["head"]["pred_horizonn"] = 16
     errors = errors_of(config)
     assert any(e.startswith("ch7a.pipelines.DP.head.pred_horizonn: not a parameter of diffusion") for e in errors)
+
+
+def test_an_encoder_width_is_checked_before_any_job_runs():
+    config = load("default")
+    config["ch7b"]["pipelines"]["DP"]["encoder"]["widht"] = 16
+    assert any(e.startswith("ch7b.pipelines.DP.encoder.widht: not a parameter of resnet18") for e in errors_of(config))
+    config = load("default")
+    config["ch7b"]["pipelines"]["ModifiedDP"]["encoder"]["resnet_width"] = 24
+    config["ch7a"]["pipelines"]["DP"]["encoder"]["width"] = 0
+    errors = errors_of(config)
+    assert any(
+        e.startswith("ch7b.pipelines.ModifiedDP.encoder.resnet_width: 24 is not a multiple of 16") for e in errors
+    )
+    assert any(e.startswith("ch7a.pipelines.DP.encoder.width: 0 is less than the minimum of 16") for e in errors)
 
 
 def test_a_bad_diffusion_target_or_clip_is_named_in_every_chapter():

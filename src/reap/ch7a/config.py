@@ -8,6 +8,7 @@ from collections.abc import Mapping
 from reap.ch7a.tasks import SEQUENCE_FIGURE, TASKS
 from reap.ch7a.tasks import task as task_of
 from reap.core.mappings import deep_merge
+from reap.core.nn.specs import network_spec_errors
 
 
 def ch7a_tasks(config: Mapping) -> list[str]:
@@ -85,7 +86,7 @@ def semantic_errors(config: Mapping) -> list[str]:
         elif task not in (ch7a.get("tasks") or []):
             errors.append(f"ch7a.data.expected_sha256.{task}: {task!r} is not in ch7a.tasks")
     for name, entry in (ch7a.get("pipelines") or {}).items():
-        errors += _pipeline_errors(name, entry)
+        errors += network_spec_errors(f"ch7a.pipelines.{name}", entry)
     for name in ((config.get("tune") or {}).get("ch7a") or {}).get("space") or {}:
         if name not in (ch7a.get("pipelines") or {}):
             errors.append(f"tune.ch7a.space.{name}: not a pipeline of ch7a.pipelines")
@@ -108,34 +109,4 @@ def _figure_errors(config: Mapping, ch7a: Mapping) -> list[str]:
         errors.append(f"ch7a.figure.sequence_task: {fig['sequence_task']!r} is not in ch7a.tasks")
     if "seed" in fig and fig["seed"] not in (config.get("seeds") or []):
         errors.append(f"ch7a.figure.seed: {fig['seed']} is not in seeds")
-    return errors
-
-
-def _pipeline_errors(name: str, entry: Mapping) -> list[str]:
-    """Parameters a pipeline's encoder or head does not take, named by key (the schema checks the types)."""
-    import inspect
-
-    from reap.core.nn.heads import BeTHead, DiffusionHead
-    from reap.core.nn.heads.diffusion import setting_errors as diffusion_setting_errors
-    from reap.core.nn.repl import RePLModule
-    from reap.core.nn.resnet import ResNet18Encoder
-
-    classes = {
-        "encoder": {"resnet18": ResNet18Encoder, "repl": RePLModule},
-        "head": {"bet": BeTHead, "diffusion": DiffusionHead},
-    }
-    fixed = {"image_size", "in_channels", "in_dim", "action_dim", "seed", "self"}  # set by the pipeline, not the config
-    errors = []
-    for part, kinds in classes.items():
-        spec = (entry or {}).get(part) or {}
-        cls = kinds.get(spec.get("type"))
-        if cls is None:
-            continue  # the schema has named the bad type
-        accepted = set(inspect.signature(cls.__init__).parameters) - fixed
-        for key in sorted(set(spec) - {"type"} - accepted):
-            errors.append(
-                f"ch7a.pipelines.{name}.{part}.{key}: not a parameter of {spec['type']} ({', '.join(sorted(accepted))})"
-            )
-        if part == "head" and spec.get("type") == "diffusion":
-            errors += [f"ch7a.pipelines.{name}.head.{e}" for e in diffusion_setting_errors(spec)]
     return errors

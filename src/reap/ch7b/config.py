@@ -10,6 +10,7 @@ import copy
 from collections.abc import Mapping
 
 from reap.core.mappings import deep_merge
+from reap.core.nn.specs import network_spec_errors
 from reap.core.seeding import derived_seed
 
 MODEL_KEYS = ("encoder", "head", "frames", "proprio")
@@ -58,17 +59,13 @@ def ch7b_shard_seed(config: Mapping, shard: int) -> int:
 
 def semantic_errors(config: Mapping) -> list[str]:
     """Chapter 7b's cross-key checks, which a JSON schema cannot express."""
-    from reap.core.nn.heads.diffusion import setting_errors as diffusion_setting_errors
-
     ch7b = config.get("ch7b", {}) or {}
     errors = []
     for name, entry in (ch7b.get("pipelines") or {}).items():
         modes = (entry or {}).get("modes") or []
         if len(set(modes)) != len(modes):
             errors.append(f"ch7b.pipelines.{name}.modes: a goal mode is listed twice")
-        head = (entry or {}).get("head") or {}
-        if head.get("type") == "diffusion":
-            errors += [f"ch7b.pipelines.{name}.head.{e}" for e in diffusion_setting_errors(head)]
+        errors += network_spec_errors(f"ch7b.pipelines.{name}", entry)
     data = ch7b.get("data") or {}
     if "demos" in data and "shards" in data and data["shards"] > data["demos"]:
         errors.append(f"ch7b.data.shards: {data['shards']} shards for {data['demos']} demonstrations")
