@@ -5,12 +5,12 @@ Policy (Chi et al. 2023) replaces its BatchNorm by GroupNorm (16 channels a grou
 BatchNorm's running statistics interact badly with the EMA of the weights, and it replaces
 the global average pooling by robomimic's spatial softmax (Finn et al. 2016's keypoints)
 "to maintain spatial information" (``pool: spatial_softmax``).  The RepL module takes this
-same encoder's average-pooled 512-D output as the FiLM condition of its ConvMixer layers.
+same encoder's average-pooled output (512-D at width 64) as the FiLM condition of its ConvMixer layers.
 No weights are downloaded: the networks start from random initialisation.
 
 ``width`` is the first stage's channel count (torchvision's ResNet18: 64; the stages have
 ``width``, 2, 4 and 8 times ``width`` channels).  The CPU profiles narrow it, as the thesis
-ran "a version of DiffusionPolicy-C with fewer neurons per layer" (§7.2): the depth, the
+ran "a version of DiffusionPolicy-C with fewer neurons per layer" (chapter 7): the depth, the
 strides and the blocks stay ResNet18's, so a narrow encoder is the same network with
 fewer channels, and ``width: 64`` builds torchvision's ``resnet18`` weight for weight.
 """
@@ -31,9 +31,9 @@ def _group_norm(channels: int) -> nn.GroupNorm:
 def resnet18(width: int = RESNET18_WIDTH, norm_layer=None) -> nn.Module:
     """torchvision's ResNet18 (random weights) with ``width`` channels in its first stage.
 
-    Built by torchvision's own ``ResNet`` machinery (``_make_layer``, ``BasicBlock``, its
-    initialisation), only the stage widths scaled, so that at ``width: 64`` the modules are
-    created in torchvision's order and a seed gives ``torchvision.models.resnet18``'s weights."""
+    ``width: 64`` is ``torchvision.models.resnet18`` itself, so existing runs keep their
+    weights.  Other widths are built by torchvision's own ``ResNet`` machinery
+    (``_make_layer``, ``BasicBlock``, its initialisation) with only the stage widths scaled."""
     from torchvision.models.resnet import BasicBlock, ResNet
 
     width = int(width)
