@@ -92,8 +92,7 @@ def cap_centres(state: dict) -> np.ndarray:
 
 def cap_pixels(env: XArmPickEnv, state: dict) -> np.ndarray:
     """(mock-ups, 2) true image positions of every cap, the target's first."""
-    caps = state.get("caps", [state["cap_centre"]])
-    return np.stack([env.project(c) for c in caps])
+    return np.stack([env.project(c) for c in cap_centres(state)])
 
 
 def grasp_geometry(tcp: np.ndarray, caps: np.ndarray, closing: np.ndarray) -> dict:

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 FIXED_ARGUMENTS = {"image_size", "in_channels", "in_dim", "action_dim", "seed", "self"}
 
 
-def network_spec_errors(where: str, entry: Mapping, parts: Mapping[str, Mapping[str, type]] | None = None) -> list[str]:
+def network_spec_errors(where: str, entry: Mapping) -> list[str]:
     """Keys of ``entry``'s encoder and head that their classes do not take, and a diffusion
     head's bad settings, each named from ``where`` (e.g. ``ch7b.pipelines.DP``).  The
     schema has already checked the types and named an unknown ``type``."""
@@ -24,7 +24,7 @@ def network_spec_errors(where: str, entry: Mapping, parts: Mapping[str, Mapping[
     from reap.core.nn.repl import RePLModule
     from reap.core.nn.resnet import ResNet18Encoder
 
-    parts = parts or {
+    parts = {
         "encoder": {"resnet18": ResNet18Encoder, "repl": RePLModule},
         "head": {"bet": BeTHead, "diffusion": DiffusionHead},
     }
