@@ -56,3 +56,26 @@ def test_evaluations_on_different_scenes_or_repeated_seeds_are_refused(tmp_path)
     c.write_text(a.read_text())
     with pytest.raises(ValueError, match="second eval.json"):
         make_tables([a, c], tmp_path / "t.csv", tmp_path / "p.csv", tmp_path / "t.md")
+
+
+def _readout(tmp_path, pipeline, mode, seed, x, y):
+    path = tmp_path / f"{pipeline}-{mode}-{seed}.readout.json"
+    path.write_text(json.dumps({"pipeline": pipeline, "mode": mode, "seed": seed, "target_pixel_r2": {"x": x, "y": y}}))
+    return path
+
+
+def test_each_seeds_target_readout_stands_beside_its_success(tmp_path):
+    evals = [_eval(tmp_path, "DP", "drawn", 0, [P, P]), _eval(tmp_path, "DP", "drawn", 1, [M, M])]
+    readouts = [_readout(tmp_path, "DP", "drawn", 0, 0.93, 0.98), _readout(tmp_path, "DP", "drawn", 1, 0.17, 0.95)]
+    (row,), _ = make_tables(evals, tmp_path / "t.csv", tmp_path / "p.csv", tmp_path / "t.md", readouts)
+    assert row["target_x_r2"] == pytest.approx(0.55) and row["target_y_r2"] == pytest.approx(0.965)
+    md = (tmp_path / "t.md").read_text()
+    assert "| DP | Pixel drawn | 0 | 0.93 | 0.98 | 100% |" in md and "| DP | Pixel drawn | 1 | 0.17 | 0.95 | 0% |" in md
+    assert "target_x_r2" in (tmp_path / "t.csv").read_text().splitlines()[0]
+    # without readouts the table is as before: no readout section, the means missing
+    (row,), _ = make_tables(evals, tmp_path / "t.csv", tmp_path / "p.csv", tmp_path / "t.md")
+    assert "features determine" not in (tmp_path / "t.md").read_text()
+    bad = tmp_path / "bad.readout.json"
+    bad.write_text(json.dumps({"pipeline": "DP", "mode": "drawn", "seed": 0}))
+    with pytest.raises(ValueError, match="bad.readout.json: readout.json lacks target_pixel_r2"):
+        make_tables(evals, tmp_path / "t.csv", tmp_path / "p.csv", tmp_path / "t.md", [bad])

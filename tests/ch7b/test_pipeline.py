@@ -7,8 +7,10 @@ import pytest
 import torch
 
 from reap.ch7b.data import TrackerConfig, generate_ch7b_shard
+from reap.ch7b.dataset import GoalWindowBatches, load_goal_demonstrations
 from reap.ch7b.evaluate import evaluate_ch7b, evaluation_scenes, grasp_geometry, run_goal_episode, scenes_digest
 from reap.ch7b.figures import make_goal_slot_figure, make_goal_slot_sequence_figure, slot_attention
+from reap.ch7b.readout import current_frame_features, held_out_r2, write_goal_readout
 from reap.ch7b.scene import GoalSceneConfig
 from reap.ch7b.train import load_policy, train_ch7b_pipeline
 from reap.sims.xarm.pick import ACTION_DIM, XArmPickConfig, XArmPickEnv
@@ -186,3 +188,29 @@ def test_grasp_geometry_says_where_the_gripper_closed_and_which_cap_was_nearest(
     }  # fmt: skip
     never = grasp_geometry(tcp, caps, np.zeros(4, bool))
     assert never == {"closest_xy_mm": 0.0, "closed_at_step": None}
+
+
+def test_a_ridge_readout_scores_a_linear_relation_near_one_and_noise_near_zero():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(400, 20))
+    linear = x[:, :2] @ np.array([[1.0, -2.0], [0.5, 1.0]])
+    noise = rng.normal(size=(400, 2))
+    r2_linear = held_out_r2(x[:300], linear[:300], x[300:], linear[300:])
+    r2_noise = held_out_r2(x[:300], noise[:300], x[300:], noise[300:])
+    assert min(r2_linear) > 0.99 and max(r2_noise) < 0.1
+
+
+def test_the_goal_readout_reads_the_features_the_head_is_given(shard, trained, tmp_path):
+    model = trained["ModifiedDP-coords"]["model_path"]
+    result = write_goal_readout(model, [shard], tmp_path / "readout.json", valid_fraction=0.5)
+    assert json.loads((tmp_path / "readout.json").read_text()) == result
+    assert result["variant"] == "ModifiedDP-coords/coords" and result["windows"]["valid"] > 0
+    assert set(result["action_r2"]) == {"v_x", "v_y", "v_z", "v_yaw", "close"}
+    assert all(np.isfinite(v) for v in result["target_pixel_r2"].values())
+    # a coords pipeline's features hold the current frame's pixel right after the image embedding
+    policy, _ = load_policy(model)
+    demos = load_goal_demonstrations([shard])
+    embedding, pixels, _ = current_frame_features(policy, GoalWindowBatches(demos, policy), windows=6)
+    start = policy.encoder.out_features
+    assert embedding.shape[1] == result["embedding_dim"]
+    np.testing.assert_allclose(embedding[:, start : start + 2], pixels, atol=1e-6)

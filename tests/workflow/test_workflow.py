@@ -404,9 +404,16 @@ STUB = textwrap.dedent(
             "variant": model["pipeline"] + "/" + model["mode"], "outcomes": outcomes,
             "successes": [int(o == "picked") for o in outcomes], "scenes_sha256": str(args.episode_seed)}))
         np.savez(args.trace, tracked_px=np.zeros((3, 2)), true_px=np.ones((3, 2)), tracking=np.ones(3, bool))
+    elif args.command == "ch7b-readout":
+        model = json.loads(Path(args.model).read_text())
+        assert 0 < args.valid_fraction < 1 and all("demos" in json.loads(Path(f).read_text()) for f in args.shards)
+        Path(args.out).write_text(json.dumps({
+            "pipeline": model["pipeline"], "mode": model["mode"], "seed": model["seed"],
+            "target_pixel_r2": {"x": 0.5, "y": 0.25}}))
     elif args.command == "ch7b-tables":
         from reap.ch7b.analysis import make_tables
-        make_tables(args.evals, args.out_csv, args.out_pairs_csv, args.out_md)
+        assert len(args.readouts) == len(args.evals)
+        make_tables(args.evals, args.out_csv, args.out_pairs_csv, args.out_md, args.readouts)
     elif args.command == "ch7b-figures":
         assert len(args.traces) == len(args.labels)
         for out in (args.out_goal_png, args.out_goal_pdf, args.out_drift_png, args.out_drift_pdf):
@@ -533,12 +540,14 @@ def test_stub_dag_builds_every_output(stub_run):
     for target in CH7B_OUTPUTS:
         assert (results / target).is_file(), target
     assert len(list(results.glob("ch7b/*/*/seed*/eval.json"))) == len(CH7B_RUNS) * STUB_SEEDS
-    for rule in ("ch7b_shard", "ch7b_train", "ch7b_evaluate", "ch7b_tables", "ch7b_figures", "ch7b_slot_figures"):
+    ch7b_rules = ("ch7b_shard", "ch7b_train", "ch7b_evaluate", "ch7b_readout", "ch7b_tables", "ch7b_figures")
+    for rule in (*ch7b_rules, "ch7b_slot_figures"):
         logs = list((results / "logs" / rule).glob("*.log"))
         assert logs and all("stub reap" in log.read_text() for log in logs), rule
     for policy_id in ("ch4/random_expert-full-gray/seed0", "ch5/ConvVQDense/seed0"):  # smoke builds the defaults
         assert json.loads((results / f"bundles/{policy_id}.verification.json").read_text()) == {"policy_id": policy_id}
     assert "## Chapter 7b" in report and "![Fig 7.5" in report and "![Fig 7.11" in report and "**Table 7.2**" in report
+    assert "**What each seed's features determine**" in report
 
 
 def _dry_run(root, bindir, *args):

@@ -108,12 +108,38 @@ rule ch7b_evaluate:
         " > {log} 2>&1"
 
 
+# Whether the trained pipeline's features determine where the target is: held-out R^2 of a
+# ridge readout of the target pixel from the current frame's embedding (reap.ch7b.readout).
+rule ch7b_readout:
+    input:
+        model=f"{CH7B_RUN_DIR}/model.pt",
+        shards=CH7B_SHARDS,
+    output:
+        f"{CH7B_RUN_DIR}/readout.json",
+    log:
+        f"{LOGS}/ch7b_readout/{{gpipeline}}-{{mode}}-seed{{seed}}.log",
+    benchmark:
+        f"{BENCH}/ch7b_readout/{{gpipeline}}-{{mode}}-seed{{seed}}.tsv"
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        **CPU_JOB,
+        mem_mb=3000,
+    params:
+        valid_fraction=CH7B["train"]["valid_fraction"],
+    shell:
+        "reap ch7b-readout --model {input.model} --shards {input.shards}"
+        " --valid-fraction {params.valid_fraction} --out {output} > {log} 2>&1"
+
+
 # ---------------------------------------------------------------- tables and figures ----
 
 
 rule ch7b_tables:
     input:
-        CH7B_EVALS,
+        evals=CH7B_EVALS,
+        readouts=CH7B_READOUTS,
     output:
         csv=reported(CH7B_TABLES[0], "7b"),
         md=CH7B_TABLES[1],
@@ -127,7 +153,7 @@ rule ch7b_tables:
         **CPU_JOB,
         mem_mb=500,
     shell:
-        "reap ch7b-tables --evals {input} --out-csv {output.csv} --out-pairs-csv {output.pairs}"
+        "reap ch7b-tables --evals {input.evals} --readouts {input.readouts} --out-csv {output.csv} --out-pairs-csv {output.pairs}"
         " --out-md {output.md} > {log} 2>&1"
 
 

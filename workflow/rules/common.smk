@@ -474,6 +474,7 @@ CH7B_RUN_DIR = f"{RESULTS}/ch7b/{{gpipeline}}/{{mode}}/seed{{seed}}"
 CH7B_MODELS = ch7b_run_paths(f"{CH7B_RUN_DIR}/model.pt")
 CH7B_EVALS = ch7b_run_paths(f"{CH7B_RUN_DIR}/eval.json")
 CH7B_TRACES = ch7b_run_paths(f"{CH7B_RUN_DIR}/trace.npz")
+CH7B_READOUTS = ch7b_run_paths(f"{CH7B_RUN_DIR}/readout.json")
 CH7B_TABLES = [f"{RESULTS}/ch7b/table_7_2.{ext}" for ext in ("csv", "md")] + [f"{RESULTS}/ch7b/table_7_2_pairs.csv"]
 # Figs 7.10-7.11: the figure's RepL pipeline and seed, trial 0, in its drawn and coords modes
 # (the config check guarantees at least one).
@@ -487,7 +488,7 @@ CH7B_FIGURES = [
 CH7B_DRIFT_TRACES = [f"{RESULTS}/ch7b/{p}/{m}/seed{SEEDS[0]}/trace.npz" for p, m in CH7B_RUNS]
 CH7B_BENCHMARKS = [f"{BENCH}/ch7b_shard/shard{i}.tsv" for i in range(CH7B["data"]["shards"])] + [
     path
-    for stage in ("train", "evaluate")
+    for stage in ("train", "evaluate", "readout")
     for path in ch7b_run_paths(f"{BENCH}/ch7b_{stage}/{{gpipeline}}-{{mode}}-seed{{seed}}.tsv")
 ]
 

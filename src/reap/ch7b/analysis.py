@@ -7,6 +7,10 @@ column is the robot's, and the reproduction beside it is simulation, labelled so
 Per cell: mean ± std over seeds, a Wilson interval over all trials, and the failures split
 into "wrong mushroom" (another mock-up picked) and "missed".
 
+Beside each seed's success, what its features determine (``reap.ch7b.readout``): the
+held-out R^2 of a linear readout of the target pixel from the embedding the head is given.
+A seed whose features do not locate the target cannot pick it, whatever its loss says.
+
 Pairs on the shared trials (``reap.core.stats``: sign-flip test over scenes, crossed seed x
 scene bootstrap interval): in each
 goal mode ModifiedDP against DP (finding 6 is the coordinates pair), and DP against DP
@@ -15,6 +19,7 @@ without frames (how much the camera image adds to the pixel).
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -41,6 +46,7 @@ THESIS_TABLE_7_3 = {
 }
 PAIRS = (("ModifiedDP", "DP"), ("DP", "DPWithoutFrames"))  # (pipeline, the one it is compared with)
 EVAL_KEYS = ("pipeline", "mode", "seed", "successes", "outcomes", "scenes_sha256")
+READOUT_KEYS = ("pipeline", "mode", "seed", "target_pixel_r2")
 
 CSV_COLUMNS = [
     "pipeline",
@@ -52,6 +58,8 @@ CSV_COLUMNS = [
     "missed_rate",
     "thesis_sim",
     "thesis_real",
+    "target_x_r2",
+    "target_y_r2",
 ]
 PAIR_COLUMNS = [
     "mode",
@@ -78,9 +86,30 @@ def _rate(outcomes, what: str) -> float:
     return float(np.mean([o == what for o in outcomes])) if outcomes else math.nan
 
 
-def summarise(eval_paths: Sequence[str | os.PathLike]) -> tuple[list[dict], list[dict]]:
-    """(cells, pairs): one row per pipeline and goal mode, one per compared pair."""
+def _load_readout(path) -> dict:
+    with open(path, encoding="utf-8") as fh:
+        record = json.load(fh)
+    missing = [k for k in READOUT_KEYS if k not in record]
+    if missing:
+        raise ValueError(f"{path}: readout.json lacks {', '.join(missing)}")
+    return {**record, "_path": str(path)}
+
+
+def _readouts(paths) -> dict[tuple[str, str], dict[int, dict]]:
+    return tables.group_by_seed((_load_readout(path) for path in paths), ("pipeline", "mode"))
+
+
+def _mean_readout(seeds: Mapping[int, Mapping] | None, axis: str) -> float:
+    return float(np.mean([r["target_pixel_r2"][axis] for r in seeds.values()])) if seeds else math.nan
+
+
+def summarise(
+    eval_paths: Sequence[str | os.PathLike], readout_paths: Sequence[str | os.PathLike] = ()
+) -> tuple[list[dict], list[dict]]:
+    """(cells, pairs): one row per pipeline and goal mode, one per compared pair; a cell's
+    ``seeds`` holds each seed's success and, given its readout.json, the target readout."""
     groups = _group(eval_paths)
+    readouts = _readouts(readout_paths)
     known = [(p, m) for p in PIPELINES for m in MODES if (p, m) in groups]
     rows = []
     for pipeline, mode in known + sorted(set(groups) - set(known)):
@@ -98,6 +127,15 @@ def summarise(eval_paths: Sequence[str | os.PathLike]) -> tuple[list[dict], list
                 "missed_rate": _rate(outcomes, "missed"),
                 "thesis_sim": THESIS_TABLE_7_2.get(pipeline, {}).get(mode),
                 "thesis_real": THESIS_TABLE_7_3.get(pipeline, {}).get(mode),
+                "target_x_r2": _mean_readout(readouts.get((pipeline, mode)), "x"),
+                "target_y_r2": _mean_readout(readouts.get((pipeline, mode)), "y"),
+                "seeds": {
+                    seed: {
+                        "success": float(np.mean(r["successes"])),
+                        "readout": readouts.get((pipeline, mode), {}).get(seed, {}).get("target_pixel_r2"),
+                    }
+                    for seed, r in seeds.items()
+                },
             }
         )
     pairs = []
@@ -152,6 +190,29 @@ def _grid(rows, modes, thesis: Mapping, thesis_label: str, title: str) -> list[s
     return lines
 
 
+def _readout_lines(rows: Sequence[Mapping]) -> list[str]:
+    """Per seed: its success beside the held-out R^2 of the target pixel read from its features."""
+    cells = [(r, seed, s) for r in rows for seed, s in r["seeds"].items() if s["readout"] is not None]
+    if not cells:
+        return []
+    lines = [
+        "",
+        (
+            "**What each seed's features determine**: held-out R² of a linear (ridge) readout of the target "
+            "pixel from the embedding the head is given (1: the target's position is a linear function of it; "
+            "0 or below: it is not there); a coordinates pipeline is given the pixel, so its R² is 1 by construction."
+        ),
+        "",
+        "| Pipeline | Goal mode | Seed | Target x R² | Target y R² | Picked |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for r, seed, s in cells:
+        label = PIPELINE_LABEL.get(r["pipeline"], r["pipeline"])
+        x, y = (f"{s['readout'][k]:.2f}" for k in ("x", "y"))
+        lines.append(md.row([label, MODE_LABEL.get(r["mode"], r["mode"]), str(seed), x, y, _pct(s["success"])]))
+    return lines
+
+
 def _md_text(rows: Sequence[Mapping], pairs: Sequence[Mapping]) -> str:
     lines = _grid(
         rows, ("drawn", "coords"), THESIS_TABLE_7_2, "thesis, sim",
@@ -176,6 +237,7 @@ def _md_text(rows: Sequence[Mapping], pairs: Sequence[Mapping]) -> str:
                     r["only_this"], r["only_other"], r["paired_p"],
                 )
             )  # fmt: skip
+    lines += _readout_lines(rows)
     seeds, trials = md.seeds_and_trials(rows, "trials_per_seed")
     lines += [
         "",
@@ -194,10 +256,13 @@ def _md_text(rows: Sequence[Mapping], pairs: Sequence[Mapping]) -> str:
     return "\n".join(lines)
 
 
-def make_tables(eval_paths: Sequence[str | os.PathLike], out_csv, out_pairs_csv, out_md) -> tuple[list, list]:
-    """Tables 7.2 and 7.3 from per-seed eval.json files: cells CSV, pairs CSV, Markdown."""
+def make_tables(
+    eval_paths: Sequence[str | os.PathLike], out_csv, out_pairs_csv, out_md, readout_paths=()
+) -> tuple[list, list]:
+    """Tables 7.2 and 7.3 from per-seed eval.json files (and, beside them, each seed's
+    readout.json): cells CSV, pairs CSV, Markdown."""
     tables.require_evals(eval_paths, "make_tables")
-    rows, pairs = summarise(eval_paths)
+    rows, pairs = summarise(eval_paths, readout_paths)
     atomic_write_text(out_csv, tables.csv_text(rows, CSV_COLUMNS, lambda col: 4))
     atomic_write_text(out_pairs_csv, tables.csv_text(pairs, PAIR_COLUMNS, lambda col: 4))
     atomic_write_text(out_md, _md_text(rows, pairs))

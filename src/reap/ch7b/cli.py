@@ -65,10 +65,21 @@ def _ch7b_evaluate(args) -> None:
     )
 
 
+def _ch7b_readout(args) -> None:
+    from reap.ch7b.readout import write_goal_readout
+
+    r = write_goal_readout(args.model, args.shards, args.out, valid_fraction=args.valid_fraction)
+    px, act = r["target_pixel_r2"], r["action_r2"]
+    say(
+        f"ch7b-readout {r['variant']} seed {r['seed']}: held-out R^2 of the target pixel from the embedding "
+        f"x {px['x']:.2f}, y {px['y']:.2f}; of the action v_x {act['v_x']:.2f}, v_y {act['v_y']:.2f} -> {args.out}"
+    )
+
+
 def _ch7b_tables(args) -> None:
     from reap.ch7b.analysis import make_tables
 
-    rows, pairs = make_tables(args.evals, args.out_csv, args.out_pairs_csv, args.out_md)
+    rows, pairs = make_tables(args.evals, args.out_csv, args.out_pairs_csv, args.out_md, args.readouts)
     say(f"ch7b-tables: {len(rows)} cells and {len(pairs)} pairs from {len(args.evals)} evaluations -> {args.out_md}")
 
 
@@ -145,10 +156,22 @@ COMMANDS = (
         arg("--trace", help="trial 0's tracked and true pixels (.npz)"),
     ),
     command(
+        "ch7b-readout",
+        "whether a trained pipeline's embedding determines the target pixel: held-out ridge R^2",
+        _ch7b_readout,
+        arg("--model"),
+        arg("--shards", nargs="+", help="the shards the pipeline was trained on"),
+        arg("--valid-fraction", type=float, help="the training's held-out share (ch7b.train.valid_fraction)"),
+        arg("--out"),
+    ),
+    command(
         "ch7b-tables",
         "Tables 7.2 and 7.3 from the evaluations",
         _ch7b_tables,
         arg("--evals", nargs="+"),
+        arg(
+            "--readouts", nargs="*", default=[], help="each run's readout.json (reap ch7b-readout), beside its success"
+        ),
         arg("--out-csv"),
         arg("--out-pairs-csv"),
         arg("--out-md"),

@@ -1,0 +1,98 @@
+"""Does a trained chapter-7b encoder know where the target is?  A linear readout.
+
+A goal-conditioned pipeline can only pick the target if the features its head is given
+determine where the target is.  This module measures that directly: the current frame's
+embedding (what ``Ch7bPolicy.embed`` hands the head, the goal mode's input included) is
+regressed onto the tracked target pixel and onto the recorded action with a ridge
+regression (scikit-learn's ``RidgeCV`` on standardised features), fitted on the training
+demonstrations' windows and scored by R^2 on the held-out demonstrations' windows, the
+same split the training made.  R^2 near 1: the target's position is a linear function of
+the features; near 0 or below: the head is not told where the target is, whatever it is
+trained on.  The pixel of a "coords" pipeline is part of its features, so its readout is
+1 by construction; the figure is informative for "drawn" and "map".
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from reap.ch7b.dataset import GoalWindowBatches, load_goal_demonstrations, split_by_demonstration
+from reap.ch7b.train import _SPLIT_TAG, load_policy
+from reap.core.io import write_json_atomic
+from reap.core.seeding import derived_seed
+
+ACTION_NAMES = ("v_x", "v_y", "v_z", "v_yaw", "close")
+RIDGE_ALPHAS = tuple(10.0**k for k in range(-3, 4))
+
+
+def evenly_spaced_rows(n: int, count: int) -> np.ndarray:
+    return np.unique(np.linspace(0, n - 1, num=min(int(count), n)).round().astype(int))
+
+
+@torch.no_grad()
+def current_frame_features(policy, batches: GoalWindowBatches, windows: int, batch_size: int = 32):
+    """(embedding, target pixel, action) of each window's current frame, for ``windows`` evenly
+    spaced windows: the embedding the head receives, the normalised pixel and the normalised
+    action the demonstration took there."""
+    rows = evenly_spaced_rows(len(batches), windows)
+    now = policy.head.obs_horizon - 1
+    embeddings, pixels, actions = [], [], []
+    for i in range(0, len(rows), batch_size):
+        batch = batches.batch(rows[i : i + batch_size])
+        embeddings.append(policy.embed_batch(batch)[:, now].numpy())
+        pixels.append(batch["pixels"][:, now].numpy())
+        actions.append(policy.normalise_actions(batch["actions"])[:, now].numpy())
+    return np.concatenate(embeddings), np.concatenate(pixels), np.concatenate(actions)
+
+
+def held_out_r2(x_train, y_train, x_test, y_test) -> list[float]:
+    """Per-column R^2 on the test rows of a ridge regression fitted on the training rows
+    (penalty chosen by RidgeCV's leave-one-out on the training rows only)."""
+    from sklearn.linear_model import RidgeCV
+    from sklearn.metrics import r2_score
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    model = make_pipeline(StandardScaler(), RidgeCV(alphas=RIDGE_ALPHAS)).fit(x_train, y_train)
+    return [float(v) for v in r2_score(y_test, model.predict(x_test), multioutput="raw_values")]
+
+
+def goal_readout(
+    model: str | Path,
+    shards: Sequence[str | Path],
+    *,
+    valid_fraction: float,
+    train_windows: int = 800,
+    valid_windows: int = 200,
+) -> dict:
+    """The readout of one trained pipeline on the demonstrations it was trained on; the
+    held-out demonstrations are the training's own (``valid_fraction`` and the seed's split)."""
+    torch.set_num_threads(1)
+    policy, meta = load_policy(model)
+    demos = load_goal_demonstrations(shards)
+    rng = np.random.default_rng(derived_seed(meta["seed"], _SPLIT_TAG))
+    train, valid = split_by_demonstration(demos, float(valid_fraction), rng)
+    e_tr, p_tr, a_tr = current_frame_features(policy, GoalWindowBatches(train, policy), train_windows)
+    e_va, p_va, a_va = current_frame_features(policy, GoalWindowBatches(valid, policy), valid_windows)
+    pixel = held_out_r2(e_tr, p_tr, e_va, p_va)
+    action = held_out_r2(e_tr, a_tr, e_va, a_va)
+    return {
+        "pipeline": meta["pipeline"],
+        "variant": f"{meta['pipeline']}/{policy.goal['mode']}",
+        "seed": meta["seed"],
+        "model": str(model),
+        "windows": {"train": len(e_tr), "valid": len(e_va)},
+        "embedding_dim": int(e_tr.shape[1]),
+        "target_pixel_r2": {"x": pixel[0], "y": pixel[1]},
+        "action_r2": dict(zip(ACTION_NAMES, action, strict=True)),
+    }
+
+
+def write_goal_readout(model, shards, out, **kw) -> dict:
+    result = goal_readout(model, shards, **kw)
+    write_json_atomic(out, result)
+    return result
