@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from reap.ch7b.analysis import READOUT_KEYS
 from reap.ch7b.data import TrackerConfig, generate_ch7b_shard
 from reap.ch7b.dataset import GoalWindowBatches, load_goal_demonstrations
 from reap.ch7b.evaluate import evaluate_ch7b, evaluation_scenes, grasp_geometry, run_goal_episode, scenes_digest
@@ -205,6 +206,7 @@ def test_the_goal_readout_reads_the_features_the_head_is_given(shard, trained, t
     result = write_goal_readout(model, [shard], tmp_path / "readout.json", valid_fraction=0.5)
     assert json.loads((tmp_path / "readout.json").read_text()) == result
     assert result["variant"] == "ModifiedDP-coords/coords" and result["windows"]["valid"] > 0
+    assert set(READOUT_KEYS) <= set(result)  # what Table 7.2's notes read
     assert set(result["action_r2"]) == {"v_x", "v_y", "v_z", "v_yaw", "close"}
     assert all(np.isfinite(v) for v in result["target_pixel_r2"].values())
     # a coords pipeline's features hold the current frame's pixel right after the image embedding

@@ -82,6 +82,7 @@ def goal_readout(
     action = held_out_r2(e_tr, a_tr, e_va, a_va)
     return {
         "pipeline": meta["pipeline"],
+        "mode": policy.goal["mode"],
         "variant": f"{meta['pipeline']}/{policy.goal['mode']}",
         "seed": meta["seed"],
         "model": str(model),
