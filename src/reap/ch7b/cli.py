@@ -66,8 +66,11 @@ def _ch7b_evaluate(args) -> None:
 
 
 def _ch7b_readout(args) -> None:
+    import torch
+
     from reap.ch7b.readout import write_goal_readout
 
+    torch.set_num_threads(1)  # one core a job, as the rule asks
     r = write_goal_readout(args.model, args.shards, args.out, valid_fraction=args.valid_fraction)
     px, act = r["target_pixel_r2"], r["action_r2"]
     say(

@@ -20,10 +20,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from reap.ch7b.dataset import GoalWindowBatches, load_goal_demonstrations, split_by_demonstration
-from reap.ch7b.train import _SPLIT_TAG, load_policy
+from reap.ch7b.dataset import GoalWindowBatches, load_goal_demonstrations
+from reap.ch7b.train import load_policy, seeded_split
 from reap.core.io import write_json_atomic
-from reap.core.seeding import derived_seed
 
 ACTION_NAMES = ("v_x", "v_y", "v_z", "v_yaw", "close")
 RIDGE_ALPHAS = tuple(10.0**k for k in range(-3, 4))
@@ -71,11 +70,8 @@ def goal_readout(
 ) -> dict:
     """The readout of one trained pipeline on the demonstrations it was trained on; the
     held-out demonstrations are the training's own (``valid_fraction`` and the seed's split)."""
-    torch.set_num_threads(1)
     policy, meta = load_policy(model)
-    demos = load_goal_demonstrations(shards)
-    rng = np.random.default_rng(derived_seed(meta["seed"], _SPLIT_TAG))
-    train, valid = split_by_demonstration(demos, float(valid_fraction), rng)
+    train, valid = seeded_split(load_goal_demonstrations(shards), valid_fraction, meta["seed"])
     e_tr, p_tr, a_tr = current_frame_features(policy, GoalWindowBatches(train, policy), train_windows)
     e_va, p_va, a_va = current_frame_features(policy, GoalWindowBatches(valid, policy), valid_windows)
     pixel = held_out_r2(e_tr, p_tr, e_va, p_va)

@@ -36,6 +36,11 @@ def load_policy(path: str | Path) -> tuple[Ch7bPolicy, dict]:
     )
 
 
+def seeded_split(demos, valid_fraction: float, seed: int):
+    """(train, valid) demonstrations as a run of ``seed`` splits them (whole demonstrations held out)."""
+    return split_by_demonstration(demos, float(valid_fraction), np.random.default_rng(derived_seed(seed, _SPLIT_TAG)))
+
+
 def train_ch7b_pipeline(
     pipeline: str,
     spec: dict,
@@ -50,9 +55,7 @@ def train_ch7b_pipeline(
     t = spec["train"]
     job = TrainingJob("ch7b", pipeline, seed, out_dir, threads=int(t.get("threads", 1)), **options)
     demos = load_goal_demonstrations(shards)
-    train, valid = split_by_demonstration(
-        demos, float(t["valid_fraction"]), np.random.default_rng(derived_seed(seed, _SPLIT_TAG))
-    )
+    train, valid = seeded_split(demos, t["valid_fraction"], seed)
     image_shape = tuple(int(v) for v in demos.rgb.shape[1:3])
     policy = Ch7bPolicy(spec["model"], image_shape, seed=seed)
     policy.seed_mesh(seed)
