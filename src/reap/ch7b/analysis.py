@@ -200,7 +200,8 @@ def _readout_lines(rows: Sequence[Mapping]) -> list[str]:
         (
             "**What each seed's features determine**: held-out R² of a linear (ridge) readout of the target "
             "pixel from the embedding the head is given (1: the target's position is a linear function of it; "
-            "0 or below: it is not there); a coordinates pipeline is given the pixel, so its R² is 1 by construction."
+            "0 or below: it is not there). A coordinates pipeline is given the pixel, so its R² is near 1 "
+            "wherever the training windows suffice to fit the readout."
         ),
         "",
         "| Pipeline | Goal mode | Seed | Target x R² | Target y R² | Picked |",

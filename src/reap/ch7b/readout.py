@@ -9,7 +9,9 @@ demonstrations' windows and scored by R^2 on the held-out demonstrations' window
 same split the training made.  R^2 near 1: the target's position is a linear function of
 the features; near 0 or below: the head is not told where the target is, whatever it is
 trained on.  The pixel of a "coords" pipeline is part of its features, so its readout is
-1 by construction; the figure is informative for "drawn" and "map".
+near 1 wherever there are windows enough to fit it (1.00 at the default profile; the smoke
+profile's one training demonstration is too few); the figure is informative for "drawn"
+and "map".
 """
 
 from __future__ import annotations
