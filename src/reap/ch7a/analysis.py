@@ -26,6 +26,7 @@ from reap.ch7a.source import describe as describe_source
 from reap.core import tables
 from reap.core.figures import save_figure
 from reap.core.io import atomic_write_text
+from reap.core.nn.windows import evenly_spaced
 from reap.core.slots import draw_patches, slot_colour, top_patches
 from reap.core.tables import markdown as md
 
@@ -279,7 +280,7 @@ def make_slot_sequence_figure(
     plans = trace[f"plan_{camera}"]
     if not 0 <= slot < plans.shape[2]:
         raise ValueError(f"slot {slot} out of range: the pipeline has {plans.shape[2]} slots")
-    steps = np.unique(np.linspace(0, len(plans) - 1, num=min(frames, len(plans))).round().astype(int))
+    steps = evenly_spaced(len(plans), frames)
     fig, axes = plt.subplots(1, len(steps), figsize=(2.2 * len(steps), 2.6), squeeze=False)
     for ax, t in zip(axes[0], steps, strict=True):
         draw_patches(ax, trace[f"frames_{camera}"][t], top_patches(plans[t], slot, top_k), trace["patch_grid"],

@@ -19,7 +19,6 @@ without frames (how much the camera image adds to the pixel).
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -86,20 +85,12 @@ def _rate(outcomes, what: str) -> float:
     return float(np.mean([o == what for o in outcomes])) if outcomes else math.nan
 
 
-def _load_readout(path) -> dict:
-    with open(path, encoding="utf-8") as fh:
-        record = json.load(fh)
-    missing = [k for k in READOUT_KEYS if k not in record]
-    if missing:
-        raise ValueError(f"{path}: readout.json lacks {', '.join(missing)}")
-    return {**record, "_path": str(path)}
-
-
 def _readouts(paths) -> dict[tuple[str, str], dict[int, dict]]:
-    return tables.group_by_seed((_load_readout(path) for path in paths), ("pipeline", "mode"))
+    records = (tables.load_eval(path, READOUT_KEYS, name="readout.json") for path in paths)
+    return tables.group_by_seed(records, ("pipeline", "mode"), name="readout.json")
 
 
-def _mean_readout(seeds: Mapping[int, Mapping] | None, axis: str) -> float:
+def _mean_readout(seeds: Mapping[int, Mapping], axis: str) -> float:
     return float(np.mean([r["target_pixel_r2"][axis] for r in seeds.values()])) if seeds else math.nan
 
 
@@ -113,7 +104,7 @@ def summarise(
     known = [(p, m) for p in PIPELINES for m in MODES if (p, m) in groups]
     rows = []
     for pipeline, mode in known + sorted(set(groups) - set(known)):
-        seeds = groups[(pipeline, mode)]
+        seeds, seed_readouts = groups[(pipeline, mode)], readouts.get((pipeline, mode), {})
         success = tables.success_over_seeds(seeds.values())
         outcomes = [o for r in seeds.values() for o in r["outcomes"]]
         rows.append(
@@ -127,12 +118,12 @@ def summarise(
                 "missed_rate": _rate(outcomes, "missed"),
                 "thesis_sim": THESIS_TABLE_7_2.get(pipeline, {}).get(mode),
                 "thesis_real": THESIS_TABLE_7_3.get(pipeline, {}).get(mode),
-                "target_x_r2": _mean_readout(readouts.get((pipeline, mode)), "x"),
-                "target_y_r2": _mean_readout(readouts.get((pipeline, mode)), "y"),
+                "target_x_r2": _mean_readout(seed_readouts, "x"),
+                "target_y_r2": _mean_readout(seed_readouts, "y"),
                 "seeds": {
                     seed: {
                         "success": float(np.mean(r["successes"])),
-                        "readout": readouts.get((pipeline, mode), {}).get(seed, {}).get("target_pixel_r2"),
+                        "readout": seed_readouts.get(seed, {}).get("target_pixel_r2"),
                     }
                     for seed, r in seeds.items()
                 },

@@ -25,13 +25,10 @@ import torch
 from reap.ch7b.dataset import GoalWindowBatches, load_goal_demonstrations
 from reap.ch7b.train import load_policy, seeded_split
 from reap.core.io import write_json_atomic
+from reap.core.nn.windows import evenly_spaced
 
 ACTION_NAMES = ("v_x", "v_y", "v_z", "v_yaw", "close")
 RIDGE_ALPHAS = tuple(10.0**k for k in range(-3, 4))
-
-
-def evenly_spaced_rows(n: int, count: int) -> np.ndarray:
-    return np.unique(np.linspace(0, n - 1, num=min(int(count), n)).round().astype(int))
 
 
 @torch.no_grad()
@@ -39,7 +36,7 @@ def current_frame_features(policy, batches: GoalWindowBatches, windows: int, bat
     """(embedding, target pixel, action) of each window's current frame, for ``windows`` evenly
     spaced windows: the embedding the head receives, the normalised pixel and the normalised
     action the demonstration took there."""
-    rows = evenly_spaced_rows(len(batches), windows)
+    rows = evenly_spaced(len(batches), windows)
     now = policy.head.obs_horizon - 1
     embeddings, pixels, actions = [], [], []
     for i in range(0, len(rows), batch_size):

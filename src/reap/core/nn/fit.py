@@ -19,6 +19,7 @@ import torch
 from reap.core.checkpoint import atomic_torch_save, load_checkpoint
 from reap.core.device import OnDevice
 from reap.core.nn.heads import executed_action_error, most_likely_bins
+from reap.core.nn.windows import evenly_spaced
 from reap.core.seeding import forked_rng, make_generator
 from reap.core.train import Recipe, TrainingJob, shuffled
 
@@ -39,7 +40,7 @@ def mean_loss(policy, batches, batch_size: int, seed: int) -> float:
 
 def val_action_mse(policy, batches, windows: int, batch_size: int, generator: torch.Generator) -> float:
     """Executed-action error on ``windows`` evenly spaced validation windows (normalised units)."""
-    rows = np.unique(np.linspace(0, len(batches) - 1, num=min(int(windows), len(batches))).round().astype(int))
+    rows = evenly_spaced(len(batches), windows)
     total = 0.0
     policy.eval()
     with torch.no_grad(), most_likely_bins(policy.head) as head:

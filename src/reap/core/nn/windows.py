@@ -14,6 +14,11 @@ from __future__ import annotations
 import numpy as np
 
 
+def evenly_spaced(n: int, count: int) -> np.ndarray:
+    """Up to ``count`` distinct indices spread evenly over 0 .. n-1, both ends included."""
+    return np.unique(np.linspace(0, n - 1, num=min(int(count), n)).round().astype(int))
+
+
 def window_indices(demos, obs_horizon: int, action_horizon: int) -> tuple[np.ndarray, np.ndarray]:
     """(W, obs_horizon) frame rows and (W, action_horizon) action rows, one window per step."""
     obs_rows, act_rows = [], []

@@ -17,8 +17,9 @@ def require_evals(eval_paths: Sequence, what: str) -> None:
         raise ValueError(f"{what}: no eval.json files given")
 
 
-def load_eval(path: str | os.PathLike, required: Sequence[str]) -> dict:
-    """One eval.json, checked to hold the ``required`` keys; its path is kept as ``_path``.
+def load_eval(path: str | os.PathLike, required: Sequence[str], name: str = "eval.json") -> dict:
+    """One eval.json (or another per-seed record, ``name`` in the errors), checked to hold
+    the ``required`` keys; its path is kept as ``_path``.
 
     Its per-trial ``successes`` are what every table and test reads; a record without
     trials, or whose ``success_rate`` disagrees with them, is an error naming the file.
@@ -27,7 +28,7 @@ def load_eval(path: str | os.PathLike, required: Sequence[str]) -> dict:
         record = json.load(fh)
     missing = [k for k in required if k not in record]
     if missing:
-        raise ValueError(f"{path}: eval.json lacks {', '.join(missing)}")
+        raise ValueError(f"{path}: {name} lacks {', '.join(missing)}")
     if "successes" in record:
         successes = record["successes"]
         if not isinstance(successes, list) or not successes:
@@ -61,7 +62,9 @@ def group_by_variant(records: Iterable[Mapping], order: Sequence[str] = (), what
     return dict(sorted(groups.items(), key=lambda kv: (order.index(kv[0]) if kv[0] in order else len(order), kv[0])))
 
 
-def group_by_seed(records: Iterable[Mapping], keys: Sequence[str]) -> dict[tuple, dict[int, Mapping]]:
+def group_by_seed(
+    records: Iterable[Mapping], keys: Sequence[str], name: str = "eval.json"
+) -> dict[tuple, dict[int, Mapping]]:
     """Records grouped by their values of ``keys`` (a task and a pipeline, say), each group
     as {seed: record} in the order the records came.
 
@@ -74,6 +77,6 @@ def group_by_seed(records: Iterable[Mapping], keys: Sequence[str]) -> dict[tuple
         seeds = groups.setdefault(cell, {})
         seed = int(rec["seed"])
         if seed in seeds:
-            raise ValueError(f"{rec['_path']}: a second eval.json for {' '.join(map(str, cell))} seed {rec['seed']}")
+            raise ValueError(f"{rec['_path']}: a second {name} for {' '.join(map(str, cell))} seed {rec['seed']}")
         seeds[seed] = rec
     return groups
