@@ -288,7 +288,12 @@ ch7a:
     # the cube (0 of 5); at 12, ModifiedDP seed 0 lifted it 2 of 5 times, DP 0 of 5 with its executed
     # actions as far from the recorded ones as the mean action's (error ~1.1).  Predicting the
     # sample, DP's error falls to 0.44 at 12 epochs (seed 0) and it lifts the cube 1 of 5 times.
-    DP: {encoder: {type: resnet18, norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}, train: {epochs: 12}}
+    # DP's ResNet18 uses BatchNorm here, as BeT's does: diffusion_policy's GroupNorm is there for
+    # the EMA of its weights, which this training does not keep, and from scratch at ~400 steps
+    # GroupNorm learns slowly.  Measured (seed 0, 12 epochs): GroupNorm 1 of 5 lifts (error 0.44),
+    # BatchNorm 5 of 5 (0.26); GroupNorm at width 32 and 24 epochs 3 of 5 (README, chapter 7a).
+    # The paper profile keeps diffusion_policy's GroupNorm.
+    DP: {encoder: {type: resnet18, norm: batch}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}, train: {epochs: 12}}
     ModifiedDP: {encoder: {type: repl, layers: 4, slots: 4, resnet_norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}, train: {epochs: 12}}
 
 # Chapter 7b: goal-conditioned mushroom picking in chapter 5's xArm scene (Tables 7.2, 7.3).

@@ -261,7 +261,7 @@ ch7a:
   pipelines:              # the rows of Table 7.1: encoder x head (reap.ch7a.models.policy)
     BeT: {encoder: {type: resnet18, norm: batch}, head: {type: bet, window: 2}}
     ModifiedBeT: {encoder: {type: repl, layers: 4, slots: 4}, head: {type: bet, window: 2}}
-    DP: {encoder: {type: resnet18, norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}, train: {epochs: 1}}
+    DP: {encoder: {type: resnet18, norm: batch}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}, train: {epochs: 1}}  # BatchNorm, as the default profile
     ModifiedDP: {encoder: {type: repl, layers: 4, slots: 4, resnet_norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}, train: {epochs: 1}}
 
 # Chapter 7b: goal-conditioned mushroom picking in chapter 5's xArm scene (Tables 7.2, 7.3).

@@ -10,7 +10,7 @@ which 8 are executed.
 
 A pipeline is a spec, not a class::
 
-    encoder: {type: resnet18, norm: batch | group}     BeT, DP (DP: GroupNorm, as diffusion_policy)
+    encoder: {type: resnet18, norm: batch | group}     BeT, DP (diffusion_policy: GroupNorm; the CPU profiles: BatchNorm)
            | {type: repl, layers: 4, slots: 4, ...}    ModifiedBeT, ModifiedDP (reap.core.nn.repl)
     head:    {type: bet, window: 2, ...} | {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, ...}
 
