@@ -634,7 +634,7 @@ def test_changing_one_ch7a_pipeline_reruns_only_its_jobs(stub_run, tmp_path):
     root, bindir, result = stub_run
     assert result.returncode == 0
     override = tmp_path / "dp.yaml"
-    override.write_text(yaml.safe_dump({"ch7a": {"pipelines": {"DP": {"encoder": {"norm": "batch"}}}}}))
+    override.write_text(yaml.safe_dump({"ch7a": {"pipelines": {"DP": {"encoder": {"norm": "group"}}}}}))
     dry = _dry_run(root, bindir, "--configfile", "config/smoke.yaml", str(override))
     assert dry.returncode == 0, dry.stdout[-3000:]
     counts = job_counts(dry.stdout)
