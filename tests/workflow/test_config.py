@@ -101,6 +101,9 @@ SIZE_KEYS = {
     *[f"ch5.variants.{v}.head.prediction_type" for v in ("ConvDP", "ConvVQDP")],
     *[f"ch7a.pipelines.{p}.head.prediction_type" for p in ("DP", "ModifiedDP")],
     *[f"ch7b.pipelines.{p}.head.prediction_type" for p in ("DPWithoutFrames", "DP", "ModifiedDP")],
+    # Chapter 7a's DP encoder: diffusion_policy's GroupNorm for the paper profile, BatchNorm (as
+    # BeT's) for the few hundred steps of the others (README, chapter 7a "Sizes")
+    "ch7a.pipelines.DP.encoder.norm",
     # Network sizes: the thesis's at the paper profile, smaller where a CPU must train them.
     *[f"ch5.variants.{v}.head.down_dims" for v in ("ConvDP", "ConvVQDP")],
     *[f"ch7b.pipelines.{p}.head.down_dims" for p in ("DPWithoutFrames", "DP", "ModifiedDP")],
