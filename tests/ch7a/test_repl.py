@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from reap.core.nn.repl import SHIFT_INVARIANT, RePLModule, mesh, plan_entropy, sinkhorn
@@ -66,3 +67,30 @@ def test_the_same_seed_gives_the_same_embedding():
         repl.generator = torch.Generator().manual_seed(5)
         outs.append(repl(torch.rand(1, 3, 28, 28, generator=torch.Generator().manual_seed(1))))
     torch.testing.assert_close(outs[0], outs[1], rtol=0, atol=0)
+
+
+def _slot_means_by_hand(slot_features: str):
+    """A module's slot embedding next to the plan-weighted means of z_0 and of z_L."""
+    torch.manual_seed(4)
+    repl = RePLModule(image_size=28, layers=2, slots=2, slot_features=slot_features).eval()
+    repl.generator = torch.Generator().manual_seed(0)
+    seen = {}
+    repl.patches.register_forward_hook(lambda m, i, o: seen.__setitem__("z0", o))
+    repl.mixer[-1].register_forward_hook(lambda m, i, o: seen.__setitem__("zL", o))
+    emb, plan, _ = repl.encode(torch.rand(2, 3, 28, 28, generator=torch.Generator().manual_seed(1)))
+    weights = plan / plan.sum(dim=1, keepdim=True)
+    means = {k: torch.einsum("bmn,bmd->bnd", weights, v.flatten(2).transpose(1, 2)) for k, v in seen.items()}
+    return emb.view(2, 2, -1)[..., : repl.dim], means
+
+
+def test_eq_7_8_averages_the_initial_or_the_deep_patch_embeddings_as_configured():
+    emb, means = _slot_means_by_hand("initial")
+    torch.testing.assert_close(emb, means["z0"])
+    emb, means = _slot_means_by_hand("deep")
+    torch.testing.assert_close(emb, means["zL"])
+    assert not torch.allclose(means["z0"], means["zL"], atol=1e-3)
+
+
+def test_an_unknown_slot_feature_names_the_choices():
+    with pytest.raises(ValueError, match=r"slot_features must be one of \('initial', 'deep'\)"):
+        RePLModule(image_size=28, slot_features="mixed")

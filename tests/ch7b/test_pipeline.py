@@ -201,6 +201,15 @@ def test_a_ridge_readout_scores_a_linear_relation_near_one_and_noise_near_zero()
     assert min(r2_linear) > 0.99 and max(r2_noise) < 0.1
 
 
+def policy_slots(model) -> int:
+    return load_policy(model)[0].encoder.slots
+
+
+def test_a_dp_readout_has_no_slots_to_report(shard, trained, tmp_path):
+    dp = next(v["model_path"] for k, v in trained.items() if k.startswith("DP-"))
+    assert write_goal_readout(dp, [shard], tmp_path / "dp.json", valid_fraction=0.5)["slot_attention"] is None
+
+
 def test_the_goal_readout_reads_the_features_the_head_is_given(shard, trained, tmp_path):
     model = trained["ModifiedDP-coords"]["model_path"]
     result = write_goal_readout(model, [shard], tmp_path / "readout.json", valid_fraction=0.5)
@@ -209,6 +218,12 @@ def test_the_goal_readout_reads_the_features_the_head_is_given(shard, trained, t
     assert set(READOUT_KEYS) <= set(result)  # what Table 7.2's notes read
     assert set(result["action_r2"]) == {"v_x", "v_y", "v_z", "v_yaw", "close"}
     assert all(np.isfinite(v) for v in result["target_pixel_r2"].values())
+    attention = result["slot_attention"]  # a RepL encoder: where its slots look
+    assert len(attention["slot_mass_share_on_target"]) == policy_slots(model)
+    assert all(0.0 <= v <= 1.0 for v in attention["slot_mass_share_on_target"])
+    assert (
+        attention["patch_marginal_on_target_vs_uniform"] > 0 and attention["uniform_share"] == 1 / attention["patches"]
+    )
     # a coords pipeline's features hold the current frame's pixel right after the image embedding
     policy, _ = load_policy(model)
     demos = load_goal_demonstrations([shard])

@@ -794,6 +794,9 @@ properties:
                 type: {enum: [resnet18, repl]}
                 width: {$ref: "#/$defs/resnet_width"}
                 resnet_width: {$ref: "#/$defs/resnet_width"}
+                slot_features:
+                  description: What RepL's eq. 7.8 averages per slot, the initial patch embeddings z_0 or the FiLM-conditioned ConvMixer output z_L.
+                  enum: [initial, deep]
             head:
               type: object
               required: [type]
@@ -959,6 +962,9 @@ properties:
                 type: {enum: [resnet18, repl]}
                 width: {$ref: "#/$defs/resnet_width"}
                 resnet_width: {$ref: "#/$defs/resnet_width"}
+                slot_features:
+                  description: What RepL's eq. 7.8 averages per slot, the initial patch embeddings z_0 or the FiLM-conditioned ConvMixer output z_L.
+                  enum: [initial, deep]
             head:
               type: object
               required: [type]

@@ -77,6 +77,12 @@ def _ch7b_readout(args) -> None:
         f"ch7b-readout {r['variant']} seed {r['seed']}: held-out R^2 of the target pixel from the embedding "
         f"x {px['x']:.2f}, y {px['y']:.2f}; of the action v_x {act['v_x']:.2f}, v_y {act['v_y']:.2f} -> {args.out}"
     )
+    if (slots := r["slot_attention"]) is not None:
+        say(
+            f"  slots' mass on the target's patch {', '.join(f'{v:.4f}' for v in slots['slot_mass_share_on_target'])} "
+            f"(uniform {slots['uniform_share']:.4f}); patch marginal there {slots['patch_marginal_on_target_vs_uniform']:.2f}x "
+            f"uniform; nearest slot {slots['nearest_slot_to_target']:.2f} from the target"
+        )
 
 
 def _ch7b_tables(args) -> None:

@@ -12,6 +12,13 @@ trained on.  The pixel of a "coords" pipeline is part of its features, so its re
 near 1 wherever there are windows enough to fit it (1.00 at the default profile; the smoke
 profile's one training demonstration is too few); the figure is informative for "drawn"
 and "map".
+
+For a RepL encoder (ModifiedDP) the readout also says whether the slots look at the target
+(``slot_attention``): on the held-out windows, the patch marginal ``a`` on the patch under the
+target pixel (as a multiple of the uniform 1/M), each slot's share of its mass on that patch
+(the uniform share is 1/M) and how far the nearest slot's coordinate mean lies from the target.
+A slot that localises the target puts a large share there; one that does not leaves its
+coordinate mean where the rest of the image pulls it.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ import torch
 from reap.ch7b.dataset import GoalWindowBatches, load_goal_demonstrations
 from reap.ch7b.train import load_policy, seeded_split
 from reap.core.io import write_json_atomic
+from reap.core.nn.repl import RePLModule
 from reap.core.nn.windows import evenly_spaced
 
 ACTION_NAMES = ("v_x", "v_y", "v_z", "v_yaw", "close")
@@ -45,6 +53,40 @@ def current_frame_features(policy, batches: GoalWindowBatches, windows: int, bat
         pixels.append(batch["pixels"][:, now].numpy())
         actions.append(policy.normalise_actions(batch["actions"])[:, now].numpy())
     return np.concatenate(embeddings), np.concatenate(pixels), np.concatenate(actions)
+
+
+@torch.no_grad()
+def slot_attention_on_target(policy, batches: GoalWindowBatches, windows: int, batch_size: int = 32) -> dict | None:
+    """Medians over ``windows`` evenly spaced windows' current frames of where a RepL encoder's
+    slots put their mass relative to the target pixel; None for any other encoder."""
+    encoder = policy.encoder
+    if not isinstance(encoder, RePLModule):
+        return None
+    now = policy.head.obs_horizon - 1
+    rows = evenly_spaced(len(batches), windows)
+    marginal, share, nearest = [], [], []
+    for i in range(0, len(rows), batch_size):
+        batch = batches.batch(rows[i : i + batch_size])
+        images, target = batch["images"][:, now], batch["pixels"][:, now].float()
+        _, plan, (h, w) = encoder.encode(images)
+        initial = encoder.patches(images).flatten(2).transpose(1, 2)
+        a = encoder.patch_distribution(initial)
+        centres = encoder.patch_coordinates(h, w, images.device)  # (M, 2), the pixel's [-1, 1] frame
+        under = ((centres[None] - target[:, None]) ** 2).sum(-1).argmin(1)  # patch under the target
+        weights = plan / plan.sum(dim=1, keepdim=True).clamp_min(1e-12)
+        rows_b = torch.arange(len(images))
+        marginal.append((a[rows_b, under] * a.shape[1]).numpy())
+        share.append(weights[rows_b, under].numpy())
+        slot_xy = torch.einsum("bmn,md->bnd", weights, centres)
+        nearest.append((slot_xy - target[:, None]).norm(dim=-1).min(dim=1).values.numpy())
+    marginal, share, nearest = map(np.concatenate, (marginal, share, nearest))
+    return {
+        "patches": int(h * w),
+        "uniform_share": 1.0 / (h * w),
+        "patch_marginal_on_target_vs_uniform": float(np.median(marginal)),
+        "slot_mass_share_on_target": [float(v) for v in np.median(share, axis=0)],
+        "nearest_slot_to_target": float(np.median(nearest)),  # normalised image units ([-1, 1] across)
+    }
 
 
 def held_out_r2(x_train, y_train, x_test, y_test) -> list[float]:
@@ -72,7 +114,8 @@ def goal_readout(
     policy, meta = load_policy(model)
     train, valid = seeded_split(load_goal_demonstrations(shards), valid_fraction, meta["seed"])
     e_tr, p_tr, a_tr = current_frame_features(policy, GoalWindowBatches(train, policy), train_windows)
-    e_va, p_va, a_va = current_frame_features(policy, GoalWindowBatches(valid, policy), valid_windows)
+    valid_batches = GoalWindowBatches(valid, policy)
+    e_va, p_va, a_va = current_frame_features(policy, valid_batches, valid_windows)
     pixel = held_out_r2(e_tr, p_tr, e_va, p_va)
     action = held_out_r2(e_tr, a_tr, e_va, a_va)
     return {
@@ -85,6 +128,7 @@ def goal_readout(
         "embedding_dim": int(e_tr.shape[1]),
         "target_pixel_r2": {"x": pixel[0], "y": pixel[1]},
         "action_r2": dict(zip(ACTION_NAMES, action, strict=True)),
+        "slot_attention": slot_attention_on_target(policy, valid_batches, valid_windows),
     }
 
 

@@ -9,7 +9,10 @@ steps on the costs lower the entropy of the Sinkhorn plan (eq. 7.7), and a last 
 pass gives S (eq. 7.6) with the learned patch marginal ``a`` (a linear map of each patch's
 initial embedding) and slot marginal ``b`` (from learned slot embeddings).  Each slot's
 embedding is the S-weighted mean of the patch embeddings and patch-centre coordinates
-(eq. 7.8).  The columns of S are the interpretation: the patches a slot draws on.
+(eq. 7.8).  Which patch embedding eq. 7.8's z_patch is, the thesis leaves open:
+``slot_features="initial"`` takes eq. 7.1's z_0, ``"deep"`` the FiLM-conditioned ConvMixer
+output z_L that the costs are computed from (and through FiLM's shifts, the ResNet18
+condition's view of the whole image).  The columns of S are the interpretation: the patches a slot draws on.
 
 Shapes: M patches, N slots, D = 64 channels; ``cost`` and ``S`` are (B, M, N).
 """
@@ -98,6 +101,9 @@ class FiLMConvMixerLayer(nn.Module):
         return self.pointwise(z_film)  # eq. 7.4
 
 
+# What eq. 7.8 averages per slot: the initial patch embeddings z_0 or the deep ones z_L.
+SLOT_FEATURES = ("initial", "deep")
+
 # Parameters that softmax's shift invariance leaves without a gradient (see RePLModule).
 SHIFT_INVARIANT = ("patch_marginal.bias", "slot_marginal.bias")
 
@@ -122,11 +128,15 @@ class RePLModule(nn.Module):
         resnet_norm: str = "batch",
         in_channels: int = 3,
         resnet_width: int = 64,
+        slot_features: str = "initial",
     ):
         super().__init__()
         height, width = (image_size, image_size) if isinstance(image_size, int) else tuple(image_size)
         if min(height, width) < patch_size:
             raise ValueError(f"RepL: image {height}x{width} is smaller than one {patch_size}-pixel patch")
+        if slot_features not in SLOT_FEATURES:
+            raise ValueError(f"RepL: slot_features must be one of {SLOT_FEATURES}, got {slot_features!r}")
+        self.slot_features = slot_features
         self.patch_size, self.dim, self.slots = int(patch_size), int(dim), int(slots)
         self.mesh_steps, self.mesh_lr = int(mesh_steps), float(mesh_lr)
         self.condition = ResNet18Encoder(resnet_norm, in_channels, width=resnet_width)
@@ -154,6 +164,10 @@ class RePLModule(nn.Module):
         yy, xx = torch.meshgrid(ys, xs, indexing="ij")
         return torch.stack([xx.flatten(), yy.flatten()], dim=1)
 
+    def patch_distribution(self, initial: torch.Tensor) -> torch.Tensor:
+        """The learned patch marginal a (B, M) from the initial patch embeddings (B, M, D), as the thesis says."""
+        return torch.softmax(self.patch_marginal(initial).squeeze(-1), dim=1)
+
     def encode(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, tuple[int, int]]:
         cond = self.condition(images)
         z0 = self.patches(images)  # (B, D, h, w), eq. 7.1
@@ -161,8 +175,9 @@ class RePLModule(nn.Module):
         for layer in self.mixer:
             z = layer(z, cond)
         cost = self.to_cost(z).flatten(2).transpose(1, 2)  # (B, M, N)
-        patches = z0.flatten(2).transpose(1, 2)  # (B, M, D)
-        a = torch.softmax(self.patch_marginal(patches).squeeze(-1), dim=1)  # (B, M)
+        initial = z0.flatten(2).transpose(1, 2)  # (B, M, D)
+        a = self.patch_distribution(initial)
+        patches = initial if self.slot_features == "initial" else z.flatten(2).transpose(1, 2)
         b = torch.softmax(self.slot_marginal(self.slot_embeddings).squeeze(-1), dim=0).expand(len(images), -1)
         plan = mesh(cost, a, b, steps=self.mesh_steps, lr=self.mesh_lr, generator=self.generator)
         h, w = z0.shape[-2:]
