@@ -340,6 +340,10 @@ ch7b:
   # quarter of torchvision's channels, in DP's encoder and in RepL's FiLM condition alike) and
   # a 32-64-128 U-Net: ~0.14 CPU-s a step for DP instead of ~1.1, and a lower held-out error
   # at equal steps on this data (README, chapter 7b "Sizes"); the paper profile keeps both full.
+  # ModifiedDP with the pixel drawn picks ~10 % here: its slots put no more than the uniform
+  # share of their mass on the target's patch (the goal readout's slot_attention).  Deep
+  # patch features (encoder slot_features: deep), 4-32 slots, lr 3e-3 and resnet_width 32
+  # were measured and did not change that (README, chapter 7b).
   pipelines:
     DPWithoutFrames: {encoder: {type: resnet18, norm: group, width: 16}, frames: blank, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample, down_dims: [32, 64, 128]}}
     DP: {encoder: {type: resnet18, norm: group, width: 16}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample, down_dims: [32, 64, 128]}}
