@@ -11,6 +11,12 @@ $defs:
     type: integer
     minimum: 1
 
+  slot_features:
+    description: >
+      What RepL's eq. 7.8 averages per slot: the initial patch embeddings z_0 or the
+      FiLM-conditioned ConvMixer output z_L (reap.core.nn.repl).
+    enum: [initial, deep]
+
   resnet_width:
     description: >
       Channels of ResNet18's first stage (64, torchvision's; the stages have 1, 2, 4, 8 times
@@ -794,9 +800,7 @@ properties:
                 type: {enum: [resnet18, repl]}
                 width: {$ref: "#/$defs/resnet_width"}
                 resnet_width: {$ref: "#/$defs/resnet_width"}
-                slot_features:
-                  description: What RepL's eq. 7.8 averages per slot, the initial patch embeddings z_0 or the FiLM-conditioned ConvMixer output z_L.
-                  enum: [initial, deep]
+                slot_features: {$ref: "#/$defs/slot_features"}
             head:
               type: object
               required: [type]
@@ -962,9 +966,7 @@ properties:
                 type: {enum: [resnet18, repl]}
                 width: {$ref: "#/$defs/resnet_width"}
                 resnet_width: {$ref: "#/$defs/resnet_width"}
-                slot_features:
-                  description: What RepL's eq. 7.8 averages per slot, the initial patch embeddings z_0 or the FiLM-conditioned ConvMixer output z_L.
-                  enum: [initial, deep]
+                slot_features: {$ref: "#/$defs/slot_features"}
             head:
               type: object
               required: [type]

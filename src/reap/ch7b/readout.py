@@ -68,16 +68,14 @@ def slot_attention_on_target(policy, batches: GoalWindowBatches, windows: int, b
     for i in range(0, len(rows), batch_size):
         batch = batches.batch(rows[i : i + batch_size])
         images, target = batch["images"][:, now], batch["pixels"][:, now].float()
-        _, plan, (h, w) = encoder.encode(images)
-        initial = encoder.patches(images).flatten(2).transpose(1, 2)
-        a = encoder.patch_distribution(initial)
+        att = encoder.attend(images)
+        h, w = att.grid
         centres = encoder.patch_coordinates(h, w, images.device)  # (M, 2), the pixel's [-1, 1] frame
         under = ((centres[None] - target[:, None]) ** 2).sum(-1).argmin(1)  # patch under the target
-        weights = plan / plan.sum(dim=1, keepdim=True).clamp_min(1e-12)
         rows_b = torch.arange(len(images))
-        marginal.append((a[rows_b, under] * a.shape[1]).numpy())
-        share.append(weights[rows_b, under].numpy())
-        slot_xy = torch.einsum("bmn,md->bnd", weights, centres)
+        marginal.append((att.marginal[rows_b, under] * att.marginal.shape[1]).numpy())
+        share.append(att.weights[rows_b, under].numpy())
+        slot_xy = att.slots[..., -2:]  # each slot's mean patch centre (eq. 7.8's coordinates)
         nearest.append((slot_xy - target[:, None]).norm(dim=-1).min(dim=1).values.numpy())
     marginal, share, nearest = map(np.concatenate, (marginal, share, nearest))
     return {

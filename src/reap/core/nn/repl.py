@@ -19,6 +19,8 @@ Shapes: M patches, N slots, D = 64 channels; ``cost`` and ``S`` are (B, M, N).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -104,6 +106,20 @@ class FiLMConvMixerLayer(nn.Module):
 # What eq. 7.8 averages per slot: the initial patch embeddings z_0 or the deep ones z_L.
 SLOT_FEATURES = ("initial", "deep")
 
+
+class SlotAssignment(NamedTuple):
+    """What RepL computes for a batch: the slot embeddings (B, N, D + 2), the last D + 2 values
+    being each slot's mean patch-centre (x, y); the transport map S (B, M, N); S's columns
+    normalised to each slot's weights over patches (B, M, N); the learned patch marginal a
+    (B, M); and the patch grid (h, w)."""
+
+    slots: torch.Tensor
+    plan: torch.Tensor
+    weights: torch.Tensor
+    marginal: torch.Tensor
+    grid: tuple[int, int]
+
+
 # Parameters that softmax's shift invariance leaves without a gradient (see RePLModule).
 SHIFT_INVARIANT = ("patch_marginal.bias", "slot_marginal.bias")
 
@@ -112,7 +128,8 @@ class RePLModule(nn.Module):
     """Interpretable image encoder: (B, 3, H, W) in [0, 1] -> N slot embeddings of D + 2 values.
 
     ``forward`` returns the flat embedding (B, N * (D + 2)); ``encode`` also returns the
-    transport map S (B, M, N) and the patch grid (h, w), which the slot figures draw.
+    transport map S (B, M, N) and the patch grid (h, w), which the slot figures draw;
+    ``attend`` returns all of it per slot, with the patch marginal (``SlotAssignment``).
     """
 
     def __init__(
@@ -164,11 +181,8 @@ class RePLModule(nn.Module):
         yy, xx = torch.meshgrid(ys, xs, indexing="ij")
         return torch.stack([xx.flatten(), yy.flatten()], dim=1)
 
-    def patch_distribution(self, initial: torch.Tensor) -> torch.Tensor:
-        """The learned patch marginal a (B, M) from the initial patch embeddings (B, M, D), as the thesis says."""
-        return torch.softmax(self.patch_marginal(initial).squeeze(-1), dim=1)
-
-    def encode(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, tuple[int, int]]:
+    def attend(self, images: torch.Tensor) -> SlotAssignment:
+        """The slots of ``images`` (B, C, H, W) with the transport map and marginal behind them."""
         cond = self.condition(images)
         z0 = self.patches(images)  # (B, D, h, w), eq. 7.1
         z = z0
@@ -176,7 +190,7 @@ class RePLModule(nn.Module):
             z = layer(z, cond)
         cost = self.to_cost(z).flatten(2).transpose(1, 2)  # (B, M, N)
         initial = z0.flatten(2).transpose(1, 2)  # (B, M, D)
-        a = self.patch_distribution(initial)
+        a = torch.softmax(self.patch_marginal(initial).squeeze(-1), dim=1)  # (B, M), from z_0 as the thesis says
         patches = initial if self.slot_features == "initial" else z.flatten(2).transpose(1, 2)
         b = torch.softmax(self.slot_marginal(self.slot_embeddings).squeeze(-1), dim=0).expand(len(images), -1)
         plan = mesh(cost, a, b, steps=self.mesh_steps, lr=self.mesh_lr, generator=self.generator)
@@ -184,7 +198,12 @@ class RePLModule(nn.Module):
         features = torch.cat([patches, self.patch_coordinates(h, w, images.device).expand(len(images), -1, -1)], -1)
         weights = plan / plan.sum(dim=1, keepdim=True).clamp_min(1e-12)  # each slot's weighted mean, eq. 7.8
         slots = torch.einsum("bmn,bmd->bnd", weights, features)
-        return slots.flatten(1), plan, (int(h), int(w))
+        return SlotAssignment(slots, plan, weights, a, (int(h), int(w)))
+
+    def encode(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, tuple[int, int]]:
+        """The flat embedding (B, N * (D + 2)), the transport map S (B, M, N) and the patch grid."""
+        assignment = self.attend(images)
+        return assignment.slots.flatten(1), assignment.plan, assignment.grid
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         return self.encode(images)[0]
