@@ -18,7 +18,7 @@ from reap.ch5.models import build_policy, save_checkpoint, variant_spec
 from reap.sims.xarm.proprio import proprio_features
 
 SMALL = {"encoder": {"channels": [4, 2]}, "head": {"hidden": [16]}}
-pytestmark = pytest.mark.usefixtures("one_torch_thread")
+pytestmark = [pytest.mark.usefixtures("one_torch_thread"), pytest.mark.numerics]
 
 
 FIT_ACTIONS = np.random.default_rng(0).normal(size=(64, 5))  # normalised training actions

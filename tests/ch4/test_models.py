@@ -21,6 +21,8 @@ from reap.ch4.models.vae_bc import (
 )
 from reap.core.train import Recipe, fit
 
+pytestmark = pytest.mark.numerics
+
 
 def _model(seed=0, **kw):
     torch.manual_seed(seed)

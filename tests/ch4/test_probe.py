@@ -29,6 +29,8 @@ from reap.ch4.probe import (
 from reap.ch4.train import train_variant
 from reap.core.hdf5 import write_shard
 
+pytestmark = pytest.mark.numerics
+
 SPEC = {
     "approach": "random_expert",
     "observation": "gray",

@@ -18,6 +18,8 @@ from reap.ch4.spec import resolve_spec
 from reap.ch4.train import train_variant
 from reap.core.tracking import config_hash
 
+pytestmark = pytest.mark.numerics
+
 
 def _write_shard(path, n_episodes, steps, kind, seed):
     """Episodes whose images encode a position that the expert actions depend on."""

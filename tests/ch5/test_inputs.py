@@ -12,7 +12,7 @@ from reap.ch5.models import DEFAULT_VARIANTS, build_policy, variant_spec
 from reap.sims.xarm.proprio import proprio_dim, proprio_features
 from reap.sims.xarm.recording import subsample_offsets
 
-pytestmark = pytest.mark.usefixtures("one_torch_thread")
+pytestmark = [pytest.mark.usefixtures("one_torch_thread"), pytest.mark.numerics]
 
 TINY = {
     "encoder": {"type": "conv_residual", "channels": [4, 2]},

@@ -29,6 +29,8 @@ EXPECTED = {  # (obs frames, actions per window, actions per act() call, embeddi
 }
 FAST_DP = {"head": {"num_inference_steps": 10}}
 
+pytestmark = pytest.mark.numerics
+
 
 @pytest.fixture(autouse=True, scope="module")
 def one_thread():
@@ -129,7 +131,11 @@ def test_cached_features_give_the_same_loss_for_the_frozen_encoder(train_actions
     b, t = batch["obs"].shape[:2]
     feats = p.precompute_features(batch["obs"].flatten(0, 1), batch_size=4)
     cached = {"features": feats.view(b, t, *feats.shape[1:]), "proprio": batch["proprio"], "actions": batch["actions"]}
-    assert p.loss(cached)[1] == p.loss(batch)[1]
+    # Features cached 4 frames at a time against ResNet18 run on all 9 frames at once: oneDNN
+    # and ATen pick convolution kernels by CPU and batch shape, so the losses agree only to the
+    # last float32 bits (up to ~2e-7 relative with AVX2 and with SSE4.1 kernels). rel=1e-5 is
+    # ~80 ulp; abs covers the bottleneck part, which is exactly 0 here.
+    assert p.loss(cached)[1] == pytest.approx(p.loss(batch)[1], rel=1e-5, abs=1e-6)
     conv = _policy("ConvVQDense", train_actions)
     with pytest.raises(TypeError):
         conv.precompute_features(torch.rand(2, 3, 56, 84))

@@ -16,6 +16,8 @@ from reap.ch5.models.encoders import ConvResidualEncoder
 from reap.core.nn.heads.bet import BeTHead, fit_kmeans_centres, focal_loss
 from reap.core.nn.heads.diffusion import ConditionalUnet1D, DiffusionHead
 
+pytestmark = pytest.mark.numerics
+
 
 @pytest.fixture(autouse=True, scope="module")
 def one_thread():

@@ -9,7 +9,7 @@ import torch
 from reap.ch6.models import average_precision, build_model, count_parameters, load_model, save_checkpoint, variant_spec
 from reap.ch6.predictors import box_to_target, central_box, focal_length_px
 
-pytestmark = pytest.mark.usefixtures("one_torch_thread")
+pytestmark = [pytest.mark.usefixtures("one_torch_thread"), pytest.mark.numerics]
 SMALL = {"decoder": {"hidden": [16]}, "vq": {"codebook_size": 32}}
 
 

@@ -66,7 +66,7 @@ def test_the_raw_file_has_robomimics_layout_and_is_reproducible(lift_raw, tmp_pa
         assert g["dones"][-1] == 1 and "<mujoco" in g.attrs["model_file"]
         states = g["states"][()]
     again = tmp_path / "again.hdf5"
-    generate_raw("lift", 1, seed=11, out=again)
+    generate_raw("lift", 1, seed=11, out=again)  # demo_0's episode seed does not depend on the demo count
     with h5py.File(again) as f:
         np.testing.assert_array_equal(f["data/demo_0/states"][()], states)
 

@@ -7,6 +7,8 @@ import torch
 
 from reap.core.nn.repl import SHIFT_INVARIANT, RePLModule, mesh, plan_entropy, sinkhorn
 
+pytestmark = pytest.mark.numerics
+
 
 def _problem(seed: int = 0, batch: int = 3, m: int = 36, n: int = 4):
     g = torch.Generator().manual_seed(seed)

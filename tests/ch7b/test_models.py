@@ -8,6 +8,8 @@ from reap.ch7b.goal import RED, WHITE
 from reap.ch7b.models import Ch7bPolicy, goal_frames
 from reap.core.nn.repl import SHIFT_INVARIANT
 
+pytestmark = pytest.mark.numerics
+
 HEAD = {"type": "diffusion", "obs_horizon": 2, "pred_horizon": 8, "action_steps": 4, "down_dims": [16, 32]}
 PIPELINES = {
     "DP-drawn": {"encoder": {"type": "resnet18", "norm": "group"}, "goal": {"mode": "drawn"}, "head": HEAD},

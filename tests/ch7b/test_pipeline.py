@@ -111,6 +111,8 @@ def test_a_repl_pipelines_trace_holds_its_slots_and_recording_them_leaves_the_ro
             env.close()
     plain, recorded = runs[False], runs[True]
     assert "slot_plans" not in plain["trace"]
+    # exact: the figure's plans are extra forward passes beside the policy's own (their noise stream
+    # restored); both rollouts compute their actions the same way
     np.testing.assert_array_equal(plain["trace"]["tracked_px"], recorded["trace"]["tracked_px"])
     assert plain["outcome"] == recorded["outcome"] and plain["policy_steps"] == recorded["policy_steps"]
     trace = recorded["trace"]

@@ -12,6 +12,8 @@ import torch
 from reap.bundle.runner import ddim_sample
 from reap.core.nn.heads.diffusion import PREDICTION_TYPES, DiffusionHead, setting_errors
 
+pytestmark = pytest.mark.numerics
+
 SMALL = dict(obs_feature_dim=8, down_dims=(16, 32), step_embed_dim=16, n_groups=4, num_train_timesteps=100)
 
 

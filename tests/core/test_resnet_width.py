@@ -7,6 +7,8 @@ import torchvision
 from reap.core.nn.repl import RePLModule
 from reap.core.nn.resnet import ResNet18Encoder, resnet18
 
+pytestmark = pytest.mark.numerics
+
 
 def test_width_64_is_torchvisions_resnet18_weight_for_weight():
     torch.manual_seed(3)
@@ -14,7 +16,7 @@ def test_width_64_is_torchvisions_resnet18_weight_for_weight():
     torch.manual_seed(3)
     theirs = torchvision.models.resnet18(weights=None).state_dict()
     assert ours.keys() == theirs.keys()
-    assert all(torch.equal(ours[k], theirs[k]) for k in ours)
+    assert all(torch.equal(ours[k], theirs[k]) for k in ours)  # exact: width 64 builds torchvision's own model
 
 
 def test_a_narrow_resnet18_keeps_the_depth_and_strides_with_fewer_channels():

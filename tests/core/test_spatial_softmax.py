@@ -5,6 +5,8 @@ import torch
 
 from reap.core.nn.resnet import ResNet18Encoder, SpatialSoftmax
 
+pytestmark = pytest.mark.numerics
+
 
 def test_a_keypoint_lands_where_its_feature_fires():
     pool = SpatialSoftmax(in_channels=1, keypoints=1, temperature=0.01)

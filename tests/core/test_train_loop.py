@@ -10,6 +10,8 @@ import torch
 
 from reap.core.train import Recipe, TrainingJob, fit, shuffled, with_total
 
+pytestmark = pytest.mark.numerics
+
 
 class Line(torch.nn.Module):
     def __init__(self):

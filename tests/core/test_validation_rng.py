@@ -11,6 +11,8 @@ from reap.ch5.loops import validation_loss
 from reap.core.nn.fit import mean_loss
 from reap.core.seeding import forked_rng
 
+pytestmark = pytest.mark.numerics
+
 
 class FakeCuda:
     """Two 'CUDA devices' whose generators torch.manual_seed reseeds and fork_rng saves and restores."""
