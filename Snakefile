@@ -12,6 +12,7 @@ configfile: "config/config.yaml"
 
 
 include: "workflow/rules/common.smk"
+include: "workflow/rules/rounds.smk"
 include: "workflow/rules/ch4.smk"
 include: "workflow/rules/ch5.smk"
 include: "workflow/rules/ch6.smk"

@@ -5,8 +5,8 @@ A chapter is touched by its own code (src/reap/<chapter>/), rules
 profile (config/*.yaml: <chapter> and tune.<chapter>).  Shared code touches every chapter:
 the parts of the package that every chapter's job runs (``SHARED_CODE`` of
 src/reap/core/provenance.py, the same definition the recorded code hashes use) and the
-deployment bundles (src/reap/bundle/), the Snakefile, every other file under workflow/ (the common, report
-and bundle rules, the schema, the Snakemake profiles), the lock, pyproject.toml and the CI
+deployment bundles (src/reap/bundle/), the Snakefile, every other file under workflow/ (the common, rounds,
+report and bundle rules, the schema), the Snakemake profiles (profiles/), the lock, pyproject.toml and the CI
 files that run the chapters; so does any other key of a config profile (seeds, device,
 tune's own settings, bundle, ...).
 
@@ -60,7 +60,7 @@ def is_shared(path: str) -> bool:
     """Whether a file (not a config profile) touches every chapter."""
     if chapter_of(path) is not None:
         return False
-    return path.startswith((*SHARED_PACKAGE, "workflow/")) or path in SHARED_FILES
+    return path.startswith((*SHARED_PACKAGE, "workflow/", "profiles/")) or path in SHARED_FILES
 
 
 def is_profile(path: str) -> bool:

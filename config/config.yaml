@@ -11,7 +11,7 @@ mlflow:
 # numbers; cuda: a GPU (on SLURM these jobs then request one); auto: cuda where torch sees one.
 device: cpu
 
-# SLURM only (workflow/profiles/slurm): partition and account of every job, and the
+# SLURM only (profiles/slurm): partition and account of every job, and the
 # partition of the GPU jobs when device is cuda. null: SLURM's defaults.
 cluster:
   partition: null
@@ -96,6 +96,7 @@ ch4:
       joint: 8            # stage 3: encoder + BC head on L_BC
     threads: 1
   eval:
+    adaptive: {round_scenes: 20, max_rounds: 5, alpha: 0.05}  # 2 rounds for every model, 3 more while finding 1 is open (reap.core.rounds)
     episodes: 40          # rollouts per trained model (thesis: 50); finding 1 needed 32 at 30 (README)
     episode_seed: 12345   # the same evaluation episodes for every variant
     max_steps: 200
@@ -165,6 +166,7 @@ ch5:
     threads: 1
     val_action_windows: 64   # validation windows scored by val_action_mse
   eval:
+    adaptive: {round_scenes: 20, max_rounds: 1, alpha: 0.05}  # rounds (reap.core.rounds); max_rounds 1: the fixed design
     trials: 20            # per model and seed, cycling mock-ups 1-5 (thesis: 50)
     eval_seed: 5150       # the same trials for every model
     max_seconds: 30       # success within this time (thesis: 30 s)
@@ -219,6 +221,7 @@ ch6:
     threads: 1
     max_train_windows: null  # windows per epoch (null: all)
   eval:
+    adaptive: {round_scenes: 15, max_rounds: 6, alpha: 0.05}  # 2 rounds for every model, 4 more while a finding 4 is open
     # per model and seed, clusters of 2-5 (thesis: 50); the paired test over scenes needs
     # >= 6 scenes where two rows differ, which 10 scenes rarely give
     trials: 30
@@ -269,6 +272,7 @@ ch7a:
     threads: 1
     val_action_windows: 64   # validation windows scored by val_action_mse
   eval:                   # rollouts from initial states shared by every pipeline and seed of a task
+    adaptive: {round_scenes: 5, max_rounds: 3, alpha: 0.05}  # 1 round for every model, 2 more while a finding 5 is open
     episodes: 5           # per task, pipeline and seed (thesis: 50)
     episode_seed: 7100    # the same initial states for every pipeline
     horizon: 400          # steps within which the task's success check must hold (robomimic: 400)
@@ -326,6 +330,7 @@ ch7b:
     valid_fraction: 0.1   # of the recorded demonstrations, held out whole
     val_action_windows: 32
   eval:                   # shared seeded scenes for every pipeline, mode and seed
+    adaptive: {round_scenes: 10, max_rounds: 1, alpha: 0.05}  # rounds (reap.core.rounds); max_rounds 1: the fixed design
     trials: 10            # per pipeline, mode and seed (thesis: 40); a verdict needs >= 6 differing scenes
     episode_seed: 7300
     max_seconds: 30.0      # a trial without a pick is "missed" (thesis: 30 s, as chapter 5)

@@ -11,7 +11,7 @@ mlflow:
 # cuda: a GPU (on SLURM these jobs then request one); cpu: exact determinism.
 device: auto
 
-# SLURM only (workflow/profiles/slurm): partition and account of every job, and the
+# SLURM only (profiles/slurm): partition and account of every job, and the
 # partition of the GPU jobs when device is cuda. null: SLURM's defaults.
 cluster:
   partition: null
@@ -96,6 +96,7 @@ ch4:
       joint: 40           # stage 3: encoder + BC head on L_BC
     threads: 4
   eval:
+    adaptive: {round_scenes: 50, max_rounds: 1, alpha: 0.05}  # rounds (reap.core.rounds); max_rounds 1: the fixed design
     episodes: 50          # rollouts per trained model (thesis: 50)
     episode_seed: 12345   # the same evaluation episodes for every variant
     max_steps: 200
@@ -159,6 +160,7 @@ ch5:
     threads: 1
     val_action_windows: 256   # validation windows scored by val_action_mse
   eval:
+    adaptive: {round_scenes: 50, max_rounds: 1, alpha: 0.05}  # rounds (reap.core.rounds); max_rounds 1: the fixed design
     trials: 50            # per model and seed, cycling mock-ups 1-5 (thesis: 50)
     eval_seed: 5150       # the same trials for every model
     max_seconds: 30       # success within this time (thesis: 30 s)
@@ -204,6 +206,7 @@ ch6:
     threads: 1
     max_train_windows: null  # windows per epoch (null: all)
   eval:
+    adaptive: {round_scenes: 50, max_rounds: 1, alpha: 0.05}  # rounds (reap.core.rounds); max_rounds 1: the fixed design
     trials: 50            # per model and seed, clusters of 2-5 (thesis: 50)
     eval_seed: 6160       # the same trials for every approach
     max_servo_seconds: 30  # servoing gives up after this long
@@ -247,6 +250,7 @@ ch7a:
     threads: 1
     val_action_windows: 256   # validation windows scored by val_action_mse
   eval:                   # rollouts from initial states shared by every pipeline and seed of a task
+    adaptive: {round_scenes: 50, max_rounds: 1, alpha: 0.05}  # rounds (reap.core.rounds); max_rounds 1: the fixed design
     episodes: 50          # per task, pipeline and seed (thesis: 50)
     episode_seed: 7100    # the same initial states for every pipeline
     horizon: 400          # steps within which the task's success check must hold (robomimic: 400)
@@ -294,6 +298,7 @@ ch7b:
     valid_fraction: 0.1   # of the recorded demonstrations, held out whole
     val_action_windows: 256
   eval:                   # shared seeded scenes for every pipeline, mode and seed
+    adaptive: {round_scenes: 40, max_rounds: 1, alpha: 0.05}  # rounds (reap.core.rounds); max_rounds 1: the fixed design
     trials: 40             # per pipeline, mode and seed (thesis: 40 in simulation)
     episode_seed: 7300
     max_seconds: 30.0      # a trial without a pick is "missed" (thesis: 30 s, as chapter 5)

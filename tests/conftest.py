@@ -51,7 +51,7 @@ def run_snakemake(
 def copy_workflow(dst: Path) -> Path:
     """A copy of everything the workflow needs, so runs do not touch the checkout's results/."""
     ignore = shutil.ignore_patterns("__pycache__", "*.egg-info", ".snakemake", "results")
-    for name in ("Snakefile", "workflow", "config", "src", "environment.lock", "pyproject.toml"):
+    for name in ("Snakefile", "workflow", "profiles", "config", "src", "environment.lock", "pyproject.toml"):
         src = REPO / name
         if src.is_dir():
             shutil.copytree(src, dst / name, ignore=ignore)

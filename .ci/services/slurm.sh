@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # A single-node SLURM cluster on this machine, for testing reap's workflow profile
-# workflow/profiles/slurm against a real slurmctld, slurmd and sacct.
+# profiles/slurm against a real slurmctld, slurmd and sacct.
 #
 #   .ci/services/slurm.sh start DIR   installs slurm-wlm and munge if missing (Debian, as
 #                                     root), writes DIR/slurm.conf for this host and

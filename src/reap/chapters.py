@@ -24,6 +24,10 @@ CHAPTERS = (
 )  # each: subcommands, config checks, benchmarks, tables, findings, report
 
 
+# The key of each chapter's ``eval`` block that counts its scenes (reap.core.rounds).
+ROUND_TRIALS_KEY = {"ch4": "episodes", "ch5": "trials", "ch6": "trials", "ch7a": "episodes", "ch7b": "trials"}
+
+
 def chapter(name: str):
     """The chapter package ``reap.<name>`` (its title, summary and captions)."""
     return importlib.import_module(f"reap.{name}")
@@ -36,7 +40,14 @@ def submodule(name: str, part: str):
 def semantic_checks() -> list:
     from reap.bundle.config import semantic_errors as bundle_errors
 
-    return [submodule(name, "config").semantic_errors for name in CHAPTERS] + [bundle_errors]
+    return [submodule(name, "config").semantic_errors for name in CHAPTERS] + [bundle_errors, round_errors]
+
+
+def round_errors(config: Mapping) -> list[str]:
+    """Each chapter's ``eval.adaptive`` block against its scenes (reap.core.rounds.config_errors)."""
+    from reap.core.rounds import config_errors
+
+    return [e for name in CHAPTERS for e in config_errors(name, config[name]["eval"], ROUND_TRIALS_KEY[name])]
 
 
 def load_and_validate(config: Mapping, schema_path: str | Path) -> dict:
@@ -103,3 +114,45 @@ def build_findings(
         tolerances = load_tolerances(ch6_envelope)
         relabel = {"ch6": lambda record: relabel_causes(record, tolerances)}
     return write_findings(findings(), eval_paths, out_json, out_md, relabel=relabel)
+
+
+def chapter_findings(name: str) -> list:
+    return list(submodule(name, "findings").FINDINGS)
+
+
+def finding_variants(name: str, built: Sequence[str]) -> list[str]:
+    """The variants the chapter's paired findings compare where the run builds both sides:
+    those whose evaluation may go on beyond the fixed rounds (reap.core.rounds)."""
+    from reap.core.rounds import finding_variants as compared
+
+    built = set(built)
+    names = {v for f in chapter_findings(name) if (pair := compared(f)) and set(pair) <= built for v in pair}
+    return sorted(names)
+
+
+def thesis_trials() -> dict[str, int]:
+    """Each chapter's trials per model in the thesis (its findings module's ``THESIS_TRIALS``)."""
+    return {name: int(submodule(name, "findings").THESIS_TRIALS) for name in CHAPTERS}
+
+
+def merge_rounds(name: str, round_paths: Sequence[str | Path], out: str | Path) -> dict:
+    """A model's eval.json from its round records (the chapter's ``evaluate.ROUND_MERGE``)."""
+    from reap.core.io import write_json_atomic
+    from reap.core.rounds import read_round_records
+
+    records = read_round_records(round_paths)
+    merged = submodule(name, "evaluate").ROUND_MERGE.merge(records, source=str(out))
+    write_json_atomic(out, merged)
+    return merged
+
+
+def decide(name: str, round_index: int, plan: Mapping, round_paths: Sequence, previous, out) -> dict:
+    """The chapter's findings after round ``round_index`` and the variants of the next round."""
+    from reap.core import rounds
+
+    successes = rounds.successes_by_variant(rounds.read_round_records(round_paths))
+    earlier = rounds.read_decision(previous) if previous else None
+    plan = rounds.RoundPlan(**plan)
+    decision = rounds.decide_round(chapter_findings(name), successes, plan, int(round_index), previous=earlier)
+    rounds.write_decision(out, decision)
+    return decision

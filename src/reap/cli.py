@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import json
 import logging
+import os
 import signal
 import sys
 
@@ -31,6 +33,49 @@ def _provenance(args) -> None:
     prov = write_table_provenance(args.table, args.chapter, args.evals, args.out)
     state = "one commit and code hash" if prov["one_commit_and_code"] else f"commits {prov['commits']}"
     print(f"provenance of {args.table}: {len(args.evals)} evaluations, {state} -> {args.out}", file=sys.stderr)
+
+
+def _merge_rounds(args) -> None:
+    merged = chapters.merge_rounds(args.chapter, args.rounds, args.out)
+    rate = merged.get("success_rate")
+    print(f"{args.chapter} {merged['variant']} seed {merged['seed']}: {len(args.rounds)} rounds, "
+          f"{len(merged['successes'])} scenes, success {rate} -> {args.out}", file=sys.stderr)  # fmt: skip
+
+
+def _decide(args) -> None:
+    decision = chapters.decide(args.chapter, args.round, json.loads(args.plan), args.rounds, args.previous, args.out)
+    print(f"{args.chapter} after round {args.round}: open {decision['open'] or 'none'}; next round for "
+          f"{decision['next_variants'] or 'no variant'} -> {args.out}", file=sys.stderr)  # fmt: skip
+
+
+def _plan(args) -> None:
+    from reap.core import plan
+
+    result = plan.plan(
+        plan.read_benchmarks(args.benchmarks),
+        plan.load_findings(args.findings),
+        cores=args.cores,
+        thesis_trials=chapters.thesis_trials(),
+    )
+    text = plan.render(result)
+    print(text)
+    if args.out:
+        from reap.core.io import atomic_write_text
+
+        atomic_write_text(args.out, text)
+
+
+def _stopping_simulation(args) -> None:
+    from reap.core import stopping
+    from reap.core.io import atomic_write_text
+
+    design = stopping.Design(round_scenes=args.round_scenes, max_rounds=max(args.caps), seeds=args.seeds)
+    null = stopping.null_error_table(tuple(args.rates), tuple(args.caps), n_sims=args.simulations, design=design)
+    power = stopping.power_table(stopping.STEP_GRID, n_sims=args.simulations, design=design)
+    text = stopping.markdown(null, power, design)
+    print(text)
+    if args.out:
+        atomic_write_text(args.out, text)
 
 
 def _benchmark(args) -> None:
@@ -88,6 +133,25 @@ def _commands() -> tuple:
             ),
         ),
         command(
+            "merge-rounds",
+            "a model's eval.json from its evaluation rounds (reap.core.rounds)",
+            _merge_rounds,
+            arg("--chapter", choices=chapters.CHAPTERS),
+            arg("--rounds", nargs="+", help="the model's round records, round 0 first"),
+            arg("--out"),
+        ),
+        command(
+            "decide",
+            "after a round: each open finding's confidence sequence, and the variants of the next round",
+            _decide,
+            arg("--chapter", choices=chapters.CHAPTERS),
+            arg("--round", type=int),
+            arg("--plan", help="the chapter's round plan, as JSON"),
+            arg("--rounds", nargs="+", help="every round record so far of the variants read after this round"),
+            arg("--previous", default=None, help="the decision after the round before"),
+            arg("--out"),
+        ),
+        command(
             "provenance",
             "a table's <table>.provenance.json: the runs behind each row",
             _provenance,
@@ -95,6 +159,26 @@ def _commands() -> tuple:
             arg("--table", help="the table's name, e.g. table_4_2"),
             arg("--evals", nargs="+", help="the table's eval.json files"),
             arg("--out"),
+        ),
+        command(
+            "plan",
+            "the run's cost per chapter, and the rounds and minutes each open finding needs",
+            _plan,
+            arg("--benchmarks", default="results/benchmarks", help="Snakemake's benchmark folders"),
+            arg("--findings", default="results/findings.json"),
+            arg("--cores", type=int, default=os.cpu_count() or 1, help="cores the remaining jobs would share"),
+            arg("--out", default=None, help="also write the plan (Markdown) here"),
+        ),
+        command(
+            "stopping-simulation",
+            "type-I error and power of the rounds' stopping rule against the fixed design, by simulation",
+            _stopping_simulation,
+            arg("--simulations", type=int, default=2000, help="simulated comparisons per setting"),
+            arg("--rates", type=float, nargs="+", default=[0.2, 0.5, 0.8], help="success rates of the null settings"),
+            arg("--caps", type=int, nargs="+", default=[1, 2, 5, 10], help="caps (rounds) of the null settings"),
+            arg("--round-scenes", type=int, default=10),
+            arg("--seeds", type=int, default=3),
+            arg("--out", default=None, help="also write the tables (Markdown) here"),
         ),
         command(
             "benchmark",

@@ -68,3 +68,34 @@ def test_same_seed_gives_identical_metrics_weights_and_rollouts(shards, tmp_path
         np.testing.assert_array_equal(first[2][key], second[2][key])
     other = train_variant("det", SPEC, [shards[1]], [shards[0]], 6, tmp_path / "c")
     assert other["stages"]["joint"]["epochs"] != first[0]["stages"]["joint"]["epochs"]
+
+
+def test_rounds_of_episodes_merge_into_what_one_evaluation_writes(shards, tmp_path, monkeypatch):
+    # reap.core.rounds: an episode is a pure function of (episode seed, index), so two rounds
+    # of two episodes, merged, hold what one evaluation of four does, key by key (timings,
+    # provenance and the round bookkeeping aside)
+    from reap.ch4.evaluate import ROUND_MERGE
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    metrics = train_variant("det", SPEC, [shards[1]], [shards[0]], 5, tmp_path / "m")
+    common = {"variant": "det", "model_path": metrics["model_path"], "randomisation": "partial",
+              "episode_seed": 99, "max_steps": 60, "seed": 5}  # fmt: skip
+    whole = evaluate_policy(**common, episodes=4, out=str(tmp_path / "whole.json"), trace=str(tmp_path / "w.npz"))
+    parts = [
+        evaluate_policy(
+            **common,
+            episodes=2,
+            first_episode=2 * r,
+            round_index=r,
+            out=str(tmp_path / f"r{r}.json"),
+            trace=str(tmp_path / f"r{r}.npz"),
+        )  # fmt: skip
+        for r in (0, 1)
+    ]
+    merged = ROUND_MERGE.merge(parts)
+    assert not (tmp_path / "r1.npz").exists()  # episode 0's trace comes from round 0 only
+    aside = set(ROUND_MERGE.volatile) | {"rounds", "round", "first_scene"}
+    assert {k for k in merged if k not in aside} == {k for k in whole if k not in aside}
+    for key in merged:
+        if key not in aside:
+            assert merged[key] == whole[key], key

@@ -14,6 +14,9 @@ from reap.core.device import describe, resolve_device
 from reap.core.io import file_digest
 
 EVAL_KEYS = {
+    "round",  # the round's place (reap.core.rounds): index, first trial, the chapter's plan
+    "first_scene",
+    "round_plan",
     "chapter",
     "variant",
     "seed",

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from reap.ch7a.analysis import make_slot_figure, make_slot_sequence_figure, make_table
 from reap.ch7a.env import CAMERAS, env_args, make_env
@@ -52,6 +53,25 @@ def test_every_pipeline_starts_from_the_same_states_and_a_seed_repeats_its_rollo
         assert plan.shape == (dp["steps"][0], (SIZE // 7) ** 2, 4)
         np.testing.assert_allclose(plan.sum(axis=(1, 2)), 1.0, atol=1e-4)  # a transport plan
     assert not any(k.startswith("plan_") for k in bet_trace)  # ResNet18 has no slots
+
+
+def test_an_episodes_policy_noise_restarts_whatever_ran_before_it(trained):
+    # reap.core.rounds: episode i's noise is a function of (model seed, i) only, so a round of
+    # episodes gives what one job gives: DP's sampling generator and RepL's tie-breaking streams
+    from reap.ch7a.evaluate import restart_policy_noise
+    from reap.ch7a.train import load_policy
+    from reap.core.nn.repl import RePLModule
+
+    policy, meta = load_policy(trained[2]["ModifiedDP"])
+    streams = lambda: [e.generator.get_state() for e in policy.encoders.values() if isinstance(e, RePLModule)]  # noqa: E731
+    fresh = restart_policy_noise(policy, meta["seed"], 3).get_state(), streams()
+    for e in policy.encoders.values():  # what earlier episodes leave behind
+        if isinstance(e, RePLModule):
+            torch.randn(5, generator=e.generator)
+    again = restart_policy_noise(policy, meta["seed"], 3).get_state(), streams()
+    assert torch.equal(fresh[0], again[0]) and all(torch.equal(a, b) for a, b in zip(fresh[1], again[1], strict=True))
+    other = restart_policy_noise(policy, meta["seed"], 4).get_state()
+    assert not torch.equal(fresh[0], other) and fresh[1]
 
 
 class _ExpertPolicy:

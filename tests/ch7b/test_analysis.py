@@ -14,7 +14,8 @@ def _eval(tmp_path, pipeline, mode, seed, outcomes, scenes="abc"):
         json.dumps(
             {
                 "pipeline": pipeline, "mode": mode, "seed": seed, "successes": successes, "outcomes": outcomes,
-                "scenes_sha256": scenes, "success_rate": sum(successes) / len(successes),
+                "scene_sha256": [f"{scenes}{i}" for i in range(len(outcomes))],
+                "success_rate": sum(successes) / len(successes),
             }
         )
     )  # fmt: skip

@@ -9,7 +9,14 @@ import torch
 from reap.ch7b.analysis import READOUT_KEYS
 from reap.ch7b.data import TrackerConfig, generate_ch7b_shard
 from reap.ch7b.dataset import GoalWindowBatches, load_goal_demonstrations
-from reap.ch7b.evaluate import evaluate_ch7b, evaluation_scenes, grasp_geometry, run_goal_episode, scenes_digest
+from reap.ch7b.evaluate import (
+    evaluate_ch7b,
+    evaluation_scenes,
+    grasp_geometry,
+    run_goal_episode,
+    scene_digest,
+    scenes_digest,
+)
 from reap.ch7b.figures import make_goal_slot_figure, make_goal_slot_sequence_figure, slot_attention
 from reap.ch7b.readout import current_frame_features, held_out_r2, write_goal_readout
 from reap.ch7b.scene import GoalSceneConfig
@@ -92,6 +99,15 @@ def test_rollouts_share_their_scenes_and_name_each_outcome(trained, tmp_path):
         trials=2, episode_seed=77, max_seconds=2.0, track=False,
     )  # fmt: skip
     assert again["trial_results"] == b["trial_results"]  # the same seed gives the same rollouts
+    # A trial's outcome does not depend on the trials run before it in the job (its policy
+    # noise, RepL's and the tracker's rand() restart per trial): trial 1 alone, a round of
+    # its own (reap.core.rounds), is trial 1 of the two-trial run, tracked pixels and all.
+    alone = evaluate_ch7b(
+        trained["ModifiedDP-coords"]["model_path"], tmp_path / "alone.json", None,
+        trials=1, episode_seed=77, max_seconds=2.0, track=False, first_trial=1, round_index=1,
+    )  # fmt: skip
+    assert alone["trial_results"] == [evals["ModifiedDP-coords"]["trial_results"][1]]
+    assert alone["scene_sha256"] == evals["ModifiedDP-coords"]["scene_sha256"][1:]
 
 
 def test_a_repl_pipelines_trace_holds_its_slots_and_recording_them_leaves_the_rollout_unchanged(trained, tmp_path):
@@ -143,14 +159,14 @@ def test_slot_attention_counts_best_patches_on_the_target_on_another_cap_or_neit
     assert slot_attention(trace, radius=15.0) == {"target": 1 / 3, "other": 2 / 3}  # patch 2 is nearer the neighbour
 
 
-def test_the_scenes_depend_on_the_episode_seed_only():
+def test_the_scenes_depend_on_the_episode_seed_and_index_only():
     config, scene = XArmPickConfig(), GoalSceneConfig()
-    assert scenes_digest(evaluation_scenes(config, scene, 3, 4)) == scenes_digest(
-        evaluation_scenes(config, scene, 3, 4)
-    )
-    assert scenes_digest(evaluation_scenes(config, scene, 3, 4)) != scenes_digest(
-        evaluation_scenes(config, scene, 4, 4)
-    )
+    digests = lambda seed, n, first=0: [
+        scene_digest(layout) for layout, _ in evaluation_scenes(config, scene, seed, n, first)
+    ]  # noqa: E731
+    assert digests(3, 4) == digests(3, 4) and digests(3, 4) != digests(4, 4)
+    assert digests(3, 2, first=2) == digests(3, 4)[2:]  # a round of scenes 2-3 (reap.core.rounds)
+    assert scenes_digest(digests(3, 4)) != scenes_digest(digests(3, 3))
 
 
 class _PixelSpy:

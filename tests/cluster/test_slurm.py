@@ -51,7 +51,7 @@ def runs(slurm, tmp_path_factory):
     assert local.returncode == 0, local.stdout[-4000:]
     through_slurm, slurm_s = _timed(
         "--workflow-profile",
-        "workflow/profiles/slurm",
+        "profiles/slurm",
         "--configfile",
         "config/smoke.yaml",
         # No slurmdbd here: squeue reports the jobs' states (the cluster keeps finished

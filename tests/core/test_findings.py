@@ -93,8 +93,8 @@ def test_equal_success_supports_non_inferiority(tmp_path):
 
 
 def test_findings_refuse_evaluations_on_other_scenes(tmp_path):
-    paths = [_eval(tmp_path, "ch9", "a", 0, [1, 0, 1], scenes_sha256="aaa")]
-    paths.append(_eval(tmp_path, "ch9", "b", 0, [1, 1, 0], scenes_sha256="bbb"))
+    paths = [_eval(tmp_path, "ch9", "a", 0, [1, 0, 1], scene_sha256=["aaa", "aab", "aac"])]
+    paths.append(_eval(tmp_path, "ch9", "b", 0, [1, 1, 0], scene_sha256=["aaa", "bbb", "aac"]))
     with pytest.raises(ValueError, match=r"a/seed0/eval.json and .*b/seed0/eval.json were not evaluated on the same"):
         write_findings([BEATS], paths, tmp_path / "f.json", tmp_path / "f.md")
     other_seed = [_eval(tmp_path, "ch9", "c", 0, [1, 0]), _eval(tmp_path, "ch9", "d", 0, [1, 0], eval_seed=1)]
@@ -107,15 +107,20 @@ def test_findings_refuse_evaluations_on_other_scenes(tmp_path):
         )
 
 
-def test_unpaired_episode_counts_are_an_error(tmp_path):
-    paths = [_eval(tmp_path, "ch9", "x", 0, [1, 0]), _eval(tmp_path, "ch9", "y", 0, [1, 0, 1])]
+def test_evaluations_of_different_lengths_compare_on_the_scenes_both_ran(tmp_path):
+    # scenes are a pure function of (evaluation seed, index), so a model evaluated in more
+    # rounds (reap.core.rounds) shares the first rounds' scenes with one evaluated in fewer
+    paths = [
+        _eval(tmp_path, "ch9", "x", 0, [1, 0], scene_sha256=["s0", "s1"]),
+        _eval(tmp_path, "ch9", "y", 0, [1, 0, 1], scene_sha256=["s0", "s1", "s2"]),
+    ]
+    finding = Comparison("a", "ch9", "9", "x beats y", "x", "y", 0.6, 0.5)
+    (row,) = write_findings([finding], paths, tmp_path / "f.json", tmp_path / "f.md")
+    assert row["n_scenes"] == 2 and row["design"] == "fixed" and row["success"] == {"x": 0.5, "y": 0.5}
+    shifted = [paths[0], _eval(tmp_path, "ch9", "z", 0, [1, 0, 1], scene_sha256=["s9", "s1", "s2"])]
     with pytest.raises(ValueError, match="same scenes"):
-        write_findings(
-            [Comparison("a", "ch9", "9", "x beats y", "x", "y", 0.6, 0.5)],
-            paths,
-            tmp_path / "f.json",
-            tmp_path / "f.md",
-        )
+        write_findings([Comparison("b", "ch9", "9", "x beats z", "x", "z", 0.6, 0.5)], shifted,
+                       tmp_path / "g.json", tmp_path / "g.md")  # fmt: skip
 
 
 def test_a_finding_says_what_data_its_runs_were_trained_on(tmp_path):
@@ -135,3 +140,22 @@ def test_failure_shares_refuse_causes_read_against_different_thresholds(tmp_path
     finding = MostFailures("e", "ch9", "9.1", "failures in z", ("fails",), "z")
     with pytest.raises(ValueError, match="different thresholds"):
         write_findings([finding], paths, tmp_path / "f.json", tmp_path / "f.md")
+
+
+def test_rounds_read_by_the_confidence_sequence(tmp_path):
+    # evaluated in rounds with an adaptive plan: the verdict is the sequence's, on the scenes
+    # both ran, and the row says which design read it and after how many scenes
+    plan = {"round_scenes": 10, "fixed_rounds": 1, "max_rounds": 4, "alpha": 0.05, "adaptive": True}
+    paths = []
+    for seed in range(3):
+        paths.append(_eval(tmp_path, "ch9", "good", seed, [1] * 30, round_plan=plan))
+        paths.append(_eval(tmp_path, "ch9", "bad", seed, [0] * 20, round_plan=plan))
+    finding = Comparison("s", "ch9", "9", "good beats bad", "good", "bad", 0.9, 0.3)
+    (row,) = write_findings([finding], paths, tmp_path / "f.json", tmp_path / "f.md")
+    assert row["design"] == "sequential" and row["verdict"] == "holds" and row["n_scenes"] == 20
+    assert row["decided_after_scenes"] == 10 and row["rounds"] == 2 and row["ci_low"] > 0
+    assert "fixed_design_reading" in row and "sequential, 2 × 10" in (tmp_path / "f.md").read_text()
+    mixed = [paths[0], _eval(tmp_path, "ch9", "other", 0, [0] * 20)]
+    with pytest.raises(ValueError, match="round plans"):
+        write_findings([Comparison("t", "ch9", "9", "g", "good", "other", 0.9, 0.3)], mixed,
+                       tmp_path / "g.json", tmp_path / "g.md")  # fmt: skip

@@ -19,6 +19,7 @@ REPEATS_ONLY = {
     "ch5/test_eval.py": "trial 0's trace against the expert trace of the same trial",
     "ch5/test_train.py": "two trainings with one seed",
     "ch6/test_train.py": "two trainings with one seed",
+    "ch7a/test_eval.py": "noise generators restarted twice from one seed, and rollouts repeated with it",
     "ch7a/test_policy.py": "two trainings with one seed, acting on the same frames",
     "ch7b/test_pipeline.py": "rollouts repeated with the same seed, with and without the figure's plans",
     "workflow/test_workflow.py": "a checkpoint retrained by the same job",

@@ -212,3 +212,65 @@ def test_checkpoints_are_kept_for_trained_models_not_for_tuning_trials(uri, tmp_
     client = _client(uri)
     assert [a.path for a in client.list_artifacts(trial.run_id)] == ["kept-on-purpose"]
     assert [a.path for a in client.list_artifacts(final.run_id)] == ["model.pt"]
+
+
+def _killed_job(uri, tmp_path, job: dict, child_job: str | None = None) -> None:
+    """A job's process killed with SIGKILL while its run (and a child run) is open: both stay RUNNING."""
+    import signal
+    import time
+
+    ready = tmp_path / "ready"
+    ready.unlink(missing_ok=True)
+    child = (
+        f"with nested_under(run.run_id, {{'job': 'tune-trial', 'trial': '0'}}), "
+        f"tracked_run(**{{**{job!r}, 'job': {child_job!r}}}):"
+        if child_job
+        else "if True:"
+    )
+    script = textwrap.dedent(f"""
+        import sys, time
+        sys.path.insert(0, {SRC!r})
+        from reap.core.tracking import nested_under, tracked_run
+        with tracked_run(**{job!r}) as run:
+            {child}
+                open({str(ready)!r}, "w").close()
+                time.sleep(60)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], env={**os.environ, "MLFLOW_TRACKING_URI": uri})
+    deadline = time.time() + 60
+    while not ready.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.1)
+    assert ready.exists(), "the job never opened its runs"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+
+
+def test_a_rerun_job_is_its_jobs_one_current_run(uri, tmp_path):
+    # a killed process leaves its run RUNNING (with a RUNNING child: a killed study's trial);
+    # a job killed after its run ended leaves it FINISHED; the rerun is the one current run
+    import mlflow
+
+    job = {"chapter": "ch4", "variant": "v", "seed": 0, "job": "tune", "params": {"n_trials": 2}}
+    c = _client(uri)
+    with tracked_run(**job) as first:
+        pass
+    with tracked_run(**job) as second:  # the same job again: its FINISHED first run is superseded
+        pass
+    _killed_job(uri, tmp_path, job, child_job="train")
+    left = {r.info.run_name: r for r in c.search_runs([c.get_experiment_by_name("reap-ch4").experiment_id],
+                                                      filter_string="attributes.status = 'RUNNING'")}  # fmt: skip
+    assert len(left) == 2
+    with tracked_run(**job) as third:
+        for run in left.values():
+            assert c.get_run(run.info.run_id).info.status == "KILLED"
+            assert c.get_run(run.info.run_id).data.tags["reap.superseded_by"] == third.run_id
+    with tracked_run(**{**job, "tags": {"round": 1}}) as other_round:  # another round: another job
+        pass
+    current = mlflow.search_runs(
+        experiment_names=["reap-ch4"], filter_string="tags.`reap.current` = 'true'", output_format="list"
+    )
+    assert sorted(r.info.run_id for r in current) == sorted([third.run_id, other_round.run_id])
+    tags = {r: c.get_run(r).data.tags for r in (first.run_id, second.run_id)}
+    assert tags[first.run_id]["reap.superseded_by"] == second.run_id
+    assert tags[second.run_id]["reap.superseded_by"] == third.run_id and tags[second.run_id]["reap.current"] == "false"
+    assert c.get_run(other_round.run_id).data.tags["reap.job_key"] == "v-seed0-tune/round=1"

@@ -54,7 +54,7 @@ def test_every_part_of_the_package_is_a_chapter_or_shared():
         "workflow/rules/report.smk",
         "workflow/rules/bundle.smk",
         "workflow/schemas/config.schema.yaml",
-        "workflow/profiles/slurm/config.yaml",
+        "profiles/slurm/config.yaml",
         "environment.lock",
         "pyproject.toml",
         ".ci/rerun_chapter.sh",

@@ -109,6 +109,12 @@ SIZE_KEYS = {
     *[f"ch7b.pipelines.{p}.head.down_dims" for p in ("DPWithoutFrames", "DP", "ModifiedDP")],
     *[f"ch7b.pipelines.{p}.encoder.width" for p in ("DPWithoutFrames", "DP")],
     "ch7b.pipelines.ModifiedDP.encoder.resnet_width",
+    # Evaluation rounds (reap.core.rounds): their size and cap are sizes like the scenes.
+    *[
+        f"{ch}.eval.adaptive.{key}"
+        for ch in ("ch4", "ch5", "ch6", "ch7a", "ch7b")
+        for key in ("round_scenes", "max_rounds")
+    ],
     "ch6.approaches.vq-rec.model.decoder.hidden",
     "ch6.approaches.vq-rec.model.vq.codebook_size",
     "ch6.approaches.vq-norec.model.decoder.hidden",

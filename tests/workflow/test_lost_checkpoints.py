@@ -54,7 +54,12 @@ def test_the_plain_command_retrains_every_lost_checkpoint_and_what_follows(tmp_p
         assert counts.get(f"{chapter}_train") == counts.get(f"{chapter}_evaluate") == 1, (chapter, counts)
     for rule in ("ch4_table", "ch5_table", "ch6_table", "ch7a_table", "ch7b_tables", "findings", "report"):
         assert counts.get(rule) == 1, (rule, counts)
-    assert counts.get("bundle_export") == counts.get("bundle_verify") == 1, counts  # ch6/vq-rec's
+    # ch6/vq-rec's bundle; a dry run also lists ch4's bundled model, whose eval.json merges the rounds
+    # that chapter 4's decide_round checkpoint (rerun: a round 0 changed) names (rules/rounds.smk)
+    bundled = set(re.findall(r"reap bundle-export .*--policy-id (\S+)", dry.stdout))
+    assert "ch6/vq-rec/seed0" in bundled and bundled <= {"ch6/vq-rec/seed0", "ch4/random_expert-full-gray/seed0"}, (
+        bundled
+    )
     assert re.search(r"reap ch5-train --variant ConvDense .*--seed 0\b", dry.stdout), dry.stdout[-3000:]
     data = {r for r in counts if re.search(r"generate|tune|source|_obs|shard|spiral|demo|detection", r)}
     assert not data, counts  # the data and the studies are intact: only the lost runs and what follows

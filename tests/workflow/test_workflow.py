@@ -139,11 +139,15 @@ def test_sizes_from_command_line(clean_copy):
     assert "--episodes 3 " not in result.stdout
 
 
-def test_workflow_profile(clean_copy):
-    result = run_snakemake("-n", "--workflow-profile", "workflow/profiles/default", cwd=clean_copy)
+def test_the_plain_command_reads_the_default_profile(clean_copy):
+    # README's commands name no profile: Snakemake finds profiles/default beside the Snakefile,
+    # and with it rerun-incomplete, so a run killed mid-job resumes with the same command.
+    result = run_snakemake("-n", cwd=clean_copy)
     assert result.returncode == 0, result.stdout
-    assert "Using workflow specific profile" in result.stdout, result.stdout
+    assert "Using workflow specific profile profiles/default" in result.stdout, result.stdout[:2000]
     assert "reap ch4-train --variant" in result.stdout  # printshellcmds
+    profile = yaml.safe_load((clean_copy / "profiles" / "default" / "config.yaml").read_text())
+    assert profile["rerun-incomplete"] is True
 
 
 def test_slurm_profile_places_jobs_and_asks_gpus_for_the_model_jobs(clean_copy, tmp_path):
@@ -153,11 +157,11 @@ def test_slurm_profile_places_jobs_and_asks_gpus_for_the_model_jobs(clean_copy, 
     )
     targets = ["results/ch4/data/partial/expert/shard0.hdf5", "results/ch4/random_expert-partial-gray/seed0/model.pt"]
     result = run_snakemake(
-        "-n", "--workflow-profile", "workflow/profiles/slurm", "--configfile", "config/smoke.yaml", str(cluster),
+        "-n", "--workflow-profile", "profiles/slurm", "--configfile", "config/smoke.yaml", str(cluster),
         "--", *targets, cwd=clean_copy,
     )  # fmt: skip
     assert result.returncode == 0, result.stdout[-3000:]
-    assert "Using workflow specific profile workflow/profiles/slurm" in result.stdout
+    assert "Using workflow specific profile profiles/slurm" in result.stdout
     # Each job's block, grouped jobs (indented under their group) included.
     jobs = {m[1]: m[2] for m in re.finditer(r"^\s*rule (\w+):\n((?:\s+\w+: .*\n)+)", result.stdout, re.M)}
     assert "slurm_partition=cpu, slurm_account=lab" in jobs["ch4_generate"] and "gpu=1" not in jobs["ch4_generate"]
@@ -186,6 +190,14 @@ STUB = textwrap.dedent(
     def trace(path, n):
         tt = np.arange(n) * 0.05
         np.savez(path, t=tt, x=np.sin(tt), z=np.cos(tt), yaw=tt, finger_force=tt > 1)
+
+    def round_fields():
+        """What every evaluation round records of its place (reap.core.rounds)."""
+        return {"round": args.round, "first_scene": args.first_scene,
+                "round_plan": json.loads(args.plan) if args.plan else None}
+
+    def scenes(n):
+        return range(args.first_scene, args.first_scene + n)
 
     def write_study(best):
         """tuned.yaml and the study summary, as every chapter's tune command writes them."""
@@ -217,13 +229,16 @@ STUB = textwrap.dedent(
     elif args.command == "ch4-evaluate":
         model = json.loads(Path(args.model).read_text())
         assert model["seed"] == args.seed and model["variant"] == args.variant
-        succ = [int((i + model["seed"]) % 3 != 0) for i in range(args.episodes)]
+        succ = [int((i + model["seed"]) % 3 != 0) for i in scenes(args.episodes)]
         Path(args.out).write_text(json.dumps({
             "chapter": "ch4", "variant": args.variant, "seed": model["seed"],
             "randomisation": args.randomisation, "observation": model["spec"]["observation"],
             "episodes": args.episodes, "episode_seed": args.episode_seed, "successes": succ,
-            "success_rate": sum(succ) / len(succ), "steps": [10] * len(succ), "inference_ms_mean": 1.0}))
-        trace(args.trace, 40)
+            "success_rate": sum(succ) / len(succ), "steps": [10] * len(succ), "inference_ms_mean": 1.0,
+            **round_fields()}))
+        assert (args.trace is not None) == (args.round == 0)  # episode 0's trace, in round 0 only
+        if args.trace:
+            trace(args.trace, 40)
     elif args.command == "ch4-expert-trace":
         trace(args.out, 45)
     elif args.command == "ch4-table":
@@ -269,9 +284,11 @@ STUB = textwrap.dedent(
         model = json.loads(Path(args.model).read_text())
         assert model["seed"] == args.seed and model["variant"] == args.variant
         Path(args.out).write_text(json.dumps({"chapter": "ch5", "variant": args.variant, "seed": args.seed,
-                                              "trials": args.trials, "eval_seed": args.eval_seed}))
-        trace(args.trace, 30)
-        np.savez(args.embeddings, embeddings=np.zeros((3, 4)))
+                                              "trials": args.trials, "eval_seed": args.eval_seed,
+                                              "successes": [i % 2 for i in scenes(args.trials)], **round_fields()}))
+        if args.trace:
+            trace(args.trace, 30)
+            np.savez(args.embeddings, embeddings=np.zeros((3, 4)))
     elif args.command == "ch5-expert-trace":
         trace(args.out, 30)
         Path(args.out_eval).write_text(json.dumps({"chapter": "ch5", "variant": "Expert", "seed": 0,
@@ -314,9 +331,11 @@ STUB = textwrap.dedent(
         assert model["seed"] == args.seed and model["variant"] == args.variant
         assert "n_mushrooms" in json.loads(Path(args.demo).read_text())  # the expert demo, not a shard
         Path(args.out).write_text(json.dumps({"chapter": "ch6", "variant": args.variant, "seed": args.seed,
-                                              "trials": args.trials, "eval_seed": args.eval_seed}))
+                                              "trials": args.trials, "eval_seed": args.eval_seed,
+                                              "successes": [i % 2 for i in scenes(args.trials)], **round_fields()}))
         for path in (args.trace, args.offline, args.embeddings, args.visited):
-            np.savez(path, x=np.zeros(3))
+            if path:
+                np.savez(path, x=np.zeros(3))
     elif args.command == "ch6-diagnose":
         model = json.loads(Path(args.model).read_text())
         assert len(args.data) >= 1 and Path(args.visited).is_file()
@@ -370,12 +389,13 @@ STUB = textwrap.dedent(
     elif args.command == "ch7a-evaluate":
         model = json.loads(Path(args.model).read_text())
         assert json.loads(Path(args.obs).read_text())["task"] == model["task"]
-        succ = [int((i + model["seed"]) % 2 == 0) for i in range(args.episodes)]
+        succ = [int((i + model["seed"]) % 2 == 0) for i in scenes(args.episodes)]
         Path(args.out).write_text(json.dumps({
             "chapter": "ch7a", "task": model["task"], "pipeline": model["pipeline"], "seed": model["seed"],
             "variant": model["task"] + "/" + model["pipeline"], "episode_seed": args.episode_seed,
-            "successes": succ, "initial_state_sha256": [str(i) for i in range(args.episodes)]}))
-        np.savez(args.trace, x=np.zeros(3))
+            "successes": succ, "initial_state_sha256": [str(i) for i in scenes(args.episodes)], **round_fields()}))
+        if args.trace:
+            np.savez(args.trace, x=np.zeros(3))
     elif args.command == "ch7a-table":
         from reap.ch7a.analysis import make_table
         make_table(args.evals, args.out_csv, args.out_md, tasks=args.tasks)
@@ -398,12 +418,14 @@ STUB = textwrap.dedent(
         (out / "train_metrics.json").write_text(json.dumps({"val_loss": 0.5}))
     elif args.command == "ch7b-evaluate":
         model = json.loads(Path(args.model).read_text())
-        outcomes = ["picked" if (i + model["seed"]) % 2 == 0 else "missed" for i in range(args.trials)]
+        outcomes = ["picked" if (i + model["seed"]) % 2 == 0 else "missed" for i in scenes(args.trials)]
         Path(args.out).write_text(json.dumps({
             "chapter": "ch7b", "pipeline": model["pipeline"], "mode": model["mode"], "seed": model["seed"],
             "variant": model["pipeline"] + "/" + model["mode"], "outcomes": outcomes,
-            "successes": [int(o == "picked") for o in outcomes], "scenes_sha256": str(args.episode_seed)}))
-        np.savez(args.trace, tracked_px=np.zeros((3, 2)), true_px=np.ones((3, 2)), tracking=np.ones(3, bool))
+            "successes": [int(o == "picked") for o in outcomes],
+            "scene_sha256": [f"{args.episode_seed}-{i}" for i in scenes(args.trials)], **round_fields()}))
+        if args.trace:
+            np.savez(args.trace, tracked_px=np.zeros((3, 2)), true_px=np.ones((3, 2)), tracking=np.ones(3, bool))
     elif args.command == "ch7b-readout":
         model = json.loads(Path(args.model).read_text())
         assert 0 < args.valid_fraction < 1 and all("demos" in json.loads(Path(f).read_text()) for f in args.shards)
@@ -431,6 +453,22 @@ STUB = textwrap.dedent(
     elif args.command == "bundle-verify":
         manifest = json.loads(Path(args.bundle, "manifest.json").read_text())
         Path(args.out).write_text(json.dumps({"policy_id": manifest["policy_id"]}))
+    elif args.command == "merge-rounds":
+        # the real merge, with every per-scene list of the stand-in records concatenated
+        from reap.core.io import write_json_atomic
+        from reap.core.rounds import merge_round_records, read_round_records
+        records = read_round_records(args.rounds)
+        per_scene = [k for k, v in records[0].items() if isinstance(v, list) and len(v) == len(records[0]["successes"])]
+        per_scene.sort(key=lambda k: k != "successes")
+        def summarise(r):
+            n = len(r["successes"])
+            return {"trials": n, **({"episodes": n} if "episodes" in r else {}),
+                    **({"success_rate": sum(r["successes"]) / n} if "success_rate" in r else {})}
+        merged = merge_round_records(records, per_scene=per_scene, summarise=summarise)
+        write_json_atomic(args.out, merged)
+    elif args.command == "decide":
+        from reap.chapters import decide
+        decide(args.chapter, args.round, json.loads(args.plan), args.rounds, args.previous, args.out)
     elif args.command == "findings":
         assert {Path(f).parts[1] for f in args.evals} == {"ch4", "ch5", "ch6", "ch7a", "ch7b"}
         Path(args.out_json).write_text(json.dumps({"findings": []}))
@@ -689,9 +727,13 @@ def test_a_seed_added_later_runs_only_that_seeds_jobs(stub_run):
     assert result.returncode == 0
     dry = _dry_run(root, bindir, "--config", "seeds=[0, 1, 2]", "--", "results/ch4/table_4_2.csv")
     assert dry.returncode == 0, dry.stdout[-3000:]
-    assert job_counts(dry.stdout) == {
-        "ch4_train": N_VARIANTS, "ch4_evaluate": N_VARIANTS, "ch4_table": 1, "total": 2 * N_VARIANTS + 1
+    # seed 2's trainings and first rounds; the decision after round 0 reads the new seed, so the
+    # merges that depend on it are listed until it has run (a dry run cannot read it)
+    counts = job_counts(dry.stdout)
+    assert {k: counts[k] for k in ("ch4_train", "ch4_evaluate", "ch4_table")} == {
+        "ch4_train": N_VARIANTS, "ch4_evaluate": N_VARIANTS, "ch4_table": 1
     }, dry.stdout[-3000:]  # fmt: skip
+    assert set(counts) == {"ch4_train", "ch4_evaluate", "ch4_eval", "decide_round", "ch4_table", "total"}, counts
     trained = re.findall(r"reap ch4-train --variant \S+ .* --seed (\d+) ", dry.stdout)
     evaluated = re.findall(r"reap ch4-evaluate --variant \S+ .* --seed (\d+) ", dry.stdout)
     assert trained == evaluated == ["2"] * N_VARIANTS, dry.stdout[-3000:]  # seeds 0 and 1 are up to date
@@ -701,9 +743,11 @@ def test_targeted_rerun_of_one_eval(stub_run):
     root, bindir, result = stub_run
     assert result.returncode == 0
     target = "results/ch4/random_expert-full-gray/seed0/eval.json"
-    dry = _dry_run(root, bindir, "--forcerun", target, "--", target)
+    first_round = "results/ch4/random_expert-full-gray/seed0/rounds/round0.json"
+    dry = _dry_run(root, bindir, "--forcerun", first_round, "--", target)
     assert dry.returncode == 0, dry.stdout[-3000:]
-    assert job_counts(dry.stdout) == {"ch4_evaluate": 1, "total": 1}
+    # the model's first round again, the decision that reads it, and the merge that follows it
+    assert job_counts(dry.stdout) == {"ch4_evaluate": 1, "decide_round": 1, "ch4_eval": 1, "total": 3}
 
 
 # ----------------------------------------------------------------------------------------
@@ -918,3 +962,117 @@ def test_snakemake_report_files_every_table_and_figure(e2e_run):
         "findings.md",
     ):
         assert stem in names, stem
+
+
+# ----------------------------------------------------------------------------------------
+# A run killed at any moment resumes with README's own commands (`snakemake --unlock`, then the
+# same command) and ends as the uninterrupted run did.  The e2e run is the reference: one
+# chapter-4 variant's chain (its tuning study, training, evaluation rounds, bundle, tables,
+# findings, report) is made to rerun in a copy, and the copy's DAG is killed with SIGKILL to its
+# whole process group while each kind of job runs, a moment read from the job's own log.
+# ----------------------------------------------------------------------------------------
+
+KILL_VARIANT = "random_expert-full-gray"  # the smoke profile bundles its seed 0
+KILL_MOMENTS = (
+    ("ch4_tune", f"{KILL_VARIANT}.log"),
+    ("ch4_train", f"{KILL_VARIANT}-seed0.log"),
+    ("ch4_evaluate", f"{KILL_VARIANT}-seed0-round0.log"),
+    ("bundle_export", f"ch4-{KILL_VARIANT}-seed0.log"),
+)
+
+
+def _comparable_outputs(root):
+    """Every training record, evaluation, table, finding and bundle weights digest of a run, less
+    what differs between two runs of one job: timings, run ids, and the checkpoint's bytes
+    (its training record carries the run id), recorded as the evaluations' input hash."""
+    import hashlib
+
+    results = root / "results"
+    out = {}
+    for path in sorted(results.glob("ch*/**/train_metrics.json")) + sorted(results.glob("ch*/**/eval.json")):
+        record = json.loads(path.read_text())
+        record.pop("provenance", None)
+        record.pop("rounds", None)
+        out[str(path.relative_to(results))] = _strip_timings(record)
+    for path in sorted(results.glob("ch*/table_*.csv")) + [results / "findings.md"]:
+        out[str(path.relative_to(results))] = path.read_text()
+    findings = json.loads((results / "findings.json").read_text())
+    out["findings.json"] = _strip_timings(findings)
+    for path in sorted(results.glob("bundles/**/*.onnx")):
+        out[str(path.relative_to(results))] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return out
+
+
+def _wait_for_log(proc, log, started, timeout=900):
+    import time
+
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        if log.is_file() and log.stat().st_mtime >= started:
+            return True
+        time.sleep(0.2)
+    return False
+
+
+@pytest.mark.e2e
+def test_a_run_killed_at_any_moment_resumes_with_readmes_commands_to_the_same_outputs(e2e_run, tmp_path):
+    import shutil
+    import signal
+    import subprocess
+    import time
+
+    from conftest import tool_env
+
+    root, args, result = e2e_run
+    assert result.returncode == 0, result.stdout[-8000:]
+    reference = _comparable_outputs(root)
+    run = tmp_path / "killed"
+    shutil.copytree(root, run, symlinks=True)
+    results = run / "results"
+    # The chain to redo: the variant's study (its tuned.yaml and the studies' database), so the
+    # plain command reruns the study, then everything that depends on it.
+    for path in [*results.glob("optuna.db*"), results / "ch4" / KILL_VARIANT / "tuned.yaml"]:
+        path.unlink()
+    env = {**tool_env(), "REAP_TUNE_GRACE_S": "2", "REAP_TUNE_HEARTBEAT_S": "1", "REAP_TUNE_POLL_S": "0.5"}
+    command = [sys.executable, "-m", "snakemake", *args]  # README's command (its default profile)
+    killed_during = []
+    for rule, log_name in KILL_MOMENTS:
+        log = results / "logs" / rule / log_name
+        started = time.time()
+        proc = subprocess.Popen(
+            command, cwd=run, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, start_new_session=True
+        )
+        reached = _wait_for_log(proc, log, started)
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=60)
+        assert reached, f"the run ended before {rule} started"
+        killed_during.append(rule)
+        unlock = subprocess.run(
+            [*command, "--unlock"], cwd=run, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
+        assert unlock.returncode == 0, unlock.stdout[-3000:]
+    final = subprocess.run(command, cwd=run, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert final.returncode == 0, final.stdout[-8000:]
+    assert killed_during == [rule for rule, _ in KILL_MOMENTS]
+    assert "Using workflow specific profile profiles/default" in final.stdout
+    resumed = _comparable_outputs(run)
+    assert resumed.keys() == reference.keys()
+    differ = [k for k in reference if resumed[k] != reference[k]]
+    assert not differ, differ
+
+    # One current MLflow run per job; none left RUNNING.
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=f"sqlite:///{results / 'mlflow.db'}")
+    experiments = [e.experiment_id for e in client.search_experiments()]
+    runs = client.search_runs(experiments, max_results=50000)
+    assert not [r.info.run_name for r in runs if r.info.status == "RUNNING"]
+    current: dict[str, int] = {}
+    for r in runs:
+        if r.data.tags.get("reap.current") == "true":
+            key = (r.data.tags["chapter"], r.data.tags["reap.job_key"])
+            current[key] = current.get(key, 0) + 1
+    assert current and all(n == 1 for n in current.values()), {k: n for k, n in current.items() if n > 1}
+    redone = [r for r in runs if r.data.tags.get("variant") == KILL_VARIANT and r.data.tags.get("job") == "tune"]
+    assert len(redone) >= 3 and sum(r.data.tags.get("reap.current") == "true" for r in redone) == 1

@@ -3,6 +3,8 @@
 
 
 localrules:
+    ch4,
+    ch4_eval,
     ch4_table,
     ch4_figure,
     ch4_pretraining_figure,
@@ -127,19 +129,20 @@ rule ch4_train:
 # ---------------------------------------------------------------- evaluation ----------
 
 
-# Chapter 4 evaluation: rollouts on the fixed evaluation episodes shared by every variant.
+# Chapter 4 evaluation: rollouts on the fixed evaluation episodes shared by every variant, in
+# rounds (rules/rounds.smk); round 0 also records episode 0's trace (Fig 4.5).
 
 
 rule ch4_evaluate:
     input:
         model=f"{RESULTS}/ch4/{{variant}}/seed{{seed}}/model.pt",
     output:
-        eval=f"{RESULTS}/ch4/{{variant}}/seed{{seed}}/eval.json",
+        round=f"{RESULTS}/ch4/{{variant}}/seed{{seed}}/rounds/round0.json",
         trace=f"{RESULTS}/ch4/{{variant}}/seed{{seed}}/trace.npz",
     log:
-        f"{LOGS}/ch4_evaluate/{{variant}}-seed{{seed}}.log",
+        f"{LOGS}/ch4_evaluate/{{variant}}-seed{{seed}}-round0.log",
     benchmark:
-        f"{BENCH}/ch4_evaluate/{{variant}}-seed{{seed}}.tsv"
+        f"{BENCH}/ch4_evaluate/{{variant}}-seed{{seed}}-round0.tsv"
     conda:
         REAP_ENV
     threads: 1
@@ -148,14 +151,44 @@ rule ch4_evaluate:
         mem_mb=2000,
     params:
         randomisation=ch4_randomisation,
-        episodes=CH4["eval"]["episodes"],
+        episodes=ROUND_PLANS["ch4"].round_scenes,
         episode_seed=CH4["eval"]["episode_seed"],
         max_steps=CH4["eval"]["max_steps"],
+        rounds=round_args("ch4"),
+        side=side_outputs("trace"),
     shell:
         "reap ch4-evaluate --variant {wildcards.variant} --model {input.model}"
         " --randomisation {params.randomisation} --episodes {params.episodes}"
         " --episode-seed {params.episode_seed} --max-steps {params.max_steps}"
-        " --seed {wildcards.seed} --out {output.eval} --trace {output.trace} > {log} 2>&1"
+        " --seed {wildcards.seed} {params.rounds} --out {output.round} {params.side} > {log} 2>&1"
+
+
+use rule ch4_evaluate as ch4_evaluate_round with:
+    output:
+        round=f"{RESULTS}/ch4/{{variant}}/seed{{seed}}/rounds/round{{round}}.json",
+    log:
+        f"{LOGS}/ch4_evaluate/{{variant}}-seed{{seed}}-round{{round}}.log",
+    benchmark:
+        f"{BENCH}/ch4_evaluate/{{variant}}-seed{{seed}}-round{{round}}.tsv"
+    wildcard_constraints:
+        round=r"[1-9]\d*",
+
+
+rule ch4_eval:
+    input:
+        merged_rounds("ch4", lambda wc: wc.variant),
+    output:
+        f"{RESULTS}/ch4/{{variant}}/seed{{seed}}/eval.json",
+    log:
+        f"{LOGS}/ch4_eval/{{variant}}-seed{{seed}}.log",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        **CPU_JOB,
+        mem_mb=500,
+    shell:
+        "reap merge-rounds --chapter ch4 --rounds {input} --out {output} > {log} 2>&1"
 
 
 rule ch4_expert_trace:
@@ -270,3 +303,11 @@ rule ch4_pretraining_figure:
     shell:
         "reap ch4-pretraining-figure --probes {input.probes} --evals {input.evals}"
         " --out-png {output.png} --out-pdf {output.pdf} > {log} 2>&1"
+
+
+# `snakemake ch4`: the chapter's tables and figures (its findings are in results/findings.md, `snakemake decide`).
+rule ch4:
+    input:
+        CH4_TABLES,
+        CH4_FIGURES,
+        CH4_PRETRAINING_FIGURE,

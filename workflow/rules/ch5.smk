@@ -4,6 +4,8 @@
 
 
 localrules:
+    ch5,
+    ch5_eval,
     ch5_table,
     ch5_figures,
     ch5_scaling_figure,
@@ -127,20 +129,21 @@ rule ch5_train:
 # ---------------------------------------------------------------- evaluation ----------
 
 
-# Chapter 5 evaluation: the same trials (cycling mock-ups 1-5) for every architecture.
+# Chapter 5 evaluation: the same trials (cycling mock-ups 1-5) for every architecture, in rounds
+# (rules/rounds.smk); round 0 also records trial 0's trace (Fig 5.7) and embeddings (Fig 5.9).
 
 
 rule ch5_evaluate:
     input:
         model=f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/model.pt",
     output:
-        eval=f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/eval.json",
+        record=f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/rounds/round0.json",
         trace=f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/trace.npz",
         embeddings=f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/embeddings.npz",
     log:
-        f"{LOGS}/ch5_evaluate/{{arch}}-seed{{seed}}.log",
+        f"{LOGS}/ch5_evaluate/{{arch}}-seed{{seed}}-round0.log",
     benchmark:
-        f"{BENCH}/ch5_evaluate/{{arch}}-seed{{seed}}.tsv"
+        f"{BENCH}/ch5_evaluate/{{arch}}-seed{{seed}}-round0.tsv"
     conda:
         REAP_ENV
     threads: 1
@@ -148,19 +151,48 @@ rule ch5_evaluate:
         **MODEL_JOB,
         mem_mb=3000,
     params:
-        trials=CH5["eval"]["trials"],
+        trials=ROUND_PLANS["ch5"].round_scenes,
         eval_seed=CH5["eval"]["eval_seed"],
         max_seconds=CH5["eval"]["max_seconds"],
         embedding_trials=CH5["eval"]["embedding_trials"],
         inference_steps=(
             f"--num-inference-steps {CH5['eval']['num_inference_steps']}" if CH5["eval"]["num_inference_steps"] else ""
         ),
+        rounds=round_args("ch5"),
+        side=side_outputs("trace", "embeddings"),
     shell:
         "reap ch5-evaluate --variant {wildcards.arch} --model {input.model}"
         " --trials {params.trials} --eval-seed {params.eval_seed} --seed {wildcards.seed}"
         " --max-seconds {params.max_seconds} --embedding-trials {params.embedding_trials}"
-        " {params.inference_steps} --out {output.eval} --trace {output.trace}"
-        " --embeddings {output.embeddings} > {log} 2>&1"
+        " {params.inference_steps} {params.rounds} --out {output.record} {params.side} > {log} 2>&1"
+
+
+use rule ch5_evaluate as ch5_evaluate_round with:
+    output:
+        record=f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/rounds/round{{round}}.json",
+    log:
+        f"{LOGS}/ch5_evaluate/{{arch}}-seed{{seed}}-round{{round}}.log",
+    benchmark:
+        f"{BENCH}/ch5_evaluate/{{arch}}-seed{{seed}}-round{{round}}.tsv"
+    wildcard_constraints:
+        round=r"[1-9]\d*",
+
+
+rule ch5_eval:
+    input:
+        merged_rounds("ch5", lambda wc: wc.arch),
+    output:
+        f"{RESULTS}/ch5/{{arch}}/seed{{seed}}/eval.json",
+    log:
+        f"{LOGS}/ch5_eval/{{arch}}-seed{{seed}}.log",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        **CPU_JOB,
+        mem_mb=500,
+    shell:
+        "reap merge-rounds --chapter ch5 --rounds {input} --out {output} > {log} 2>&1"
 
 
 rule ch5_expert_trace:
@@ -273,17 +305,28 @@ use rule ch5_train as ch5_scaling_train with:
         tuned="",
 
 
+# The scaling study's models on all of Table 5.1's fixed trials, in one job (no findings read them).
 use rule ch5_evaluate as ch5_scaling_evaluate with:
     input:
         model=f"{RESULTS}/ch5/scaling/{{arch}}/n{{demos}}/seed{{seed}}/model.pt",
     output:
-        eval=f"{RESULTS}/ch5/scaling/{{arch}}/n{{demos}}/seed{{seed}}/eval.json",
+        record=f"{RESULTS}/ch5/scaling/{{arch}}/n{{demos}}/seed{{seed}}/eval.json",
         trace=f"{RESULTS}/ch5/scaling/{{arch}}/n{{demos}}/seed{{seed}}/trace.npz",
         embeddings=f"{RESULTS}/ch5/scaling/{{arch}}/n{{demos}}/seed{{seed}}/embeddings.npz",
     log:
         f"{LOGS}/ch5_scaling_evaluate/{{arch}}-n{{demos}}-seed{{seed}}.log",
     benchmark:
         f"{BENCH}/ch5_scaling_evaluate/{{arch}}-n{{demos}}-seed{{seed}}.tsv"
+    params:
+        trials=CH5["eval"]["trials"],
+        eval_seed=CH5["eval"]["eval_seed"],
+        max_seconds=CH5["eval"]["max_seconds"],
+        embedding_trials=CH5["eval"]["embedding_trials"],
+        inference_steps=(
+            f"--num-inference-steps {CH5['eval']['num_inference_steps']}" if CH5["eval"]["num_inference_steps"] else ""
+        ),
+        rounds="",
+        side=side_outputs("trace", "embeddings"),
 
 
 rule ch5_scaling_figure:
@@ -304,3 +347,10 @@ rule ch5_scaling_figure:
     shell:
         "reap ch5-scaling-figure --evals {input} --out-png {output.png} --out-pdf {output.pdf}"
         " --out-csv {output.csv} > {log} 2>&1"
+
+
+# `snakemake ch5`: the chapter's tables and figures (its findings are in results/findings.md, `snakemake decide`).
+rule ch5:
+    input:
+        CH5_TABLES,
+        CH5_FIGURES,

@@ -3,6 +3,8 @@
 
 
 localrules:
+    ch6,
+    ch6_eval,
     ch6_table,
     ch6_figures,
     ch6_diagnosis_figure,
@@ -200,15 +202,15 @@ rule ch6_evaluate:
         model=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/model.pt",
         demo=CH6_DEMO,
     output:
-        eval=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/eval.json",
+        record=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/rounds/round0.json",
         trace=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/trace.npz",
         offline=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/offline.npz",
         embeddings=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/embeddings.npz",
         visited=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/visited.npz",
     log:
-        f"{LOGS}/ch6_evaluate/{{approach}}-seed{{seed}}.log",
+        f"{LOGS}/ch6_evaluate/{{approach}}-seed{{seed}}-round0.log",
     benchmark:
-        f"{BENCH}/ch6_evaluate/{{approach}}-seed{{seed}}.tsv"
+        f"{BENCH}/ch6_evaluate/{{approach}}-seed{{seed}}-round0.tsv"
     conda:
         REAP_ENV
     threads: 1
@@ -216,22 +218,46 @@ rule ch6_evaluate:
         **MODEL_JOB,
         mem_mb=3000,
     params:
-        trials=CH6["eval"]["trials"],
+        trials=ROUND_PLANS["ch6"].round_scenes,
         eval_seed=CH6["eval"]["eval_seed"],
         max_servo_seconds=CH6["eval"]["max_servo_seconds"],
+        rounds=round_args("ch6"),
+        side=side_outputs("trace", "offline", "embeddings", "visited"),
     shell:
         "reap ch6-evaluate --variant {wildcards.approach} --model {input.model} --demo {input.demo}"
         " --trials {params.trials} --eval-seed {params.eval_seed} --seed {wildcards.seed}"
-        " --max-servo-seconds {params.max_servo_seconds} --out {output.eval} --trace {output.trace}"
-        " --offline {output.offline} --embeddings {output.embeddings} --visited {output.visited} > {log} 2>&1"
+        " --max-servo-seconds {params.max_servo_seconds} {params.rounds} --out {output.record}"
+        " {params.side} > {log} 2>&1"
 
 
-# ---------------------------------------------------------------- tables and figures ----
-# Plotting is kept apart from computing, so restyling a figure or a table reruns no
-# training or evaluation.
+use rule ch6_evaluate as ch6_evaluate_round with:
+    output:
+        record=f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/rounds/round{{round}}.json",
+    log:
+        f"{LOGS}/ch6_evaluate/{{approach}}-seed{{seed}}-round{{round}}.log",
+    benchmark:
+        f"{BENCH}/ch6_evaluate/{{approach}}-seed{{seed}}-round{{round}}.tsv"
+    wildcard_constraints:
+        round=r"[1-9]\d*",
 
 
-# The image-free baselines of Table 6.2 through the same servo loop and replay.
+rule ch6_eval:
+    input:
+        merged_rounds("ch6", lambda wc: wc.approach),
+    output:
+        f"{RESULTS}/ch6/{{approach}}/seed{{seed}}/eval.json",
+    log:
+        f"{LOGS}/ch6_eval/{{approach}}-seed{{seed}}.log",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        **CPU_JOB,
+        mem_mb=500,
+    shell:
+        "reap merge-rounds --chapter ch6 --rounds {input} --out {output} > {log} 2>&1"
+
+
 rule ch6_evaluate_baseline:
     input:
         demo=CH6_DEMO,
@@ -367,3 +393,11 @@ rule ch6_figures:
     shell:
         "reap ch6-figures --offline {input.offline} --agent-trace {input.agent} --agent {params.agent}"
         " --embeddings {input.embeddings} --out-dir {params.out_dir} > {log} 2>&1"
+
+
+# `snakemake ch6`: the chapter's tables and figures (its findings are in results/findings.md, `snakemake decide`).
+rule ch6:
+    input:
+        CH6_TABLES,
+        CH6_FIGURE_FILES,
+        CH6_DIAGNOSES,

@@ -4,6 +4,7 @@
 
 
 localrules:
+    ch7a_eval,
     ch7a,
     ch7a_data,
     ch7a_models,
@@ -154,12 +155,12 @@ rule ch7a_evaluate:
         model=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/seed{{seed}}/model.pt",
         obs=f"{CH7A_DATA}/{{task}}/obs.hdf5",
     output:
-        eval=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/seed{{seed}}/eval.json",
+        record=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/seed{{seed}}/rounds/round0.json",
         trace=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/seed{{seed}}/trace.npz",
     log:
-        f"{LOGS}/ch7a_evaluate/{{task}}-{{pipeline}}-seed{{seed}}.log",
+        f"{LOGS}/ch7a_evaluate/{{task}}-{{pipeline}}-seed{{seed}}-round0.log",
     benchmark:
-        f"{BENCH}/ch7a_evaluate/{{task}}-{{pipeline}}-seed{{seed}}.tsv"
+        f"{BENCH}/ch7a_evaluate/{{task}}-{{pipeline}}-seed{{seed}}-round0.tsv"
     conda:
         REAP_ENV
     threads: 1
@@ -167,7 +168,7 @@ rule ch7a_evaluate:
         **MODEL_JOB,
         mem_mb=4000,
     params:
-        episodes=CH7A["eval"]["episodes"],
+        episodes=ROUND_PLANS["ch7a"].round_scenes,
         episode_seed=CH7A["eval"]["episode_seed"],
         horizon=CH7A["eval"]["horizon"],
         steps=(
@@ -175,13 +176,40 @@ rule ch7a_evaluate:
             if CH7A["eval"]["num_inference_steps"]
             else ""
         ),
+        rounds=round_args("ch7a"),
+        side=side_outputs("trace"),
     shell:
         "reap ch7a-evaluate --model {input.model} --obs {input.obs} --episodes {params.episodes}"
         " --episode-seed {params.episode_seed} --horizon {params.horizon} {params.steps}"
-        " --out {output.eval} --trace {output.trace} > {log} 2>&1"
+        " {params.rounds} --out {output.record} {params.side} > {log} 2>&1"
 
 
-# ---------------------------------------------------------------- tables and figures ----
+use rule ch7a_evaluate as ch7a_evaluate_round with:
+    output:
+        record=f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/seed{{seed}}/rounds/round{{round}}.json",
+    log:
+        f"{LOGS}/ch7a_evaluate/{{task}}-{{pipeline}}-seed{{seed}}-round{{round}}.log",
+    benchmark:
+        f"{BENCH}/ch7a_evaluate/{{task}}-{{pipeline}}-seed{{seed}}-round{{round}}.tsv"
+    wildcard_constraints:
+        round=r"[1-9]\d*",
+
+
+rule ch7a_eval:
+    input:
+        merged_rounds("ch7a", lambda wc: f"{wc.task}/{wc.pipeline}"),
+    output:
+        f"{RESULTS}/ch7a/{{task}}/{{pipeline}}/seed{{seed}}/eval.json",
+    log:
+        f"{LOGS}/ch7a_eval/{{task}}-{{pipeline}}-seed{{seed}}.log",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        **CPU_JOB,
+        mem_mb=500,
+    shell:
+        "reap merge-rounds --chapter ch7a --rounds {input} --out {output} > {log} 2>&1"
 
 
 rule ch7a_table:

@@ -4,6 +4,7 @@
 
 
 localrules:
+    ch7b_eval,
     ch7b,
     ch7b_data,
     ch7b_models,
@@ -77,12 +78,12 @@ rule ch7b_evaluate:
     input:
         model=f"{CH7B_RUN_DIR}/model.pt",
     output:
-        eval=f"{CH7B_RUN_DIR}/eval.json",
+        record=f"{CH7B_RUN_DIR}/rounds/round0.json",
         trace=f"{CH7B_RUN_DIR}/trace.npz",
     log:
-        f"{LOGS}/ch7b_evaluate/{{gpipeline}}-{{mode}}-seed{{seed}}.log",
+        f"{LOGS}/ch7b_evaluate/{{gpipeline}}-{{mode}}-seed{{seed}}-round0.log",
     benchmark:
-        f"{BENCH}/ch7b_evaluate/{{gpipeline}}-{{mode}}-seed{{seed}}.tsv"
+        f"{BENCH}/ch7b_evaluate/{{gpipeline}}-{{mode}}-seed{{seed}}-round0.tsv"
     conda:
         REAP_ENV
     threads: 1
@@ -90,7 +91,7 @@ rule ch7b_evaluate:
         **MODEL_JOB,
         mem_mb=4000,
     params:
-        trials=CH7B["eval"]["trials"],
+        trials=ROUND_PLANS["ch7b"].round_scenes,
         episode_seed=CH7B["eval"]["episode_seed"],
         max_seconds=CH7B["eval"]["max_seconds"],
         tracker_hz=CH7B["tracker"]["rate_hz"],
@@ -101,15 +102,43 @@ rule ch7b_evaluate:
         ),
         scene=CH7B_SCENE_JSON,
         tracker=CH7B_TRACKER_JSON,
+        rounds=round_args("ch7b"),
+        side=side_outputs("trace"),
     shell:
         "reap ch7b-evaluate --model {input.model} --trials {params.trials} --episode-seed {params.episode_seed}"
         " --max-seconds {params.max_seconds} --tracker-hz {params.tracker_hz} {params.steps}"
-        " --scene {params.scene:q} --tracker {params.tracker:q} --out {output.eval} --trace {output.trace}"
-        " > {log} 2>&1"
+        " --scene {params.scene:q} --tracker {params.tracker:q} {params.rounds} --out {output.record}"
+        " {params.side} > {log} 2>&1"
 
 
-# Whether the trained pipeline's features determine where the target is: held-out R^2 of a
-# ridge readout of the target pixel from the current frame's embedding (reap.ch7b.readout).
+use rule ch7b_evaluate as ch7b_evaluate_round with:
+    output:
+        record=f"{CH7B_RUN_DIR}/rounds/round{{round}}.json",
+    log:
+        f"{LOGS}/ch7b_evaluate/{{gpipeline}}-{{mode}}-seed{{seed}}-round{{round}}.log",
+    benchmark:
+        f"{BENCH}/ch7b_evaluate/{{gpipeline}}-{{mode}}-seed{{seed}}-round{{round}}.tsv"
+    wildcard_constraints:
+        round=r"[1-9]\d*",
+
+
+rule ch7b_eval:
+    input:
+        merged_rounds("ch7b", lambda wc: f"{wc.gpipeline}/{wc.mode}"),
+    output:
+        f"{CH7B_RUN_DIR}/eval.json",
+    log:
+        f"{LOGS}/ch7b_eval/{{gpipeline}}-{{mode}}-seed{{seed}}.log",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        **CPU_JOB,
+        mem_mb=500,
+    shell:
+        "reap merge-rounds --chapter ch7b --rounds {input} --out {output} > {log} 2>&1"
+
+
 rule ch7b_readout:
     input:
         model=f"{CH7B_RUN_DIR}/model.pt",

@@ -92,7 +92,7 @@ os.environ.update({"REAP_DEVICE": config["device"]})
 REAP_ENV = "../envs/reap.yaml"
 
 # ---------------------------------------------------------------- SLURM resources ----
-# What every job asks of SLURM beyond its threads and mem_mb (workflow/profiles/slurm;
+# What every job asks of SLURM beyond its threads and mem_mb (profiles/slurm;
 # a local run ignores these): the partition and account of config `cluster`, and one GPU
 # for the jobs that train, tune or evaluate a model when `device: cuda`.
 CLUSTER = config["cluster"]
@@ -256,7 +256,7 @@ def ch4_probe_random_data(wildcards):
 CH4_BENCHMARKS = (
     [f"{BENCH}/ch4_generate/{r}-{k}-shard{s}.tsv" for r, k in ch4_datasets(config) for s in CH4_SHARDS]
     + ch4_runs(f"{BENCH}/ch4_train/{{variant}}-seed{{seed}}.tsv")
-    + ch4_runs(f"{BENCH}/ch4_evaluate/{{variant}}-seed{{seed}}.tsv")
+    + ch4_runs(f"{BENCH}/ch4_evaluate/{{variant}}-seed{{seed}}-round0.tsv")
     + [f"{BENCH}/ch4_expert_trace/{CH4_FIGURE_RANDOMISATION}.tsv"]
     + [f"{BENCH}/ch4_generate/{r}-{k}-shard{s}.tsv" for r, k in ch4_probe_datasets(config) for s in CH4_SHARDS]
     + expand(f"{BENCH}/ch4_probe/{{variant}}-seed{CH4_PROBE_SEED}.tsv", variant=CH4["probe"]["variants"])
@@ -327,7 +327,7 @@ CH5_TUNE_SUMMARIES = expand(f"{RESULTS}/ch5/{{arch}}/tune/summary.json", arch=CH
 CH5_BENCHMARKS = (
     expand(f"{BENCH}/ch5_generate/shard{{shard}}.tsv", shard=range(CH5["data"]["shards"]))
     + ch5_runs(f"{BENCH}/ch5_train/{{arch}}-seed{{seed}}.tsv")
-    + ch5_runs(f"{BENCH}/ch5_evaluate/{{arch}}-seed{{seed}}.tsv")
+    + ch5_runs(f"{BENCH}/ch5_evaluate/{{arch}}-seed{{seed}}-round0.tsv")
     + [f"{BENCH}/ch5_expert_trace/trial0.tsv"]
     + expand(f"{BENCH}/ch5_tune/{{arch}}.tsv", arch=CH5_TUNED)
 )
@@ -378,7 +378,7 @@ CH6_BENCHMARKS = (
     + [f"{BENCH}/ch6_expert_demo/expert_demo.tsv", f"{BENCH}/ch6_detection_data/detection.tsv"]
     + expand(f"{BENCH}/ch6_train/{{learner}}-seed{{seed}}.tsv", learner=CH6_LEARNED, seed=SEEDS)
     + expand(f"{BENCH}/ch6_train_detector/seed{{seed}}.tsv", seed=SEEDS)
-    + ch6_runs(f"{BENCH}/ch6_evaluate/{{approach}}-seed{{seed}}.tsv")
+    + ch6_runs(f"{BENCH}/ch6_evaluate/{{approach}}-seed{{seed}}-round0.tsv")
     + [f"{BENCH}/ch6_evaluate_baseline/{b}.tsv" for b in CH6["baselines"]]
     + [f"{BENCH}/ch6_envelope/envelope.tsv"]
     + expand(f"{BENCH}/ch6_tune/{{learner}}.tsv", learner=CH6_TUNED)
@@ -435,8 +435,13 @@ CH7A_FIGURE_TRACES = [ch7a_figure_trace(config, RESULTS, t) for t in CH7A_TASKS]
 CH7A_BENCHMARKS = (
     expand(f"{BENCH}/ch7a_{{stage}}/{{task}}.tsv", stage=("source", "obs"), task=CH7A_TASKS)
     + expand(
-        f"{BENCH}/ch7a_{{stage}}/{{task}}-{{pipeline}}-seed{{seed}}.tsv",
-        stage=("train", "evaluate"),
+        f"{BENCH}/ch7a_train/{{task}}-{{pipeline}}-seed{{seed}}.tsv",
+        task=CH7A_TASKS,
+        pipeline=CH7A_PIPELINES,
+        seed=SEEDS,
+    )
+    + expand(
+        f"{BENCH}/ch7a_evaluate/{{task}}-{{pipeline}}-seed{{seed}}-round0.tsv",
         task=CH7A_TASKS,
         pipeline=CH7A_PIPELINES,
         seed=SEEDS,
@@ -488,8 +493,8 @@ CH7B_FIGURES = [
 CH7B_DRIFT_TRACES = [f"{RESULTS}/ch7b/{p}/{m}/seed{SEEDS[0]}/trace.npz" for p, m in CH7B_RUNS]
 CH7B_BENCHMARKS = [f"{BENCH}/ch7b_shard/shard{i}.tsv" for i in range(CH7B["data"]["shards"])] + [
     path
-    for stage in ("train", "evaluate", "readout")
-    for path in ch7b_run_paths(f"{BENCH}/ch7b_{stage}/{{gpipeline}}-{{mode}}-seed{{seed}}.tsv")
+    for stage, suffix in (("train", ""), ("evaluate", "-round0"), ("readout", ""))
+    for path in ch7b_run_paths(f"{BENCH}/ch7b_{stage}/{{gpipeline}}-{{mode}}-seed{{seed}}{suffix}.tsv")
 ]
 
 # ---------------------------------------------------------------- bundles ----------
@@ -540,3 +545,105 @@ REPORT = f"{RESULTS}/report.md"
 FINDINGS = [f"{RESULTS}/findings.json", f"{RESULTS}/findings.md"]
 # Config files in the order they were applied (the workflow's own first), for provenance.
 CONFIG_FILES = sorted(workflow.configfiles, key=lambda f: f != "config/config.yaml")
+
+# ---------------------------------------------------------------- evaluation rounds ----
+# Paths and plans of the evaluation rounds (rules/rounds.smk, reap.core.rounds): which rounds a
+# model runs, which variants a round's decision reads.
+
+from reap.chapters import ROUND_TRIALS_KEY, finding_variants  # noqa: E402
+from reap.core.rounds import RoundPlan, read_decision  # noqa: E402
+
+# Per chapter: the variants (as eval.json names them) the run builds.
+BUILT_VARIANTS = {
+    "ch4": CH4_VARIANTS,
+    "ch5": CH5_ARCHS,
+    "ch6": list(CH6_APPROACHES),
+    "ch7a": [f"{t}/{p}" for t in CH7A_TASKS for p in CH7A_PIPELINES],
+    "ch7b": [f"{p}/{m}" for p, m in CH7B_RUNS],
+}
+ROUND_PLANS = {ch: RoundPlan.from_eval(config[ch]["eval"], key) for ch, key in ROUND_TRIALS_KEY.items()}
+# The variants a paired finding of the chapter compares, both built by this run: the only ones
+# a round beyond the fixed ones can be for.
+DECIDED_VARIANTS = {ch: finding_variants(ch, BUILT_VARIANTS[ch]) for ch in ROUND_PLANS}
+
+
+def plan_json(chapter):
+    return json.dumps(ROUND_PLANS[chapter].as_dict(), sort_keys=True)
+
+
+def run_dir(chapter, variant, seed):
+    """Where a model's files are: results/<chapter>/<variant>/seed<seed> (ch7a and ch7b
+    variants are <task>/<pipeline> and <pipeline>/<mode>)."""
+    return f"{RESULTS}/{chapter}/{variant}/seed{seed}"
+
+
+def round_record(directory, round_index):
+    return f"{directory}/rounds/round{round_index}.json"
+
+
+def decision_path(chapter, round_index):
+    return f"{RESULTS}/{chapter}/decide/round{round_index}.json"
+
+
+def decision(chapter, round_index):
+    """The decide checkpoint's output after round ``round_index`` (Snakemake runs it first)."""
+    return read_decision(checkpoints.decide_round.get(chapter=chapter, round=str(round_index)).output[0])
+
+
+def rounds_ran(chapter, variant):
+    """The rounds a variant's models run: the fixed ones, then each one a decision asked for."""
+    plan = ROUND_PLANS[chapter]
+    last = plan.fixed_rounds - 1
+    if variant in DECIDED_VARIANTS[chapter]:
+        while plan.decided_after(last) and variant in decision(chapter, last)["next_variants"]:
+            last += 1
+    return list(range(last + 1))
+
+
+def merged_rounds(chapter, variant_of):
+    """Input function of a chapter's eval.json: the round records of the model's rounds.
+    ``variant_of(wildcards)`` names the model's variant as its eval.json does."""
+
+    def inputs(wildcards):
+        variant = variant_of(wildcards)
+        directory = run_dir(chapter, variant, wildcards.seed)
+        return [round_record(directory, r) for r in rounds_ran(chapter, variant)]
+
+    return inputs
+
+
+def round_variants(chapter, round_index):
+    """The variants whose models run round ``round_index`` and are read after it."""
+    if round_index < ROUND_PLANS[chapter].fixed_rounds:
+        return DECIDED_VARIANTS[chapter]
+    return decision(chapter, round_index - 1)["next_variants"]
+
+
+def decide_inputs(wildcards):
+    chapter, r = wildcards.chapter, int(wildcards.round)
+    records = [
+        round_record(run_dir(chapter, v, s), k) for v in round_variants(chapter, r) for s in SEEDS for k in range(r + 1)
+    ]
+    first = ROUND_PLANS[chapter].fixed_rounds - 1
+    return {"rounds": records, "previous": [decision_path(chapter, r - 1)] if r > first else []}
+
+
+def round_args(chapter):
+    """A round job's --round, --first-scene and --plan (its wildcard {round})."""
+    plan = ROUND_PLANS[chapter]
+
+    def args(wildcards):
+        r = int(wildcards.get("round", 0))
+        return f"--round {r} --first-scene {plan.first_scene(r)} --plan '{plan_json(chapter)}'"
+
+    return args
+
+
+def side_outputs(*names):
+    """A round job's --<name> <path> for each side output the job has (round 0's trace,
+    embeddings, ...; the later rounds write their record only)."""
+
+    def flags(wildcards, output):
+        return " ".join(f"--{name} {output[name]}" for name in names if name in output.keys())
+
+    return flags

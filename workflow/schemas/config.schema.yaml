@@ -11,6 +11,22 @@ $defs:
     type: integer
     minimum: 1
 
+  adaptive:
+    description: >
+      Evaluation in rounds until the chapter's findings are decided (reap.core.rounds): rounds
+      of round_scenes scenes; every model runs the chapter's scenes (a whole number of rounds),
+      then one more round at a time while a finding that involves it is open, up to
+      max_rounds; each finding is read by a confidence sequence at level alpha, valid whatever
+      round it stops at. Absent or null: one round of the chapter's scenes, read by the
+      fixed-n tests.
+    type: [object, "null"]
+    additionalProperties: false
+    required: [round_scenes, max_rounds, alpha]
+    properties:
+      round_scenes: {$ref: "#/$defs/posint"}
+      max_rounds: {$ref: "#/$defs/posint"}
+      alpha: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 0.5}
+
   slot_features:
     description: >
       What RepL's eq. 7.8 averages per slot: the initial patch embeddings z_0 or the
@@ -281,7 +297,7 @@ properties:
 
   cluster:
     description: >
-      Where SLURM jobs go (workflow/profiles/slurm); ignored by a local run. null leaves
+      Where SLURM jobs go (profiles/slurm); ignored by a local run. null leaves
       the choice to SLURM's defaults.
     type: object
     additionalProperties: false
@@ -468,6 +484,7 @@ properties:
         additionalProperties: false
         required: [episodes, episode_seed, max_steps]
         properties:
+          adaptive: {$ref: "#/$defs/adaptive"}
           episodes:
             description: Rollouts per trained model (the thesis used 50).
             $ref: "#/$defs/posint"
@@ -584,6 +601,7 @@ properties:
         additionalProperties: false
         required: [trials, eval_seed, max_seconds, num_inference_steps, embedding_trials]
         properties:
+          adaptive: {$ref: "#/$defs/adaptive"}
           trials:
             description: Trials per model and seed, cycling mock-ups 1-5 (the thesis used 50).
             $ref: "#/$defs/posint"
@@ -672,6 +690,7 @@ properties:
         additionalProperties: false
         required: [trials, eval_seed, max_servo_seconds]
         properties:
+          adaptive: {$ref: "#/$defs/adaptive"}
           trials:
             description: Trials per model and seed on clusters of 2-5 mushrooms (the thesis used 50).
             $ref: "#/$defs/posint"
@@ -738,6 +757,7 @@ properties:
         additionalProperties: false
         required: [episodes, episode_seed, horizon, num_inference_steps]
         properties:
+          adaptive: {$ref: "#/$defs/adaptive"}
           episodes:
             description: Rollouts per task, pipeline and seed (thesis - 50).
             $ref: "#/$defs/posint"
@@ -923,6 +943,7 @@ properties:
         additionalProperties: false
         required: [trials, episode_seed, max_seconds, num_inference_steps]
         properties:
+          adaptive: {$ref: "#/$defs/adaptive"}
           trials:
             description: Rollouts per pipeline, goal mode and seed, on shared scenes (thesis - 40).
             $ref: "#/$defs/posint"

@@ -2,7 +2,19 @@
 
 from __future__ import annotations
 
-from reap.core.cli import FIGURE_FILES, TABLE_FILES, TUNED, arg, command, keywords, run_tune, tune_args, tuned_spec
+from reap.core.cli import (
+    FIGURE_FILES,
+    ROUND_ARGS,
+    TABLE_FILES,
+    TUNED,
+    arg,
+    command,
+    keywords,
+    round_plan_arg,
+    run_tune,
+    tune_args,
+    tuned_spec,
+)
 
 
 def _ch4_generate(args) -> None:
@@ -30,6 +42,9 @@ def _ch4_evaluate(args) -> None:
 
     evaluate_policy(
         model_path=args.model,
+        first_episode=args.first_scene,
+        round_index=args.round,
+        plan=round_plan_arg(args),
         **keywords(args, "variant", "randomisation", "episodes", "episode_seed", "max_steps", "out", "trace", "seed"),
     )
 
@@ -115,8 +130,9 @@ COMMANDS = (
         EPISODE_SEED,
         MAX_STEPS,
         arg("--seed", type=int, help="training seed of the model"),
+        ROUND_ARGS,
         arg("--out"),
-        arg("--trace"),
+        arg("--trace", default=None, help="episode 0's trace (Fig 4.5); only the round that holds it"),
     ),
     command(
         "ch4-expert-trace",

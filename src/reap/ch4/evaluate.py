@@ -10,6 +10,7 @@ from reap.ch4.rollout import episode_trace, make_env, run_episode
 from reap.core.io import write_json_atomic, write_trace_atomic
 from reap.core.provenance import evaluation_provenance
 from reap.core.rollout import shared_episode_rngs
+from reap.core.rounds import RoundMerge, round_fields
 from reap.core.seeding import seed_everything
 
 
@@ -31,11 +32,16 @@ def evaluate_policy(
     episode_seed: int,
     max_steps: int,
     out: str,
-    trace: str,
+    trace: str | None,
     seed: int,
     observation: str | None = None,
+    first_episode: int = 0,
+    round_index: int = 0,
+    plan: dict | None = None,
 ) -> dict:
-    """Success rate of a policy on `episodes` shared episodes; writes eval.json and trace.npz.
+    """Success rate of a policy on `episodes` shared episodes from ``first_episode`` on (one
+    round of the evaluation, reap.core.rounds); writes its record (``out``) and, in the round
+    that holds episode 0, that episode's trace (``trace``, Fig 4.5).
 
     The environment thresholds the close trigger at 0.1 (EnvConfig.close_threshold), as the
     thesis does at rollout.  Success = outrooted, lifted and still held.
@@ -54,14 +60,22 @@ def evaluate_policy(
         "model": model_path,
         "randomisation": randomisation,
         "episodes": episodes,
+        "first_episode": int(first_episode),
         "episode_seed": episode_seed,
         "max_steps": max_steps,
         "observation": policy.obs_key,
     }
     with tracked_run(
-        chapter="ch4", variant=variant, seed=seed, job="eval", params=params, inputs={"model": [model_path]}
+        chapter="ch4",
+        variant=variant,
+        seed=seed,
+        job="eval",
+        params=params,
+        inputs={"model": [model_path]},
+        tags={"round": int(round_index)},
     ) as run:
-        for rng in tqdm(shared_episode_rngs(episode_seed, episodes), desc=f"eval {variant} s{seed}", unit="episode"):
+        rngs = shared_episode_rngs(episode_seed, episodes, first=first_episode)
+        for rng in tqdm(rngs, desc=f"eval {variant} s{seed}", unit="episode"):
             episode = run_episode(env, controller, rng, record_images=False)
             first = first or episode
             successes.append(int(episode["success"]))
@@ -74,16 +88,16 @@ def evaluate_policy(
             "randomisation": randomisation,
             "approach": approach,
             "observation": observation or policy.obs_key,
-            "episodes": episodes,
             "episode_seed": episode_seed,
             "max_steps": max_steps,
             "successes": successes,
-            "success_rate": float(np.mean(successes)),
             "steps": steps,
             "inference_ms_mean": float(np.mean(act_ms)),
             "inference_ms_p95": float(np.percentile(act_ms, 95)),
+            **round_fields(round_index, first_episode, plan),
             **evaluation_provenance(run, checkpoint.get("meta"), model=policy.model),
         }
+        result.update(summarise(result))
         run.log_metrics(
             {
                 "success_rate": result["success_rate"],
@@ -92,12 +106,29 @@ def evaluate_policy(
             }
         )
         write_json_atomic(out, result)
-        agent_trace = episode_trace(first, env.config.control_hz)
-        agent_trace["success"] = np.array(first["success"])
-        write_trace_atomic(trace, agent_trace)
+        if trace and int(first_episode) == 0:
+            agent_trace = episode_trace(first, env.config.control_hz)
+            agent_trace["success"] = np.array(first["success"])
+            write_trace_atomic(trace, agent_trace)
         run.log_artifact(out)
     env.close()
     return result
+
+
+def summarise(record: dict) -> dict:
+    """The aggregates of an evaluation record, from its per-episode lists (a round's, or the
+    rounds' merged: reap.core.rounds)."""
+    return {"episodes": len(record["successes"]), "success_rate": float(np.mean(record["successes"]))}
+
+
+# How a model's rounds merge into its eval.json (reap.core.rounds.merge_round_records).
+# The inference times are each round's own (timings); the merge keeps round 0's and lists
+# every round's under ``rounds``.
+ROUND_MERGE = RoundMerge(
+    per_scene=("successes", "steps"),
+    summarise=summarise,
+    volatile=("inference_ms_mean", "inference_ms_p95", "provenance", "device"),
+)
 
 
 def expert_trace(*, randomisation: str, episode_seed: int, max_steps: int, out: str) -> dict:

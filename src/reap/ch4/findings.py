@@ -3,6 +3,9 @@
 from reap.ch4.analysis import THESIS_TABLE_4_2
 from reap.core.findings import Comparison
 
+# The thesis's evaluation of one model, for `reap plan`: Table 4.2: 50 rollouts per model.
+THESIS_TRIALS = 50
+
 
 def _thesis(approach: str, randomisation: str) -> float:
     return THESIS_TABLE_4_2[(approach, randomisation, "gray")] / 100.0

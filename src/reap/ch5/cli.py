@@ -8,7 +8,20 @@ from __future__ import annotations
 
 import time
 
-from reap.core.cli import FIGURE_FILES, TABLE_FILES, TUNED, arg, command, keywords, run_tune, say, tune_args, tuned_spec
+from reap.core.cli import (
+    FIGURE_FILES,
+    ROUND_ARGS,
+    TABLE_FILES,
+    TUNED,
+    arg,
+    command,
+    keywords,
+    round_plan_arg,
+    run_tune,
+    say,
+    tune_args,
+    tuned_spec,
+)
 
 
 def _ch5_generate(args) -> None:
@@ -55,6 +68,9 @@ def _ch5_evaluate(args) -> None:
         args.trace,
         args.embeddings,
         args.seed,
+        first_trial=args.first_scene,
+        round_index=args.round,
+        plan=round_plan_arg(args),
         **keywords(args, "max_seconds", "num_inference_steps", "embedding_trials", "threads"),
     )
     per = ", ".join(f"{k}: {v['successes']}/{v['trials']}" for k, v in r["per_mockup"].items())
@@ -191,9 +207,10 @@ COMMANDS = (
         arg("--trials", type=int, help="thesis: 50 (10 per mock-up)"),
         arg("--eval-seed", type=int, help="the same for every variant and seed"),
         arg("--seed", type=int, help="training seed of the model"),
-        arg("--out", help="eval.json"),
-        arg("--trace", help="trace.npz of trial 0 (Fig 5.7)"),
-        arg("--embeddings", help="embeddings.npz of the first trial(s) (Fig 5.9)"),
+        ROUND_ARGS,
+        arg("--out", help="the round's record (eval.json of a single round)"),
+        arg("--trace", default=None, help="trace.npz of trial 0 (Fig 5.7); only the round that holds it"),
+        arg("--embeddings", default=None, help="embeddings.npz of the first trial(s) (Fig 5.9); round 0 only"),
         arg("--max-seconds", type=float, default=30.0),
         arg(
             "--num-inference-steps",

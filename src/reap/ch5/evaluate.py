@@ -18,6 +18,7 @@ import dataclasses
 import logging
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
@@ -34,6 +35,7 @@ from reap.core.device import evaluated_on, resolve_device
 from reap.core.io import write_json_atomic, write_trace_atomic
 from reap.core.nn.heads import set_inference_steps as set_head_inference_steps
 from reap.core.provenance import evaluation_provenance, run_provenance
+from reap.core.rounds import RoundMerge, round_fields
 from reap.core.seeding import seed_everything
 from reap.core.tracking import maybe_tracked_run
 from reap.sims.xarm.mockups import HELD_OUT_MOCKUP, MOCKUPS
@@ -113,10 +115,13 @@ def evaluate_ch5(
     trials: int,
     eval_seed: int,
     out_json: str,
-    trace_path: str,
-    embeddings_path: str,
+    trace_path: str | None,
+    embeddings_path: str | None,
     seed: int,
     *,
+    first_trial: int = 0,
+    round_index: int = 0,
+    plan: dict | None = None,
     max_seconds: float = 30.0,
     num_inference_steps: int | None = None,
     embedding_trials: int = 1,
@@ -126,7 +131,9 @@ def evaluate_ch5(
     job: str = "eval",
     config: XArmPickConfig | None = None,
 ) -> dict:
-    """Roll the policy in ``model_path`` on ``trials`` shared trials; write the three outputs.
+    """Roll the policy in ``model_path`` on ``trials`` shared trials from ``first_trial`` on
+    (one round of the evaluation, reap.core.rounds); write the three outputs (the trace and
+    the embeddings only in the round that holds trial 0).
 
     eval.json holds: chapter, variant, seed (training seed), model, eval_seed, trials,
     max_seconds, n_demonstrations (recorded demonstrations the model was trained and
@@ -138,7 +145,8 @@ def evaluate_ch5(
     control step during the rollouts), parameters (count_parameters), encoder_pretrained,
     encoder_weights, tags, threads, wall_seconds, provenance (this run's: commit, code,
     config and input hashes, MLflow run id), train_provenance (the model's training run's,
-    from its checkpoint) and device (where the policy ran: "cpu" or "cuda (<GPU name>)").
+    from its checkpoint), device (where the policy ran: "cpu" or "cuda (<GPU name>)"), and the
+    round's place: round, first_scene and round_plan (reap.core.rounds).
     The trace (.npz) is trial 0: t, x, y, z, yaw, close, success, mockup_id, trial.
     The embeddings (.npz): embeddings (T, D) float32, step (T,), trial (T,), mockup_id (T,).
     """
@@ -155,6 +163,7 @@ def evaluate_ch5(
     params = {
         "model": str(model_path),
         "trials": int(trials),
+        "first_trial": int(first_trial),
         "eval_seed": int(eval_seed),
         "max_seconds": float(max_seconds),
         "num_inference_steps": steps_used,
@@ -166,13 +175,20 @@ def evaluate_ch5(
     results, act_ms, first_trace, embedded = [], [], None, []
 
     ctx = maybe_tracked_run(
-        track, chapter="ch5", variant=variant, seed=int(seed), job=job, params=params, inputs={"model": [model_path]}
+        track,
+        chapter="ch5",
+        variant=variant,
+        seed=int(seed),
+        job=job,
+        params=params,
+        inputs={"model": [model_path]},
+        tags={"round": int(round_index)},
     )
     try:
         with ctx as run:
             run.set_tags(tags)
             for trial in tqdm(
-                evaluation_trials(eval_seed, trials),
+                evaluation_trials(eval_seed, trials, first=first_trial),
                 desc=f"eval {variant} s{seed}",
                 unit="trial",
                 file=sys.stderr,
@@ -195,7 +211,6 @@ def evaluate_ch5(
                 "seed": int(seed),
                 "model": str(model_path),
                 "eval_seed": int(eval_seed),
-                "trials": len(results),
                 "max_seconds": float(max_seconds),
                 "n_demonstrations": n_demonstrations,
                 "control_hz": EVAL_CONTROL_HZ,
@@ -205,8 +220,6 @@ def evaluate_ch5(
                 "successes": successes,
                 "mockup_ids": [r["mockup_id"] for r in results],
                 "trial_results": results,
-                "success_rate": float(np.mean(successes)) if successes else None,
-                "per_mockup": _per_mockup(results),
                 "inference_ms_batch1": float(latency),
                 "inference_ms_per_step": float(latency) / int(policy.exec_horizon),
                 "act_ms_mean": float(np.mean(act_ms)) if act_ms else None,
@@ -216,10 +229,14 @@ def evaluate_ch5(
                 "encoder_weights": tags["encoder_weights"],
                 "tags": tags,
                 "threads": int(threads),
+                **round_fields(round_index, first_trial, plan),
                 **evaluation_provenance(run, ckpt.get("meta"), model=policy),
             }
-            write_trace_atomic(trace_path, first_trace or {})
-            write_trace_atomic(embeddings_path, _embeddings(policy, embedded))
+            result.update(summarise(result))
+            if trace_path and int(first_trial) == 0:
+                write_trace_atomic(trace_path, first_trace or {})
+            if embeddings_path and int(first_trial) == 0:
+                write_trace_atomic(embeddings_path, _embeddings(policy, embedded))
             result["wall_seconds"] = time.perf_counter() - wall0
             write_json_atomic(out_json, result)
             metrics = {
@@ -237,10 +254,31 @@ def evaluate_ch5(
             )
             run.log_metrics(metrics)
             for path in (out_json, trace_path, embeddings_path):
-                run.log_artifact(path)
+                if path and Path(path).is_file():
+                    run.log_artifact(path)
     finally:
         env.close()
     return result
+
+
+def summarise(record: dict) -> dict:
+    """The aggregates of an evaluation record, from its per-trial lists (a round's, or the
+    rounds' merged: reap.core.rounds)."""
+    successes, results = record["successes"], record["trial_results"]
+    return {
+        "trials": len(results),
+        "success_rate": float(np.mean(successes)) if successes else None,
+        "per_mockup": _per_mockup(results),
+    }
+
+
+# How a model's rounds merge into its eval.json (reap.core.rounds.merge_round_records); the
+# timings are each round's own: the merge keeps round 0's and lists every round's.
+ROUND_MERGE = RoundMerge(
+    per_scene=("successes", "mockup_ids", "trial_results"),
+    summarise=summarise,
+    volatile=("inference_ms_batch1", "inference_ms_per_step", "act_ms_mean", "wall_seconds", "provenance", "device"),
+)
 
 
 def _with_seconds(config: XArmPickConfig, max_seconds: float) -> XArmPickConfig:
@@ -288,14 +326,12 @@ def evaluate_expert(trials: int, eval_seed: int, out_json: str, trace_path: str,
         "variant": "Expert",
         "seed": 0,
         "eval_seed": int(eval_seed),
-        "trials": len(results),
         "max_seconds": float(max_seconds),
         "control_hz": EXPERT_RECORD_HZ,
         "successes": successes,
         "mockup_ids": [r["mockup_id"] for r in results],
         "trial_results": results,
-        "success_rate": float(np.mean(successes)) if successes else None,
-        "per_mockup": _per_mockup(results),
+        **summarise({"successes": successes, "trial_results": results}),
         "encoder_pretrained": "n/a",
         "tags": {},
         "wall_seconds": time.perf_counter() - wall0,

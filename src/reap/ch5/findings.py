@@ -9,6 +9,9 @@ success supports it; as a superiority test it could only ever come out unresolve
 from reap.ch5.analysis import THESIS_TABLE_5_1
 from reap.core.findings import Comparison, Within
 
+# The thesis's evaluation of one model, for `reap plan`: Table 5.1: 50 trials per model and seed, 10 per mock-up.
+THESIS_TRIALS = 50
+
 VE_MARGIN = 0.10  # as chapter 7a's: the thesis's own gap (5 points) plus room for evaluation noise
 
 

@@ -45,9 +45,12 @@ def trial_mockup(index: int) -> int:
     return ids[int(index) % len(ids)]
 
 
-def evaluation_trials(base_seed: int, count: int = 50) -> list[Trial]:
-    """The shared evaluation trials: trial i is (mock-up 1 + i mod 5, episode_rng(base_seed, i))."""
-    return [Trial(i, trial_mockup(i), make_episode_rng(base_seed, i)) for i in range(int(count))]
+def evaluation_trials(base_seed: int, count: int = 50, first: int = 0) -> list[Trial]:
+    """The shared evaluation trials ``first`` .. ``first + count - 1`` (a round of them,
+    reap.core.rounds): trial i is (mock-up 1 + i mod 5, episode_rng(base_seed, i))."""
+    return [
+        Trial(i, trial_mockup(i), make_episode_rng(base_seed, i)) for i in range(int(first), int(first) + int(count))
+    ]
 
 
 def _trace(episode: dict) -> dict:

@@ -115,8 +115,9 @@ def versus_baseline(recs: Sequence[Mapping], baseline: Sequence[Mapping]) -> dic
     approach's (seed, scene) outcomes is paired with the baseline's outcome on that scene.
     """
     (base,) = baseline
-    mine = {int(r["seed"]): r["successes"] for r in recs}
-    theirs = dict.fromkeys(mine, base["successes"])
+    n = min(len(base["successes"]), *(len(r["successes"]) for r in recs))  # the trials both ran
+    mine = {int(r["seed"]): list(r["successes"])[:n] for r in recs}
+    theirs = dict.fromkeys(mine, list(base["successes"])[:n])
     pair = paired_comparison(mine, theirs)
     return {
         "difference": pair["difference"],
@@ -201,9 +202,9 @@ def summarise(
 
 
 def _same_scenes(recs: Sequence[Mapping], baseline: Sequence[Mapping]) -> bool:
-    """Whether every record met the baseline's scenes: one evaluation seed and trial count."""
-    keys = {(int(r["eval_seed"]), len(r["successes"])) for r in [*recs, *baseline]}
-    return len(keys) == 1
+    """Whether every record met the baseline's scenes: one evaluation seed (the trials are a
+    prefix of one order, so the comparison reads those all of them ran: reap.core.rounds)."""
+    return len({int(r["eval_seed"]) for r in [*recs, *baseline]}) == 1
 
 
 def _digits(col: str) -> int:

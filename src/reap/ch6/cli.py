@@ -10,7 +10,20 @@ import json
 import time
 from pathlib import Path
 
-from reap.core.cli import FIGURE_FILES, TABLE_FILES, TUNED, arg, command, keywords, run_tune, say, tune_args, tuned_spec
+from reap.core.cli import (
+    FIGURE_FILES,
+    ROUND_ARGS,
+    TABLE_FILES,
+    TUNED,
+    arg,
+    command,
+    keywords,
+    round_plan_arg,
+    run_tune,
+    say,
+    tune_args,
+    tuned_spec,
+)
 
 
 def _ch6_spiral(args) -> None:
@@ -96,6 +109,9 @@ def _ch6_evaluate(args) -> None:
         args.offline,
         args.embeddings,
         args.visited,
+        first_trial=args.first_scene,
+        round_index=args.round,
+        plan=round_plan_arg(args),
         **keywords(args, "max_servo_seconds", "threads"),
     )
     per = ", ".join(f"{k}: {v['successes']}/{v['trials']}" for k, v in r["per_cluster_size"].items() if v["trials"])
@@ -239,11 +255,12 @@ COMMANDS = (
         arg("--trials", type=int, help="thesis: 50"),
         arg("--eval-seed", type=int, help="the same for every approach and seed"),
         arg("--seed", type=int, help="training seed of the model"),
-        arg("--out", help="eval.json"),
-        arg("--trace", help="trace.npz: rollout from the demo's start (Fig 6.9)"),
-        arg("--offline", help="offline.npz: predictions on the demo (Fig 6.8)"),
-        arg("--embeddings", help="embeddings.npz of the demo's frames (Fig 6.10)"),
-        arg("--visited", help="visited.npz: every servo step's prediction and truth (ch6-diagnose)"),
+        ROUND_ARGS,
+        arg("--out", help="the round's record (eval.json of a single round)"),
+        arg("--trace", default=None, help="trace.npz: rollout from the demo's start (Fig 6.9); round 0 only"),
+        arg("--offline", default=None, help="offline.npz: predictions on the demo (Fig 6.8); round 0 only"),
+        arg("--embeddings", default=None, help="embeddings.npz of the demo's frames (Fig 6.10); round 0 only"),
+        arg("--visited", default=None, help="visited.npz: every servo step of the round (ch6-diagnose); round 0 only"),
         arg("--max-servo-seconds", type=float, default=30.0),
         arg("--threads", type=int, default=1, help="torch threads (latency is reported for this)"),
     ),

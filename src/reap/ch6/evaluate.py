@@ -45,6 +45,7 @@ from reap.ch6.predictors import baseline_predictor, make_predictor
 from reap.ch6.servoing import CLUSTER_SIZES, HISTORY, MAX_SERVO_SECONDS, run_trials, servo_rollout
 from reap.core.io import write_json_atomic, write_trace_atomic
 from reap.core.provenance import evaluation_provenance
+from reap.core.rounds import RoundMerge, round_fields
 from reap.core.seeding import seed_everything
 from reap.core.tracking import maybe_tracked_run
 
@@ -193,6 +194,21 @@ def _summary(results: list[dict]) -> dict:
     }
 
 
+def summarise(record: dict) -> dict:
+    """The aggregates of an evaluation record, from its trial results (a round's, or the
+    rounds' merged: reap.core.rounds)."""
+    return _summary(record["trial_results"])
+
+
+# How a model's rounds merge into its eval.json (reap.core.rounds.merge_round_records); the
+# timings are each round's own: the merge keeps round 0's and lists every round's.
+ROUND_MERGE = RoundMerge(
+    per_scene=("successes", "cluster_sizes", "causes_per_trial", "trial_results"),
+    summarise=summarise,
+    volatile=("inference_ms_batch1", "act_ms_mean", "wall_seconds", "provenance", "device"),
+)
+
+
 def _detector_metrics(model_path) -> dict | None:
     path = Path(model_path).with_name("train_metrics.json")
     if not path.is_file():
@@ -208,9 +224,9 @@ def evaluate_ch6(
     eval_seed: int,
     seed: int,
     out_json,
-    trace_path,
-    offline_path,
-    embeddings_path,
+    trace_path=None,
+    offline_path=None,
+    embeddings_path=None,
     visited_path=None,
     *,
     max_servo_seconds: float = MAX_SERVO_SECONDS,
@@ -218,9 +234,15 @@ def evaluate_ch6(
     latency_repeats: int = 20,
     track: bool = True,
     job: str = "eval",
+    first_trial: int = 0,
+    round_index: int = 0,
+    plan: dict | None = None,
 ) -> dict:
-    """Roll `trials` shared trials; write eval.json, trace.npz, offline.npz, embeddings.npz
-    and (given `visited_path`) visited.npz.
+    """Roll `trials` shared trials from ``first_trial`` on (one round of the evaluation,
+    reap.core.rounds); write the round's record (``out_json``) and, in the round that holds
+    trial 0, trace.npz, offline.npz and embeddings.npz (the expert demonstration's rollout,
+    offline predictions and embeddings, Figs 6.8-6.10) and (given `visited_path`) visited.npz
+    (every servo step of the round's trials).
 
     eval.json: chapter, variant, seed, model, demo, eval_seed, trials, max_servo_seconds,
     successes (0/1 per trial), cluster_sizes, causes_per_trial (null for a success),
@@ -243,6 +265,7 @@ def evaluate_ch6(
         "model": str(model_path),
         "demo": str(demo_path),
         "trials": int(trials),
+        "first_trial": int(first_trial),
         "eval_seed": int(eval_seed),
         "max_servo_seconds": float(max_servo_seconds),
         "threads": int(threads),
@@ -253,14 +276,23 @@ def evaluate_ch6(
     try:
         inputs = {"model": [model_path], "demonstration": [demo_path]}
         with maybe_tracked_run(
-            track, chapter="ch6", variant=variant, seed=int(seed), job=job, params=params, inputs=inputs
+            track,
+            chapter="ch6",
+            variant=variant,
+            seed=int(seed),
+            job=job,
+            params=params,
+            inputs=inputs,
+            tags={"round": int(round_index)},
         ) as run:
             run.set_tags({"ch6_kind": model.spec["kind"]})
+            last = int(first_trial) + int(trials)
             for i in tqdm(
-                range(int(trials)), desc=f"eval {variant} s{seed}", unit="trial", file=sys.stderr, mininterval=1.0
-            ):
+                range(int(first_trial), last), desc=f"eval {variant} s{seed}", unit="trial", file=sys.stderr,
+                mininterval=1.0,
+            ):  # fmt: skip
                 out = run_trials(
-                    predictor, segment, eval_seed, trials, env=env, indices=[i], max_servo_seconds=max_servo_seconds
+                    predictor, segment, eval_seed, last, env=env, indices=[i], max_servo_seconds=max_servo_seconds
                 )["results"][0]
                 act_ms.extend((np.asarray(out["act_seconds"]) * 1e3).tolist())
                 results.append(_trial_record(out))
@@ -273,10 +305,13 @@ def evaluate_ch6(
                 n_mushrooms=demo["n_mushrooms"],
                 max_servo_seconds=max_servo_seconds,
             )
-            write_trace_atomic(trace_path, _flat_trace(demo_run, demo))
-            write_trace_atomic(offline_path, offline_predictions(predictor, demo, variant=variant))
-            write_trace_atomic(embeddings_path, demo_embeddings(model, demo, variant))
-            if visited_path is not None:
+            if trace_path:
+                write_trace_atomic(trace_path, _flat_trace(demo_run, demo))
+            if offline_path:
+                write_trace_atomic(offline_path, offline_predictions(predictor, demo, variant=variant))
+            if embeddings_path:
+                write_trace_atomic(embeddings_path, demo_embeddings(model, demo, variant))
+            if visited_path:
                 write_trace_atomic(visited_path, visited_states(rollouts))
             result = {
                 "chapter": "ch6",
@@ -307,6 +342,7 @@ def evaluate_ch6(
                 },
                 "threads": int(threads),
                 "torch_threads": torch.get_num_threads(),
+                **round_fields(round_index, first_trial, plan),
                 **evaluation_provenance(run, checkpoint.get("meta"), model=model),
             }
             result["wall_seconds"] = time.perf_counter() - wall0
@@ -323,7 +359,7 @@ def evaluate_ch6(
             }
             run.log_metrics(metrics)
             for path in (out_json, trace_path, offline_path, embeddings_path, visited_path):
-                if path is not None:
+                if path:
                     run.log_artifact(path)
     finally:
         env.close()

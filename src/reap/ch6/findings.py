@@ -3,6 +3,9 @@
 from reap.ch6.analysis import THESIS_TABLE_6_2
 from reap.core.findings import Comparison, MostFailures
 
+# The thesis's evaluation of one model, for `reap plan`: Table 6.2: 50 trials.
+THESIS_TRIALS = 50
+
 
 def _beats(finding_id: str, better: str, worse: str) -> Comparison:
     return Comparison(

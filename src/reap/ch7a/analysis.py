@@ -62,13 +62,14 @@ CSV_COLUMNS = [
 
 
 def _check_shared_episodes(groups: Mapping) -> None:
-    """Every pipeline and seed of a task must have started from the same initial states."""
+    """Every pipeline and seed of a task must have started from the same initial states (on the
+    episodes all of them ran, where some ran more evaluation rounds)."""
     for task in {t for t, _ in groups}:
         starts = {
             (p, s): tuple(r["initial_state_sha256"]) for (t, p), seeds in groups.items() if t == task
             for s, r in seeds.items()
         }  # fmt: skip
-        if len(set(starts.values())) > 1:
+        if not tables.agree_on_shared_prefix(starts.values()):
             raise ValueError(f"{task}: the evaluations did not start from the same initial states: {sorted(starts)}")
 
 

@@ -12,7 +12,18 @@ import shutil
 import time
 from pathlib import Path
 
-from reap.core.cli import TUNED, arg, command, keywords, run_tune, say, tune_args, tuned_spec
+from reap.core.cli import (
+    ROUND_ARGS,
+    TUNED,
+    arg,
+    command,
+    keywords,
+    round_plan_arg,
+    run_tune,
+    say,
+    tune_args,
+    tuned_spec,
+)
 from reap.core.io import atomic_write
 
 
@@ -122,7 +133,8 @@ def _ch7a_evaluate(args) -> None:
 
     r = evaluate_ch7a(
         args.model, args.obs, args.out, args.trace, episodes=args.episodes, episode_seed=args.episode_seed,
-        horizon=args.horizon, num_inference_steps=args.num_inference_steps,
+        horizon=args.horizon, num_inference_steps=args.num_inference_steps, first_episode=args.first_scene,
+        round_index=args.round, plan=round_plan_arg(args),
     )  # fmt: skip
     say(
         f"ch7a-evaluate {r['task']} {r['pipeline']} seed {r['seed']}: {sum(r['successes'])}/{r['episodes']} "
@@ -220,8 +232,9 @@ COMMANDS = (
         arg("--episode-seed", type=int, help="initial states shared by every pipeline"),
         arg("--horizon", type=int, help="steps before an episode counts as failed"),
         arg("--num-inference-steps", type=int, default=None, help="Diffusion Policy denoising steps"),
-        arg("--out", help="eval.json"),
-        arg("--trace", help="episode 0's frames and slot plans (.npz)"),
+        ROUND_ARGS,
+        arg("--out", help="the round's record (eval.json of a single round)"),
+        arg("--trace", default=None, help="episode 0's frames and slot plans (.npz); only the round that holds it"),
     ),
     command(
         "ch7a-table",

@@ -4,7 +4,10 @@ Every pipeline and seed of a task is rolled out from the same initial states: ep
 starts from the scene that ``derived_seed(episode_seed, i)`` places (``seed_reset``), so two
 pipelines' outcomes pair up episode by episode (the paired tests of ``reap.core.stats``).
 Each eval.json records the sha256 of every episode's initial simulator state, which is
-what makes that pairing checkable.
+what makes that pairing checkable.  The policy's own randomness (Diffusion Policy's initial
+noise, RepL's tie-breaking noise) restarts from the model's seed and the episode's index
+before every episode, so an episode's outcome does not depend on which episodes ran before
+it in the same job: a round of episodes (reap.core.rounds) gives what one job would.
 
 As robomimic's ``run_rollout`` does, an episode succeeds when the task's own check
 (``env._check_success``: the cube lifted, the can in its bin, the nut on its peg) holds
@@ -44,16 +47,25 @@ from reap.core.io import atomic_write, atomic_write_text
 from reap.core.nn.heads import set_inference_steps
 from reap.core.nn.repl import RePLModule
 from reap.core.provenance import evaluation_provenance
+from reap.core.rounds import RoundMerge, round_fields
 from reap.core.seeding import derived_seed, make_generator, seed_everything
 from reap.core.tracking import maybe_tracked_run
 
 log = logging.getLogger(__name__)
-_EPISODE_TAG, _SAMPLING_TAG = 0x7AE0, 0x7A5A
+_EPISODE_TAG, _SAMPLING_TAG, _MESH_TAG = 0x7AE0, 0x7A5A, 0x7A3E
 
 
-def episode_seeds(episode_seed: int, episodes: int) -> list[int]:
-    """The initial-state seeds of the shared evaluation episodes."""
-    return [derived_seed(int(episode_seed), _EPISODE_TAG, i) for i in range(int(episodes))]
+def episode_seeds(episode_seed: int, episodes: int, first: int = 0) -> list[int]:
+    """The initial-state seeds of the shared evaluation episodes ``first`` .. ``first + episodes - 1``."""
+    return [derived_seed(int(episode_seed), _EPISODE_TAG, i) for i in range(int(first), int(first) + int(episodes))]
+
+
+def restart_policy_noise(policy: Ch7aPolicy, seed: int, episode: int) -> torch.Generator:
+    """The policy's noise for episode ``episode``: RepL's tie-breaking streams reseeded, and
+    the sampling generator Diffusion Policy draws its initial noise from, both a function of
+    the model's seed and the episode's index only."""
+    policy.seed_mesh(derived_seed(int(seed), _MESH_TAG, int(episode)))
+    return make_generator(int(seed), _SAMPLING_TAG, int(episode))
 
 
 def state_digest(env) -> str:
@@ -62,13 +74,18 @@ def state_digest(env) -> str:
 
 @torch.no_grad()
 def slot_plans(policy: Ch7aPolicy, frame: dict) -> dict[str, np.ndarray]:
-    """Each RepL camera's transport plan (patches, slots) for one observation frame."""
+    """Each RepL camera's transport plan (patches, slots) for one observation frame.  The
+    tie-breaking noise's stream is restored afterwards, so taking the plans for the figures
+    leaves the rollout as it would have been."""
     out = {}
     for cam in CAMERA_KEYS:
         encoder = policy.encoders[cam]
         if isinstance(encoder, RePLModule):
+            state = encoder.generator.get_state() if encoder.generator is not None else None
             image = torch.from_numpy(np.ascontiguousarray(frame[cam])).permute(2, 0, 1).float().div(255.0)[None]
             out[cam] = encoder.encode(image)[1][0].numpy().astype(np.float32)
+            if state is not None:
+                encoder.generator.set_state(state)
     return out
 
 
@@ -128,15 +145,20 @@ def evaluate_ch7a(
     model_path: str | Path,
     obs_path: str | Path,
     out_json: str | Path,
-    trace_path: str | Path,
+    trace_path: str | Path | None,
     *,
     episodes: int,
     episode_seed: int,
     horizon: int,
     num_inference_steps: int | None = None,
     track: bool = True,
+    first_episode: int = 0,
+    round_index: int = 0,
+    plan: dict | None = None,
 ) -> dict:
-    """Roll ``model_path`` out on the shared episodes of its task; write eval.json and episode 0's trace.
+    """Roll ``model_path`` out on the shared episodes of its task from ``first_episode`` on (one
+    round of the evaluation, reap.core.rounds); write the round's record and, in the round that
+    holds episode 0, that episode's trace.
 
     The environment is made from the training file's ``env_args``, as robomimic evaluates
     a policy in the environment its dataset was recorded in.
@@ -147,22 +169,24 @@ def evaluate_ch7a(
     with open_readable(obs_path) as f:
         env_args = json.loads(f["data"].attrs["env_args"])
     source = data_source(obs_path)
-    seeds = episode_seeds(episode_seed, episodes)
-    sampling = make_generator(int(meta["seed"]), _SAMPLING_TAG)
+    seeds = episode_seeds(episode_seed, episodes, first=first_episode)
     task, pipeline = meta["task"], meta["pipeline"]
     results, trace = [], {"frames": [], "plans": []}
-    params = {"task": task, "pipeline": pipeline, "episodes": episodes, "episode_seed": episode_seed,
-              "horizon": horizon, "num_inference_steps": steps_used, "data_source": source}  # fmt: skip
+    params = {"task": task, "pipeline": pipeline, "episodes": episodes, "first_episode": int(first_episode),
+              "episode_seed": episode_seed, "horizon": horizon, "num_inference_steps": steps_used,
+              "data_source": source}  # fmt: skip
     with maybe_tracked_run(
         track, chapter="ch7a", variant=f"{task}-{pipeline}", seed=int(meta["seed"]), job="evaluate",
-        params=params, inputs={"model": [model_path]},
+        params=params, inputs={"model": [model_path]}, tags={"round": int(round_index)},
     ) as run:  # fmt: skip
         run.set_tags({"data_source": source["kind"]})
         env = make_env(env_args, cameras=CAMERAS, image_size=policy.image_size)
         wall0 = time.perf_counter()
         try:
             for i, seed in enumerate(tqdm(seeds, desc=f"rollouts {task} {pipeline}", unit="ep", file=sys.stderr)):
-                results.append(run_episode(env, policy, seed, horizon, sampling, trace=trace if i == 0 else None))
+                index = int(first_episode) + i
+                sampling = restart_policy_noise(policy, int(meta["seed"]), index)
+                results.append(run_episode(env, policy, seed, horizon, sampling, trace=trace if index == 0 else None))
         finally:
             env.close()
         successes = [int(r["success"]) for r in results]
@@ -174,23 +198,39 @@ def evaluate_ch7a(
             "variant": f"{task}/{pipeline}",
             "seed": int(meta["seed"]),
             "data_source": source,
-            "episodes": len(results),
             "episode_seed": int(episode_seed),
             "horizon": int(horizon),
             "num_inference_steps": steps_used,
             "successes": successes,
-            "success_rate": float(np.mean(successes)),
             "steps": [r["steps"] for r in results],
             "initial_state_sha256": [r["initial_state_sha256"] for r in results],
             "inference_ms_mean": float(act.mean() * 1e3) if act.size else None,
             "seconds": time.perf_counter() - wall0,
+            **round_fields(round_index, first_episode, plan),
             **evaluation_provenance(run, meta, model=policy),
         }
+        record.update(summarise(record))
         run.log_metrics(
             {"success_rate": record["success_rate"], "inference_ms_mean": record["inference_ms_mean"] or 0.0}
         )
-        write_trace(trace, Path(trace_path), policy)
+        if trace_path and int(first_episode) == 0:
+            write_trace(trace, Path(trace_path), policy)
         atomic_write_text(Path(out_json), json.dumps(record, indent=2, sort_keys=True) + "\n")
         run.log_artifact(out_json)
     log.info("%s %s seed %d: %d/%d", task, pipeline, record["seed"], sum(successes), len(successes))
     return record
+
+
+def summarise(record: dict) -> dict:
+    """The aggregates of an evaluation record, from its per-episode lists (a round's, or the
+    rounds' merged: reap.core.rounds)."""
+    return {"episodes": len(record["successes"]), "success_rate": float(np.mean(record["successes"]))}
+
+
+# How a model's rounds merge into its eval.json (reap.core.rounds.merge_round_records); the
+# timings are each round's own: the merge keeps round 0's and lists every round's.
+ROUND_MERGE = RoundMerge(
+    per_scene=("successes", "steps", "initial_state_sha256"),
+    summarise=summarise,
+    volatile=("inference_ms_mean", "seconds", "provenance", "device"),
+)

@@ -11,6 +11,9 @@ from reap.ch7a.analysis import THESIS_TABLE_7_1, TWINS
 from reap.ch7a.tasks import TASKS
 from reap.core.findings import Within
 
+# The thesis's evaluation of one model, for `reap plan`: Table 7.1: 50 rollouts per model.
+THESIS_TRIALS = 50
+
 MARGIN = 0.10
 CLAIM = "The interpretable RepL costs at most 10 points of success against the ResNet18 encoder"
 

@@ -44,7 +44,7 @@ THESIS_TABLE_7_3 = {
     "ModifiedDP": {"map": 0.84, "drawn": 0.58, "coords": 0.88},
 }
 PAIRS = (("ModifiedDP", "DP"), ("DP", "DPWithoutFrames"))  # (pipeline, the one it is compared with)
-EVAL_KEYS = ("pipeline", "mode", "seed", "successes", "outcomes", "scenes_sha256")
+EVAL_KEYS = ("pipeline", "mode", "seed", "successes", "outcomes", "scene_sha256")
 READOUT_KEYS = ("pipeline", "mode", "seed", "target_pixel_r2")
 
 CSV_COLUMNS = [
@@ -75,9 +75,9 @@ PAIR_COLUMNS = [
 
 def _group(eval_paths) -> dict[tuple[str, str], dict[int, dict]]:
     groups = tables.group_by_seed((tables.load_eval(path, EVAL_KEYS) for path in eval_paths), ("pipeline", "mode"))
-    scenes = {r["scenes_sha256"] for seeds in groups.values() for r in seeds.values()}
-    if len(scenes) > 1:
-        raise ValueError("the evaluations were not rolled out on the same scenes (scenes_sha256 differ)")
+    scenes = [r["scene_sha256"] for seeds in groups.values() for r in seeds.values()]
+    if not tables.agree_on_shared_prefix(scenes):  # on the trials all ran (some may have run more rounds)
+        raise ValueError("the evaluations were not rolled out on the same scenes (their scene_sha256 differ)")
     return groups
 
 

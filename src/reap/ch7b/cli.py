@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 
-from reap.core.cli import arg, command, figure_files, say
+from reap.core.cli import ROUND_ARGS, arg, command, figure_files, round_plan_arg, say
 
 
 def _scene_and_tracker(args):
@@ -56,7 +56,8 @@ def _ch7b_evaluate(args) -> None:
     r = evaluate_ch7b(
         args.model, args.out, args.trace, trials=args.trials, episode_seed=args.episode_seed,
         max_seconds=args.max_seconds, tracker_hz=args.tracker_hz, num_inference_steps=args.num_inference_steps,
-        scene=scene, tracker=tracker, goal_pixel=args.goal_pixel,
+        scene=scene, tracker=tracker, goal_pixel=args.goal_pixel, first_trial=args.first_scene,
+        round_index=args.round, plan=round_plan_arg(args),
     )  # fmt: skip
     counts = {o: r["outcomes"].count(o) for o in ("picked", "wrong mushroom", "missed")}
     say(
@@ -161,8 +162,9 @@ COMMANDS = (
             help="the pixel the policy reads: the tracker's (the tables), or the target's true one (diagnosis)",
         ),
         SCENE_TRACKER,
-        arg("--out"),
-        arg("--trace", help="trial 0's tracked and true pixels (.npz)"),
+        ROUND_ARGS,
+        arg("--out", help="the round's record (eval.json of a single round)"),
+        arg("--trace", default=None, help="trial 0's tracked and true pixels (.npz); only the round that holds it"),
     ),
     command(
         "ch7b-readout",

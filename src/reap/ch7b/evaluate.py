@@ -2,7 +2,11 @@
 
 Trial i's scene, and the pixel the target is clicked at, come from
 ``episode_rng(episode_seed, i)`` (split into a scene and a click stream), the same for
-every pipeline and seed, so outcomes pair trial by trial.  As on the robot, the camera
+every pipeline and seed, so outcomes pair trial by trial.  The rest of a trial's randomness
+(Diffusion Policy's initial noise, RepL's tie-breaking noise, the tracker's ``rand()``)
+restarts from the model's seed and the trial's index before it, so its outcome does not
+depend on which trials ran before it in the same job: a round of trials
+(reap.core.rounds) gives what one job would.  As on the robot, the camera
 runs faster than the policy: the simulator steps at ``tracker_hz`` (30 Hz) holding each
 3 Hz action for its whole 1/3 s (``reap.sims.xarm.pick`` integrates the commanded pose
 at every physics step, so the motion is exactly the 3 Hz one), the tracker sees every
@@ -27,6 +31,7 @@ import numpy as np
 import torch
 
 from reap.ch7b.data import GoalObserver, TrackerConfig, layout_json
+from reap.ch7b.goal import seed_tracker_noise
 from reap.ch7b.models import Ch7bPolicy
 from reap.ch7b.scene import MISSED, PICKED, WRONG, GoalSceneConfig, goal_outcome, sample_goal_layout
 from reap.ch7b.train import load_policy
@@ -34,7 +39,8 @@ from reap.core.device import evaluated_on
 from reap.core.io import atomic_write, atomic_write_text
 from reap.core.nn.heads import set_inference_steps
 from reap.core.nn.repl import RePLModule
-from reap.core.seeding import episode_rng
+from reap.core.rounds import RoundMerge, round_fields
+from reap.core.seeding import derived_seed, episode_rng, make_generator, seed_everything
 from reap.core.tracking import maybe_tracked_run
 from reap.sims.xarm.pick import XArmPickConfig, XArmPickEnv
 from reap.sims.xarm.proprio import observation_proprio
@@ -45,10 +51,13 @@ CONTROL_HZ = 3
 GOAL_PIXELS = ("tracked", "true")
 
 
-def evaluation_scenes(config: XArmPickConfig, scene: GoalSceneConfig, episode_seed: int, trials: int):
-    """[(layout, click generator)] of the shared trials."""
+_SAMPLING_TAG, _MESH_TAG, _TRACKER_TAG = 0x7B5A, 0x7B3E, 0x7B7C
+
+
+def evaluation_scenes(config: XArmPickConfig, scene: GoalSceneConfig, episode_seed: int, trials: int, first: int = 0):
+    """[(layout, click generator)] of the shared trials ``first`` .. ``first + trials - 1``."""
     out = []
-    for i in range(int(trials)):
+    for i in range(int(first), int(first) + int(trials)):
         layout_rng, click_rng = episode_rng(episode_seed, i).spawn(2)
         out.append((sample_goal_layout(config, scene, layout_rng), click_rng))
     return out
@@ -188,15 +197,30 @@ def run_goal_episode(
     }
 
 
-def scenes_digest(scenes) -> str:
-    """sha256 of the trials' scenes: the table refuses to pair evaluations whose scenes differ."""
-    return hashlib.sha256("\n".join(layout_json(layout) for layout, _ in scenes).encode()).hexdigest()
+def scene_digest(layout) -> str:
+    """sha256 of one trial's scene (the target's and the neighbours' mock-ups and poses)."""
+    return hashlib.sha256(layout_json(layout).encode()).hexdigest()
+
+
+def scenes_digest(scene_digests) -> str:
+    """sha256 of the trials' scenes, from each trial's: the table refuses to pair evaluations
+    whose scenes differ."""
+    return hashlib.sha256("\n".join(scene_digests).encode()).hexdigest()
+
+
+def restart_trial_noise(policy: Ch7bPolicy, seed: int, trial: int) -> torch.Generator:
+    """The randomness of trial ``trial`` beside its scene, a function of the model's seed and the
+    trial's index only: RepL's tie-breaking stream, the tracker's rand(), and the generator
+    Diffusion Policy draws its initial noise from (returned)."""
+    policy.seed_mesh(derived_seed(int(seed), _MESH_TAG, int(trial)))
+    seed_tracker_noise(derived_seed(int(seed), _TRACKER_TAG, int(trial)))
+    return make_generator(int(seed), _SAMPLING_TAG, int(trial))
 
 
 def evaluate_ch7b(
     model_path: str | Path,
     out_json: str | Path,
-    trace_path: str | Path,
+    trace_path: str | Path | None,
     *,
     trials: int,
     episode_seed: int,
@@ -207,27 +231,34 @@ def evaluate_ch7b(
     tracker: TrackerConfig | None = None,
     track: bool = True,
     goal_pixel: str = "tracked",
+    first_trial: int = 0,
+    round_index: int = 0,
+    plan: dict | None = None,
 ) -> dict:
-    """Roll ``model_path`` out on the shared trials; write eval.json and trial 0's tracker trace.
-    ``goal_pixel="true"``: the policy reads the target's true pixel (a diagnosis, never a table row)."""
+    """Roll ``model_path`` out on the shared trials from ``first_trial`` on (one round of the
+    evaluation, reap.core.rounds); write the round's record and, in the round that holds trial
+    0, that trial's tracker trace.  ``goal_pixel="true"``: the policy reads the target's true
+    pixel (a diagnosis, never a table row)."""
     policy, meta = load_policy(model_path)
+    seed_everything(int(meta["seed"]), torch_threads=1)
     steps = set_inference_steps(policy.head, num_inference_steps)
     config = XArmPickConfig(max_seconds=float(max_seconds))
     scene, tracker = scene or GoalSceneConfig(), tracker or TrackerConfig()
-    scenes = evaluation_scenes(config, scene, episode_seed, trials)
+    scenes = evaluation_scenes(config, scene, episode_seed, trials, first=first_trial)
     env = XArmPickEnv(config)
-    generator = torch.Generator().manual_seed(int(meta["seed"]))
     wall0, results, first_trace = time.perf_counter(), [], None
     params = {
-        "pipeline": meta["pipeline"], "trials": trials, "episode_seed": episode_seed, "tracker_hz": tracker_hz,
-        "goal_pixel": goal_pixel,
+        "pipeline": meta["pipeline"], "trials": trials, "first_trial": int(first_trial),
+        "episode_seed": episode_seed, "tracker_hz": tracker_hz, "goal_pixel": goal_pixel,
     }  # fmt: skip
     with maybe_tracked_run(
         track, chapter="ch7b", variant=meta["pipeline"], seed=meta["seed"], job="eval", params=params,
-        inputs={"model": [str(model_path)]},
+        inputs={"model": [str(model_path)]}, tags={"round": int(round_index)},
     ) as run:  # fmt: skip
         try:
-            for i, (layout, click_rng) in enumerate(scenes):
+            for offset, (layout, click_rng) in enumerate(scenes):
+                i = int(first_trial) + offset
+                generator = restart_trial_noise(policy, int(meta["seed"]), i)
                 out = run_goal_episode(
                     env, policy, layout, click_rng, tracker, generator,
                     tracker_hz=tracker_hz, with_slots=i == 0, goal_pixel=goal_pixel,
@@ -245,25 +276,46 @@ def evaluate_ch7b(
             "frames": policy.frames,
             "seed": int(meta["seed"]),
             "model": str(model_path),
-            "trials": int(trials),
             "episode_seed": int(episode_seed),
-            "scenes_sha256": scenes_digest(scenes),
+            "scene_sha256": [scene_digest(layout) for layout, _ in scenes],
             "tracker_hz": int(tracker_hz),
             "goal_pixel": goal_pixel,
             "num_inference_steps": steps,
             "successes": [int(o == PICKED) for o in outcomes],
             "outcomes": outcomes,
-            "success_rate": float(np.mean([o == PICKED for o in outcomes])) if outcomes else None,
-            "wrong_mushroom_rate": float(np.mean([o == WRONG for o in outcomes])) if outcomes else None,
-            "missed_rate": float(np.mean([o == MISSED for o in outcomes])) if outcomes else None,
             "trial_results": results,
             "wall_seconds": time.perf_counter() - wall0,
+            **round_fields(round_index, first_trial, plan),
             "provenance": run.provenance,
             "train_provenance": meta.get("provenance"),
             "device": evaluated_on(policy),
         }
+        summary.update(summarise(summary))
         run.log_metrics({k: summary[k] for k in ("success_rate", "wrong_mushroom_rate", "missed_rate")})
         atomic_write_text(out_json, json.dumps(summary, indent=2, sort_keys=True) + "\n")
-        atomic_write(trace_path, lambda tmp: np.savez_compressed(tmp, **first_trace))
+        if trace_path and int(first_trial) == 0:
+            atomic_write(trace_path, lambda tmp: np.savez_compressed(tmp, **first_trace))
         run.log_artifact(out_json)
     return summary
+
+
+def summarise(record: dict) -> dict:
+    """The aggregates of an evaluation record, from its per-trial lists (a round's, or the
+    rounds' merged: reap.core.rounds)."""
+    outcomes = record["outcomes"]
+    rate = lambda kind: float(np.mean([o == kind for o in outcomes])) if outcomes else None  # noqa: E731
+    return {
+        "trials": len(outcomes),
+        "scenes_sha256": scenes_digest(record["scene_sha256"]),
+        "success_rate": rate(PICKED),
+        "wrong_mushroom_rate": rate(WRONG),
+        "missed_rate": rate(MISSED),
+    }
+
+
+# How a model's rounds merge into its eval.json (reap.core.rounds.merge_round_records).
+ROUND_MERGE = RoundMerge(
+    per_scene=("successes", "outcomes", "trial_results", "scene_sha256"),
+    summarise=summarise,
+    volatile=("wall_seconds", "provenance", "device"),
+)

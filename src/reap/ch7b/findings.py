@@ -8,6 +8,9 @@ thesis's simulation, 88% against 20% on its robot.  Tested on the shared simulat
 from reap.ch7b.analysis import THESIS_TABLE_7_2
 from reap.core.findings import Comparison
 
+# The thesis's evaluation of one model, for `reap plan`: Table 7.2: 40 simulated trials (its percentages are multiples of 2.5).
+THESIS_TRIALS = 40
+
 FINDINGS = [
     Comparison(
         "6",

@@ -21,6 +21,7 @@ The three goal-conditioning modes (thesis §7.3):
 
 from __future__ import annotations
 
+import ctypes
 from dataclasses import dataclass
 
 import cv2
@@ -57,6 +58,14 @@ def _similarity(a: np.ndarray, b: np.ndarray) -> float:
     if a.shape != b.shape or a.size == 0 or a.std() < 1e-6 or b.std() < 1e-6:
         return 0.0
     return float(cv2.matchTemplate(a, b, cv2.TM_CCOEFF_NORMED)[0, 0])
+
+
+def seed_tracker_noise(seed: int) -> None:
+    """Seed the C library's ``rand()``, which OpenCV's Boosting tracker draws from (its Haar
+    features at ``init``, its online boosting at every ``update``; opencv_contrib's
+    tracking/src/feature.cpp and onlineBoosting.cpp).  That state belongs to the process, so
+    without this a trial's tracked pixel would depend on every tracker that ran before it."""
+    ctypes.CDLL(None).srand(int(seed) & 0xFFFFFFFF)
 
 
 class TargetTracker:

@@ -74,6 +74,18 @@ def register(subparsers, commands: Iterable[Command]) -> None:
 # Arguments several chapters' subcommands take alike.
 TUNED = arg("--tuned", default=None, help="tuned.yaml whose best parameters override the spec")
 TABLE_FILES = (arg("--evals", nargs="+"), arg("--out-csv"), arg("--out-md"))  # a table from eval.json files
+# Which round of a model's evaluation a job runs (reap.core.rounds): its index, its first scene,
+# and the chapter's round plan (JSON; absent: a single round, the fixed design).
+ROUND_ARGS = (
+    arg("--round", type=int, default=0, help="index of this round of the evaluation"),
+    arg("--first-scene", type=int, default=0, help="the round's first scene (episode, trial) index"),
+    arg("--plan", default=None, help="the chapter's round plan, as JSON (reap.core.rounds.RoundPlan)"),
+)
+
+
+def round_plan_arg(args) -> dict | None:
+    """The ``--plan`` JSON of ROUND_ARGS, parsed."""
+    return json.loads(args.plan) if args.plan else None
 
 
 def figure_files(name: str = "") -> tuple[Arg, Arg]:

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reap.core import stats
+from reap.core import sequential, stats
 from reap.core.io import atomic_write_text
 from reap.core.tables import format_number, load_eval
 
@@ -100,15 +100,20 @@ def _chapter_of(path: str | os.PathLike, record: Mapping) -> str:
     return str(record.get("chapter", ""))
 
 
-# What fixes an evaluation's scenes, strongest first: a hash of the scenes, the per-episode
+# What fixes an evaluation's scenes, strongest first: the per-scene hashes, the per-episode
 # initial-state hashes, else the seed they are drawn from and the per-trial scene ids.
-_SCENE_KEYS = ("scenes_sha256", "initial_state_sha256", "eval_seed", "episode_seed", "mockup_ids", "scenes")
+_SCENE_KEYS = ("scene_sha256", "initial_state_sha256", "eval_seed", "episode_seed", "mockup_ids", "scenes")
 
 
-def scene_identity(record: Mapping) -> str:
-    """A digest of what the record says fixed its scenes (and how many it ran)."""
-    fields = {k: record[k] for k in _SCENE_KEYS if record.get(k) is not None}
-    fields["trials"] = len(record["successes"])
+def scene_identity(record: Mapping, scenes: int | None = None) -> str:
+    """A digest of what the record says fixed its first ``scenes`` scenes (default: all it ran).
+
+    Per-scene fields (lists, one entry a scene) are cut to those scenes, so two models that
+    ran different numbers of rounds (reap.core.rounds) compare on the rounds both ran."""
+    n = len(record["successes"]) if scenes is None else int(scenes)
+    per_scene = lambda v: v[:n] if isinstance(v, list) else v  # noqa: E731
+    fields = {k: per_scene(record[k]) for k in _SCENE_KEYS if record.get(k) is not None}
+    fields["trials"] = n
     return hashlib.sha256(json.dumps(fields, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -125,12 +130,13 @@ def load_outcomes(eval_paths: Iterable[str | os.PathLike]) -> dict[tuple[str, st
     return out
 
 
-def check_same_scenes(*groups: Mapping[int, Mapping]) -> None:
-    """Every record of every group was rolled out on the same scenes, or a ValueError names two files that differ."""
+def check_same_scenes(*groups: Mapping[int, Mapping], scenes: int | None = None) -> None:
+    """Every record of every group was rolled out on the same scenes (the first ``scenes`` of
+    each, if given), or a ValueError names two files that differ."""
     records = [r for g in groups for _, r in sorted(g.items())]
     first = records[0]
     for other in records[1:]:
-        if scene_identity(other) != scene_identity(first):
+        if scene_identity(other, scenes) != scene_identity(first, scenes):
             raise ValueError(
                 f"{first.get('_path', first['variant'])} and {other.get('_path', other['variant'])} were not "
                 "evaluated on the same scenes (their scene or initial-state hashes, or evaluation seeds, differ)"
@@ -184,26 +190,69 @@ def _needed(comparison: Mapping, thesis_effect: float, margin: float, verdict: s
     return needed, str(needed)
 
 
+def round_plan_of(*groups: Mapping[int, Mapping]):
+    """The round plan the records were evaluated under (reap.core.rounds), None for records that
+    carry none (a single fixed evaluation); the records of one comparison must share it."""
+    from reap.core.rounds import RoundPlan
+
+    plans = {json.dumps(r.get("round_plan"), sort_keys=True) for g in groups for r in g.values()}
+    if len(plans) > 1:
+        raise ValueError(f"records evaluated under different round plans: {sorted(plans)}")
+    plan = json.loads(plans.pop())
+    return RoundPlan(**plan) if plan else None
+
+
+def _prefix(group: Mapping[int, Mapping], scenes: int) -> dict[int, list]:
+    return {s: list(r["successes"])[:scenes] for s, r in group.items()}
+
+
 def _paired(finding, first: str, second: str, thesis: tuple[float, float], outcomes: Mapping, margin: float = 0.0):
-    """The paired comparison success(first) - success(second); its verdict against -margin."""
+    """The paired comparison success(first) - success(second); its verdict against -margin.
+
+    Evaluated in rounds with an adaptive plan, the verdict is the confidence sequence's
+    (reap.core.sequential), on the scenes both variants ran: valid whatever round the
+    comparison stopped at.  Otherwise (a fixed design) it is the fixed-n test's and interval's.
+    """
     one, two = outcomes.get((finding.chapter, first)), outcomes.get((finding.chapter, second))
     missing = [v for v, o in ((first, one), (second, two)) if not o]
     test = NON_INFERIORITY_TEST if margin else PAIRED_TEST
     if missing:
         return _not_run(finding, f"not evaluated: {', '.join(missing)}", test)
-    check_same_scenes(one, two)
-    pair = stats.paired_comparison(
-        {s: r["successes"] for s, r in one.items()}, {s: r["successes"] for s, r in two.items()},
-        margin=margin, seed=BOOTSTRAP_SEED,
-    )  # fmt: skip
-    a_rate = float(np.mean([one[s]["successes"] for s in pair["seeds"]]))
-    b_rate = float(np.mean([two[s]["successes"] for s in pair["seeds"]]))
-    verdict = stats.paired_verdict(pair, margin=margin)
+    plan = round_plan_of(one, two)
+    sequential_design = plan is not None and plan.adaptive
+    scenes = min(len(r["successes"]) for g in (one, two) for r in g.values())
+    check_same_scenes(one, two, scenes=scenes)
+    pair = stats.paired_comparison(_prefix(one, scenes), _prefix(two, scenes), margin=margin, seed=BOOTSTRAP_SEED)
+    a_rate = float(np.mean([_prefix(one, scenes)[s] for s in pair["seeds"]]))
+    b_rate = float(np.mean([_prefix(two, scenes)[s] for s in pair["seeds"]]))
+    thesis_effect = thesis[0] - thesis[1]
+    design = {"design": "fixed", "decided_after_scenes": scenes}
+    if sequential_design:
+        from reap.core.rounds import sequential_reading
+
+        reading = sequential_reading(finding, {first: _prefix(one, scenes), second: _prefix(two, scenes)}, plan)
+        verdict, low, high = reading["verdict"], reading["cs_low"], reading["cs_high"]
+        design = {
+            "design": "sequential",
+            "decided_after_scenes": reading["decided_at"],
+            "rounds": reading["rounds"],
+            "round_scenes": plan.round_scenes,
+            "effect_excluded": reading["effect_excluded"],
+            "sides": reading["sides"],
+            "fixed_design_reading": {"ci_low": pair["ci_low"], "ci_high": pair["ci_high"], "p_value": pair["p_value"]},
+        }
+        test, interval = f"{test}; verdict: {sequential.SEQUENCE_NAME}", sequential.SEQUENCE_NAME
+    else:
+        verdict, low, high, interval = (
+            stats.paired_verdict(pair, margin=margin),
+            pair["ci_low"],
+            pair["ci_high"],
+            stats.INTERVAL_NAME,
+        )
     note = ""
     if margin and a_rate == 0.0 and b_rate == 0.0:
         # non-inferiority between two policies that never succeed says nothing
         verdict, note = "unresolved", "neither variant ever succeeded"
-    thesis_effect = thesis[0] - thesis[1]
     needed, needed_text = _needed(pair, thesis_effect, margin, verdict)
     n_seeds = len(pair["seeds"])
     return {
@@ -212,8 +261,8 @@ def _paired(finding, first: str, second: str, thesis: tuple[float, float], outco
         "verdict": verdict,
         "effect": pair["difference"],
         "thesis_effect": thesis_effect,
-        "ci_low": pair["ci_low"],
-        "ci_high": pair["ci_high"],
+        "ci_low": low,
+        "ci_high": high,
         "p_value": pair["p_value"],
         "n": n_seeds * pair["scenes"],
         "n_seeds": n_seeds,
@@ -227,8 +276,13 @@ def _paired(finding, first: str, second: str, thesis: tuple[float, float], outco
         "thesis_success": {first: thesis[0], second: thesis[1]},
         "discordant": {f"only_{first}": pair["only_a"], f"only_{second}": pair["only_b"]},
         "test": test,
-        "interval": stats.INTERVAL_NAME,
-        "scene_identity": scene_identity(next(iter(one.values()))),
+        "interval": interval,
+        "scene_identity": scene_identity(next(iter(one.values())), scenes),
+        "scene_differences": [float(x) for x in pair["scene_differences"]],
+        "seed_differences": {
+            str(s): float(np.mean(_prefix(one, scenes)[s]) - np.mean(_prefix(two, scenes)[s])) for s in pair["seeds"]
+        },
+        **design,
         **_data_sources(one, two),
         **({"margin": margin} if margin else {}),
         **({"note": note} if note else {}),
@@ -248,13 +302,14 @@ def _most_failures(finding: MostFailures, outcomes: Mapping) -> dict:
     groups = [g for v in finding.variants if (g := outcomes.get((finding.chapter, v)))]
     if not groups:
         return _not_run(finding, f"not evaluated: {', '.join(finding.variants)}", SHARE_TEST)
-    check_same_scenes(*groups)
+    # the scenes every variant ran (rounds beyond the fixed ones are for the paired findings)
+    scenes = min(len(r["successes"]) for g in groups for r in g.values())
+    check_same_scenes(*groups, scenes=scenes)
     records = [r for g in groups for r in g.values()]
     tolerances = _one_cause_tolerance(records)
-    scenes = len(records[0]["successes"])
     of_cause, failed = np.zeros(scenes, int), np.zeros(scenes, int)
     for record in records:
-        for scene, trial in enumerate(record.get("trial_results", [])):
+        for scene, trial in enumerate(record.get("trial_results", [])[:scenes]):
             if not trial.get("success"):
                 failed[scene] += 1
                 of_cause[scene] += trial.get("cause") == finding.cause
@@ -334,6 +389,18 @@ def _pp(value) -> str:
     return "" if value is None else f"{100 * value:+.0f} pp"
 
 
+def _design_cell(r: Mapping) -> str:
+    """Which design read the verdict, after how many scenes a seed."""
+    if r.get("design") == "sequential":
+        at = r.get("decided_after_scenes")
+        return f"sequential, {r.get('rounds')} × {r.get('round_scenes')}" + (f", decided at {at}" if at else "")
+    return "fixed" if r.get("design") == "fixed" else ""
+
+
+def _verdict_cell(r: Mapping) -> str:
+    return f"**{r['verdict']}**" + (" (the thesis's effect excluded)" if r.get("effect_excluded") else "")
+
+
 def findings_markdown(rows: Sequence[Mapping]) -> str:
     lines = [
         "## Findings",
@@ -342,17 +409,21 @@ def findings_markdown(rows: Sequence[Mapping]) -> str:
             "Each finding of the thesis tested on this run's evaluations. Effect: reproduced "
             "success(first) − success(second), pooled over seeds, with its 95% interval; thesis: the same "
             "difference in the thesis's table. Seeds × scenes: every seed meets the same evaluation scenes, so "
-            "the scene is the unit of the test. A verdict needs the interval on one side, the test at p < 0.05 "
-            f"and at least {stats.MIN_INFORMATIVE_SCENES} scenes where the variants differ. n needed: scenes per "
-            "seed for the test to detect the thesis's difference at 80% power, from the per-scene spread "
-            "measured here."
+            "the scene is the unit of the test. Design: **fixed** (one evaluation of every model): a verdict "
+            "needs the interval on one side, the test at p < 0.05 and at least "
+            f"{stats.MIN_INFORMATIVE_SCENES} scenes where the variants differ; **sequential** (evaluation in "
+            "rounds until decided, reap.core.rounds): the interval is a confidence sequence, valid at every "
+            "round whatever round the rounds stopped at, and the verdict is its side (it is the test: the "
+            "sequence excludes a value exactly where the betting test rejects it); where it lies inside ± the "
+            "thesis's difference, the thesis's effect is excluded. n needed: scenes per seed for the fixed test "
+            "to detect the thesis's difference at 80% power, from the per-scene spread measured here."
         ),
         "",
         (
             "| id | claim | compared | thesis | reproduced [95% CI] | p | seeds × scenes | differing scenes "
-            "| n needed / seed | verdict |"
+            "| design | n needed / seed | verdict |"
         ),
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         compared = " vs ".join(r.get("compared", [])) or "—"
@@ -366,8 +437,8 @@ def findings_markdown(rows: Sequence[Mapping]) -> str:
         design = f"{r['n_seeds']} × {r['n_scenes']}" if r.get("n_scenes") else ""
         lines.append(
             f"| {r['id']} | {r['claim']} (Table {r['table']}) | {compared} | {_pp(r['thesis_effect'])} | "
-            f"{reproduced} | {p} | {design} | {r.get('informative_scenes', '')} | {r.get('n_needed_text', '')} | "
-            f"**{r['verdict']}** |"
+            f"{reproduced} | {p} | {design} | {r.get('informative_scenes', '')} | {_design_cell(r)} | "
+            f"{r.get('n_needed_text', '')} | {_verdict_cell(r)} |"
         )
     for r in rows:
         if t := r.get("cause_tolerances"):
@@ -385,7 +456,11 @@ def findings_markdown(rows: Sequence[Mapping]) -> str:
         "",
         f"Tests. Comparisons: {PAIRED_TEST}; 95% interval: {stats.INTERVAL_NAME}. Non-inferiority (a variant "
         f"costs at most a margin of success): {NON_INFERIORITY_TEST}; it holds when the interval lies above "
-        "minus the margin and the test agrees. Failure causes: " + SHARE_TEST + ".",
+        "minus the margin and the test agrees. Failure causes: "
+        + SHARE_TEST
+        + ". Sequential design: "
+        + sequential.SEQUENCE_NAME
+        + " (one-sided bounds for non-inferiority).",
         "",
     ]
     return "\n".join(lines)

@@ -41,9 +41,13 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], None]) -> None:
             os.fsync(fh.fileno())
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual mode
         os.replace(tmp, path)
+    except OSError as error:
+        _remove_quietly(tmp)
+        # A full disk (ENOSPC) or a quota names no file of its own: say which output failed,
+        # and that nothing of it was left for a rerun to trust.
+        raise OSError(error.errno, f"{path}: {error.strerror or error} (nothing was written to it)") from error
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        _remove_quietly(tmp)
         raise
 
 

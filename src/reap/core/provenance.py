@@ -206,7 +206,7 @@ def check_table(prov: Mapping, current_parts: Mapping[str, str] | None = None) -
             if train_parts and entry["models"]:
                 force += entry["models"]
             elif eval_parts or train_parts:
-                force.append(entry["eval"])
+                force += _evaluation_jobs(entry["eval"])
             if train_parts or eval_parts:
                 stale.append({"row": row, "seed": entry["seed"], "eval": entry["eval"]})
                 differing.update(train_parts + eval_parts)
@@ -220,6 +220,13 @@ def check_table(prov: Mapping, current_parts: Mapping[str, str] | None = None) -
         if missing
         else None,
     }
+
+
+def _evaluation_jobs(eval_path: str) -> list[str]:
+    """What reruns an evaluation: its rounds' records (reap.core.rounds; eval.json only merges
+    them), or the eval.json itself where it has none."""
+    rounds = sorted(Path(eval_path).parent.glob("rounds/round*.json"), key=lambda p: int(p.stem[5:] or 0))
+    return [str(p) for p in rounds] or [eval_path]
 
 
 def write_table_provenance(table: str, chapter: str, eval_paths: Sequence[str | os.PathLike], out) -> dict:

@@ -73,6 +73,7 @@ def run_episode(
     }
 
 
-def shared_episode_rngs(base_seed: int, count: int) -> list[np.random.Generator]:
-    """The evaluation episodes every variant is rolled on (paired comparison)."""
-    return [episode_rng(base_seed, index) for index in range(count)]
+def shared_episode_rngs(base_seed: int, count: int, first: int = 0) -> list[np.random.Generator]:
+    """The evaluation episodes every variant is rolled on (paired comparison): episodes
+    ``first`` .. ``first + count - 1`` (a round of them, reap.core.rounds)."""
+    return [episode_rng(base_seed, index) for index in range(int(first), int(first) + int(count))]

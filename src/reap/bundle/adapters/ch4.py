@@ -103,7 +103,7 @@ class Ch4Adapter(Adapter):
         if "max_steps" not in eval_record:
             raise BundleExportError(
                 f"{eval_record.get('variant')} seed {eval_record.get('seed')}: its eval.json predates the recorded "
-                "max_steps; rerun its evaluation (snakemake --forcerun ch4_evaluate)"
+                "max_steps; rerun its evaluation (snakemake --forcerun ch4_evaluate ch4_evaluate_round)"
             )
         return int(eval_record["max_steps"])
 

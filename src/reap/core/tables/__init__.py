@@ -16,6 +16,7 @@ from reap.core.tables.records import group_by_seed, group_by_variant, load_eval,
 from reap.core.tables.seeds import (
     SUCCESS_COLUMNS,
     SuccessOverSeeds,
+    agree_on_shared_prefix,
     mean_std,
     paired_cells,
     success_columns,
@@ -41,5 +42,6 @@ __all__ = [
     "success_over_seeds",
     "success_rate",
     "successes_by_seed",
+    "agree_on_shared_prefix",
     "versus_thesis",
 ]

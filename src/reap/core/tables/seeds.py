@@ -10,7 +10,7 @@ all seeds (so it ignores that spread; the notes under each table say so).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -110,5 +110,19 @@ def successes_by_seed(records: Iterable[Mapping]) -> dict[int, list]:
 
 
 def paired_cells(records: Iterable[Mapping], others: Iterable[Mapping]) -> dict:
-    """``reap.core.stats.paired_comparison`` of two cells on the seeds and trials they share."""
-    return paired_comparison(successes_by_seed(records), successes_by_seed(others))
+    """``reap.core.stats.paired_comparison`` of two cells on the seeds and trials they share
+    (where the two ran different numbers of evaluation rounds, the scenes both ran: rounds are
+    prefixes of one scene order, reap.core.rounds)."""
+    a, b = successes_by_seed(records), successes_by_seed(others)
+    n = min(len(v) for v in (*a.values(), *b.values()))
+    return paired_comparison({s: v[:n] for s, v in a.items()}, {s: v[:n] for s, v in b.items()})
+
+
+def agree_on_shared_prefix(sequences: Iterable[Sequence]) -> bool:
+    """Whether per-scene sequences (scene hashes, initial states) agree on the scenes all of them
+    ran: models evaluated in different numbers of rounds share the first rounds' scenes."""
+    sequences = [list(s) for s in sequences]
+    if not sequences:
+        return True
+    n = min(len(s) for s in sequences)
+    return len({tuple(s[:n]) for s in sequences}) == 1

@@ -8,6 +8,16 @@ named ``reap-<chapter>``.  Every run carries the tags chapter, variant, seed, jo
 git_commit, git_dirty, code_hash and config_hash, so runs can be grouped across seeds (same
 config_hash) and traced to the code that produced them, and logs the files it read as
 dataset inputs.
+
+One current run per job.  A job's runs share the tag ``reap.job_key`` (its run name, and the
+trial of a tuning trial).  A job killed outright (SIGKILL, a lost node) leaves its run
+RUNNING; one killed after its run ended but before Snakemake recorded its outputs leaves it
+FINISHED; either way the rerun makes a second run of the same job.  So when a job's run
+opens, earlier runs of the job still RUNNING are ended KILLED (with their RUNNING children,
+a killed study's trials), and when it finishes, it alone carries ``reap.current = true``:
+every earlier run of the job is tagged ``reap.current = false`` and ``reap.superseded_by``
+with its run id.  ``mlflow.search_runs(filter_string="tags.`reap.current` = 'true'")`` (or the
+same filter in the UI) shows the runs that made today's outputs.
 """
 
 from __future__ import annotations
@@ -38,6 +48,7 @@ _AMBIENT_TAGS: contextvars.ContextVar[Mapping] = contextvars.ContextVar(
 )
 
 _PARAM_VALUE_MAX = 6000  # MLflow's limit on a parameter value
+JOB_KEY, CURRENT, SUPERSEDED_BY = "reap.job_key", "reap.current", "reap.superseded_by"
 _BATCH_MAX = 100  # MLflow's limit on params / metrics per log_batch call
 
 
@@ -188,8 +199,12 @@ def tracked_run(
     params: dict,
     run_name: str | None = None,
     inputs: Mapping[str, Iterable[str | os.PathLike]] | None = None,
+    tags: Mapping[str, object] | None = None,
 ) -> Iterator[RunHandle]:
     """Open one MLflow run, log ``params`` (flattened) and the standard tags, yield a handle.
+
+    ``tags`` are the job's own beside the standard ones (an evaluation round's ``round``);
+    they are part of its job key, so each round is a job of its own.
 
     ``inputs`` maps a context ("train", "model", ...) to the files the job reads: their
     sha256 goes into ``handle.provenance`` (see reap.core.provenance) and each file is
@@ -208,6 +223,7 @@ def tracked_run(
         db.parent.mkdir(parents=True, exist_ok=True)
         lock = db.with_name(db.name + ".lock")
     provenance = run_provenance(chapter, params, inputs)
+    own = {k: str(v) for k, v in (tags or {}).items()}
     tags = {
         "chapter": chapter,
         "variant": variant,
@@ -220,11 +236,16 @@ def tracked_run(
     }
     if tags["git_commit"] != "unknown":
         tags["mlflow.source.git.commit"] = tags["git_commit"]
+    tags.update(own)
     tags.update(_AMBIENT_TAGS.get())
+    name = run_name or f"{variant}-seed{seed}-{job}"
+    tags[JOB_KEY] = job_key(name, tags)
+    tags[CURRENT] = "false"  # until it finishes
     with file_lock(lock):
         client = MlflowClient(tracking_uri=uri)
         exp_id = _experiment_id(client, f"reap-{chapter}", db)
-        run = client.create_run(exp_id, tags=tags, run_name=run_name or f"{variant}-seed{seed}-{job}")
+        run = client.create_run(exp_id, tags=tags, run_name=name)
+        _end_left_running(client, exp_id, tags[JOB_KEY], run.info.run_id)
         entries = [Param(k, v) for k, v in flatten_params(params).items()]
         for chunk in _chunks(entries):
             client.log_batch(run.info.run_id, params=chunk)
@@ -235,6 +256,8 @@ def tracked_run(
 
     def terminate(status: str) -> None:
         with file_lock(lock):
+            if status == RunStatus.to_string(RunStatus.FINISHED):
+                _supersede_earlier(client, exp_id, tags[JOB_KEY], run.info.run_id)
             client.set_terminated(run.info.run_id, status=status)
 
     try:
@@ -248,6 +271,47 @@ def tracked_run(
             log.exception("MLflow run %s: marking it %s failed; the job's own error follows", run.info.run_id, status)
         raise
     terminate(RunStatus.to_string(RunStatus.FINISHED))
+
+
+def job_key(run_name: str, tags: Mapping[str, str]) -> str:
+    """What names one job among a chapter's runs: its run name, and the trial of a tuning
+    trial (a study's trials share their run name) and an evaluation's round."""
+    extra = [f"{k}={tags[k]}" for k in ("trial", "round") if k in tags]
+    return "/".join([run_name, *extra])
+
+
+def _same_job(client, experiment_id: str, key: str, **where: str) -> list:
+    quoted = key.replace("'", "\\'")
+    clauses = [f"tags.`{JOB_KEY}` = '{quoted}'", *(f"{k} = '{v}'" for k, v in where.items())]
+    return client.search_runs([experiment_id], filter_string=" and ".join(clauses), max_results=1000)
+
+
+def _end_left_running(client, experiment_id: str, key: str, new_run_id: str) -> None:
+    """End KILLED the runs of this job a killed process left RUNNING, and their RUNNING
+    children (a killed study's trials), each tagged as superseded by the new run."""
+    from mlflow.entities import RunStatus
+
+    killed = RunStatus.to_string(RunStatus.KILLED)
+    for old in _same_job(client, experiment_id, key, **{"attributes.status": "RUNNING"}):
+        if old.info.run_id == new_run_id:
+            continue
+        children = client.search_runs(
+            [experiment_id],
+            filter_string=f"tags.`mlflow.parentRunId` = '{old.info.run_id}' and attributes.status = 'RUNNING'",
+        )
+        for run in (*children, old):
+            client.set_tag(run.info.run_id, SUPERSEDED_BY, new_run_id)
+            client.set_tag(run.info.run_id, CURRENT, "false")
+            client.set_terminated(run.info.run_id, status=killed)
+
+
+def _supersede_earlier(client, experiment_id: str, key: str, new_run_id: str) -> None:
+    """The finished run is its job's current one: the earlier current runs of the job no longer are."""
+    for old in _same_job(client, experiment_id, key, **{f"tags.`{CURRENT}`": "true"}):
+        if old.info.run_id != new_run_id:
+            client.set_tag(old.info.run_id, CURRENT, "false")
+            client.set_tag(old.info.run_id, SUPERSEDED_BY, new_run_id)
+    client.set_tag(new_run_id, CURRENT, "true")
 
 
 def _dataset_inputs(inputs: Mapping[str, Mapping[str, str]]) -> list:

@@ -1,6 +1,6 @@
 # SLURM through Snakemake's own executor (snakemake-executor-plugin-slurm, in
 # environment.lock). The workflow is unchanged; only where its jobs run changes:
-#   snakemake --workflow-profile workflow/profiles/slurm --configfile config/paper.yaml
+#   snakemake --workflow-profile profiles/slurm --configfile config/paper.yaml
 #
 # Partition and account come from the config (cluster.partition, cluster.account,
 # cluster.gpu_partition), so they travel with the profile of sizes you run; GPU requests
@@ -23,18 +23,21 @@ set-resources:
   ch4_tune: {runtime: 1440}
   ch4_tune_worker: {runtime: 1440}
   ch4_evaluate: {runtime: 240}
+  ch4_evaluate_round: {runtime: 240}  # a later round of the evaluation (rules/rounds.smk)
   ch4_probe: {runtime: 480}   # trains stages 1-2 again: about half of ch4_train's epochs
   ch5_generate: {runtime: 240}
   ch5_train: {runtime: 1440}
   ch5_tune: {runtime: 2880}
   ch5_tune_worker: {runtime: 2880}
   ch5_evaluate: {runtime: 480}
+  ch5_evaluate_round: {runtime: 480}  # a later round of the evaluation (rules/rounds.smk)
   ch6_spiral: {runtime: 240}
   ch6_train: {runtime: 720}
   ch6_train_detector: {runtime: 720}
   ch6_tune: {runtime: 1440}
   ch6_tune_worker: {runtime: 1440}
   ch6_evaluate: {runtime: 240}
+  ch6_evaluate_round: {runtime: 240}  # a later round of the evaluation (rules/rounds.smk)
   ch6_evaluate_baseline: {runtime: 240}
   ch6_envelope: {runtime: 240}
   ch7a_source: {runtime: 480}
@@ -43,9 +46,11 @@ set-resources:
   ch7a_tune: {runtime: 2880}
   ch7a_tune_worker: {runtime: 2880}
   ch7a_evaluate: {runtime: 480}
+  ch7a_evaluate_round: {runtime: 480}  # a later round of the evaluation (rules/rounds.smk)
   ch7b_shard: {runtime: 240}
   ch7b_train: {runtime: 720}
   ch7b_evaluate: {runtime: 240}
+  ch7b_evaluate_round: {runtime: 240}  # a later round of the evaluation (rules/rounds.smk)
   bundle_export: {runtime: 30}
   bundle_verify: {runtime: 60}
 
