@@ -38,6 +38,7 @@ rule all:
         CH7B_TABLES,
         CH7B_FIGURES,
         FINDINGS,
+        GLANCE,
         TABLE_PROVENANCE,
         REPORT,
         BUNDLE_VERIFICATIONS if BUNDLE["enabled"] else [],

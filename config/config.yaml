@@ -1,6 +1,7 @@
-# Default profile: every table and figure of chapters 4-7 on a laptop CPU (3-4 hours
-# on 2 cores; more cores, less time). Same keys as config/smoke.yaml and
-# config/paper.yaml; only sizes differ.
+# Default profile: every table and figure of chapters 4-7 on a laptop CPU. What it costs,
+# per chapter and stage, is what a run's benchmark files say (`reap plan`; the run README
+# quotes is archived in docs/runs/). Same keys as config/smoke.yaml and config/paper.yaml;
+# only sizes differ. Every key: config/README.md.
 #   snakemake --cores all
 
 mlflow:
@@ -178,14 +179,13 @@ ch5:
     vq_variant: ConvVQDense
     plain_variant: ConvDense
   # encoder x bottleneck x head (parameters: reap.ch5.models.builder).  Training time per row
-  # is about equal, not epochs: on one CPU thread an optimiser step of Dense costs ~0.15 s, of
-  # BeT (3 frames a window) ~0.42 s and of DP (2 frames, a U-Net) ~0.38 s, so Dense trains 15
-  # epochs, BeT 4 and DP 6 (~80 steps an epoch); Table 5.1 states each row's epochs and steps.
-  # Diffusion Policy (README, "Diffusion Policy's target"): the denoiser predicts the clean
-  # chunk (prediction_type: sample), not the noise as the thesis and diffusion_policy do.
-  # Measured on this data (seed 0, the 20 Table 5.1 trials): epsilon at 3 epochs 0 of 20 (the
-  # mean action's error), sample at 6 epochs 18 of 20.  The U-Net is half diffusion_policy's
-  # small width here (down_dims 32-64-128: 0.38 s a step against 0.54 s at 64-128-256).
+  # is about equal, not epochs: an optimiser step of Dense is cheaper than BeT's (3 frames a
+  # window) and DP's (2 frames, a U-Net), so Dense trains more epochs; Table 5.1 states each
+  # row's epochs and steps (step costs: docs/notebook/2026-12-18-ch5-table-5-1.md).
+  # Diffusion Policy (docs/chapters/ch5.md): the denoiser predicts the clean chunk
+  # (prediction_type: sample), not the noise as the thesis and diffusion_policy do, and its
+  # U-Net is half diffusion_policy's small width; both measured on this data in
+  # docs/notebook/2026-12-18-ch5-diffusion-target.md.
   variants:
     VanillaBeT: {encoder: resnet18_frozen, bottleneck: none, head: bet, train: {epochs: 4}}
     ConvBeT: {encoder: conv_residual, bottleneck: none, head: bet, train: {epochs: 4}}
@@ -263,9 +263,8 @@ ch7a:
   train:                  # every pipeline (thesis: robomimic's BeT / diffusion_policy recipes)
     epochs: 6             # BeT and ModifiedBeT; the DP pipelines set their own (below)
     batch_size: 32
-    # 1e-3, not the recipes' 1e-4: this profile takes ~200 optimiser steps, not the recipes'
-    # tens of thousands.  Measured on Lift (seed 0, 6 epochs): DP's noise loss 0.50 -> 0.16 and
-    # its executed-action error 2.09 -> 1.05; BeT's 0.25 -> 0.26 and 4 of 5 rollouts either way.
+    # 1e-3, not the recipes' 1e-4: this profile takes a few hundred optimiser steps, not the
+    # recipes' tens of thousands (measured: docs/notebook/2026-12-16-ch7a-default-profile-costs.md).
     lr: 1.0e-3
     weight_decay: 1.0e-6
     grad_clip: 1.0
@@ -287,16 +286,12 @@ ch7a:
   pipelines:              # the rows of Table 7.1: encoder x head (reap.ch7a.models.policy)
     BeT: {encoder: {type: resnet18, norm: batch}, head: {type: bet, window: 2}}
     ModifiedBeT: {encoder: {type: repl, layers: 4, slots: 4}, head: {type: bet, window: 2}}
-    # The DP pipelines train twice as long and predict the clean chunk (prediction_type: sample;
-    # README, "Diffusion Policy's target").  With epsilon prediction, at 6 epochs neither ever lifted
-    # the cube (0 of 5); at 12, ModifiedDP seed 0 lifted it 2 of 5 times, DP 0 of 5 with its executed
-    # actions as far from the recorded ones as the mean action's (error ~1.1).  Predicting the
-    # sample, DP's error falls to 0.44 at 12 epochs (seed 0) and it lifts the cube 1 of 5 times.
+    # The DP pipelines train twice as long and predict the clean chunk (prediction_type: sample).
     # DP's ResNet18 uses BatchNorm here, as BeT's does: diffusion_policy's GroupNorm is there for
-    # the EMA of its weights, which this training does not keep, and from scratch at ~400 steps
-    # GroupNorm learns slowly.  Measured (seed 0, 12 epochs): GroupNorm 1 of 5 lifts (error 0.44),
-    # BatchNorm 5 of 5 (0.26); GroupNorm at width 32 and 24 epochs 3 of 5 (README, chapter 7a).
-    # The paper profile keeps diffusion_policy's GroupNorm.
+    # the EMA of its weights, which this training does not keep, and from scratch at a few
+    # hundred steps GroupNorm learns slowly.  Both measured on Lift:
+    # docs/notebook/2026-12-24-ch7a-clean-chunk-batchnorm-table-7-1.md.  The paper profile keeps
+    # diffusion_policy's GroupNorm.
     DP: {encoder: {type: resnet18, norm: batch}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}, train: {epochs: 12}}
     ModifiedDP: {encoder: {type: repl, layers: 4, slots: 4, resnet_norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}, train: {epochs: 12}}
 
@@ -343,12 +338,10 @@ ch7b:
     top_k: 3              # highest-scoring patches drawn per slot
   # Tables 7.2/7.3 rows; modes: the goal modes each is trained with.  ResNet18 at width 16 (a
   # quarter of torchvision's channels, in DP's encoder and in RepL's FiLM condition alike) and
-  # a 32-64-128 U-Net: ~0.14 CPU-s a step for DP instead of ~1.1, and a lower held-out error
-  # at equal steps on this data (README, chapter 7b "Sizes"); the paper profile keeps both full.
-  # ModifiedDP with the pixel drawn picks ~10 % here: its slots put no more than the uniform
-  # share of their mass on the target's patch (the goal readout's slot_attention).  Deep
-  # patch features (encoder slot_features: deep), 4-32 slots, lr 3e-3 and resnet_width 32
-  # were measured and did not change that (README, chapter 7b).
+  # a 32-64-128 U-Net: cheaper steps and a lower held-out error at equal steps on this data
+  # (docs/notebook/2026-12-23-ch7b-tables-7-2-7-3-and-size.md); the paper profile keeps both full.
+  # Where ModifiedDP's slots look, and the recipes tried for it (deep patch features, 4-32
+  # slots, the learning rate, the FiLM condition's width): docs/notebook/2026-12-24-ch7b-modifieddp-slots.md.
   pipelines:
     DPWithoutFrames: {encoder: {type: resnet18, norm: group, width: 16}, frames: blank, modes: [drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample, down_dims: [32, 64, 128]}}
     DP: {encoder: {type: resnet18, norm: group, width: 16}, modes: [map, drawn, coords], head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample, down_dims: [32, 64, 128]}}

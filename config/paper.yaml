@@ -1,6 +1,7 @@
 # Paper profile: the thesis's scale (chapter 4: about 80,000 images per training pass;
 # chapter 5: 400 demonstrations; chapter 6: 17 spirals of ~981 pairs and the thesis's
-# network sizes; 50 evaluation trials per model). For a GPU workstation or a cluster.
+# network sizes; the thesis's trials per model: 50, chapter 7b's simulation 40). For a GPU
+# workstation or a cluster.
 #   snakemake --configfile config/paper.yaml --cores all
 
 mlflow:

@@ -101,3 +101,24 @@ def job_counts(output: str) -> dict[str, int]:
             break
         counts[m.group(1)] = int(m.group(2))
     return counts
+
+
+# The services some tests need, started on this machine by .ci/services/<name>.sh.
+SKIP = 3  # the scripts' exit status when the packages are missing and cannot be installed
+
+
+def start_service(name: str, workdir) -> dict[str, str]:
+    """Run `.ci/services/<name>.sh start <workdir>`; its KEY=VALUE lines on stdout."""
+    script = REPO / ".ci" / "services" / f"{name}.sh"
+    result = subprocess.run(
+        ["bash", str(script), "start", str(workdir)], capture_output=True, text=True, stdin=subprocess.DEVNULL
+    )
+    if result.returncode == SKIP:
+        pytest.skip(f"{name}: {result.stderr.strip()}")
+    assert result.returncode == 0, f"{script} start failed:\n{result.stdout}\n{result.stderr}"
+    return dict(line.split("=", 1) for line in result.stdout.splitlines() if "=" in line)
+
+
+def stop_service(name: str, workdir) -> None:
+    script = REPO / ".ci" / "services" / f"{name}.sh"
+    subprocess.run(["bash", str(script), "stop", str(workdir)], check=False, stdin=subprocess.DEVNULL)

@@ -136,12 +136,12 @@ def thesis_trials() -> dict[str, int]:
 
 
 def merge_rounds(name: str, round_paths: Sequence[str | Path], out: str | Path) -> dict:
-    """A model's eval.json from its round records (the chapter's ``evaluate.ROUND_MERGE``)."""
+    """A model's eval.json from its round records (the chapter's ``records.ROUND_MERGE``)."""
     from reap.core.io import write_json_atomic
     from reap.core.rounds import read_round_records
 
     records = read_round_records(round_paths)
-    merged = submodule(name, "evaluate").ROUND_MERGE.merge(records, source=str(out))
+    merged = submodule(name, "records").ROUND_MERGE.merge(records, source=str(out))
     write_json_atomic(out, merged)
     return merged
 

@@ -76,6 +76,32 @@ def _stopping_simulation(args) -> None:
     print(text)
     if args.out:
         atomic_write_text(args.out, text)
+    if args.readme:
+        from reap.core.glance import splice
+
+        splice(args.readme, stopping.readme_block(null, power, design), stopping.BEGIN, stopping.END)
+
+
+def _glance(args) -> None:
+    import datetime
+
+    from reap.core import glance
+    from reap.core.io import atomic_write_text
+    from reap.core.provenance import git_commit
+
+    commit = args.commit or git_commit()[:7]
+    date = args.date or datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d")
+    archive = args.findings
+    if args.readme:
+        archive = glance.archive_findings(args.findings, args.archive, commit, date)
+    block = glance.glance_block(
+        glance.load_findings(archive), commit=commit, date=date, profile=args.profile, archive=archive
+    )
+    if args.out:
+        atomic_write_text(args.out, block)
+    if args.readme:
+        glance.splice(args.readme, block)
+    print(block)
 
 
 def _benchmark(args) -> None:
@@ -170,6 +196,18 @@ def _commands() -> tuple:
             arg("--out", default=None, help="also write the plan (Markdown) here"),
         ),
         command(
+            "glance",
+            "results at a glance: one line per finding, from a run's findings.json (README's block)",
+            _glance,
+            arg("--findings", default="results/findings.json"),
+            arg("--out", default=None, help="write the block here (results/glance.md)"),
+            arg("--readme", default=None, help="also put the block into this README, archiving the findings.json"),
+            arg("--archive", default="docs/runs", help="where --readme archives the run's findings.json"),
+            arg("--profile", default="default", help="the profile the run used, for the stamp"),
+            arg("--commit", default=None, help="the run's commit (default: HEAD)"),
+            arg("--date", default=None, help="the run's date, YYYY-MM-DD (default: today, UTC)"),
+        ),
+        command(
             "stopping-simulation",
             "type-I error and power of the rounds' stopping rule against the fixed design, by simulation",
             _stopping_simulation,
@@ -179,6 +217,7 @@ def _commands() -> tuple:
             arg("--round-scenes", type=int, default=10),
             arg("--seeds", type=int, default=3),
             arg("--out", default=None, help="also write the tables (Markdown) here"),
+            arg("--readme", default=None, help="also put them into this README's stopping-rule block"),
         ),
         command(
             "benchmark",

@@ -74,7 +74,7 @@ def test_rounds_of_episodes_merge_into_what_one_evaluation_writes(shards, tmp_pa
     # reap.core.rounds: an episode is a pure function of (episode seed, index), so two rounds
     # of two episodes, merged, hold what one evaluation of four does, key by key (timings,
     # provenance and the round bookkeeping aside)
-    from reap.ch4.evaluate import ROUND_MERGE
+    from reap.ch4.records import ROUND_MERGE
 
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
     metrics = train_variant("det", SPEC, [shards[1]], [shards[0]], 5, tmp_path / "m")

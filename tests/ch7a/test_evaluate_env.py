@@ -19,7 +19,7 @@ class FakeEnv:
 
 
 def test_a_failing_rollout_still_closes_the_environment(monkeypatch, tmp_path):
-    policy = types.SimpleNamespace(head=None, image_size=16)
+    policy = types.SimpleNamespace(head=None, image_size=16, seed_mesh=lambda seed: None)
     meta = {"seed": 0, "task": "lift", "pipeline": "BeT"}
     obs = {"data": types.SimpleNamespace(attrs={"env_args": json.dumps({"env_name": "Lift"})})}
     monkeypatch.setattr(evaluate, "load_policy", lambda path: (policy, meta))

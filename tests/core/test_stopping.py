@@ -57,3 +57,15 @@ def test_the_tables_render_every_row(null_rows):
     power = stopping.power_table(((0.8, 0.5),), n_sims=50)
     text = stopping.markdown(null_rows, power, stopping.Design())
     assert text.count("\n| 0.") == len(null_rows) + 1 and "rounds' rule" in text
+
+
+def test_readmes_stopping_rule_tables_are_what_the_simulation_gives(null_rows):
+    # README's block is `reap stopping-simulation --readme README.md` at its defaults
+    from pathlib import Path
+
+    from reap.core.glance import readme_block
+
+    design = stopping.Design(max_rounds=max(CAPS))
+    power = stopping.power_table(stopping.STEP_GRID, n_sims=2000, design=design)
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
+    assert readme_block(readme, stopping.BEGIN, stopping.END) == stopping.readme_block(null_rows, power, design)

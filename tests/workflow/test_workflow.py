@@ -3,11 +3,13 @@ and the full DAG wired against a stand-in `reap` CLI (fast; no simulation or tra
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import re
 import sys
 import textwrap
+from pathlib import Path
 
 import pytest
 import torch
@@ -473,6 +475,11 @@ STUB = textwrap.dedent(
         assert {Path(f).parts[1] for f in args.evals} == {"ch4", "ch5", "ch6", "ch7a", "ch7b"}
         Path(args.out_json).write_text(json.dumps({"findings": []}))
         Path(args.out_md).write_text("## Findings\\n\\nstub findings\\n")
+    elif args.command == "glance":
+        from reap.core import glance
+        block = glance.glance_block(glance.load_findings(args.findings), commit="stub", date="2026-01-01",
+                                    profile="smoke", archive=args.findings)
+        Path(args.out).write_text(block)
     elif args.command == "provenance":
         assert {Path(f).parts[1] for f in args.evals} == {args.chapter}, (args.chapter, args.evals)
         from reap.core.provenance import write_table_provenance
@@ -935,6 +942,8 @@ def test_a_missing_checkpoint_is_named_and_restored_to_the_same_weights_and_metr
     key = str(model.relative_to(root))
     for record in (before, after):
         assert record["eval.json"]["provenance"]["inputs"]["model"].pop(key)
+        for evaluation_round in record["eval.json"].get("rounds", []):  # each round's own record of it
+            assert evaluation_round["provenance"]["inputs"]["model"].pop(key)
     assert _strip_timings(after) == _strip_timings(before)
     assert weights_before.keys() == weights_after.keys()
     assert all(torch.equal(weights_before[k], weights_after[k]) for k in weights_before)
@@ -973,11 +982,13 @@ def test_snakemake_report_files_every_table_and_figure(e2e_run):
 # ----------------------------------------------------------------------------------------
 
 KILL_VARIANT = "random_expert-full-gray"  # the smoke profile bundles its seed 0
+# (rule, its job's log, what the log shows once the job is at work: a study's trial training, a
+# training, the rollouts, the export's imports done)
 KILL_MOMENTS = (
-    ("ch4_tune", f"{KILL_VARIANT}.log"),
-    ("ch4_train", f"{KILL_VARIANT}-seed0.log"),
-    ("ch4_evaluate", f"{KILL_VARIANT}-seed0-round0.log"),
-    ("bundle_export", f"ch4-{KILL_VARIANT}-seed0.log"),
+    ("ch4_tune", f"{KILL_VARIANT}.log", "random_vae:"),
+    ("ch4_train", f"{KILL_VARIANT}-seed0.log", "random_vae:"),
+    ("ch4_evaluate", f"{KILL_VARIANT}-seed0-round0.log", f"eval {KILL_VARIANT} s0:"),
+    ("bundle_export", f"ch4-{KILL_VARIANT}-seed0.log", "pybullet build time"),
 )
 
 
@@ -994,8 +1005,11 @@ def _comparable_outputs(root):
         record.pop("provenance", None)
         record.pop("rounds", None)
         out[str(path.relative_to(results))] = _strip_timings(record)
-    for path in sorted(results.glob("ch*/table_*.csv")) + [results / "findings.md"]:
-        out[str(path.relative_to(results))] = path.read_text()
+    for path in sorted(results.glob("ch*/table_*.csv")):  # the tables, their timing columns aside
+        rows = list(csv.reader(path.read_text().splitlines()))
+        keep = [i for i, name in enumerate(rows[0]) if not TIMING_KEYS.search(name)]
+        out[str(path.relative_to(results))] = [[row[i] for i in keep if i < len(row)] for row in rows]
+    out["findings.md"] = (results / "findings.md").read_text()
     findings = json.loads((results / "findings.json").read_text())
     out["findings.json"] = _strip_timings(findings)
     for path in sorted(results.glob("bundles/**/*.onnx")):
@@ -1003,12 +1017,13 @@ def _comparable_outputs(root):
     return out
 
 
-def _wait_for_log(proc, log, started, timeout=900):
+def _wait_for_log(proc, log, started, marker, timeout=900):
+    """Until the job's log, written since ``started``, shows ``marker`` (False if the run ends first)."""
     import time
 
     deadline = time.time() + timeout
     while time.time() < deadline and proc.poll() is None:
-        if log.is_file() and log.stat().st_mtime >= started:
+        if log.is_file() and log.stat().st_mtime >= started and marker in log.read_text(errors="replace"):
             return True
         time.sleep(0.2)
     return False
@@ -1029,20 +1044,24 @@ def test_a_run_killed_at_any_moment_resumes_with_readmes_commands_to_the_same_ou
     run = tmp_path / "killed"
     shutil.copytree(root, run, symlinks=True)
     results = run / "results"
-    # The chain to redo: the variant's study (its tuned.yaml and the studies' database), so the
-    # plain command reruns the study, then everything that depends on it.
-    for path in [*results.glob("optuna.db*"), results / "ch4" / KILL_VARIANT / "tuned.yaml"]:
+    # The chain to redo: the variant's study (its tuned.yaml and the studies' database) and its
+    # seed-0 model, a target of `all` (a missing tuned.yaml alone reads as a deleted intermediate),
+    # so the plain command reruns the study, the training and everything that depends on them.
+    lost = [
+        results / "ch4" / KILL_VARIANT / name for name in ("tuned.yaml", "seed0/model.pt", "seed0/train_metrics.json")
+    ]
+    for path in [*results.glob("optuna.db*"), *lost]:
         path.unlink()
-    env = {**tool_env(), "REAP_TUNE_GRACE_S": "2", "REAP_TUNE_HEARTBEAT_S": "1", "REAP_TUNE_POLL_S": "0.5"}
+    env = {**tool_env(), "REAP_TUNE_GRACE_S": "3", "REAP_TUNE_HEARTBEAT_S": "1", "REAP_TUNE_POLL_S": "1"}
     command = [sys.executable, "-m", "snakemake", *args]  # README's command (its default profile)
     killed_during = []
-    for rule, log_name in KILL_MOMENTS:
+    for rule, log_name, marker in KILL_MOMENTS:
         log = results / "logs" / rule / log_name
         started = time.time()
         proc = subprocess.Popen(
             command, cwd=run, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, start_new_session=True
         )
-        reached = _wait_for_log(proc, log, started)
+        reached = _wait_for_log(proc, log, started, marker)
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=60)
@@ -1054,7 +1073,7 @@ def test_a_run_killed_at_any_moment_resumes_with_readmes_commands_to_the_same_ou
         assert unlock.returncode == 0, unlock.stdout[-3000:]
     final = subprocess.run(command, cwd=run, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     assert final.returncode == 0, final.stdout[-8000:]
-    assert killed_during == [rule for rule, _ in KILL_MOMENTS]
+    assert killed_during == [rule for rule, _, _ in KILL_MOMENTS]
     assert "Using workflow specific profile profiles/default" in final.stdout
     resumed = _comparable_outputs(run)
     assert resumed.keys() == reference.keys()
@@ -1074,5 +1093,140 @@ def test_a_run_killed_at_any_moment_resumes_with_readmes_commands_to_the_same_ou
             key = (r.data.tags["chapter"], r.data.tags["reap.job_key"])
             current[key] = current.get(key, 0) + 1
     assert current and all(n == 1 for n in current.values()), {k: n for k, n in current.items() if n > 1}
+    # the variant's study: the reference run's, the killed one (ended KILLED, superseded), the resumed one
     redone = [r for r in runs if r.data.tags.get("variant") == KILL_VARIANT and r.data.tags.get("job") == "tune"]
     assert len(redone) >= 3 and sum(r.data.tags.get("reap.current") == "true" for r in redone) == 1
+    killed = [r for r in redone if r.info.status == "KILLED"]
+    assert killed and all(r.data.tags.get("reap.superseded_by") for r in killed), [r.info.status for r in redone]
+
+
+# ----------------------------------------------------------------------------------------
+# The report and the MLflow UI as a reader sees them: Debian's Chromium (.ci/services/chromium.sh),
+# driven by Playwright, on the smoke run. Screenshots land in the run's results/screenshots/.
+# ----------------------------------------------------------------------------------------
+
+BROWSER_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
+                "--disable-component-update", "--disable-sync"]  # fmt: skip
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _report_files(page) -> dict[str, str]:
+    """{file: its caption} of every result the report's menu lists (categories, subcategories)."""
+    files: dict[str, str] = {}
+
+    def menu_items():
+        return [t.strip() for t in page.locator("nav + div table tbody tr td:first-child").all_inner_texts()]
+
+    def visit(path):
+        page.get_by_text("Results", exact=True).first.click()
+        for step in path:
+            page.locator("nav + div table tbody tr td:first-child", has_text=step).first.click()
+        page.wait_for_timeout(300)
+        for item in menu_items():
+            if item.startswith("results/"):
+                if item not in files:
+                    row = page.locator("nav + div table tbody tr", has_text=item).first
+                    row.locator("a[iconname=information-circle]").click()
+                    page.wait_for_timeout(200)
+                    files[item] = page.locator(".prose").first.inner_text()
+            else:
+                visit([*path, item])
+
+    visit([])
+    return files
+
+
+@pytest.mark.e2e
+def test_the_report_and_the_mlflow_ui_in_a_browser(e2e_run, tmp_path):
+    import subprocess
+    import time
+    import urllib.request
+    import zipfile
+
+    from conftest import start_service
+
+    chromium = start_service("chromium", tmp_path)["CHROMIUM"]
+    from playwright.sync_api import sync_playwright
+
+    root, args, result = e2e_run
+    assert result.returncode == 0, result.stdout[-8000:]
+    shots = root / "results" / "screenshots"
+    shots.mkdir(exist_ok=True)
+    built = run_snakemake(*args, "--report", "browser-report.zip", cwd=root, timeout=600)
+    assert built.returncode == 0, built.stdout[-4000:]
+    with zipfile.ZipFile(root / "browser-report.zip") as archive:
+        archive.extractall(tmp_path / "report")
+    (report_html,) = (tmp_path / "report").glob("*/report.html")
+    plain = lambda text: " ".join(re.sub(r"[`*_|]", "", text).split())  # noqa: E731 - rst markup aside
+    captions = {p.stem: plain(p.read_text())[:30] for p in (root / "workflow" / "report").glob("*.rst")}
+
+    port = _free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", f"sqlite:///{root / 'results' / 'mlflow.db'}",
+         "--host", "127.0.0.1", "--port", str(port), "--workers", "1"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, start_new_session=True,
+    )  # fmt: skip
+    try:
+        url = f"http://127.0.0.1:{port}"
+        deadline = time.time() + 180
+        while time.time() < deadline:
+            try:
+                urllib.request.urlopen(url, timeout=2)
+                break
+            except OSError:
+                time.sleep(1)
+        import mlflow
+
+        mlflow.set_tracking_uri(url)
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=chromium, args=BROWSER_ARGS)
+            page = browser.new_page(viewport={"width": 1500, "height": 950})
+            # The Snakemake report: every table and figure of every chapter, each with its caption.
+            page.goto(report_html.as_uri())
+            page.wait_for_timeout(1500)
+            page.screenshot(path=str(shots / "report-home.png"))
+            files = _report_files(page)
+            page.screenshot(path=str(shots / "report-results.png"))
+            listed = {Path(f).stem for f in files}
+            for stem in ("table_4_2", "fig_4_5", "table_5_1", "fig_5_9", "table_6_2", "fig_6_10", "table_7_1",
+                         "fig_7_9", "table_7_2", "fig_7_11", "findings"):  # fmt: skip
+                assert stem in listed, (stem, sorted(listed))
+            for name, caption in files.items():
+                stem = Path(name).stem
+                if stem in captions:
+                    assert captions[stem] in plain(caption), (name, caption[:200])
+            # The MLflow UI: each chapter's experiment, its runs with their success, two runs compared.
+            page.goto(f"{url}/#/experiments")
+            page.wait_for_timeout(5000)
+            text = page.inner_text("body")
+            assert all(f"reap-{ch}" in text for ch in ("ch4", "ch5", "ch6", "ch7a", "ch7b")), text[:2000]
+            page.screenshot(path=str(shots / "mlflow-experiments.png"))
+            experiment = mlflow.get_experiment_by_name("reap-ch5")
+            evals = mlflow.search_runs(
+                experiment_ids=[experiment.experiment_id],
+                filter_string="tags.job = 'eval' and tags.`reap.current` = 'true'", output_format="list",
+            )  # fmt: skip
+            first, second = evals[:2]
+            page.goto(f"{url}/#/experiments/{experiment.experiment_id}/runs/{first.info.run_id}")
+            page.wait_for_timeout(4000)
+            assert "success_rate" in page.inner_text("body")
+            page.screenshot(path=str(shots / "mlflow-run.png"))
+            ids = json.dumps([first.info.run_id, second.info.run_id])
+            page.goto(f"{url}/#/compare-runs?runs={ids}&experiments={json.dumps([experiment.experiment_id])}")
+            page.wait_for_timeout(5000)
+            text = page.inner_text("body")
+            assert "Comparing 2 Runs" in text and "success_rate" in text, text[:2000]
+            assert first.info.run_name in text and second.info.run_name in text
+            page.screenshot(path=str(shots / "mlflow-compare.png"), full_page=True)
+            browser.close()
+    finally:
+        os.killpg(server.pid, 15)
+        server.wait(timeout=60)
+    print("screenshots:", sorted(p.name for p in shots.glob("*.png")))

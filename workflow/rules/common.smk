@@ -543,6 +543,7 @@ TABLE_PROVENANCE = [f"{RESULTS}/{ch}/{table}.provenance.json" for ch, table in T
 
 REPORT = f"{RESULTS}/report.md"
 FINDINGS = [f"{RESULTS}/findings.json", f"{RESULTS}/findings.md"]
+GLANCE = f"{RESULTS}/glance.md"
 # Config files in the order they were applied (the workflow's own first), for provenance.
 CONFIG_FILES = sorted(workflow.configfiles, key=lambda f: f != "config/config.yaml")
 

@@ -4,6 +4,7 @@
 
 localrules:
     findings,
+    glance,
     report,
     table_provenance,
 
@@ -53,6 +54,24 @@ rule findings:
     shell:
         "reap findings --evals {input.evals} {params.ch6_envelope} --out-json {output.json}"
         " --out-md {output.md} > {log} 2>&1"
+
+
+# README's "Results at a glance" block, from this run's findings (reap.core.glance).
+rule glance:
+    input:
+        FINDINGS[0],
+    output:
+        GLANCE,
+    log:
+        f"{LOGS}/glance/glance.log",
+    conda:
+        REAP_ENV
+    threads: 1
+    resources:
+        **CPU_JOB,
+        mem_mb=500,
+    shell:
+        "reap glance --findings {input} --out {output} > {log} 2>&1"
 
 
 rule report:

@@ -6,11 +6,12 @@ import numpy as np
 from tqdm import tqdm
 
 from reap.ch4.expert import ScriptedExpert
+from reap.ch4.records import summarise
 from reap.ch4.rollout import episode_trace, make_env, run_episode
 from reap.core.io import write_json_atomic, write_trace_atomic
 from reap.core.provenance import evaluation_provenance
 from reap.core.rollout import shared_episode_rngs
-from reap.core.rounds import RoundMerge, round_fields
+from reap.core.rounds import round_fields
 from reap.core.seeding import seed_everything
 
 
@@ -113,22 +114,6 @@ def evaluate_policy(
         run.log_artifact(out)
     env.close()
     return result
-
-
-def summarise(record: dict) -> dict:
-    """The aggregates of an evaluation record, from its per-episode lists (a round's, or the
-    rounds' merged: reap.core.rounds)."""
-    return {"episodes": len(record["successes"]), "success_rate": float(np.mean(record["successes"]))}
-
-
-# How a model's rounds merge into its eval.json (reap.core.rounds.merge_round_records).
-# The inference times are each round's own (timings); the merge keeps round 0's and lists
-# every round's under ``rounds``.
-ROUND_MERGE = RoundMerge(
-    per_scene=("successes", "steps"),
-    summarise=summarise,
-    volatile=("inference_ms_mean", "inference_ms_p95", "provenance", "device"),
-)
 
 
 def expert_trace(*, randomisation: str, episode_seed: int, max_steps: int, out: str) -> dict:

@@ -30,15 +30,15 @@ from reap.ch5.models import (
     load_checkpoint,
     policy_from_checkpoint,
 )
+from reap.ch5.records import summarise
 from reap.ch5.rollout import EVAL_CONTROL_HZ, EXPERT_RECORD_HZ, evaluation_trials, expert_trace_ch5, rollout_ch5
 from reap.core.device import evaluated_on, resolve_device
 from reap.core.io import write_json_atomic, write_trace_atomic
 from reap.core.nn.heads import set_inference_steps as set_head_inference_steps
 from reap.core.provenance import evaluation_provenance, run_provenance
-from reap.core.rounds import RoundMerge, round_fields
+from reap.core.rounds import round_fields
 from reap.core.seeding import seed_everything
 from reap.core.tracking import maybe_tracked_run
-from reap.sims.xarm.mockups import HELD_OUT_MOCKUP, MOCKUPS
 from reap.sims.xarm.pick import XArmPickConfig, XArmPickEnv
 
 log = logging.getLogger(__name__)
@@ -64,19 +64,6 @@ class AgentPolicy:
         if self.record:
             self.frames.append(np.asarray(obs["rgb"]).copy())
         return self.agent.step(obs)
-
-
-def _per_mockup(results: list[dict]) -> dict:
-    out = {}
-    for mid in sorted(MOCKUPS):
-        hits = [int(r["success"]) for r in results if r["mockup_id"] == mid]
-        out[str(mid)] = {
-            "trials": len(hits),
-            "successes": int(sum(hits)),
-            "success_rate": float(np.mean(hits)) if hits else None,
-            "held_out": mid == HELD_OUT_MOCKUP,
-        }
-    return out
 
 
 def _trial_result(index: int, mockup_id: int, out: dict) -> dict:
@@ -259,26 +246,6 @@ def evaluate_ch5(
     finally:
         env.close()
     return result
-
-
-def summarise(record: dict) -> dict:
-    """The aggregates of an evaluation record, from its per-trial lists (a round's, or the
-    rounds' merged: reap.core.rounds)."""
-    successes, results = record["successes"], record["trial_results"]
-    return {
-        "trials": len(results),
-        "success_rate": float(np.mean(successes)) if successes else None,
-        "per_mockup": _per_mockup(results),
-    }
-
-
-# How a model's rounds merge into its eval.json (reap.core.rounds.merge_round_records); the
-# timings are each round's own: the merge keeps round 0's and lists every round's.
-ROUND_MERGE = RoundMerge(
-    per_scene=("successes", "mockup_ids", "trial_results"),
-    summarise=summarise,
-    volatile=("inference_ms_batch1", "inference_ms_per_step", "act_ms_mean", "wall_seconds", "provenance", "device"),
-)
 
 
 def _with_seconds(config: XArmPickConfig, max_seconds: float) -> XArmPickConfig:

@@ -35,17 +35,17 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from reap.ch6.causes import count_causes
 from reap.ch6.data import load_expert_demo
 from reap.ch6.env import GantryPickEnv
 from reap.ch6.expert import expert_demo_rng
 from reap.ch6.models import count_parameters
 from reap.ch6.models.builder import load_checkpoint, model_from_checkpoint
 from reap.ch6.predictors import baseline_predictor, make_predictor
-from reap.ch6.servoing import CLUSTER_SIZES, HISTORY, MAX_SERVO_SECONDS, run_trials, servo_rollout
+from reap.ch6.records import trial_summary
+from reap.ch6.servoing import HISTORY, MAX_SERVO_SECONDS, run_trials, servo_rollout
 from reap.core.io import write_json_atomic, write_trace_atomic
 from reap.core.provenance import evaluation_provenance
-from reap.core.rounds import RoundMerge, round_fields
+from reap.core.rounds import round_fields
 from reap.core.seeding import seed_everything
 from reap.core.tracking import maybe_tracked_run
 
@@ -162,53 +162,6 @@ def _trial_record(r: dict) -> dict:
     }
 
 
-def _breakdowns(results: list[dict]) -> tuple[dict, dict]:
-    per_size = {}
-    for n in CLUSTER_SIZES:
-        hits = [int(r["success"]) for r in results if r["n_mushrooms"] == n]
-        per_size[str(n)] = {
-            "trials": len(hits),
-            "successes": int(sum(hits)),
-            "success_rate": float(np.mean(hits)) if hits else None,
-        }
-    causes = count_causes(results)
-    return per_size, causes
-
-
-def _summary(results: list[dict]) -> dict:
-    """The per-trial outcomes and their breakdowns, as eval.json holds them."""
-    per_size, causes = _breakdowns(results)
-    successes = [int(r["success"]) for r in results]
-    return {
-        "trials": len(results),
-        "successes": successes,
-        "cluster_sizes": [r["n_mushrooms"] for r in results],
-        "causes_per_trial": [r["cause"] for r in results],
-        "trial_results": results,
-        "success_rate": float(np.mean(successes)) if successes else None,
-        "per_cluster_size": per_size,
-        "causes": causes,
-        "stopped": sum(r["stopped"] for r in results),
-        "mean_abs_xy_error_mm": float(np.mean([r["xy_error"] for r in results]) * 1e3) if results else None,
-        "mean_abs_z_error_mm": float(np.mean([abs(r["z_error"]) for r in results]) * 1e3) if results else None,
-    }
-
-
-def summarise(record: dict) -> dict:
-    """The aggregates of an evaluation record, from its trial results (a round's, or the
-    rounds' merged: reap.core.rounds)."""
-    return _summary(record["trial_results"])
-
-
-# How a model's rounds merge into its eval.json (reap.core.rounds.merge_round_records); the
-# timings are each round's own: the merge keeps round 0's and lists every round's.
-ROUND_MERGE = RoundMerge(
-    per_scene=("successes", "cluster_sizes", "causes_per_trial", "trial_results"),
-    summarise=summarise,
-    volatile=("inference_ms_batch1", "act_ms_mean", "wall_seconds", "provenance", "device"),
-)
-
-
 def _detector_metrics(model_path) -> dict | None:
     path = Path(model_path).with_name("train_metrics.json")
     if not path.is_file():
@@ -321,7 +274,7 @@ def evaluate_ch6(
                 "demo": str(demo_path),
                 "eval_seed": int(eval_seed),
                 "max_servo_seconds": float(max_servo_seconds),
-                **_summary(results),
+                **trial_summary(results),
                 "inference_ms_batch1": float(latency_ms(predictor, repeats=int(latency_repeats))),
                 "act_ms_mean": float(np.mean(act_ms)) if act_ms else None,
                 "parameters": count_parameters(model),
@@ -404,7 +357,7 @@ def evaluate_ch6_baseline(
                 "demo": str(demo_path),
                 "eval_seed": int(eval_seed),
                 "max_servo_seconds": float(max_servo_seconds),
-                **_summary(results),
+                **trial_summary(results),
                 "parameters": {"total": 0},
                 "kind": "baseline",
                 "architecture": {"kind": "baseline", "vq": False, "reconstruction": False},

@@ -40,6 +40,7 @@ from tqdm import tqdm
 from reap.ch7a.env import CAMERAS, flat_state, make_env, seed_reset
 from reap.ch7a.models.policy import CAMERA_KEYS, PROPRIO_KEYS, Ch7aPolicy
 from reap.ch7a.observations import observation
+from reap.ch7a.records import summarise
 from reap.ch7a.source import data_source
 from reap.ch7a.train import load_policy
 from reap.core.hdf5 import open_readable
@@ -47,7 +48,7 @@ from reap.core.io import atomic_write, atomic_write_text
 from reap.core.nn.heads import set_inference_steps
 from reap.core.nn.repl import RePLModule
 from reap.core.provenance import evaluation_provenance
-from reap.core.rounds import RoundMerge, round_fields
+from reap.core.rounds import round_fields
 from reap.core.seeding import derived_seed, make_generator, seed_everything
 from reap.core.tracking import maybe_tracked_run
 
@@ -219,18 +220,3 @@ def evaluate_ch7a(
         run.log_artifact(out_json)
     log.info("%s %s seed %d: %d/%d", task, pipeline, record["seed"], sum(successes), len(successes))
     return record
-
-
-def summarise(record: dict) -> dict:
-    """The aggregates of an evaluation record, from its per-episode lists (a round's, or the
-    rounds' merged: reap.core.rounds)."""
-    return {"episodes": len(record["successes"]), "success_rate": float(np.mean(record["successes"]))}
-
-
-# How a model's rounds merge into its eval.json (reap.core.rounds.merge_round_records); the
-# timings are each round's own: the merge keeps round 0's and lists every round's.
-ROUND_MERGE = RoundMerge(
-    per_scene=("successes", "steps", "initial_state_sha256"),
-    summarise=summarise,
-    volatile=("inference_ms_mean", "seconds", "provenance", "device"),
-)

@@ -33,13 +33,14 @@ import torch
 from reap.ch7b.data import GoalObserver, TrackerConfig, layout_json
 from reap.ch7b.goal import seed_tracker_noise
 from reap.ch7b.models import Ch7bPolicy
-from reap.ch7b.scene import MISSED, PICKED, WRONG, GoalSceneConfig, goal_outcome, sample_goal_layout
+from reap.ch7b.records import summarise
+from reap.ch7b.scene import PICKED, GoalSceneConfig, goal_outcome, sample_goal_layout
 from reap.ch7b.train import load_policy
 from reap.core.device import evaluated_on
 from reap.core.io import atomic_write, atomic_write_text
 from reap.core.nn.heads import set_inference_steps
 from reap.core.nn.repl import RePLModule
-from reap.core.rounds import RoundMerge, round_fields
+from reap.core.rounds import round_fields
 from reap.core.seeding import derived_seed, episode_rng, make_generator, seed_everything
 from reap.core.tracking import maybe_tracked_run
 from reap.sims.xarm.pick import XArmPickConfig, XArmPickEnv
@@ -202,12 +203,6 @@ def scene_digest(layout) -> str:
     return hashlib.sha256(layout_json(layout).encode()).hexdigest()
 
 
-def scenes_digest(scene_digests) -> str:
-    """sha256 of the trials' scenes, from each trial's: the table refuses to pair evaluations
-    whose scenes differ."""
-    return hashlib.sha256("\n".join(scene_digests).encode()).hexdigest()
-
-
 def restart_trial_noise(policy: Ch7bPolicy, seed: int, trial: int) -> torch.Generator:
     """The randomness of trial ``trial`` beside its scene, a function of the model's seed and the
     trial's index only: RepL's tie-breaking stream, the tracker's rand(), and the generator
@@ -297,25 +292,3 @@ def evaluate_ch7b(
             atomic_write(trace_path, lambda tmp: np.savez_compressed(tmp, **first_trace))
         run.log_artifact(out_json)
     return summary
-
-
-def summarise(record: dict) -> dict:
-    """The aggregates of an evaluation record, from its per-trial lists (a round's, or the
-    rounds' merged: reap.core.rounds)."""
-    outcomes = record["outcomes"]
-    rate = lambda kind: float(np.mean([o == kind for o in outcomes])) if outcomes else None  # noqa: E731
-    return {
-        "trials": len(outcomes),
-        "scenes_sha256": scenes_digest(record["scene_sha256"]),
-        "success_rate": rate(PICKED),
-        "wrong_mushroom_rate": rate(WRONG),
-        "missed_rate": rate(MISSED),
-    }
-
-
-# How a model's rounds merge into its eval.json (reap.core.rounds.merge_round_records).
-ROUND_MERGE = RoundMerge(
-    per_scene=("successes", "outcomes", "trial_results", "scene_sha256"),
-    summarise=summarise,
-    volatile=("wall_seconds", "provenance", "device"),
-)
