@@ -15,10 +15,10 @@ from reap.ch7b.evaluate import (
     grasp_geometry,
     run_goal_episode,
     scene_digest,
-    scenes_digest,
 )
 from reap.ch7b.figures import make_goal_slot_figure, make_goal_slot_sequence_figure, slot_attention
 from reap.ch7b.readout import current_frame_features, held_out_r2, write_goal_readout
+from reap.ch7b.records import scenes_digest
 from reap.ch7b.scene import GoalSceneConfig
 from reap.ch7b.train import load_policy, train_ch7b_pipeline
 from reap.sims.xarm.pick import ACTION_DIM, XArmPickConfig, XArmPickEnv
