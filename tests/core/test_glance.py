@@ -39,11 +39,20 @@ def test_readmes_block_is_what_its_archived_findings_give():
     text = (REPO / "README.md").read_text(encoding="utf-8")
     block = glance.readme_block(text)
     run = glance.stamp(block)
+    if run is None:  # no run quoted: then none may be archived that README should quote
+        assert block == glance.no_run_block()
+        assert glance.archived_findings(REPO / "docs" / "runs") == []
+        return
     findings = glance.load_findings(REPO / run["archive"])
     profile = block.splitlines()[1].split("(profile ", 1)[1].split(";", 1)[0]
     assert glance.glance_block(findings, commit=run["commit"], date=run["date"], profile=profile,
                                archive=run["archive"]) == block  # fmt: skip
     assert glance.BEGIN in "\n".join(text.splitlines()[:60])  # a newcomer meets the verdicts first
+
+
+def test_the_block_of_no_run_names_none():
+    block = glance.no_run_block()
+    assert glance.stamp(block) is None and glance.readme_block(f"# t\n\n{block}after\n") == block
 
 
 def test_a_readme_without_the_block_is_named():

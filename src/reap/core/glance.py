@@ -80,6 +80,23 @@ def glance_block(findings: Sequence[Mapping], *, commit: str, date: str, profile
     return "\n".join(lines) + "\n"
 
 
+NO_RUN = (
+    "No run of the default profile is archived yet (docs/runs/ holds none): after `snakemake --cores all`, "
+    "`reap glance --readme README.md` puts its verdicts here. Until then each chapter's page says what its "
+    "dated runs measured."
+)
+
+
+def no_run_block() -> str:
+    """The block README carries while docs/runs/ archives no run's findings."""
+    return "\n".join([BEGIN, NO_RUN, END]) + "\n"
+
+
+def archived_findings(archive_root: str | os.PathLike) -> list[Path]:
+    """The findings.json files archived under ``archive_root`` (<date>-<commit>/findings.json)."""
+    return sorted(Path(archive_root).glob("*/findings.json"))
+
+
 def load_findings(path: str | os.PathLike) -> list[dict]:
     try:
         return list(json.loads(Path(path).read_text(encoding="utf-8"))["findings"])
@@ -96,9 +113,11 @@ def readme_block(text: str, begin: str = BEGIN, end: str = END) -> str:
     return text[start : stop + len(end)] + "\n"
 
 
-def stamp(block: str) -> dict[str, str]:
-    """The commit, date and archived findings.json a block names."""
+def stamp(block: str) -> dict[str, str] | None:
+    """The commit, date and archived findings.json a block names; None for the block of no run."""
     line = block.splitlines()[1]
+    if line == NO_RUN:
+        return None
     m = _STAMP.match(line)
     archive = re.search(r"\[([^\]]+\.json)\]", line)
     if not m or not archive:
