@@ -1117,29 +1117,54 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _report_files(page) -> dict[str, str]:
-    """{file: its caption} of every result the report's menu lists (categories, subcategories)."""
+def wait_for_text(page, text: str, timeout_ms: int = 120_000) -> None:
+    """Until the page's text holds ``text``: the MLflow UI fetches its runs after it renders,
+    slowly on a loaded machine, so a fixed pause would make the test flaky.  On timeout the
+    assertion after it names what the page showed."""
+    try:
+        page.wait_for_function("t => document.body.innerText.includes(t)", arg=text, timeout=timeout_ms)
+    except Exception:  # playwright's TimeoutError: the caller's assertion reports the page
+        pass
+
+
+def _report_files(page, home: str) -> dict[str, str]:
+    """{file: its caption} of every result the report's menu lists.  The menu is the sidebar
+    below the breadcrumb (`nav + div`): on the home page the categories follow the "Results"
+    heading; a category lists its subcategories as links, or its files as a table whose rows
+    each have an information button that shows the file's caption."""
+    menu = "nav + div"
     files: dict[str, str] = {}
 
-    def menu_items():
-        return [t.strip() for t in page.locator("nav + div table tbody tr td:first-child").all_inner_texts()]
+    def open_menu(path):
+        page.goto(home)
+        page.wait_for_timeout(500)
+        for step in path:
+            page.locator(f"{menu} li a", has=page.get_by_text(step, exact=True)).first.click()
+            page.wait_for_timeout(300)
 
     def visit(path):
-        page.get_by_text("Results", exact=True).first.click()
-        for step in path:
-            page.locator("nav + div table tbody tr td:first-child", has_text=step).first.click()
-        page.wait_for_timeout(300)
-        for item in menu_items():
-            if item.startswith("results/"):
-                if item not in files:
-                    row = page.locator("nav + div table tbody tr", has_text=item).first
-                    row.locator("a[iconname=information-circle]").click()
-                    page.wait_for_timeout(200)
-                    files[item] = page.locator(".prose").first.inner_text()
-            else:
-                visit([*path, item])
+        open_menu(path)
+        subcategories = [t.strip() for t in page.locator(f"{menu} ul li a span").all_text_contents()]
+        listed = [t.strip() for t in page.locator(f"{menu} table tbody tr td:first-child").all_text_contents()]
+        for item in listed:
+            open_menu(path)
+            cell = page.locator("td:first-child", has_text=re.compile(f"^\\s*{re.escape(item)}\\s*$"))
+            row = page.locator(f"{menu} table tbody tr").filter(has=cell).first
+            row.locator("a[iconname=information-circle]").click()
+            page.wait_for_timeout(200)
+            files[item] = page.locator(f"{menu} .prose").first.inner_text()
+        for subcategory in subcategories:
+            visit([*path, subcategory])
 
-    visit([])
+    open_menu([])
+    entries = page.eval_on_selector_all(
+        f"{menu} ul li", "els => els.map(e => [e.textContent.trim(), e.classList.contains('uppercase')])"
+    )
+    headings = [i for i, (text, heading) in enumerate(entries) if heading]
+    results = next(i for i in headings if entries[i][0].lower() == "results")
+    following = [i for i in headings if i > results]
+    for text, _ in entries[results + 1 : following[0] if following else len(entries)]:
+        visit([text])
     return files
 
 
@@ -1192,7 +1217,7 @@ def test_the_report_and_the_mlflow_ui_in_a_browser(e2e_run, tmp_path):
             page.goto(report_html.as_uri())
             page.wait_for_timeout(1500)
             page.screenshot(path=str(shots / "report-home.png"))
-            files = _report_files(page)
+            files = _report_files(page, report_html.as_uri())
             page.screenshot(path=str(shots / "report-results.png"))
             listed = {Path(f).stem for f in files}
             for stem in ("table_4_2", "fig_4_5", "table_5_1", "fig_5_9", "table_6_2", "fig_6_10", "table_7_1",
@@ -1204,7 +1229,7 @@ def test_the_report_and_the_mlflow_ui_in_a_browser(e2e_run, tmp_path):
                     assert captions[stem] in plain(caption), (name, caption[:200])
             # The MLflow UI: each chapter's experiment, its runs with their success, two runs compared.
             page.goto(f"{url}/#/experiments")
-            page.wait_for_timeout(5000)
+            wait_for_text(page, "reap-ch7b")
             text = page.inner_text("body")
             assert all(f"reap-{ch}" in text for ch in ("ch4", "ch5", "ch6", "ch7a", "ch7b")), text[:2000]
             page.screenshot(path=str(shots / "mlflow-experiments.png"))
@@ -1215,12 +1240,13 @@ def test_the_report_and_the_mlflow_ui_in_a_browser(e2e_run, tmp_path):
             )  # fmt: skip
             first, second = evals[:2]
             page.goto(f"{url}/#/experiments/{experiment.experiment_id}/runs/{first.info.run_id}")
-            page.wait_for_timeout(4000)
-            assert "success_rate" in page.inner_text("body")
+            wait_for_text(page, "success_rate")
             page.screenshot(path=str(shots / "mlflow-run.png"))
+            assert "success_rate" in page.inner_text("body")
             ids = json.dumps([first.info.run_id, second.info.run_id])
             page.goto(f"{url}/#/compare-runs?runs={ids}&experiments={json.dumps([experiment.experiment_id])}")
-            page.wait_for_timeout(5000)
+            wait_for_text(page, "Comparing 2 Runs")
+            wait_for_text(page, "success_rate")
             text = page.inner_text("body")
             assert "Comparing 2 Runs" in text and "success_rate" in text, text[:2000]
             assert first.info.run_name in text and second.info.run_name in text
