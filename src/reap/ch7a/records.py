@@ -3,15 +3,9 @@ eval.json (reap.core.rounds).  Light on imports: the merge job loads only this."
 
 from __future__ import annotations
 
-import numpy as np
+from reap.core.rounds import RoundMerge, episodes_summary
 
-from reap.core.rounds import RoundMerge
-
-
-def summarise(record: dict) -> dict:
-    """The aggregates of an evaluation record, from its per-episode lists (a round's, or the
-    rounds' merged: reap.core.rounds)."""
-    return {"episodes": len(record["successes"]), "success_rate": float(np.mean(record["successes"]))}
+summarise = episodes_summary
 
 
 # How a model's rounds merge into its eval.json (reap.core.rounds.merge_round_records); the

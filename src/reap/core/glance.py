@@ -43,11 +43,8 @@ def _verdict(row: Mapping) -> str:
     verdict = row["verdict"]
     if row.get("effect_excluded"):
         verdict += ", the thesis's effect excluded"
-    design = row.get("design")
-    if design == "sequential":
-        verdict += f" (sequential, {row.get('n_scenes')} scenes)"
-    elif design == "fixed":
-        verdict += f" (fixed, {row.get('n_scenes')} scenes)"
+    if row.get("design") in ("sequential", "fixed"):
+        verdict += f" ({row['design']}, {row.get('n_scenes')} scenes)"
     return verdict
 
 

@@ -25,6 +25,8 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
+
 from reap.core import sequential
 from reap.core.io import atomic_write_text
 
@@ -100,6 +102,12 @@ def config_errors(chapter: str, eval_cfg: Mapping, trials_key: str) -> list[str]
 def round_fields(round_index: int, first_scene: int, plan: Mapping | None) -> dict:
     """What a round's record says of its place: its index, its first scene, the plan it is part of."""
     return {"round": int(round_index), "first_scene": int(first_scene), "round_plan": dict(plan) if plan else None}
+
+
+def episodes_summary(record: Mapping) -> dict:
+    """The aggregates of a record whose only per-episode outcome is ``successes`` (chapters 4
+    and 7a): the episodes and their success rate, for a round's record or the rounds' merged."""
+    return {"episodes": len(record["successes"]), "success_rate": float(np.mean(record["successes"]))}
 
 
 @dataclass(frozen=True)
@@ -180,8 +188,6 @@ def finding_variants(finding) -> tuple[str, ...]:
 def _scene_differences(first: Mapping[int, Sequence], second: Mapping[int, Sequence]):
     """Per-scene mean over the shared seeds of success(first) - success(second), on the scenes
     both ran (a prefix: rounds run in order)."""
-    import numpy as np
-
     seeds = sorted(set(first) & set(second))
     if not seeds:
         return np.zeros(0)
