@@ -39,7 +39,10 @@ import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-from scipy import stats
+
+# scipy.stats is imported inside the functions that use it: it takes about two seconds, and
+# every `snakemake` invocation imports this module (the findings' definitions, at parse
+# time) without computing any statistic.
 
 ALPHA = 0.05
 # Below this many scenes where the variants differ, no two-sided sign-flip test can reach
@@ -83,6 +86,8 @@ def sign_flip_test(differences: np.ndarray, *, alternative: str = "two-sided", s
     Scenes whose difference is exactly 0 carry no evidence and cannot change sign; with
     fewer than two left the p is 1 (one scene's two signs are equally extreme).
     """
+    from scipy import stats
+
     values = np.asarray(differences, float)
     values = values[values != 0.0]
     if values.size < 2:
@@ -126,6 +131,8 @@ def mcnemar_exact(a: np.ndarray, b: np.ndarray) -> dict:
     Right only where every pair is its own scene (one seed, or unshared scenes); for the
     crossed design use ``paired_comparison``.
     """
+    from scipy import stats
+
     only_a, only_b = mcnemar_counts(a, b)
     discordant = only_a + only_b
     p = 1.0 if discordant == 0 else float(stats.binomtest(only_a, discordant, 0.5).pvalue)
@@ -148,6 +155,8 @@ def scenes_needed(
     of effect > -margin.  None where it cannot be estimated: no spread (every scene
     concordant), or the effect is 0 (for non-inferiority: at or below -margin).
     """
+    from scipy import stats
+
     d = np.asarray(differences, float)
     sd = max(float(np.std(d, ddof=1)) if d.size > 1 else 0.0, float(floor_sd))
     target = abs(float(effect)) if not margin else float(effect) + float(margin)
@@ -191,6 +200,8 @@ def null_boundary_sd(reference_rate: float, margin: float, n_seeds: int) -> floa
 def non_inferiority_test(differences: np.ndarray, margin: float, floor_sd: float) -> tuple[float, float]:
     """One-sided p of H0 "mean difference <= -margin" and of H0 ">= -margin" (a deficit beyond it),
     from the paired t test on the per-scene differences with the spread at least ``floor_sd``."""
+    from scipy import stats
+
     d = np.asarray(differences, float)
     n = d.size
     sd = max(float(np.std(d, ddof=1)) if n > 1 else 0.0, float(floor_sd))
@@ -290,6 +301,8 @@ def clustered_share(of_kind: Sequence[int], total: Sequence[int], *, seed: int =
 
 def wilson_interval(successes: int, n: int, level: float = 0.95) -> tuple[float, float]:
     """Wilson score interval of a binomial proportion, as fractions in [0, 1] (the tables' pooled interval)."""
+    from scipy import stats
+
     if n <= 0:
         return (math.nan, math.nan)
     z = float(stats.norm.ppf(0.5 + level / 2))
@@ -302,6 +315,8 @@ def wilson_interval(successes: int, n: int, level: float = 0.95) -> tuple[float,
 
 def proportion_test(successes: int, n: int, p0: float = 0.5) -> dict:
     """Exact binomial test of a proportion against ``p0`` (two-sided), with its Clopper-Pearson interval."""
+    from scipy import stats
+
     if n == 0:
         return {"share": math.nan, "ci_low": math.nan, "ci_high": math.nan, "p_value": math.nan}
     result = stats.binomtest(successes, n, p0)

@@ -26,7 +26,6 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
-from torchvision.ops import box_iou, nms
 
 from reap.ch6.models.servo import frames_tensor
 
@@ -111,6 +110,10 @@ class GridDetector(nn.Module):
         w = self.anchor * torch.exp(raw[:, 3].clamp(max=6.0))
         h = self.anchor * torch.exp(raw[:, 4].clamp(max=6.0))
         boxes = torch.stack([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2], dim=-1)
+        # Imported here, not with the module: torchvision's import (its ops load torch._dynamo)
+        # takes seconds, and every config check and servo job imports this module.
+        from torchvision.ops import nms
+
         out = []
         for i in range(b):
             keep = score[i] >= conf
@@ -142,6 +145,8 @@ def average_precision(detections, ground_truth, iou_threshold: float = 0.5) -> d
     Returns ap, and precision / recall of all detections given (i.e. at the threshold
     they were decoded with), with the counts.
     """
+    from torchvision.ops import box_iou  # imported here: see GridDetector.decode
+
     scored, n_gt = [], 0
     for (boxes, scores), gt in zip(detections, ground_truth):
         gt = torch.as_tensor(np.asarray(gt, np.float32).reshape(-1, 4))
