@@ -77,23 +77,69 @@ def machine_facts(threads: int) -> dict:
     }
 
 
-def cli_startup_figures(seconds: float, threads: int) -> dict:
-    """Wall time of `reap --help` in a fresh interpreter: what every Snakemake job pays before
-    its work starts (imports the job does not need belong behind the subcommand that does)."""
+def _fresh_process_walls_ms(command: Sequence[str], seconds: float) -> list[float]:
+    """Wall times of ``command`` run again and again in fresh processes, for at least
+    ``seconds`` and at least three times."""
     import subprocess
-    import sys
 
-    command = [sys.executable, "-m", "reap.cli", "--help"]
     walls = []
     deadline = time.perf_counter() + seconds
     while time.perf_counter() < deadline or len(walls) < 3:
         started = time.perf_counter()
         subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
         walls.append((time.perf_counter() - started) * 1000)
+    return walls
+
+
+def cli_startup_figures(seconds: float, threads: int) -> dict:
+    """Wall time of `reap --help` in a fresh interpreter: what every Snakemake job pays before
+    its work starts (imports the job does not need belong behind the subcommand that does)."""
+    import sys
+
+    walls = _fresh_process_walls_ms([sys.executable, "-m", "reap.cli", "--help"], seconds)
     return {"cli_help_wall_ms_median": statistics.median(walls), "cli_help_wall_ms_min": min(walls)}
 
 
-CASES = (cli_startup_figures,)
+# What a job process pays before its first step of work, part by part, each measured in a
+# fresh interpreter (cumulative: each part includes the ones above it).  Every training and
+# evaluation job pays torch and opening the run's MLflow store (an existing database, as
+# every job but the first finds it); a training job also the optimiser's first
+# construction, which imports torch._dynamo.  ``{db}`` is that database.
+_OPEN_STORE = (
+    "from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore; SqlAlchemyStore('sqlite:///{db}', '{art}')"
+)
+FIXED_COSTS = {
+    "python": "pass",
+    "torch": "import torch",
+    "torch_optimiser": "import torch; torch.optim.Adam([torch.zeros(1, requires_grad=True)])",
+    "mlflow": "import mlflow",
+    "mlflow_store": _OPEN_STORE,
+    "training_job": "import torch, reap.ch5.train; torch.optim.Adam([torch.zeros(1, requires_grad=True)]); "
+    + _OPEN_STORE,
+}
+
+
+def fixed_cost_figures(seconds: float, threads: int) -> dict:
+    """The fixed cost of a job's process, part by part (FIXED_COSTS): the minimum wall time over
+    fresh interpreters, the estimate a noisy machine disturbs least."""
+    import subprocess
+    import sys
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = {"db": f"{tmp}/mlflow.db", "art": f"{tmp}/artifacts"}
+        create = _OPEN_STORE.format(**paths)  # the tables, created once, as a run's first job does
+        subprocess.run([sys.executable, "-c", create], check=True, capture_output=True)
+        per_part = max(seconds / len(FIXED_COSTS), 0.1)
+        return {
+            f"fixed_{name}_wall_ms_min": min(
+                _fresh_process_walls_ms([sys.executable, "-c", code.format(**paths)], per_part)
+            )
+            for name, code in FIXED_COSTS.items()
+        }
+
+
+CASES = (cli_startup_figures, fixed_cost_figures)
 
 
 def run_benchmarks(cases: Sequence[Case], seconds: float = 3.0, out: str | None = None, threads: int = 1) -> dict:
