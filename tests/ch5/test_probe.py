@@ -1,8 +1,9 @@
-"""`reap ch5-probe-diffusion`: the low-dimensional recipe probe of Diffusion Policy.
+"""`reap ch5-probe-diffusion` and `reap ch5-probe-bet`: the low-dimensional recipe probe of the heads.
 
 The features of the training data and of the closed loop come from one function, the
-recorded demonstrations are the shards' own, and the probe's output is complete and the
-same twice.  Tiny heads, two demonstrations, a few optimiser steps, short trials.
+recorded demonstrations are the shards' own, the probe's output is complete and the
+same twice, and BeT's bins and offsets are scored where the answer is known.  Tiny
+heads, two demonstrations, a few optimiser steps, short trials.
 """
 
 import json
@@ -12,8 +13,12 @@ import pytest
 
 from reap.ch5.data import generate_ch5_shard, read_ch5_shards
 from reap.ch5.probe import (
+    BET_SETTINGS,
     FEATURES,
     RECIPES,
+    Normalised,
+    bet_diagnostics,
+    build_head,
     load_probe_config,
     lowdim_trajectories,
     planned_demonstrations,
@@ -29,7 +34,7 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 TINY = dict(
     demos=2,
     steps=[5, 10],
-    recipes=["dense", "dp-sample"],
+    recipes=["dense", "dp-sample", "bet"],
     trials=2,
     down_dims=[16, 32],
     obs_feature_dim=16,
@@ -44,6 +49,7 @@ ROW_KEYS = {
     "steps",
     "heldout_error",
     "mean_action_error",
+    "bet",
     "train_loss",
     "successes",
     "trials",
@@ -137,7 +143,7 @@ def test_probe_output_is_complete_and_deterministic(repo, tmp_path):
 
     first = run_probe(repo / "config" / "config.yaml", tmp_path / "a" / "probe.json", **TINY)
     argv = ["ch5-probe-diffusion", "--config", str(repo / "config" / "config.yaml"), "--out", str(tmp_path / "b.json")]
-    argv += ["--demos", "2", "--steps", "5", "10", "--recipes", "dense", "dp-sample", "--trials", "2"]
+    argv += ["--demos", "2", "--steps", "5", "10", "--recipes", "dense", "dp-sample", "bet", "--trials", "2"]
     argv += ["--down-dims", "16", "32", "--obs-feature-dim", "16", "--max-seconds", "2"]
     args = build_parser().parse_args(argv)
     args.func(args)
@@ -152,9 +158,12 @@ def test_probe_output_is_complete_and_deterministic(repo, tmp_path):
         ("dense", 10),
         ("dp-sample", 5),
         ("dp-sample", 10),
+        ("bet", 5),
+        ("bet", 10),
     ]
     for row in rows:
         assert set(row) == ROW_KEYS
+        assert (row["bet"] is None) == (row["head"] != "bet")
         assert row["label"] == RECIPES[row["recipe"]][0] and row["trials"] == 2 == len(row["trial_results"])
         assert [t["mockup_id"] for t in row["trial_results"]] == [1, 2]  # Table 5.1's first trials
         assert np.isfinite(row["heldout_error"]) and row["mean_action_error"] > 0
@@ -162,4 +171,64 @@ def test_probe_output_is_complete_and_deterministic(repo, tmp_path):
     assert first["data"]["n_demonstrations"] == 2 and len(first["data"]["heldout_demonstrations"]) == 1
     assert first["settings"]["num_inference_steps"] == 16 and first["settings"]["eval_seed"] == 5150
     table = (tmp_path / "a" / "probe.md").read_text()
-    assert "| DP, sample (x0) prediction | 10 |" in table and table.count("\n| ") == 5
+    assert "| DP, sample (x0) prediction | 10 |" in table and table.count("\n| ") == 7
+    bet = rows[-1]["bet"]
+    assert 0.0 <= bet["bin_accuracy"] <= 1.0 and 1 / bet["n_bins"] <= bet["majority_bin_share"] <= 1.0
+    assert bet["n_bins"] == 32 and bet["offset_error"] >= 0 and bet["bins_only_error"] >= 0
+
+
+def test_the_cli_offers_the_probes_recipes():
+    from reap.ch5 import cli
+
+    assert cli.RECIPES == list(RECIPES) and set(cli.BET_RECIPES) - {"dense"} == set(BET_SETTINGS)
+
+
+def _known_bet_case(n_bins=4, per_bin=30, seed=0):
+    """A BeT head with ``n_bins`` bins on windows of one step whose actions are ``n_bins``
+    values, each ``per_bin`` times with a small jitter: the bins are the values, the offsets
+    the jitter.  Each step's first feature is its row, so a stand-in network can answer."""
+    import torch
+
+    rng = np.random.default_rng(seed)
+    values = rng.normal(size=(n_bins, 5)).astype(np.float32) * 3
+    which = np.repeat(np.arange(n_bins), per_bin)
+    actions = torch.from_numpy(values[which] + rng.normal(scale=0.05, size=(len(which), 5)).astype(np.float32))
+    features = torch.zeros(len(which), len(FEATURES))
+    features[:, 0] = torch.arange(len(which), dtype=torch.float32)
+    norm = Normalised(features, actions, np.zeros(7), np.ones(7), np.zeros(5), np.ones(5), np.ones(len(which), bool))
+    head = build_head("bet-bins8", down_dims=[16], obs_feature_dim=16, inference_steps=None, seed=seed)
+    head.n_bins = n_bins  # the recipe's head, with as many bins as the actions have values
+    head.bin_centres = torch.zeros(n_bins, 5)
+    head.fit_bins(actions.numpy())
+    steps = np.arange(len(which))
+    return head, norm, (steps[:, None], steps[:, None]), actions
+
+
+def test_bet_diagnostics_score_bins_and_offsets_where_the_answer_is_known():
+    import torch
+
+    head, norm, windows, actions = _known_bet_case()
+    true_bin, true_offset = head.encode_actions(actions)
+    jitter = float((true_offset**2).mean())
+    assert 0 < jitter < 0.01  # the bins found the four values
+
+    def oracle(emb):  # the recorded action's bin and its exact offset, for every bin
+        rows = emb[..., 0].long()
+        logits = torch.nn.functional.one_hot(true_bin[rows], head.n_bins).float() * 10
+        return logits, true_offset[rows][..., None, :].expand(*rows.shape, head.n_bins, 5)
+
+    head._logits_offsets = oracle
+    scores = bet_diagnostics(head, norm, windows)
+    assert scores["bin_accuracy"] == 1.0 and scores["majority_bin_share"] == pytest.approx(0.25)
+    assert scores["offset_error"] == pytest.approx(0.0, abs=1e-12)
+    assert scores["bins_only_error"] == pytest.approx(jitter, rel=1e-5)
+
+    def one_bin(emb):  # always bin 0, with no offsets
+        logits = torch.zeros(*emb.shape[:-1], head.n_bins)
+        logits[..., 0] = 10.0
+        return logits, torch.zeros(*emb.shape[:-1], head.n_bins, 5)
+
+    head._logits_offsets = one_bin
+    scores = bet_diagnostics(head, norm, windows)
+    assert scores["bin_accuracy"] == pytest.approx(float(np.mean(true_bin.numpy() == 0)))
+    assert scores["offset_error"] == pytest.approx(jitter, rel=1e-5)  # no offset: the jitter left

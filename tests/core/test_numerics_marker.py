@@ -17,6 +17,7 @@ MARKED = re.compile(r"pytest\.mark\.numerics")
 REPEATS_ONLY = {
     "ch4/test_determinism.py": "two trainings and rollouts with one seed",
     "ch5/test_eval.py": "trial 0's trace against the expert trace of the same trial",
+    "ch5/test_probe.py": "features and trajectories recorded twice by the same code, the probe run twice with one seed",
     "ch5/test_train.py": "two trainings with one seed",
     "ch6/test_train.py": "two trainings with one seed",
     "ch7a/test_eval.py": "noise generators restarted twice from one seed, and rollouts repeated with it",

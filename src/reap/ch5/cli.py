@@ -126,7 +126,7 @@ def _ch5_scaling_figure(args) -> None:
     say(f"ch5-scaling-figure: {len(rows)} points from {len(args.evals)} eval files -> {args.out_png}")
 
 
-def _ch5_probe_diffusion(args) -> None:
+def _ch5_probe_heads(args) -> None:
     from reap.ch5.probe import run_probe
 
     r = run_probe(
@@ -153,12 +153,49 @@ def _ch5_probe_diffusion(args) -> None:
         for row in r["rows"]
     )
     say(
-        f"ch5-probe-diffusion: {r['data']['n_demonstrations']} demonstrations, held-out error and closed loop "
+        f"{args.command}: {r['data']['n_demonstrations']} demonstrations, held-out error and closed loop "
         f"{rows} in {r['timing']['wall_seconds']:.0f} s -> {args.out}"
     )
 
 
-RECIPES = ["dense", "dp-epsilon", "dp-sample", "dp-v_prediction"]  # ch5-probe-diffusion's
+# the probe's recipes (reap.ch5.probe.RECIPES), and those each of its two commands runs unless told
+RECIPES = [
+    "dense",
+    "dp-epsilon",
+    "dp-sample",
+    "dp-v_prediction",
+    "bet",
+    "bet-ce",
+    "bet-bins8",
+    "bet-offset10",
+    "bet-window1",
+]
+DIFFUSION_RECIPES = RECIPES[:4]
+BET_RECIPES = ["dense", *RECIPES[4:]]
+
+
+def _probe_command(name: str, description: str, recipes: list[str], steps: list[int], out: str):
+    """``reap <name>``: the low-dimensional head probe (reap.ch5.probe) with its own recipes and output."""
+    return command(
+        name,
+        description,
+        _ch5_probe_heads,
+        arg("--config", default="config/config.yaml", help="profile whose ch5 demonstrations and trials are used"),
+        arg("--demos", type=int, default=None, help="first N demonstrations (default: all the profile's)"),
+        arg("--steps", type=int, nargs="+", default=steps, help="optimiser-step checkpoints"),
+        arg("--recipes", nargs="+", default=recipes, choices=RECIPES),
+        arg("--trials", type=int, default=20, help="closed-loop trials (Table 5.1's, from the start)"),
+        arg("--down-dims", type=int, nargs="+", default=[64, 128, 256], help="the U-Net's widths (DP recipes)"),
+        arg("--obs-feature-dim", type=int, default=256, help="DP recipes"),
+        arg("--seed", type=int, default=0),
+        arg("--batch-size", type=int, default=64),
+        arg("--lr", type=float, default=1e-3),
+        arg("--num-inference-steps", type=int, default=None, help="DDIM steps (default: ch5.eval's)"),
+        arg("--max-seconds", type=float, default=None, help="trial length (default: ch5.eval's)"),
+        arg("--threads", type=int, default=1),
+        arg("--out", default=out, help="JSON; the table goes beside it (.md)"),
+    )
+
 
 COMMANDS = (
     command(
@@ -256,23 +293,18 @@ COMMANDS = (
         FIGURE_FILES,
         arg("--out-csv"),
     ),
-    command(
+    _probe_command(
         "ch5-probe-diffusion",
         "Diffusion Policy's recipe (target, steps) on a low-dimensional proxy of the picking task",
-        _ch5_probe_diffusion,
-        arg("--config", default="config/config.yaml", help="profile whose ch5 demonstrations and trials are used"),
-        arg("--demos", type=int, default=None, help="first N demonstrations (default: all the profile's)"),
-        arg("--steps", type=int, nargs="+", default=[200, 1000], help="optimiser-step checkpoints"),
-        arg("--recipes", nargs="+", default=list(RECIPES), choices=RECIPES),
-        arg("--trials", type=int, default=20, help="closed-loop trials (Table 5.1's, from the start)"),
-        arg("--down-dims", type=int, nargs="+", default=[64, 128, 256], help="the U-Net's widths"),
-        arg("--obs-feature-dim", type=int, default=256),
-        arg("--seed", type=int, default=0),
-        arg("--batch-size", type=int, default=64),
-        arg("--lr", type=float, default=1e-3),
-        arg("--num-inference-steps", type=int, default=None, help="DDIM steps (default: ch5.eval's)"),
-        arg("--max-seconds", type=float, default=None, help="trial length (default: ch5.eval's)"),
-        arg("--threads", type=int, default=1),
-        arg("--out", default="results/probes/diffusion_lowdim.json", help="JSON; the table goes beside it (.md)"),
+        DIFFUSION_RECIPES,
+        [200, 1000],
+        "results/probes/diffusion_lowdim.json",
+    ),
+    _probe_command(
+        "ch5-probe-bet",
+        "BeT's recipe (loss, bins, offsets, history, steps) on the same proxy, its bins and offsets scored apart",
+        BET_RECIPES,
+        [350, 1350, 3000],  # ConvBeT's optimiser steps at the default profile, Dense's, and beyond
+        "results/probes/bet_lowdim.json",
     ),
 )

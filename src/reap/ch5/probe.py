@@ -18,6 +18,14 @@ fixed sampling generator), the error of always executing the mean training actio
 floor a head must beat to have learned anything), training seconds per step, and the
 closed-loop successes.
 
+BeT rows add what the head's two outputs do on their own (``bet_diagnostics``): how often
+the most likely bin is the recorded action's bin, the error of the offset predicted for
+that recorded bin, and what the k-means bins can represent at all, the error of executing
+the recorded action's nearest bin centre without its offset (the recorded actions through
+the binning, replayed open loop).  A head whose bin accuracy stays near the most common
+bin's share has not learnt to classify; one whose error stays at the bins-only floor has
+not learnt its offsets.
+
 Determinism.  Each recipe starts from ``seed_everything(seed)``, so its numbers do not
 depend on which other recipes ran (and the three DP recipes start from the same
 weights); evaluation draws only from its own generators, inside ``fork_rng``, so
@@ -44,7 +52,7 @@ from reap.ch5.data import record_demonstration
 from reap.ch5.dataset import Ch5Frames, WindowShape, action_stats, make_windows, split_by_demonstration
 from reap.ch5.rollout import EVAL_CONTROL_HZ, evaluation_trials
 from reap.core.io import atomic_write_text, write_json_atomic
-from reap.core.nn.heads import DenseHead, DiffusionHead, executed_action_error, set_inference_steps
+from reap.core.nn.heads import BeTHead, DenseHead, DiffusionHead, executed_action_error, set_inference_steps
 from reap.core.rollout import run_episode
 from reap.core.seeding import derived_seed, episode_rng, make_generator, seed_everything
 from reap.sims.xarm.expert import PickExpert
@@ -68,8 +76,24 @@ RECIPES: dict[str, tuple[str, str, str | None]] = {
     "dp-epsilon": ("DP, epsilon prediction", "diffusion", "epsilon"),
     "dp-sample": ("DP, sample (x0) prediction", "diffusion", "sample"),
     "dp-v_prediction": ("DP, v prediction", "diffusion", "v_prediction"),
+    "bet": ("BeT, Table 5.1's head", "bet", None),
+    "bet-ce": ("BeT, cross-entropy (focal gamma 0)", "bet", None),
+    "bet-bins8": ("BeT, 8 bins", "bet", None),
+    "bet-offset10": ("BeT, offset loss x10", "bet", None),
+    "bet-window1": ("BeT, one frame of history", "bet", None),
 }
-DEFAULT_RECIPES = tuple(RECIPES)
+#: BeT recipes: what each changes in Table 5.1's BeT head (reap.ch5.models.builder.HEAD_DEFAULTS),
+#: among the choices the BeT paper and its code (notmahi/bet) leave open
+BET_SETTINGS: dict[str, dict] = {
+    "bet": {},
+    "bet-ce": {"focal_gamma": 0.0},
+    "bet-bins8": {"n_bins": 8},
+    "bet-offset10": {"offset_loss_scale": 10.0},
+    "bet-window1": {"window": 1},
+}
+DIFFUSION_RECIPES = ("dense", "dp-epsilon", "dp-sample", "dp-v_prediction")
+BET_RECIPES = tuple(BET_SETTINGS)
+DEFAULT_RECIPES = DIFFUSION_RECIPES
 DEFAULT_STEPS = (200, 1000)
 DEFAULT_DOWN_DIMS = (64, 128, 256)
 
@@ -242,11 +266,18 @@ def record_lowdim_demos(config: dict, demos: int | None = None, *, progress: boo
 # ---------------------------------------------------------------- heads and data ----------
 
 
-def build_head(recipe: str, *, down_dims: Sequence[int], obs_feature_dim: int, inference_steps: int | None):
-    """The recipe's head on the 7 features (Diffusion Policy with the builder's defaults otherwise)."""
+def build_head(
+    recipe: str, *, down_dims: Sequence[int], obs_feature_dim: int, inference_steps: int | None, seed: int = 0
+):
+    """The recipe's head on the 7 features: Table 5.1's BeT head with the recipe's change, or
+    Diffusion Policy with the builder's defaults and the recipe's target."""
+    from reap.ch5.models.builder import HEAD_DEFAULTS
+
     _, kind, prediction_type = RECIPES[recipe]
     if kind == "dense":
         return DenseHead(len(FEATURES), 5)
+    if kind == "bet":
+        return BeTHead(len(FEATURES), 5, **{**HEAD_DEFAULTS["bet"], **BET_SETTINGS[recipe]}, seed=int(seed))
     head = DiffusionHead(
         len(FEATURES),
         5,
@@ -321,6 +352,45 @@ def heldout_errors(head, norm: Normalised, windows: tuple[np.ndarray, np.ndarray
     finally:
         head.train(was)
     return total / len(obs_idx), baseline / len(obs_idx)
+
+
+@torch.no_grad()
+def bet_diagnostics(head: BeTHead, norm: Normalised, windows: tuple[np.ndarray, np.ndarray], batch: int = 256) -> dict:
+    """A BeT head's bins and offsets scored apart, at the executed (last) position of every
+    held-out window, in normalised action units:
+
+    * ``bin_accuracy``: the most likely bin is the recorded action's nearest centre;
+    * ``majority_bin_share``: the share of the most common recorded bin (what always
+      answering one bin scores);
+    * ``offset_error``: mean squared error of the offset predicted for the recorded bin;
+    * ``bins_only_error``: mean squared error of the recorded bin's centre alone, what the
+      k-means bins represent without offsets (the binned expert's actions).
+    """
+    obs_idx, act_idx = windows
+    correct, offset_sq, bins_only_sq, counts = 0, 0.0, 0.0, np.zeros(head.n_bins, np.int64)
+    was = head.training
+    head.eval()
+    try:
+        for i in range(0, len(obs_idx), batch):
+            emb, actions = norm.windows(obs_idx[i : i + batch], act_idx[i : i + batch])
+            logits, offsets = head._logits_offsets(emb)
+            logits, offsets, target = logits[:, -1], offsets[:, -1], actions[:, -1]
+            idx, true_offset = head.encode_actions(target)
+            rows = torch.arange(len(idx))
+            correct += int((logits.argmax(-1) == idx).sum())
+            offset_sq += float(((offsets[rows, idx] - true_offset) ** 2).mean(dim=1).sum())
+            bins_only_sq += float((true_offset**2).mean(dim=1).sum())
+            counts += np.bincount(idx.numpy(), minlength=head.n_bins)
+    finally:
+        head.train(was)
+    n = len(obs_idx)
+    return {
+        "bin_accuracy": correct / n,
+        "majority_bin_share": float(counts.max() / n),
+        "offset_error": offset_sq / n,
+        "bins_only_error": bins_only_sq / n,
+        "n_bins": int(head.n_bins),
+    }
 
 
 class LowDimAgent:
@@ -442,7 +512,9 @@ def train_recipe(
     label, kind, prediction_type = RECIPES[recipe]
     checkpoints = sorted({int(s) for s in steps})
     seed_everything(seed)  # the recipe's init and noise, whatever ran before
-    head = build_head(recipe, down_dims=down_dims, obs_feature_dim=obs_feature_dim, inference_steps=inference_steps)
+    head = build_head(
+        recipe, down_dims=down_dims, obs_feature_dim=obs_feature_dim, inference_steps=inference_steps, seed=seed
+    )
     head.fit_actions(norm.actions[torch.from_numpy(norm.train_steps)])
     shape = head_window_shape(head)
     train_w = make_windows(demos.data, split[0], shape)
@@ -470,6 +542,7 @@ def train_recipe(
             with torch.random.fork_rng(devices=[]):
                 t1 = time.perf_counter()
                 err, base = heldout_errors(head, norm, val_w, seed)
+                bet = bet_diagnostics(head, norm, val_w) if isinstance(head, BeTHead) else None
                 t2 = time.perf_counter()
                 measured = measure(head, norm)
                 t3 = time.perf_counter()
@@ -485,6 +558,7 @@ def train_recipe(
                     "steps": checkpoint,
                     "heldout_error": err,
                     "mean_action_error": base,
+                    "bet": bet,
                     "train_loss": float(np.mean(losses[-max(1, min(50, len(losses))) :])),
                     "successes": int(successes),
                     "trials": len(measured["results"]),
@@ -644,13 +718,19 @@ def markdown_table(result: dict) -> str:
     lines = [
         title,
         "",
-        "| head, recipe | optimiser steps | held-out executed-action error | closed loop | s / step |",
-        "|---|---:|---:|---:|---:|",
+        (
+            "| head, recipe | optimiser steps | held-out executed-action error | closed loop | s / step "
+            "| BeT bin accuracy (most common bin) | BeT offset error (bins alone) |"
+        ),
+        "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for r in result["rows"]:
+        bet = r.get("bet")
+        bins = f"{bet['bin_accuracy']:.2f} ({bet['majority_bin_share']:.2f})" if bet else "-"
+        offsets = f"{bet['offset_error']:.3f} ({bet['bins_only_error']:.3f})" if bet else "-"
         lines.append(
             f"| {r['label']} | {r['steps']:,} | {r['heldout_error']:.3f} | {r['successes']} / {r['trials']} "
-            f"| {r['timing']['seconds_per_step']:.3f} |"
+            f"| {r['timing']['seconds_per_step']:.3f} | {bins} | {offsets} |"
         )
     baselines = {}
     for r in result["rows"]:
