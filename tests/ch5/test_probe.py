@@ -177,10 +177,8 @@ def test_probe_output_is_complete_and_deterministic(repo, tmp_path):
     assert bet["n_bins"] == 32 and bet["offset_error"] >= 0 and bet["bins_only_error"] >= 0
 
 
-def test_the_cli_offers_the_probes_recipes():
-    from reap.ch5 import cli
-
-    assert cli.RECIPES == list(RECIPES) and set(cli.BET_RECIPES) - {"dense"} == set(BET_SETTINGS)
+def test_every_bet_recipe_says_what_it_changes_in_the_head():
+    assert {name for name, (_, kind, _) in RECIPES.items() if kind == "bet"} == set(BET_SETTINGS)
 
 
 def _known_bet_case(n_bins=4, per_bin=30, seed=0):

@@ -7,7 +7,9 @@ glance what a job did.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
+from reap.ch5.probe_recipes import BET_RECIPES, DIFFUSION_RECIPES, RECIPES
 from reap.core.cli import (
     FIGURE_FILES,
     ROUND_ARGS,
@@ -158,23 +160,7 @@ def _ch5_probe_heads(args) -> None:
     )
 
 
-# the probe's recipes (reap.ch5.probe.RECIPES), and those each of its two commands runs unless told
-RECIPES = [
-    "dense",
-    "dp-epsilon",
-    "dp-sample",
-    "dp-v_prediction",
-    "bet",
-    "bet-ce",
-    "bet-bins8",
-    "bet-offset10",
-    "bet-window1",
-]
-DIFFUSION_RECIPES = RECIPES[:4]
-BET_RECIPES = ["dense", *RECIPES[4:]]
-
-
-def _probe_command(name: str, description: str, recipes: list[str], steps: list[int], out: str):
+def _probe_command(name: str, description: str, recipes: Sequence[str], steps: list[int], out: str):
     """``reap <name>``: the low-dimensional head probe (reap.ch5.probe) with its own recipes and output."""
     return command(
         name,
@@ -183,7 +169,7 @@ def _probe_command(name: str, description: str, recipes: list[str], steps: list[
         arg("--config", default="config/config.yaml", help="profile whose ch5 demonstrations and trials are used"),
         arg("--demos", type=int, default=None, help="first N demonstrations (default: all the profile's)"),
         arg("--steps", type=int, nargs="+", default=steps, help="optimiser-step checkpoints"),
-        arg("--recipes", nargs="+", default=recipes, choices=RECIPES),
+        arg("--recipes", nargs="+", default=list(recipes), choices=list(RECIPES)),
         arg("--trials", type=int, default=20, help="closed-loop trials (Table 5.1's, from the start)"),
         arg("--down-dims", type=int, nargs="+", default=[64, 128, 256], help="the U-Net's widths (DP recipes)"),
         arg("--obs-feature-dim", type=int, default=256, help="DP recipes"),

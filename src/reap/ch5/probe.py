@@ -50,6 +50,7 @@ from tqdm import tqdm
 from reap.ch5.config import ch5_shard_seed
 from reap.ch5.data import record_demonstration
 from reap.ch5.dataset import Ch5Frames, WindowShape, action_stats, make_windows, split_by_demonstration
+from reap.ch5.probe_recipes import BET_SETTINGS, DIFFUSION_RECIPES, RECIPES
 from reap.ch5.rollout import EVAL_CONTROL_HZ, evaluation_trials
 from reap.core.io import atomic_write_text, write_json_atomic
 from reap.core.nn.heads import BeTHead, DenseHead, DiffusionHead, executed_action_error, set_inference_steps
@@ -70,29 +71,6 @@ FEATURES = ("cap_dx", "cap_dy", "cap_dz", "tcp_z", "sin_yaw", "cos_yaw", "grip")
 #: what the recorded episode must hold for ``step_features`` (state keys and proprioception)
 FEATURE_KEYS = ("cap_centre", "ee_pos", "ee_yaw", "grip")
 
-#: recipe name -> (table label, head type, DP prediction_type)
-RECIPES: dict[str, tuple[str, str, str | None]] = {
-    "dense": ("Dense", "dense", None),
-    "dp-epsilon": ("DP, epsilon prediction", "diffusion", "epsilon"),
-    "dp-sample": ("DP, sample (x0) prediction", "diffusion", "sample"),
-    "dp-v_prediction": ("DP, v prediction", "diffusion", "v_prediction"),
-    "bet": ("BeT, Table 5.1's head", "bet", None),
-    "bet-ce": ("BeT, cross-entropy (focal gamma 0)", "bet", None),
-    "bet-bins8": ("BeT, 8 bins", "bet", None),
-    "bet-offset10": ("BeT, offset loss x10", "bet", None),
-    "bet-window1": ("BeT, one frame of history", "bet", None),
-}
-#: BeT recipes: what each changes in Table 5.1's BeT head (reap.ch5.models.builder.HEAD_DEFAULTS),
-#: among the choices the BeT paper and its code (notmahi/bet) leave open
-BET_SETTINGS: dict[str, dict] = {
-    "bet": {},
-    "bet-ce": {"focal_gamma": 0.0},
-    "bet-bins8": {"n_bins": 8},
-    "bet-offset10": {"offset_loss_scale": 10.0},
-    "bet-window1": {"window": 1},
-}
-DIFFUSION_RECIPES = ("dense", "dp-epsilon", "dp-sample", "dp-v_prediction")
-BET_RECIPES = tuple(BET_SETTINGS)
 DEFAULT_RECIPES = DIFFUSION_RECIPES
 DEFAULT_STEPS = (200, 1000)
 DEFAULT_DOWN_DIMS = (64, 128, 256)
