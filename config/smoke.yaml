@@ -1,5 +1,8 @@
-# Smoke profile: the whole DAG (every rule, every variant, one seed) with tiny sizes,
-# for tests and CI. Meant to finish in minutes on 2 CPU cores; its numbers mean nothing.
+# Smoke profile: the whole DAG (every rule, and every code path a variant selects, one seed)
+# with tiny sizes, for tests and CI. Meant to finish in minutes on 2 CPU cores; its numbers
+# mean nothing. Where variants share their code, it keeps fewer of them than the thesis: each
+# job is a process whose imports (torch, its optimiser, MLflow's store) cost ~10 s, more than
+# the smoke sizes' training, so CI's time is counted in jobs (docs/design/development.md).
 #   snakemake --configfile config/smoke.yaml
 
 mlflow:
@@ -49,36 +52,30 @@ tune:
     n_trials: 2
     trial_epochs: 1       # null: the full ch5.train.epochs
     objective: val_action_mse   # comparable across BeT bin counts (val_loss is not)
-    space:                # the thesis tuned approach-specific settings, such as BeT's bins
-      VanillaBeT:
-        head.n_bins: {type: int, low: 8, high: 48, step: 8}
+    space:                # the thesis tuned approach-specific settings, such as BeT's bins; one study here (default: every BeT row)
       ConvBeT:
         head.n_bins: {type: int, low: 8, high: 48, step: 8}
-      ConvVQBeT:
-        head.n_bins: {type: int, low: 8, high: 48, step: 8}
+      VanillaBeT: null    # config.yaml's other studies, left out: the same code as ConvBeT's
+      ConvVQBeT: null
   ch6:
     n_trials: 2
     trial_epochs: 1       # null: the approach's own epochs
-    space:                # objective: validation target-position error (mm)
+    space:                # objective: validation target-position error (mm); one study here, the bundled approach's (default: every learned one)
       vq-rec:
         train.lr: {type: float, low: 3.0e-4, high: 3.0e-3, log: true}
         loss.beta: {type: float, low: 0.05, high: 1.0, log: true}
         loss.lambda_rec: {type: float, low: 0.1, high: 3.0, log: true}
-      vq-norec:
-        train.lr: {type: float, low: 3.0e-4, high: 3.0e-3, log: true}
-        loss.beta: {type: float, low: 0.05, high: 1.0, log: true}
-      cnn-c2f:
-        train.lr: {type: float, low: 3.0e-4, high: 3.0e-3, log: true}
+      vq-norec: null      # config.yaml's other studies, left out: the same code as vq-rec's
+      cnn-c2f: null
 
   ch7a:
     n_trials: 2
     trial_epochs: 1       # null: the full ch7a.train.epochs
     objective: val_action_mse   # comparable across BeT bin counts (val_loss is not)
-    space:                # per pipeline, studied on every task: BeT's bins, as in chapter 5
+    space:                # per pipeline, studied on every task: BeT's bins, as in chapter 5; one study here (default: both BeT pipelines)
       BeT:
         head.n_bins: {type: int, low: 8, high: 48, step: 8}
-      ModifiedBeT:
-        head.n_bins: {type: int, low: 8, high: 48, step: 8}
+      ModifiedBeT: null   # config.yaml's other study, left out: the same code as BeT's
 
 ch4:
   data:
@@ -109,7 +106,7 @@ ch4:
   probe:                  # fig_4_pretraining: whether pre-training on random trajectories helps (README)
     seed: 0
     variants: [expert_only-full-gray, random_expert-full-gray]   # one pair (default: both randomisations)
-  variants:
+  variants:               # the four grayscale variants of findings 1 and 1.partial, and one depth variant
     expert_only-partial-gray:
       approach: expert_only
       randomisation: partial
@@ -126,26 +123,15 @@ ch4:
       approach: random_expert
       randomisation: full
       observation: gray
-    expert_only-partial-depth:
-      approach: expert_only
-      randomisation: partial
+    random_expert-full-depth:   # the depth input's one variant here
+      approach: random_expert
+      randomisation: full
       observation: depth
       train: {epochs: {joint: 6}}   # three times the gray variants' joint epochs, as in config.yaml
-    expert_only-full-depth:
-      approach: expert_only
-      randomisation: full
-      observation: depth
-      train: {epochs: {joint: 6}}
-    random_expert-partial-depth:
-      approach: random_expert
-      randomisation: partial
-      observation: depth
-      train: {epochs: {joint: 6}}
-    random_expert-full-depth:
-      approach: random_expert
-      randomisation: full
-      observation: depth
-      train: {epochs: {joint: 6}}
+    # config.yaml's other depth variants, left out (null): the same code as the one above
+    expert_only-partial-depth: null
+    expert_only-full-depth: null
+    random_expert-partial-depth: null
 
 # Chapter 5: the eight architectures of Table 5.1 on the simulated xArm6 and its mock-ups.
 ch5:

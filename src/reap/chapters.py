@@ -50,13 +50,28 @@ def round_errors(config: Mapping) -> list[str]:
     return [e for name in CHAPTERS for e in config_errors(name, config[name]["eval"], ROUND_TRIALS_KEY[name])]
 
 
+# The mappings of variants (and of per-variant search spaces) a profile may thin out by
+# setting an entry to null (reap.core.config.drop_null_entries).
+VARIANT_MAPS = (
+    "ch4.variants",
+    "ch5.variants",
+    "ch6.approaches",
+    "ch7a.pipelines",
+    "ch7b.pipelines",
+    "tune.ch5.space",
+    "tune.ch6.space",
+    "tune.ch7a.space",
+)
+
+
 def load_and_validate(config: Mapping, schema_path: str | Path) -> dict:
-    """The config checked against the schema and every chapter's cross-key checks."""
-    return core_config.load_and_validate(config, schema_path, semantic_checks())
+    """The config checked against the schema and every chapter's cross-key checks, less the
+    variants a profile left out (``VARIANT_MAPS``)."""
+    return core_config.load_and_validate(config, schema_path, semantic_checks(), VARIANT_MAPS)
 
 
 def load_config_file(path: str | Path, schema_path: str | Path) -> dict:
-    return core_config.load_config_file(path, schema_path, semantic_checks())
+    return core_config.load_config_file(path, schema_path, semantic_checks(), VARIANT_MAPS)
 
 
 def register_cli(subparsers) -> None:

@@ -11,8 +11,8 @@ from reap.ch4.config import ch4_datasets, ch4_shard_episodes, ch4_shard_seed, ch
 from reap.ch5.config import ch5_tune_spec, ch5_tuned_variants, ch5_variant_spec
 from reap.ch6.config import ch6_approach_spec, ch6_shard_spirals
 from reap.ch7a.config import ch7a_pipeline_spec
-from reap.chapters import load_and_validate
-from reap.core.config import ConfigError, split_evenly
+from reap.chapters import VARIANT_MAPS, load_and_validate
+from reap.core.config import ConfigError, drop_null_entries, split_evenly
 
 from conftest import PROFILES, SCHEMA
 
@@ -131,7 +131,8 @@ SIZE_KEYS = {
 
 
 def load(name: str) -> dict:
-    return yaml.safe_load(PROFILES[name].read_text())
+    """A profile's file as the workflow reads it: less the variants it leaves out (null)."""
+    return drop_null_entries(yaml.safe_load(PROFILES[name].read_text()), VARIANT_MAPS)
 
 
 def leaves(tree, prefix=""):
@@ -151,17 +152,38 @@ def errors_of(config) -> list[str]:
 @pytest.mark.parametrize("name", sorted(PROFILES))
 def test_profiles_are_valid(name):
     config = load_and_validate(load(name), SCHEMA)
-    assert len(config["ch4"]["variants"]) == 8
+    assert len(config["ch4"]["variants"]) == (5 if name == "smoke" else 8)  # smoke: one depth variant
     assert config["seeds"] == ([0] if name == "smoke" else [0, 1, 2])
 
 
 def test_profiles_differ_only_in_sizes():
+    # A profile may leave variants out (null entries of reap.chapters.VARIANT_MAPS; the smoke
+    # profile keeps one of each code path); the paper profile keeps all, and every key a
+    # profile keeps differs from config.yaml's in sizes only.
     default = dict(leaves(load("default")))
     for name in ("smoke", "paper"):
         other = dict(leaves(load(name)))
-        assert other.keys() == default.keys(), name
-        differing = {k for k in default if default[k] != other[k]}
+        left_out = default.keys() - other.keys()
+        assert other.keys() <= default.keys() and not (name == "paper" and left_out), (
+            name,
+            other.keys() - default.keys(),
+        )
+        assert all(any(key.startswith(f"{m}.") for m in VARIANT_MAPS) for key in left_out), (name, left_out)
+        differing = {k for k in other if default[k] != other[k]}
         assert differing <= SIZE_KEYS, (name, differing - SIZE_KEYS)
+
+
+def test_a_profile_leaves_a_variant_out_with_null_and_null_stays_a_value_elsewhere():
+    config = load("default")
+    config["ch4"]["variants"]["expert_only-full-depth"] = None
+    config["tune"]["ch5"]["space"]["VanillaBeT"] = None
+    checked = load_and_validate(config, SCHEMA)
+    assert "expert_only-full-depth" not in checked["ch4"]["variants"] and len(checked["ch4"]["variants"]) == 7
+    assert sorted(checked["tune"]["ch5"]["space"]) == ["ConvBeT", "ConvVQBeT"]
+    assert checked["mlflow"]["tracking_uri"] is None and checked["tune"]["storage"] is None
+    # outside those mappings null is still checked as a value
+    config["ch4"]["train"] = None
+    assert any(e.startswith("ch4.train") for e in errors_of(config))
 
 
 def test_profile_sizes_grow():
@@ -236,7 +258,8 @@ def test_ch5_variant_spec_holds_only_that_variant():
     assert ch5_variant_spec(config, "VanillaBeT")["model"]["resnet18_weights"] == "/weights/resnet18.pth"
     assert "resnet18_weights" not in ch5_variant_spec(config, "ConvBeT")["model"]
     assert ch5_tune_spec(config, "ConvBeT")["train"]["epochs"] == config["tune"]["ch5"]["trial_epochs"]
-    assert ch5_tuned_variants(config) == ["VanillaBeT", "ConvBeT", "ConvVQBeT"]
+    assert ch5_tuned_variants(config) == ["ConvBeT"]  # the smoke profile's one study
+    assert ch5_tuned_variants(load_and_validate(load("default"), SCHEMA)) == ["VanillaBeT", "ConvBeT", "ConvVQBeT"]
     config["tune"]["enabled"] = False
     assert ch5_tuned_variants(config) == []
 
@@ -533,7 +556,7 @@ def test_variant_spec():
         "train": config["ch4"]["train"],
     }
     # a variant's own train entry overrides the shared one, key by key
-    depth = ch4_variant_spec(config, "expert_only-full-depth")
+    depth = ch4_variant_spec(config, "random_expert-full-depth")
     assert depth["train"]["epochs"] == {**config["ch4"]["train"]["epochs"], "joint": 6}
     assert {k: v for k, v in depth["train"].items() if k != "epochs"} == {
         k: v for k, v in config["ch4"]["train"].items() if k != "epochs"

@@ -15,20 +15,32 @@ import pytest
 import torch
 import yaml
 
+from reap.chapters import VARIANT_MAPS
+from reap.core.config import drop_null_entries
+
 from conftest import PROFILES, copy_workflow, job_counts, run_snakemake
 
-N_VARIANTS = 8
-N_SEEDS = len(yaml.safe_load(PROFILES["smoke"].read_text())["seeds"])
+
+def profile_config(name: str) -> dict:
+    """A profile's file as the workflow reads it: less the variants it leaves out (null)."""
+    return drop_null_entries(yaml.safe_load(PROFILES[name].read_text()), VARIANT_MAPS)
+
+
+SMOKE = profile_config("smoke")
+N_VARIANTS = len(SMOKE["ch4"]["variants"])  # the smoke profile's chapter-4 variants
+N_SEEDS = len(SMOKE["seeds"])
 # The stand-in DAG trains two seeds (the smoke profile one): every table, figure and finding
 # rule is wired to aggregate over seeds.
 STUB_SEEDS = 2
 CH5_ARCHS = ["VanillaBeT", "ConvBeT", "ConvVQBeT", "ConvDP", "ConvVQDP", "ConvDense", "ConvVEDense", "ConvVQDense"]
-CH5_TUNED = ["VanillaBeT", "ConvBeT", "ConvVQBeT"]  # BeT's bins, as in the thesis
+CH5_TUNED = sorted(SMOKE["tune"]["ch5"]["space"])  # BeT's bins, as in the thesis (smoke: one of the BeT rows)
 CH5_OUTPUTS = ["ch5/table_5_1.csv", "ch5/table_5_1.md"] + [
     f"ch5/fig_5_{n}.{ext}" for n in (7, 8, 9) for ext in ("png", "pdf")
 ]
 CH6_LEARNED = ["vq-rec", "vq-norec", "cnn-c2f"]
 CH6_APPROACHES = CH6_LEARNED + ["yolo-vs"]
+CH6_TUNED = sorted(SMOKE["tune"]["ch6"]["space"])  # smoke: one of the learned approaches
+CH7A_TUNED = sorted(SMOKE["tune"]["ch7a"]["space"])  # smoke: one of the BeT pipelines
 CH6_BASELINES = ["straight-down", "cluster-centre"]  # the smoke profile's image-free rows of Table 6.2
 CH6_OUTPUTS = (
     ["ch6/table_6_2.csv", "ch6/table_6_2.md", "ch6/table_6_2_causes.csv"]
@@ -72,24 +84,27 @@ def test_dry_run(profile, clean_copy):
     result = run_snakemake(*args, cwd=clean_copy)
     assert result.returncode == 0, result.stdout
     counts = job_counts(result.stdout)
-    N_SEEDS = len(yaml.safe_load(PROFILES[profile].read_text())["seeds"])  # noqa: N806 - this profile's
-    shards = yaml.safe_load(PROFILES[profile].read_text())["ch4"]["data"]["shards"]
+    config = profile_config(profile)
+    N_SEEDS = len(config["seeds"])  # noqa: N806 - this profile's
+    shards = config["ch4"]["data"]["shards"]
     assert counts["ch4_generate"] == 2 * 2 * shards  # {partial, full} x {expert, random}
-    assert counts["ch4_train"] == counts["ch4_evaluate"] == N_VARIANTS * N_SEEDS
-    assert counts["ch4_tune"] == N_VARIANTS  # one study per variant
+    n_variants = len(config["ch4"]["variants"])
+    assert counts["ch4_train"] == counts["ch4_evaluate"] == n_variants * N_SEEDS
+    assert counts["ch4_tune"] == n_variants  # one study per variant
     for rule in ("ch4_expert_trace", "ch4_table", "ch4_figure", "ch4_pretraining_figure", "findings", "report", "all"):
         assert counts[rule] == 1, (rule, counts)
-    assert counts["ch4_probe"] == len(yaml.safe_load(PROFILES[profile].read_text())["ch4"]["probe"]["variants"])
-    ch5 = yaml.safe_load(PROFILES[profile].read_text())["ch5"]
+    assert counts["ch4_probe"] == len(config["ch4"]["probe"]["variants"])
+    ch5 = config["ch5"]
     assert counts["ch5_generate"] == ch5["data"]["shards"]
     assert counts["ch5_train"] == counts["ch5_evaluate"] == len(CH5_ARCHS) * N_SEEDS
-    assert counts["ch5_tune"] == len(CH5_TUNED)
+    assert counts["ch5_tune"] == len(config["tune"]["ch5"]["space"])
     for rule in ("ch5_expert_trace", "ch5_table", "ch5_figures"):
         assert counts[rule] == 1, (rule, counts)
-    ch6 = yaml.safe_load(PROFILES[profile].read_text())["ch6"]
+    ch6 = config["ch6"]
     assert counts["ch6_spiral"] == ch6["data"]["shards"]
     assert counts["ch6_train"] == len(CH6_LEARNED) * N_SEEDS and counts["ch6_train_detector"] == N_SEEDS
-    assert counts["ch6_evaluate"] == len(CH6_APPROACHES) * N_SEEDS and counts["ch6_tune"] == len(CH6_LEARNED)
+    assert counts["ch6_evaluate"] == len(CH6_APPROACHES) * N_SEEDS
+    assert counts["ch6_tune"] == len(config["tune"]["ch6"]["space"])
     for rule in ("ch6_expert_demo", "ch6_detection_data", "ch6_envelope", "ch6_table", "ch6_figures"):
         assert counts[rule] == 1, (rule, counts)
 
@@ -383,7 +398,7 @@ STUB = textwrap.dedent(
         assert set(spec) == {"model", "train"} and {"encoder", "head"} <= set(spec["model"]), spec
         assert json.loads(Path(args.obs).read_text())["task"] == args.task
         tuned = yaml.safe_load(Path(args.tuned).read_text()) if args.tuned else None
-        assert (tuned is not None) == (args.pipeline in ("BeT", "ModifiedBeT")), (args.pipeline, tuned)
+        assert (tuned is not None) == (args.pipeline in CH7A_TUNED_PIPELINES), (args.pipeline, tuned)
         assert tuned is None or (tuned["variant"] == args.pipeline and f"/{args.task}/" in args.tuned)
         out = Path(args.out_dir)
         (out / "model.pt").write_text(json.dumps({"task": args.task, "pipeline": args.pipeline, "seed": args.seed}))
@@ -498,7 +513,7 @@ def stub_run(tmp_path_factory):
     bindir = root / "stubbin"
     bindir.mkdir()
     stub = bindir / "reap"
-    stub.write_text(f"#!{sys.executable}\n" + STUB)
+    stub.write_text(f"#!{sys.executable}\n" + STUB.replace("CH7A_TUNED_PIPELINES", repr(tuple(CH7A_TUNED))))
     stub.chmod(0o755)
     smoke = root / "config" / "smoke.yaml"  # the copy's: two seeds, so every rule aggregates over seeds
     text = smoke.read_text()
@@ -557,7 +572,7 @@ def test_stub_dag_builds_every_output(stub_run):
     for target in CH6_OUTPUTS:
         assert (results / target).is_file(), target
     assert len(list(results.glob("ch6/*/seed*/eval.json"))) == len(CH6_APPROACHES) * STUB_SEEDS
-    assert sorted(p.parent.name for p in results.glob("ch6/*/tuned.yaml")) == sorted(CH6_LEARNED)
+    assert sorted(p.parent.name for p in results.glob("ch6/*/tuned.yaml")) == CH6_TUNED
     for rule in (
         "ch6_spiral",
         "ch6_expert_demo",
@@ -576,7 +591,7 @@ def test_stub_dag_builds_every_output(stub_run):
         assert (results / target).is_file(), target
     assert len(list(results.glob("ch7a/*/*/seed*/eval.json"))) == len(CH7A_TASKS) * len(CH7A_PIPELINES) * STUB_SEEDS
     assert sorted(str(p.relative_to(results)) for p in results.glob("ch7a/*/*/tuned.yaml")) == sorted(
-        f"ch7a/{t}/{p}/tuned.yaml" for t in CH7A_TASKS for p in ("BeT", "ModifiedBeT")
+        f"ch7a/{t}/{p}/tuned.yaml" for t in CH7A_TASKS for p in CH7A_TUNED
     )
     for rule in ("ch7a_source", "ch7a_obs", "ch7a_tune", "ch7a_train", "ch7a_evaluate", "ch7a_table", "ch7a_figures"):
         logs = list((results / "logs" / rule).glob("*.log"))
@@ -922,7 +937,9 @@ def test_a_missing_checkpoint_is_named_and_restored_to_the_same_weights_and_metr
     # the same weights, metrics and outcomes (on the CPU).
     root, args, result = e2e_run
     assert result.returncode == 0, result.stdout[-8000:]
-    run_dir = root / "results" / "ch4" / "expert_only-partial-gray" / "seed0"
+    # A chapter-5 row: its retraining reruns one evaluation and chapter 5's tables and figures
+    # (a chapter-4 one would also rerun the decide checkpoint and the bundle it re-merges).
+    run_dir = root / "results" / "ch5" / "ConvVEDense" / "seed0"
     model = run_dir / "model.pt"
     before, weights_before = _run_record(run_dir)
     model.unlink()
@@ -933,7 +950,7 @@ def test_a_missing_checkpoint_is_named_and_restored_to_the_same_weights_and_metr
     restore = re.search(r"Restore them: `snakemake ([^`]+)`", report).group(1).split()
     rerun = run_snakemake(*restore[:2], *args[2:], *restore[2:], cwd=root, timeout=1800)
     assert rerun.returncode == 0, rerun.stdout[-4000:]
-    assert job_counts(rerun.stdout)["ch4_train"] == 1, rerun.stdout[-4000:]
+    assert job_counts(rerun.stdout)["ch5_train"] == 1, rerun.stdout[-4000:]
     assert model.is_file() and "Missing checkpoints" not in (root / "results" / "report.md").read_text()
     after, weights_after = _run_record(run_dir)
     # The checkpoint keeps its training run's record, MLflow run id included, so its bytes
@@ -949,15 +966,21 @@ def test_a_missing_checkpoint_is_named_and_restored_to_the_same_weights_and_metr
     assert all(torch.equal(weights_before[k], weights_after[k]) for k in weights_before)
 
 
-@pytest.mark.e2e
-def test_snakemake_report_files_every_table_and_figure(e2e_run):
+@pytest.fixture(scope="module")
+def snakemake_report(e2e_run):
+    """`snakemake --report report.zip` on the smoke run, built once for the tests that read it."""
     root, args, result = e2e_run
     assert result.returncode == 0, result.stdout[-8000:]
     built = run_snakemake(*args, "--report", "report.zip", cwd=root, timeout=600)
     assert built.returncode == 0, built.stdout[-4000:]
+    return root / "report.zip"
+
+
+@pytest.mark.e2e
+def test_snakemake_report_files_every_table_and_figure(snakemake_report):
     import zipfile
 
-    with zipfile.ZipFile(root / "report.zip") as archive:
+    with zipfile.ZipFile(snakemake_report) as archive:
         names = "\n".join(archive.namelist())
     for stem in (
         "table_4_2.csv",
@@ -1169,7 +1192,7 @@ def _report_files(page, home: str) -> dict[str, str]:
 
 
 @pytest.mark.e2e
-def test_the_report_and_the_mlflow_ui_in_a_browser(e2e_run, tmp_path):
+def test_the_report_and_the_mlflow_ui_in_a_browser(e2e_run, snakemake_report, tmp_path):
     import subprocess
     import time
     import urllib.request
@@ -1184,9 +1207,7 @@ def test_the_report_and_the_mlflow_ui_in_a_browser(e2e_run, tmp_path):
     assert result.returncode == 0, result.stdout[-8000:]
     shots = root / "results" / "screenshots"
     shots.mkdir(exist_ok=True)
-    built = run_snakemake(*args, "--report", "browser-report.zip", cwd=root, timeout=600)
-    assert built.returncode == 0, built.stdout[-4000:]
-    with zipfile.ZipFile(root / "browser-report.zip") as archive:
+    with zipfile.ZipFile(snakemake_report) as archive:
         archive.extractall(tmp_path / "report")
     (report_html,) = (tmp_path / "report").glob("*/report.html")
     plain = lambda text: " ".join(re.sub(r"[`*_|]", "", text).split())  # noqa: E731 - rst markup aside

@@ -154,8 +154,30 @@ def load_schema(schema_path: str | Path) -> dict:
 SemanticCheck = Callable[[Mapping], list]
 
 
-def load_and_validate(config: Mapping, schema_path: str | Path, checks: Sequence[SemanticCheck] = ()) -> dict:
+def drop_null_entries(config: dict, maps: Sequence[str]) -> dict:
+    """``config`` less the entries set to null in each mapping at a dotted path of ``maps``.
+
+    Snakemake merges a profile into config.yaml key by key, so a profile can add or change a
+    variant but not leave one out; null is how it says "not this one" (the smoke profile
+    keeps one variant per code path).  Only these mappings: elsewhere null is a value.
+    """
+    for dotted in maps:
+        node: Any = config
+        for key in dotted.split("."):
+            node = node.get(key) if isinstance(node, Mapping) else None
+        if isinstance(node, dict):
+            for name in [k for k, v in node.items() if v is None]:
+                del node[name]
+    return config
+
+
+def load_and_validate(
+    config: Mapping, schema_path: str | Path, checks: Sequence[SemanticCheck] = (), droppable: Sequence[str] = ()
+) -> dict:
     """Validate ``config`` against the schema at ``schema_path``; return it as a plain dict.
+
+    First the null entries of the mappings at the dotted paths ``droppable`` are removed
+    (``drop_null_entries``).
 
     Strings where the schema wants numbers or booleans are converted first when they parse
     cleanly (see ``coerce_strings``).  Once the schema holds, each of ``checks`` (the
@@ -168,7 +190,7 @@ def load_and_validate(config: Mapping, schema_path: str | Path, checks: Sequence
     validator_cls = jsonschema.validators.validator_for(schema)
     validator_cls.check_schema(schema)
     validator = validator_cls(schema)
-    config = coerce_strings(copy.deepcopy(dict(config)), schema)
+    config = coerce_strings(drop_null_entries(copy.deepcopy(dict(config)), droppable), schema)
 
     messages: list[str] = []
     for error in validator.iter_errors(config):
@@ -181,9 +203,11 @@ def load_and_validate(config: Mapping, schema_path: str | Path, checks: Sequence
     return config
 
 
-def load_config_file(path: str | Path, schema_path: str | Path, checks: Sequence[SemanticCheck] = ()) -> dict:
+def load_config_file(
+    path: str | Path, schema_path: str | Path, checks: Sequence[SemanticCheck] = (), droppable: Sequence[str] = ()
+) -> dict:
     with open(path, encoding="utf-8") as fh:
-        return load_and_validate(yaml.safe_load(fh) or {}, schema_path, checks)
+        return load_and_validate(yaml.safe_load(fh) or {}, schema_path, checks, droppable)
 
 
 def split_evenly(total: int, parts: int) -> list[int]:
