@@ -520,7 +520,7 @@ def stub_run(tmp_path_factory):
     assert yaml.safe_load(text)["seeds"] == [0], "the stand-in DAG adds seed 1 to the smoke profile's seed 0"
     smoke.write_text(text.replace("\nseeds: [0]\n", "\nseeds: [0, 1]\n"))
     assert yaml.safe_load(smoke.read_text())["seeds"] == list(range(STUB_SEEDS))
-    # ~250 jobs, each a Python process: minutes, more on a loaded machine
+    # ~220 jobs, each a Python process: minutes, more on a loaded machine
     result = run_snakemake(
         "--cores", "2", "--configfile", "config/smoke.yaml", cwd=root, path_prefix=bindir, timeout=1800
     )  # fmt: skip
@@ -785,7 +785,10 @@ TIMING_KEYS = re.compile(r"(time|_ms|_s$|seconds|duration|wall|mlflow_run_id)")
 @pytest.fixture(scope="module")
 def e2e_run(tmp_path_factory):
     root = copy_workflow(tmp_path_factory.mktemp("e2e"))
-    args = ["--cores", "2", "--configfile", "config/smoke.yaml"]
+    # Three job slots on CI's two cores: between two jobs Snakemake records one and starts the
+    # next (a second or two), and the light jobs (round merges, tables) take a slot; a third
+    # slot keeps both cores at work across those gaps.
+    args = ["--cores", "3", "--configfile", "config/smoke.yaml"]
     if os.environ.get("REAP_E2E_TINY"):
         args += ["--config", TINY]
     # `all` and the data-scaling study, which is its own target
