@@ -20,6 +20,16 @@ PROFILES = {
 }
 
 
+def profile_config(name: str) -> dict:
+    """A profile's file as the workflow reads it: less the variants it leaves out (null)."""
+    import yaml
+
+    from reap.chapters import VARIANT_MAPS
+    from reap.core.config import drop_null_entries
+
+    return drop_null_entries(yaml.safe_load(PROFILES[name].read_text()), VARIANT_MAPS)
+
+
 def tool_env(path_prefix: str | os.PathLike | None = None) -> dict[str, str]:
     """Environment in which `snakemake` and `reap` resolve to this interpreter's install
     (or first to ``path_prefix``, e.g. a stand-in `reap`)."""

@@ -5,16 +5,16 @@ from __future__ import annotations
 import copy
 
 import pytest
-import yaml
 
 from reap.ch4.config import ch4_datasets, ch4_shard_episodes, ch4_shard_seed, ch4_variant_spec
 from reap.ch5.config import ch5_tune_spec, ch5_tuned_variants, ch5_variant_spec
 from reap.ch6.config import ch6_approach_spec, ch6_shard_spirals
 from reap.ch7a.config import ch7a_pipeline_spec
 from reap.chapters import VARIANT_MAPS, load_and_validate
-from reap.core.config import ConfigError, drop_null_entries, split_evenly
+from reap.core.config import ConfigError, split_evenly
 
 from conftest import PROFILES, SCHEMA
+from conftest import profile_config as load  # a profile's file as the workflow reads it
 
 # The only leaves allowed to differ between profiles: sizes (and the threads to run them).
 SIZE_KEYS = {
@@ -128,11 +128,6 @@ SIZE_KEYS = {
         for randomisation in ("partial", "full")
     ),
 }
-
-
-def load(name: str) -> dict:
-    """A profile's file as the workflow reads it: less the variants it leaves out (null)."""
-    return drop_null_entries(yaml.safe_load(PROFILES[name].read_text()), VARIANT_MAPS)
 
 
 def leaves(tree, prefix=""):

@@ -15,16 +15,7 @@ import pytest
 import torch
 import yaml
 
-from reap.chapters import VARIANT_MAPS
-from reap.core.config import drop_null_entries
-
-from conftest import PROFILES, copy_workflow, job_counts, run_snakemake
-
-
-def profile_config(name: str) -> dict:
-    """A profile's file as the workflow reads it: less the variants it leaves out (null)."""
-    return drop_null_entries(yaml.safe_load(PROFILES[name].read_text()), VARIANT_MAPS)
-
+from conftest import PROFILES, copy_workflow, job_counts, profile_config, run_snakemake
 
 SMOKE = profile_config("smoke")
 N_VARIANTS = len(SMOKE["ch4"]["variants"])  # the smoke profile's chapter-4 variants
