@@ -42,23 +42,23 @@ tune:
     episode_seed: 54321   # validation episodes: never the evaluation episodes
     max_steps: 200
   ch4:
-    n_trials: 2
+    n_trials: 1           # one trial: the study, its storage and tuned.yaml; TPE and the pruner are unit-tested
     trial_epochs: {random_vae: 1, expert_vae: 1, joint: 1}   # null: the full ch4.train epochs
     space:
       lr: {type: float, low: 3.0e-4, high: 3.0e-3, log: true}
       latent_dim: {type: int, low: 16, high: 64, step: 16}
       kl_weight: {type: float, low: 0.1, high: 4.0, log: true}
   ch5:
-    n_trials: 2
+    n_trials: 1
     trial_epochs: 1       # null: the full ch5.train.epochs
     objective: val_action_mse   # comparable across BeT bin counts (val_loss is not)
     space:                # the thesis tuned approach-specific settings, such as BeT's bins; one study here (default: every BeT row)
-      ConvBeT:
+      VanillaBeT:         # the BeT row this profile keeps
         head.n_bins: {type: int, low: 8, high: 48, step: 8}
-      VanillaBeT: null    # config.yaml's other studies, left out: the same code as ConvBeT's
+      ConvBeT: null       # config.yaml's other studies, left out: the same code as VanillaBeT's
       ConvVQBeT: null
   ch6:
-    n_trials: 2
+    n_trials: 1
     trial_epochs: 1       # null: the approach's own epochs
     space:                # objective: validation target-position error (mm); one study here, the bundled approach's (default: every learned one)
       vq-rec:
@@ -69,7 +69,7 @@ tune:
       cnn-c2f: null
 
   ch7a:
-    n_trials: 2
+    n_trials: 1
     trial_epochs: 1       # null: the full ch7a.train.epochs
     objective: val_action_mse   # comparable across BeT bin counts (val_loss is not)
     space:                # per pipeline, studied on every task: BeT's bins, as in chapter 5; one study here (default: both BeT pipelines)
@@ -161,10 +161,12 @@ ch5:
     vq_variant: ConvVQDense
     plain_variant: ConvDense
   variants:               # encoder x bottleneck x head (parameters: reap.ch5.models.builder)
+    # Every encoder, bottleneck and head once, and the rows the figures, the scaling study and
+    # the bundle use; config.yaml's other rows, left out (null): compositions of the same parts
     VanillaBeT: {encoder: resnet18_frozen, bottleneck: none, head: bet, train: {epochs: 1}}
-    ConvBeT: {encoder: conv_residual, bottleneck: none, head: bet, train: {epochs: 1}}
-    ConvVQBeT: {encoder: conv_residual, bottleneck: vq, head: bet, train: {epochs: 1}}
-    ConvDP: {encoder: conv_residual, bottleneck: none, head: {type: diffusion, prediction_type: sample, down_dims: [32, 64, 128]}, train: {epochs: 1}}
+    ConvBeT: null
+    ConvVQBeT: null
+    ConvDP: null
     ConvVQDP: {encoder: conv_residual, bottleneck: vq, head: {type: diffusion, prediction_type: sample, down_dims: [32, 64, 128]}, train: {epochs: 1}}
     ConvDense: {encoder: conv_residual, bottleneck: none, head: dense}
     ConvVEDense: {encoder: conv_residual, bottleneck: variational, head: dense}
@@ -249,9 +251,11 @@ ch7a:
     frames: 8
     top_k: 3              # highest-scoring patches drawn per slot
   pipelines:              # the rows of Table 7.1: encoder x head (reap.ch7a.models.policy)
+    # Each encoder and each head once (ModifiedDP: the figures'); config.yaml's other two rows,
+    # left out (null): the same encoders and heads, crossed
     BeT: {encoder: {type: resnet18, norm: batch}, head: {type: bet, window: 2}}
-    ModifiedBeT: {encoder: {type: repl, layers: 4, slots: 4}, head: {type: bet, window: 2}}
-    DP: {encoder: {type: resnet18, norm: batch}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}, train: {epochs: 1}}  # BatchNorm, as the default profile
+    ModifiedBeT: null
+    DP: null
     ModifiedDP: {encoder: {type: repl, layers: 4, slots: 4, resnet_norm: group}, head: {type: diffusion, obs_horizon: 2, pred_horizon: 16, action_steps: 8, prediction_type: sample}, train: {epochs: 1}}
 
 # Chapter 7b: goal-conditioned mushroom picking in chapter 5's xArm scene (Tables 7.2, 7.3).

@@ -70,6 +70,32 @@ def copy_workflow(dst: Path) -> Path:
     return dst
 
 
+# The files whose module fixtures run a DAG, a cluster or trainings: minutes each, where most
+# files take seconds (CI's durations, docs/notebook/2026-12-25-ci-time.md).  .ci/run hands files
+# to its two pytest-xdist workers in collection order (--dist loadfile --no-loadscope-reorder);
+# these go first, longest first, so that none of them starts last while the other worker idles.
+SLOWEST_FILES = (
+    "workflow/test_workflow.py",
+    "ch7a/test_eval.py",
+    "ch7a/test_data.py",
+    "ch7b/test_pipeline.py",
+    "cluster/test_slurm.py",
+    "ch6/test_eval.py",
+    "ch7b/test_data.py",
+    "ch7a/test_policy.py",
+    "ch6/test_envelope.py",
+    "ch5/test_probe.py",
+    "workflow/test_lost_checkpoints.py",
+)
+
+
+def pytest_collection_modifyitems(items) -> None:
+    rank = {name: i for i, name in enumerate(SLOWEST_FILES)}
+    tests = REPO / "tests"
+    assert all((tests / name).is_file() for name in SLOWEST_FILES), "SLOWEST_FILES names a file that is gone"
+    items.sort(key=lambda item: rank.get(item.path.relative_to(tests).as_posix(), len(rank)))  # stable
+
+
 @pytest.fixture(scope="session")
 def repo() -> Path:
     return REPO

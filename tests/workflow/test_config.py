@@ -218,11 +218,11 @@ def test_ch5_schema_errors_name_their_keys():
     config = load("smoke")
     config["ch5"]["train"]["dropout"] = 0.1
     config["ch5"]["data"]["mockups"] = [1, 5]
-    del config["ch5"]["variants"]["ConvDP"]["head"]
+    del config["ch5"]["variants"]["ConvVQDP"]["head"]
     errors = errors_of(config)
     assert "ch5.train.dropout: unknown key" in errors
     assert any(e.startswith("ch5.data.mockups[1]: 5 is not one of") for e in errors), errors
-    assert "ch5.variants.ConvDP.head: required key is missing" in errors
+    assert "ch5.variants.ConvVQDP.head: required key is missing" in errors
 
 
 def test_ch5_train_device_is_refused_as_the_top_level_device_says_where_models_run():
@@ -231,10 +231,10 @@ def test_ch5_train_device_is_refused_as_the_top_level_device_says_where_models_r
 
     config = load("smoke")
     config["ch5"]["train"]["device"] = "cuda"
-    config["ch5"]["variants"]["ConvDP"]["train"]["device"] = "cpu"
+    config["ch5"]["variants"]["ConvVQDP"]["train"]["device"] = "cpu"
     errors = errors_of(config)
     assert any(e.startswith("ch5.train.device: not a training setting") for e in errors), errors
-    assert any(e.startswith("ch5.variants.ConvDP.train.device: not a training setting") for e in errors), errors
+    assert any(e.startswith("ch5.variants.ConvVQDP.train.device: not a training setting") for e in errors), errors
     spec = ch5_variant_spec(load_and_validate(load("smoke"), SCHEMA), "ConvDense")
     assert "device" not in spec["train"] and "device" not in resolve_train_spec("ConvDense", spec, 0)["train"]
     with pytest.raises(ValueError, match="spec.train.device: not a training setting"):
@@ -251,9 +251,9 @@ def test_ch5_variant_spec_holds_only_that_variant():
     assert "resnet18_weights" not in ch5_variant_spec(config, "VanillaBeT")["model"]
     config["ch5"]["resnet18_weights"] = "/weights/resnet18.pth"
     assert ch5_variant_spec(config, "VanillaBeT")["model"]["resnet18_weights"] == "/weights/resnet18.pth"
-    assert "resnet18_weights" not in ch5_variant_spec(config, "ConvBeT")["model"]
-    assert ch5_tune_spec(config, "ConvBeT")["train"]["epochs"] == config["tune"]["ch5"]["trial_epochs"]
-    assert ch5_tuned_variants(config) == ["ConvBeT"]  # the smoke profile's one study
+    assert "resnet18_weights" not in ch5_variant_spec(config, "ConvVQDP")["model"]
+    assert ch5_tune_spec(config, "VanillaBeT")["train"]["epochs"] == config["tune"]["ch5"]["trial_epochs"]
+    assert ch5_tuned_variants(config) == ["VanillaBeT"]  # the smoke profile's one study
     assert ch5_tuned_variants(load_and_validate(load("default"), SCHEMA)) == ["VanillaBeT", "ConvBeT", "ConvVQBeT"]
     config["tune"]["enabled"] = False
     assert ch5_tuned_variants(config) == []
@@ -367,9 +367,11 @@ def test_ch7a_keys_are_checked_by_name():
     config["ch7a"]["pipelines"]["BeT"]["encoder"]["type"] = "vit"
     assert any(e.startswith("ch7a.pipelines.BeT.encoder.type: 'vit' is not one of") for e in errors_of(config))
     config = load("smoke")
-    config["ch7a"]["pipelines"]["DP"]["head"]["pred_horizonn"] = 16
+    config["ch7a"]["pipelines"]["ModifiedDP"]["head"]["pred_horizonn"] = 16
     errors = errors_of(config)
-    assert any(e.startswith("ch7a.pipelines.DP.head.pred_horizonn: not a parameter of diffusion") for e in errors)
+    assert any(
+        e.startswith("ch7a.pipelines.ModifiedDP.head.pred_horizonn: not a parameter of diffusion") for e in errors
+    )
 
 
 def test_an_encoder_width_is_checked_before_any_job_runs():
@@ -388,24 +390,24 @@ def test_an_encoder_width_is_checked_before_any_job_runs():
 
 def test_a_bad_diffusion_target_or_clip_is_named_in_every_chapter():
     config = load("smoke")
-    config["ch5"]["variants"]["ConvDP"]["head"]["prediction_type"] = "noise"
-    config["ch7a"]["pipelines"]["DP"]["head"]["clip_sample_range"] = -1
+    config["ch5"]["variants"]["ConvVQDP"]["head"]["prediction_type"] = "noise"
+    config["ch7a"]["pipelines"]["ModifiedDP"]["head"]["clip_sample_range"] = -1
     config["ch7b"]["pipelines"]["ModifiedDP"]["head"]["prediction_type"] = "x0"
     errors = errors_of(config)
-    assert any(e.startswith("ch5.variants.ConvDP: diffusion head prediction_type: 'noise'") for e in errors), errors
-    assert any(e.startswith("ch7a.pipelines.DP.head.clip_sample_range:") for e in errors), errors
+    assert any(e.startswith("ch5.variants.ConvVQDP: diffusion head prediction_type: 'noise'") for e in errors), errors
+    assert any(e.startswith("ch7a.pipelines.ModifiedDP.head.clip_sample_range:") for e in errors), errors
     assert any(e.startswith("ch7b.pipelines.ModifiedDP.head.prediction_type: 'x0'") for e in errors), errors
 
 
 def test_a_ch7a_pipeline_trains_with_its_own_overrides_of_the_shared_settings():
     config = load("smoke")
-    config["ch7a"]["pipelines"]["DP"]["train"] = {"epochs": 9, "lr": 3.0e-3}
-    dp, bet = ch7a_pipeline_spec(config, "DP"), ch7a_pipeline_spec(config, "BeT")
+    config["ch7a"]["pipelines"]["ModifiedDP"]["train"] = {"epochs": 9, "lr": 3.0e-3}
+    dp, bet = ch7a_pipeline_spec(config, "ModifiedDP"), ch7a_pipeline_spec(config, "BeT")
     assert (dp["train"]["epochs"], dp["train"]["lr"]) == (9, 3.0e-3)
     assert dp["train"]["batch_size"] == bet["train"]["batch_size"] == config["ch7a"]["train"]["batch_size"]
     assert bet["train"] == config["ch7a"]["train"] and set(dp["model"]) == {"encoder", "head"}
-    config["ch7a"]["pipelines"]["DP"]["train"] = {"epoch": 9}
-    assert "ch7a.pipelines.DP.train.epoch: unknown key" in errors_of(config)
+    config["ch7a"]["pipelines"]["ModifiedDP"]["train"] = {"epoch": 9}
+    assert "ch7a.pipelines.ModifiedDP.train.epoch: unknown key" in errors_of(config)
 
 
 def test_ch7a_figure_keys_are_checked_against_the_pipelines_and_tasks():
@@ -442,7 +444,7 @@ def test_ch7b_keys_are_checked_by_name():
 
 
 def test_bundle_policies_are_checked_by_name():
-    config = load("smoke")
+    config = load("default")  # every chapter-5 row
     config["ch5"]["variants"]["ConvBeT"]["head"] = {"type": "bet", "sample": True}
     config["ch5"]["variants"]["ConvDP"]["head"] = {"type": "diffusion", "sampler": "ddpm"}
     config["bundle"]["policies"] = [

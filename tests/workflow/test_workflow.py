@@ -23,7 +23,7 @@ N_SEEDS = len(SMOKE["seeds"])
 # The stand-in DAG trains two seeds (the smoke profile one): every table, figure and finding
 # rule is wired to aggregate over seeds.
 STUB_SEEDS = 2
-CH5_ARCHS = ["VanillaBeT", "ConvBeT", "ConvVQBeT", "ConvDP", "ConvVQDP", "ConvDense", "ConvVEDense", "ConvVQDense"]
+CH5_ARCHS = sorted(SMOKE["ch5"]["variants"])  # every encoder, bottleneck and head once (config.yaml: Table 5.1's 8)
 CH5_TUNED = sorted(SMOKE["tune"]["ch5"]["space"])  # BeT's bins, as in the thesis (smoke: one of the BeT rows)
 CH5_OUTPUTS = ["ch5/table_5_1.csv", "ch5/table_5_1.md"] + [
     f"ch5/fig_5_{n}.{ext}" for n in (7, 8, 9) for ext in ("png", "pdf")
@@ -40,7 +40,7 @@ CH6_OUTPUTS = (
     + ["ch6/fig_6_diagnosis.png", "ch6/fig_6_diagnosis.pdf"]
 )
 CH7A_TASKS = ["lift"]  # the smoke profile's
-CH7A_PIPELINES = ["BeT", "ModifiedBeT", "DP", "ModifiedDP"]
+CH7A_PIPELINES = sorted(SMOKE["ch7a"]["pipelines"])  # each encoder and head once (config.yaml: Table 7.1's 4)
 CH7A_OUTPUTS = ["ch7a/table_7_1.csv", "ch7a/table_7_1.md"] + [
     f"ch7a/fig_7_{n}.{ext}" for n in (6, 9) for ext in ("png", "pdf")
 ]
@@ -87,7 +87,7 @@ def test_dry_run(profile, clean_copy):
     assert counts["ch4_probe"] == len(config["ch4"]["probe"]["variants"])
     ch5 = config["ch5"]
     assert counts["ch5_generate"] == ch5["data"]["shards"]
-    assert counts["ch5_train"] == counts["ch5_evaluate"] == len(CH5_ARCHS) * N_SEEDS
+    assert counts["ch5_train"] == counts["ch5_evaluate"] == len(ch5["variants"]) * N_SEEDS
     assert counts["ch5_tune"] == len(config["tune"]["ch5"]["space"])
     for rule in ("ch5_expert_trace", "ch5_table", "ch5_figures"):
         assert counts[rule] == 1, (rule, counts)
@@ -653,13 +653,13 @@ def test_changing_one_ch5_architecture_reruns_only_its_jobs(stub_run, tmp_path):
     assert result.returncode == 0
     override = tmp_path / "override.yaml"
     override.write_text(
-        yaml.safe_dump({"ch5": {"variants": {"ConvDP": {"head": {"type": "diffusion", "action_steps": 4}}}}})
+        yaml.safe_dump({"ch5": {"variants": {"ConvVQDP": {"head": {"type": "diffusion", "action_steps": 4}}}}})
     )
     dry = _dry_run(root, bindir, "--configfile", "config/smoke.yaml", str(override))
     assert dry.returncode == 0, dry.stdout[-3000:]
     trained = re.findall(r"reap ch5-train --variant (\S+)", dry.stdout)
     evaluated = re.findall(r"reap ch5-evaluate --variant (\S+)", dry.stdout)
-    assert trained == evaluated == ["ConvDP"] * STUB_SEEDS, dry.stdout[-3000:]
+    assert trained == evaluated == ["ConvVQDP"] * STUB_SEEDS, dry.stdout[-3000:]
     counts = job_counts(dry.stdout)
     assert counts["ch5_table"] == counts["ch5_figures"] == 1, counts
     assert not {"ch5_generate", "ch5_tune", "ch4_train", "ch5_expert_trace"} & set(counts), counts
@@ -685,13 +685,14 @@ def test_changing_one_ch7a_pipeline_reruns_only_its_jobs(stub_run, tmp_path):
     root, bindir, result = stub_run
     assert result.returncode == 0
     override = tmp_path / "dp.yaml"
-    override.write_text(yaml.safe_dump({"ch7a": {"pipelines": {"DP": {"encoder": {"norm": "group"}}}}}))
+    override.write_text(yaml.safe_dump({"ch7a": {"pipelines": {"ModifiedDP": {"encoder": {"slots": 3}}}}}))
     dry = _dry_run(root, bindir, "--configfile", "config/smoke.yaml", str(override))
     assert dry.returncode == 0, dry.stdout[-3000:]
     counts = job_counts(dry.stdout)
     runs = len(CH7A_TASKS) * STUB_SEEDS
     assert counts["ch7a_train"] == counts["ch7a_evaluate"] == runs, counts
-    assert "ch7a_figures" not in counts and "ch7a_tune" not in counts and "ch7a_obs" not in counts, counts
+    assert counts["ch7a_figures"] == 1, counts  # they show ModifiedDP's slots
+    assert "ch7a_tune" not in counts and "ch7a_obs" not in counts, counts
 
 
 def test_tuning_disabled_means_no_tune_jobs(stub_run):
@@ -865,14 +866,21 @@ def test_smoke_dag_end_to_end(e2e_run):
     assert all(f["verdict"] in ("holds", "reversed", "unresolved", "not_run") for f in findings)
     assert {f["id"] for f in findings if f["chapter"] == "ch7b"} == {"6"}
     assert {f["id"].split(".")[0] for f in findings if f["chapter"] == "ch7a"} == {"5"}
-    # chapter 7a's findings of tasks the smoke profile does not build are not_run, rightly
-    unbuilt_task = lambda f: f["chapter"] == "ch7a" and f["id"].split(".")[1] not in CH7A_TASKS  # noqa: E731
-    assert all(f["verdict"] == "not_run" for f in findings if unbuilt_task(f))
-    built = [f for f in findings if f.get("note") != "no failures to classify" and not unbuilt_task(f)]
-    assert {f["id"] for f in built if f["chapter"] == "ch7a"} == {
-        f"5.{t}.{p}" for t in CH7A_TASKS for p in ("bet", "dp")
+    # the findings that compare a variant or a task the smoke profile leaves out are not_run, rightly
+    from reap.core.rounds import finding_variants as compared
+
+    ran = {
+        "ch4": set(SMOKE["ch4"]["variants"]),
+        "ch5": set(CH5_ARCHS),
+        "ch6": set(CH6_APPROACHES),
+        "ch7a": {f"{t}/{p}" for t in CH7A_TASKS for p in CH7A_PIPELINES},
+        "ch7b": {f"{p}/{m}" for p, m in CH7B_RUNS},
     }
-    assert built and all(f["verdict"] != "not_run" for f in built)
+    left_out = {f.id for f in thesis_findings() if not set(compared(f)) <= ran[f.chapter]}
+    assert all(f["verdict"] == "not_run" for f in findings if f["id"] in left_out)
+    built = [f for f in findings if f.get("note") != "no failures to classify" and f["id"] not in left_out]
+    assert {f["chapter"] for f in built} >= {"ch4", "ch5", "ch6", "ch7b"}, [f["id"] for f in built]
+    assert all(f["verdict"] != "not_run" for f in built)
     for f in built:  # each verdict says what it rests on
         assert {"test", "interval", "n_seeds", "n_scenes", "n_needed", "n_needed_text"} <= set(f), f["id"]
         assert f["test"] and f["interval"] and f["n_seeds"] >= 1 and f["n_scenes"] >= 1, f
@@ -1046,19 +1054,11 @@ def _wait_for_log(proc, log, started, marker, timeout=900):
     return False
 
 
-@pytest.mark.e2e
-def test_a_run_killed_at_any_moment_resumes_with_readmes_commands_to_the_same_outputs(e2e_run, tmp_path):
+def _copy_to_redo(root, run):
+    """A copy of the e2e run at ``run`` less the variant's chain, and the outputs to compare."""
     import shutil
-    import signal
-    import subprocess
-    import time
 
-    from conftest import tool_env
-
-    root, args, result = e2e_run
-    assert result.returncode == 0, result.stdout[-8000:]
     reference = _comparable_outputs(root)
-    run = tmp_path / "killed"
     shutil.copytree(root, run, symlinks=True)
     results = run / "results"
     # The chain to redo: the variant's study (its tuned.yaml and the studies' database) and its
@@ -1069,9 +1069,21 @@ def test_a_run_killed_at_any_moment_resumes_with_readmes_commands_to_the_same_ou
     ]
     for path in [*results.glob("optuna.db*"), *lost]:
         path.unlink()
+    return reference
+
+
+def _kill_and_resume(run, args, reference):
+    """The kill scenario above on the copy at ``run``: what the test checks."""
+    import signal
+    import subprocess
+    import time
+
+    from conftest import tool_env
+
+    results = run / "results"
     env = {**tool_env(), "REAP_TUNE_GRACE_S": "3", "REAP_TUNE_HEARTBEAT_S": "1", "REAP_TUNE_POLL_S": "1"}
     command = [sys.executable, "-m", "snakemake", *args]  # README's command (its default profile)
-    killed_during = []
+    scenario = {"run": run, "reference": reference, "killed_during": [], "unlocks": []}
     for rule, log_name, marker in KILL_MOMENTS:
         log = results / "logs" / rule / log_name
         started = time.time()
@@ -1082,17 +1094,60 @@ def test_a_run_killed_at_any_moment_resumes_with_readmes_commands_to_the_same_ou
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=60)
-        assert reached, f"the run ended before {rule} started"
-        killed_during.append(rule)
-        unlock = subprocess.run(
-            [*command, "--unlock"], cwd=run, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        if not reached:
+            return scenario  # the test names the job the run ended before
+        scenario["killed_during"].append(rule)
+        unlock = [*command, "--unlock"]
+        scenario["unlocks"].append(
+            subprocess.run(unlock, cwd=run, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         )
+    scenario["final"] = subprocess.run(
+        command, cwd=run, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )  # fmt: skip
+    return scenario
+
+
+KILL_TEST = "test_a_run_killed_at_any_moment_resumes_with_readmes_commands_to_the_same_outputs"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def kill_scenario(request, tmp_path_factory):
+    """The kill scenario, started in a thread as soon as the smoke run is done, when the kill
+    test is selected: its chain runs one job at a time, so the restore, report and browser
+    tests use the other core meanwhile instead of running after it.  The copy is made here,
+    before any of them touches the run."""
+    import concurrent.futures
+
+    selected = any(item.originalname == KILL_TEST and item.module is request.module for item in request.session.items)
+    if not selected:
+        yield None
+        return
+    root, args, result = request.getfixturevalue("e2e_run")
+    if result.returncode != 0:
+        yield None  # test_smoke_dag_end_to_end reports why
+        return
+    run = tmp_path_factory.mktemp("killed") / "run"
+    reference = _copy_to_redo(root, run)
+    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
+        yield pool.submit(_kill_and_resume, run, args, reference)
+
+
+@pytest.mark.e2e
+def test_a_run_killed_at_any_moment_resumes_with_readmes_commands_to_the_same_outputs(e2e_run, kill_scenario):
+    root, args, result = e2e_run
+    assert result.returncode == 0, result.stdout[-8000:]
+    scenario = kill_scenario.result(timeout=3600)
+    killed_during = scenario["killed_during"]
+    assert killed_during == [rule for rule, _, _ in KILL_MOMENTS], (
+        f"the run ended before {KILL_MOMENTS[len(killed_during)][0]} started"
+    )
+    for unlock in scenario["unlocks"]:
         assert unlock.returncode == 0, unlock.stdout[-3000:]
-    final = subprocess.run(command, cwd=run, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    final = scenario["final"]
     assert final.returncode == 0, final.stdout[-8000:]
-    assert killed_during == [rule for rule, _, _ in KILL_MOMENTS]
     assert "Using workflow specific profile profiles/default" in final.stdout
-    resumed = _comparable_outputs(run)
+    reference, results = scenario["reference"], scenario["run"] / "results"
+    resumed = _comparable_outputs(scenario["run"])
     assert resumed.keys() == reference.keys()
     differ = [k for k in reference if resumed[k] != reference[k]]
     assert not differ, differ
