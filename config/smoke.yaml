@@ -106,11 +106,7 @@ ch4:
   probe:                  # fig_4_pretraining: whether pre-training on random trajectories helps (README)
     seed: 0
     variants: [expert_only-full-gray, random_expert-full-gray]   # one pair (default: both randomisations)
-  variants:               # the four grayscale variants of findings 1 and 1.partial, and one depth variant
-    expert_only-partial-gray:
-      approach: expert_only
-      randomisation: partial
-      observation: gray
+  variants:               # finding 1's pair, the partial randomisation once (Fig 4.5's), one depth variant
     expert_only-full-gray:
       approach: expert_only
       randomisation: full
@@ -128,7 +124,8 @@ ch4:
       randomisation: full
       observation: depth
       train: {epochs: {joint: 6}}   # three times the gray variants' joint epochs, as in config.yaml
-    # config.yaml's other depth variants, left out (null): the same code as the one above
+    # config.yaml's other variants, left out (null): the same code as those above
+    expert_only-partial-gray: null   # so finding 1.partial is not_run here
     expert_only-partial-depth: null
     expert_only-full-depth: null
     random_expert-partial-depth: null

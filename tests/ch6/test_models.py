@@ -173,8 +173,8 @@ def test_chunked_quantiser_matches_chapter_5s(monkeypatch):
 
 
 def test_the_z_reading_is_standardised_before_the_networks_read_it():
+    from reap.ch6.architecture import Z_OFFSET, Z_SCALE, variant_spec
     from reap.ch6.models import build_model
-    from reap.ch6.models.builder import Z_OFFSET, Z_SCALE, variant_spec
 
     for variant in ("vq-norec", "cnn-c2f"):
         model = build_model(variant_spec(variant, {}))

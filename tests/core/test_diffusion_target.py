@@ -10,7 +10,8 @@ import pytest
 import torch
 
 from reap.bundle.runner import ddim_sample
-from reap.core.nn.heads.diffusion import PREDICTION_TYPES, DiffusionHead, setting_errors
+from reap.core.nn.diffusion_settings import PREDICTION_TYPES, setting_errors
+from reap.core.nn.heads.diffusion import DiffusionHead
 
 pytestmark = pytest.mark.numerics
 

@@ -147,7 +147,7 @@ def errors_of(config) -> list[str]:
 @pytest.mark.parametrize("name", sorted(PROFILES))
 def test_profiles_are_valid(name):
     config = load_and_validate(load(name), SCHEMA)
-    assert len(config["ch4"]["variants"]) == (5 if name == "smoke" else 8)  # smoke: one depth variant
+    assert len(config["ch4"]["variants"]) == (4 if name == "smoke" else 8)  # smoke: one of each code path
     assert config["seeds"] == ([0] if name == "smoke" else [0, 1, 2])
 
 

@@ -38,7 +38,7 @@ def test_the_plain_command_retrains_every_lost_checkpoint_and_what_follows(tmp_p
     lost = {
         # the killed forced retrain: Snakemake had removed both outputs of the job
         "ch5": ["results/ch5/ConvDense/seed0/model.pt", "results/ch5/ConvDense/seed0/train_metrics.json"],
-        "ch4": ["results/ch4/expert_only-partial-gray/seed0/model.pt"],
+        "ch4": ["results/ch4/expert_only-full-gray/seed0/model.pt"],
         "ch6": ["results/ch6/vq-rec/seed0/train_metrics.json"],  # a bundled policy: its bundle follows
         "ch7a": ["results/ch7a/lift/BeT/seed0/model.pt"],
         "ch7b": ["results/ch7b/DP/map/seed0/model.pt"],

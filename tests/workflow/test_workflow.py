@@ -158,6 +158,26 @@ def test_the_plain_command_reads_the_default_profile(clean_copy):
     assert profile["rerun-incomplete"] is True
 
 
+def test_reading_the_workflow_imports_no_torch_optuna_or_simulator(clean_copy):
+    # Snakemake reads the workflow, and checks the config, at every invocation: each dry run,
+    # each restart after a kill, each SLURM job.  The check reads the architectures' specs
+    # (reap.ch5.architecture, reap.ch6.architecture, reap.core.nn.specs), never the networks.
+    import subprocess
+
+    from conftest import tool_env
+
+    env = {**tool_env(), "PYTHONPROFILEIMPORTTIME": "1"}
+    result = subprocess.run(
+        [sys.executable, "-m", "snakemake", "--list-rules", "--configfile", "config/smoke.yaml"],
+        cwd=clean_copy, env=env, capture_output=True, text=True, stdin=subprocess.DEVNULL,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "ch5_train" in result.stdout
+    imported = set(re.findall(r"^import time:.*\|\s*(\S+)$", result.stderr, flags=re.M))
+    assert "reap.chapters" in imported, result.stderr[-2000:]
+    assert not imported & {"torch", "optuna", "pybullet", "cv2", "mujoco", "robosuite", "mlflow"}
+
+
 def test_slurm_profile_places_jobs_and_asks_gpus_for_the_model_jobs(clean_copy, tmp_path):
     cluster = tmp_path / "cluster.yaml"
     cluster.write_text(

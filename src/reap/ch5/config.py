@@ -118,9 +118,9 @@ def semantic_errors(config: Mapping) -> list[str]:
 
     trains = {"ch5.train": ch5.get("train")} | {f"ch5.variants.{n}.train": e.get("train") for n, e in variants.items()}
     errors += [f"{key}.device: {NOT_A_TRAINING_SETTING}" for key, train in trains.items() if "device" in (train or {})]
-    # Architectures are checked by the model builder itself, so the config and the CLI
-    # accept exactly the same specs; this reports a bad one before any job runs.
-    from reap.ch5.models import variant_spec
+    # Architectures are checked by the spec resolution the model builder itself uses, so the
+    # config and the CLI accept exactly the same specs; this reports a bad one before any job runs.
+    from reap.ch5.architecture import variant_spec
 
     for name, entry in variants.items():
         try:

@@ -249,7 +249,7 @@ def build_head(
 ):
     """The recipe's head on the 7 features: Table 5.1's BeT head with the recipe's change, or
     Diffusion Policy with the builder's defaults and the recipe's target."""
-    from reap.ch5.models.builder import HEAD_DEFAULTS
+    from reap.ch5.architecture import HEAD_DEFAULTS
 
     _, kind, prediction_type = RECIPES[recipe]
     if kind == "dense":

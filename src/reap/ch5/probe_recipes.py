@@ -15,7 +15,7 @@ RECIPES: dict[str, tuple[str, str, str | None]] = {
     "bet-offset10": ("BeT, offset loss x10", "bet", None),
     "bet-window1": ("BeT, one frame of history", "bet", None),
 }
-#: BeT recipes: what each changes in Table 5.1's BeT head (reap.ch5.models.builder.HEAD_DEFAULTS),
+#: BeT recipes: what each changes in Table 5.1's BeT head (reap.ch5.architecture.HEAD_DEFAULTS),
 #: among the choices the BeT paper and its code (notmahi/bet) leave open
 BET_SETTINGS: dict[str, dict] = {
     "bet": {},

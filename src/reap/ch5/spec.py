@@ -1,6 +1,6 @@
 """The chapter-5 training spec: model overrides plus training settings, resolved and checked.
 
-    model:  overrides of the variant's architecture (reap.ch5.models.variant_spec), e.g.
+    model:  overrides of the variant's architecture (reap.ch5.architecture.variant_spec), e.g.
             {head: {n_bins: 24}, bottleneck: {beta: 0.5}, resnet18_weights: path}
     train:  batch_size, lr, weight_decay, epochs, threads, val_fraction,
             val_action_windows, grad_clip, lr_schedule, checkpoint, augment, demonstrations
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import copy
 
-from reap.ch5.models import variant_spec
+from reap.ch5.architecture import variant_spec
 
 DEFAULT_TRAIN = {
     "batch_size": 64,

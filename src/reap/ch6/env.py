@@ -36,13 +36,13 @@ import pybullet as pb
 from pybullet_utils import bullet_client
 
 from reap.ch6 import gripper as gg
+from reap.ch6.architecture import IMAGE_HEIGHT, IMAGE_WIDTH
 from reap.ch6.clusters import Cluster, ClusterConfig, cap_mesh_path, grasp_height, sample_cluster
 from reap.ch6.gantry_urdf import load_gantry
 from reap.sims.mushroom import ROOTED_BODY_LINK, apply_root_spring, load_mushroom, outroot
 from reap.sims.soil import soil_texture_path
 from reap.sims.xarm.pick import LightConfig
 
-IMAGE_HEIGHT, IMAGE_WIDTH = 56, 84
 ACTION_DIM = 5
 # Driven by torques: every finger's bending joints (root curl, then bends), then the sways.
 _FINGER_JOINTS = [joint for joints in gg.BENDING_JOINTS for joint in joints] + list(gg.SWAY_JOINTS)

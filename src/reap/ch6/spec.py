@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import copy
 
-from reap.ch6.models import LEARNED_VARIANTS, variant_spec
+from reap.ch6.architecture import LEARNED_VARIANTS, variant_spec
 
 DEFAULT_TRAIN = {
     "batch_size": 64,

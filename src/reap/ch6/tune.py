@@ -16,7 +16,6 @@ tuned.yaml's params use these full keys, ready for `apply_ch6_params` (ch6-train
 from __future__ import annotations
 
 from reap.core.tune.space import apply_params, spell_out
-from reap.core.tune.stage import run_variant_study, training_objective
 
 OBJECTIVE = "val_tp_error_mm"
 SECTIONS = ("train", "loss", "augment", "model")
@@ -47,6 +46,7 @@ def apply_ch6_params(spec: dict, params: dict) -> dict:
 
 def _objective(variant, spec, data_paths, seed, parent_run_id):
     from reap.ch6.train import train_ch6_variant
+    from reap.core.tune.stage import training_objective
 
     return training_objective(
         variant,
@@ -64,6 +64,9 @@ def tune_ch6_variant(
 
     tune_cfg: n_trials, seed, pruner (median | hyperband | none), storage, results_dir.
     """
+    # Optuna only here: the config check reads check_space whenever Snakemake parses the workflow
+    from reap.core.tune.stage import run_variant_study
+
     cfg = {"pruner": "median", **dict(tune_cfg)}
     full = check_space(variant, space)
     data_paths = [str(p) for p in data_paths]

@@ -75,7 +75,10 @@ def fast_render_xml(xml: str) -> str:
 def make_env(args: dict | str, *, cameras: tuple[str, ...] = (), image_size: int = 84, seed: int | None = None):
     """A robosuite environment from robomimic ``env_args`` (a dict or its JSON).
 
-    ``cameras`` turns on offscreen rendering of those cameras at ``image_size`` squared.
+    ``cameras`` turns on offscreen rendering of those cameras at ``image_size`` squared,
+    from the first hard reset on (``seed_reset``, ``reset_to``), which every episode starts
+    with: the environment is not reset here, each reset rebuilds the scene and its render
+    context, seconds with software rendering.
     """
     import robosuite
     import robosuite.macros
@@ -100,7 +103,6 @@ def make_env(args: dict | str, *, cameras: tuple[str, ...] = (), image_size: int
     env = robosuite.make(args["env_name"], **kwargs)
     if cameras:
         env.set_xml_processor(fast_render_xml)  # applies from the next (hard) reset on
-        env.reset()
     return env
 
 

@@ -5,17 +5,15 @@ Table 5.1.  Every policy trains with ``loss(batch)``, acts with ``act(obs_histor
 exposes ``embed(images)`` for the embedding PCA of Fig 5.9.
 """
 
+from reap.ch5.architecture import DEFAULT_VARIANTS, resolve_spec, variant_spec
 from reap.ch5.models.builder import (
     CHECKPOINT_FORMAT,
-    DEFAULT_VARIANTS,
     build_policy,
     load_checkpoint,
     load_policy,
     make_checkpoint,
     policy_from_checkpoint,
-    resolve_spec,
     save_checkpoint,
-    variant_spec,
 )
 from reap.ch5.models.policy import Ch5Policy, RolloutAgent, count_parameters, inference_latency_ms
 

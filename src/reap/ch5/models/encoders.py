@@ -21,9 +21,10 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from reap.ch5.architecture import IMAGE_SHAPE
+
 log = logging.getLogger(__name__)
 
-IMAGE_SHAPE = (3, 56, 84)
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 

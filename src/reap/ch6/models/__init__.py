@@ -5,18 +5,8 @@ with ``loss(batch)`` and predict with ``predict(images, z)``, the detector train
 ``loss(images, boxes)`` and detects with ``detect(images)``.
 """
 
-from reap.ch6.models.builder import (
-    CHECKPOINT_FORMAT,
-    LEARNED_VARIANTS,
-    THESIS_ORDER,
-    VARIANTS,
-    build_model,
-    load_checkpoint,
-    load_model,
-    resolve_spec,
-    save_checkpoint,
-    variant_spec,
-)
+from reap.ch6.architecture import LEARNED_VARIANTS, THESIS_ORDER, VARIANTS, resolve_spec, variant_spec
+from reap.ch6.models.builder import CHECKPOINT_FORMAT, build_model, load_checkpoint, load_model, save_checkpoint
 from reap.ch6.models.detector import GridDetector, average_precision
 from reap.ch6.models.servo import C2FServoNet, ServoModel, VQServoNet, count_parameters, frames_tensor
 

@@ -50,6 +50,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from reap.core.nn.diffusion_settings import CLIP_FROM_DATA, PREDICTION_TYPES, SAMPLERS, check_clip_sample_range
 from reap.core.nn.heads.base import ActionHead
 
 
@@ -147,12 +148,6 @@ class ConditionalUnet1D(nn.Module):
         return self.final(x).transpose(1, 2)
 
 
-SAMPLERS = ("ddim", "ddpm")
-PREDICTION_TYPES = ("epsilon", "sample", "v_prediction")
-#: ``clip_sample_range`` that clips at the training data's largest |normalised action|
-CLIP_FROM_DATA = "data"
-
-
 def make_scheduler(
     num_train_timesteps: int,
     beta_schedule: str,
@@ -177,30 +172,6 @@ def make_scheduler(
     if sampler == "ddim":
         return DDIMScheduler(set_alpha_to_one=True, steps_offset=0, **common)
     raise ValueError(f"diffusion sampler must be one of {SAMPLERS}, got {sampler!r}")
-
-
-def setting_errors(head: dict) -> list[str]:
-    """What is wrong with a diffusion head spec's sampler, target and clip (keys named), so a
-    config check reports them before any job runs."""
-    errors = []
-    if head.get("prediction_type", "epsilon") not in PREDICTION_TYPES:
-        errors.append(f"prediction_type: {head['prediction_type']!r} is not one of {list(PREDICTION_TYPES)}")
-    if head.get("sampler", "ddim") not in SAMPLERS:
-        errors.append(f"sampler: {head['sampler']!r} is not one of {list(SAMPLERS)}")
-    try:
-        check_clip_sample_range(head.get("clip_sample_range", CLIP_FROM_DATA))
-    except ValueError as err:
-        errors.append(f"clip_sample_range: {err}")
-    return errors
-
-
-def check_clip_sample_range(value) -> float | str | None:
-    """``data``, a positive number or None (see the module docstring)."""
-    if value is None or value == CLIP_FROM_DATA:
-        return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-        raise ValueError(f"clip_sample_range must be {CLIP_FROM_DATA!r}, a positive number or null, got {value!r}")
-    return float(value)
 
 
 class DiffusionHead(ActionHead):
