@@ -80,7 +80,6 @@ SLOWEST_FILES = (
     "ch7a/test_data.py",
     "ch7b/test_pipeline.py",
     "cluster/test_slurm.py",
-    "ch6/test_eval.py",
     "ch7b/test_data.py",
     "ch7a/test_policy.py",
     "ch6/test_envelope.py",

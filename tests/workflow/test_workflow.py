@@ -911,6 +911,55 @@ def test_smoke_dag_end_to_end(e2e_run):
     assert report.index("## Findings") < report.index("## Chapter 4")
 
 
+def check_chapter_6(results: Path) -> None:
+    """Chapter 6's commands' outputs in a smoke run: each approach met the same trials, each
+    failure has a cause, the visited states, embeddings and diagnoses are whole, and Table
+    6.2 names the thesis's flags and numbers."""
+    import numpy as np
+
+    trials = SMOKE["ch6"]["eval"]["trials"]
+    sizes = set()
+    for approach in CH6_APPROACHES:
+        run = results / "ch6" / approach / "seed0"
+        record = json.loads((run / "eval.json").read_text())
+        assert record["trials"] == trials == len(record["cluster_sizes"]), approach
+        sizes.add(tuple(record["cluster_sizes"]))
+        assert sum(record["causes"].values()) == trials - sum(record["successes"]), approach
+        assert record["inference_ms_batch1"] > 0 and record["parameters"]["total"] > 0, approach
+        visited = np.load(run / "visited.npz")
+        assert list(visited["trial_index"]) == list(range(trials)), approach
+        assert visited["prediction"].shape == visited["target_rel"].shape, approach
+        assert len(visited["step"]) == len(visited["tcp"]) and visited["step"][0] == 0, approach
+        log = (results / "logs" / "ch6_evaluate" / f"{approach}-seed0-round0.log").read_text()
+        assert f"ch6-evaluate {approach} seed 0: success" in log, approach
+    assert len(sizes) == 1, sizes  # the same clusters for every approach
+    assert "held-out AP@0.5" in (results / "logs" / "ch6_train_detector" / "seed0.log").read_text()
+    embeddings = np.load(results / "ch6" / "vq-rec" / "seed0" / "embeddings.npz")
+    assert embeddings["embeddings"].shape[1] == 14 * 21 * 10 and str(embeddings["variant"]) == "vq-rec"
+    md = (results / "ch6" / "table_6_2.md").read_text()
+    for approach, thesis, flags in (
+        ("yolo-vs", "0.78", "N/A | N/A"), ("cnn-c2f", "0.84", "No | No"),
+        ("vq-norec", "0.90", "Yes | No"), ("vq-rec", "1.00", "Yes | Yes"),
+    ):  # fmt: skip
+        row = next(line for line in md.splitlines() if line.startswith(f"| {approach} |"))
+        assert row.startswith(f"| {approach} | {flags} |") and f"| {thesis} |" in row, row
+    assert (results / "ch6" / "table_6_2.csv").read_text().splitlines()[0].startswith("approach,")
+    for approach in CH6_LEARNED:
+        diagnosis = json.loads((results / "ch6" / approach / "seed0" / "diagnosis.json").read_text())
+        offline = diagnosis["offline"]
+        assert diagnosis["variant"] == approach and offline["n_windows"] > 0
+        assert sum(b["n"] for b in offline["descending"]) == offline["n_windows"]
+        assert np.isfinite(offline["reliance"]["z_reading_mm_per_10mm"])
+        assert [t["index"] for t in diagnosis["closed_loop"]["trials"]] == list(range(trials))
+
+
+@pytest.mark.e2e
+def test_chapter_6s_commands_write_whole_records(e2e_run):
+    root, _, result = e2e_run
+    assert result.returncode == 0, result.stdout[-8000:]
+    check_chapter_6(root / "results")
+
+
 @pytest.mark.e2e
 def test_every_number_traces_to_its_runs(e2e_run):
     root, args, result = e2e_run
