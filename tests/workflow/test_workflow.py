@@ -1166,14 +1166,17 @@ def _kill_and_resume(run, args, reference):
         if not reached:
             return scenario  # the test names the job the run ended before
         scenario["killed_during"].append(rule)
-        unlock = [*command, "--unlock"]
-        scenario["unlocks"].append(
-            subprocess.run(unlock, cwd=run, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        )
-    scenario["final"] = subprocess.run(
-        command, cwd=run, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
-    )  # fmt: skip
+        scenario["unlocks"].append(_run([*command, "--unlock"], run, env, timeout=600))
+    scenario["final"] = _run(command, run, env, timeout=1800)  # a hung run fails the test, not CI's clock
     return scenario
+
+
+def _run(command, cwd, env, timeout):
+    import subprocess
+
+    return subprocess.run(
+        command, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=timeout
+    )  # fmt: skip
 
 
 KILL_TEST = "test_a_run_killed_at_any_moment_resumes_with_readmes_commands_to_the_same_outputs"
