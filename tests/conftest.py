@@ -43,13 +43,18 @@ def tool_env(path_prefix: str | os.PathLike | None = None) -> dict[str, str]:
 
 
 def run_snakemake(
-    *args: str, cwd: Path = REPO, timeout: float = 600, path_prefix: str | os.PathLike | None = None
+    *args: str,
+    cwd: Path = REPO,
+    timeout: float = 600,
+    path_prefix: str | os.PathLike | None = None,
+    env_extra: dict[str, str] | None = None,
 ) -> subprocess.CompletedProcess:
-    """Run snakemake; the result's .stdout holds stdout and stderr together."""
+    """Run snakemake (with ``env_extra`` set beside tool_env's); the result's .stdout holds
+    stdout and stderr together."""
     return subprocess.run(
         [sys.executable, "-m", "snakemake", *args],
         cwd=cwd,
-        env=tool_env(path_prefix),
+        env={**tool_env(path_prefix), **(env_extra or {})},
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         stdin=subprocess.DEVNULL,

@@ -30,16 +30,7 @@ def _datasets(path) -> dict[str, np.ndarray]:
 
 def _timed(*args, cwd, env_extra=None, timeout=600):
     started = time.perf_counter()
-    previous = {key: os.environ.get(key) for key in (env_extra or {})}
-    os.environ.update(env_extra or {})
-    try:
-        result = run_snakemake(*args, cwd=cwd, timeout=timeout)
-    finally:
-        for key, value in previous.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
+    result = run_snakemake(*args, cwd=cwd, timeout=timeout, env_extra=env_extra)
     return result, time.perf_counter() - started
 
 

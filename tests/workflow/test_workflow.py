@@ -1150,7 +1150,8 @@ def _kill_and_resume(run, args, reference):
     from conftest import tool_env
 
     results = run / "results"
-    env = {**tool_env(), "REAP_TUNE_GRACE_S": "3", "REAP_TUNE_HEARTBEAT_S": "1", "REAP_TUNE_POLL_S": "1"}
+    tune_env = {"REAP_TUNE_GRACE_S": "3", "REAP_TUNE_HEARTBEAT_S": "1", "REAP_TUNE_POLL_S": "1"}
+    env = {**tool_env(), **tune_env}
     command = [sys.executable, "-m", "snakemake", *args]  # README's command (its default profile)
     scenario = {"run": run, "reference": reference, "killed_during": [], "unlocks": []}
     for rule, log_name, marker in KILL_MOMENTS:
@@ -1166,17 +1167,10 @@ def _kill_and_resume(run, args, reference):
         if not reached:
             return scenario  # the test names the job the run ended before
         scenario["killed_during"].append(rule)
-        scenario["unlocks"].append(_run([*command, "--unlock"], run, env, timeout=600))
-    scenario["final"] = _run(command, run, env, timeout=1800)  # a hung run fails the test, not CI's clock
+        scenario["unlocks"].append(run_snakemake(*args, "--unlock", cwd=run, env_extra=tune_env))
+    # a hung run fails the test, not CI's clock
+    scenario["final"] = run_snakemake(*args, cwd=run, env_extra=tune_env, timeout=1800)
     return scenario
-
-
-def _run(command, cwd, env, timeout):
-    import subprocess
-
-    return subprocess.run(
-        command, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=timeout
-    )  # fmt: skip
 
 
 KILL_TEST = "test_a_run_killed_at_any_moment_resumes_with_readmes_commands_to_the_same_outputs"
