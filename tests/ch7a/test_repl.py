@@ -96,3 +96,41 @@ def test_eq_7_8_averages_the_initial_or_the_deep_patch_embeddings_as_configured(
 def test_an_unknown_slot_feature_names_the_choices():
     with pytest.raises(ValueError, match=r"slot_features must be one of \('initial', 'deep'\)"):
         RePLModule(image_size=28, slot_features="mixed")
+
+
+def _attend(**kw):
+    torch.manual_seed(6)
+    repl = RePLModule(image_size=28, layers=1, slots=3, **kw).eval()
+    repl.generator = torch.Generator().manual_seed(0)
+    return repl, repl.attend(torch.rand(2, 3, 28, 28, generator=torch.Generator().manual_seed(2)))
+
+
+def test_uniform_marginals_replace_the_learned_ones_when_asked():
+    _, learned = _attend()
+    assert not torch.allclose(learned.marginal, torch.full_like(learned.marginal, 1 / 16))
+    _, uniform = _attend(uniform_patch_marginal=True, uniform_slot_marginal=True)
+    torch.testing.assert_close(uniform.marginal, torch.full_like(uniform.marginal, 1 / 16))
+    torch.testing.assert_close(uniform.plan.sum(dim=1), torch.full((2, 3), 1 / 3), atol=1e-4, rtol=0)
+
+
+def test_a_slot_cannot_weigh_a_patch_more_than_its_marginal_over_the_slots():
+    # Row m of the plan sums to a_m and column n to b_n, so slot n's weight on patch m is at
+    # most a_m / b_n: the bound the localisation probe's slot shares are read against.
+    _, att = _attend(sinkhorn_iters=50)
+    b = att.plan.sum(dim=1, keepdim=True)
+    assert (att.weights <= att.marginal.unsqueeze(-1) / b + 1e-4).all()
+
+
+def test_more_sinkhorn_iterations_match_the_patch_marginal_more_closely():
+    gaps = []
+    for iters in (1, 50):
+        _, att = _attend(sinkhorn_iters=iters, mesh_steps=0)
+        gaps.append(float((att.plan.sum(dim=2) - att.marginal).abs().max()))
+    assert gaps[1] < gaps[0] and gaps[1] < 1e-4
+
+
+def test_without_slot_coordinates_the_embedding_is_the_patch_features_alone():
+    repl, att = _attend(slot_coordinates=False)
+    assert att.slots.shape == (2, 3, 64) and repl.out_features == 3 * 64
+    _, with_coordinates = _attend()
+    torch.testing.assert_close(att.slots, with_coordinates.slots[..., :64])

@@ -118,6 +118,28 @@ def _ch7b_slot_figures(args) -> None:
     say(f"ch7b-slot-figures: Figs 7.10-7.11, slots' best patches ({shares}) -> {args.out_fig_png}")
 
 
+def _ch7b_probe_repl(args) -> None:
+    from reap.ch7b.probe import SceneConfig, write_probe
+
+    r = write_probe(
+        args.out,
+        args.out_md,
+        config_path=args.config,
+        runs=args.runs,
+        steps=args.steps,
+        seed=args.seed,
+        train_scenes=args.train_scenes,
+        heldout_scenes=args.heldout_scenes,
+        scene=SceneConfig(hint_radius=args.hint_radius),
+    )
+    last = {row["run"]: row for row in r["rows"]}  # each run's last checkpoint
+    errors = "; ".join(f"{run} {row['error_px']:.2f} px" for run, row in last.items())
+    say(
+        f"ch7b-probe-repl: localisation error at {r['steps'][-1]} steps {errors} (hint alone "
+        f"{r['baselines']['hint_px']:.2f} px), {r['timing']['cpu_seconds'] / 60:.1f} CPU-min -> {args.out}"
+    )
+
+
 # The scene and the tracker, as the config's ch7b blocks give them (data and evaluation alike).
 SCENE_TRACKER = (
     arg("--scene", help="GoalSceneConfig's fields, as JSON"),
@@ -211,5 +233,23 @@ COMMANDS = (
         arg("--cross", type=int, default=3, help="arm of the cross drawn at the target pixel, px"),
         figure_files("fig"),
         figure_files("seq"),
+    ),
+    command(
+        "ch7b-probe-repl",
+        "can RepL localise a small target? supervised synthetic scenes, RepL's parts varied, ResNet18 beside",
+        _ch7b_probe_repl,
+        arg(
+            "--config",
+            default="config/config.yaml",
+            help="profile whose ch7b ModifiedDP encoder and optimiser are used",
+        ),
+        arg("--runs", nargs="+", default=None, help="<variant>:<mode> pairs (default: reap.ch7b.probe.DEFAULT_RUNS)"),
+        arg("--steps", type=int, nargs="+", default=[250, 500, 1000], help="optimiser-step checkpoints"),
+        arg("--seed", type=int, default=0),
+        arg("--train-scenes", type=int, default=4096),
+        arg("--heldout-scenes", type=int, default=256),
+        arg("--hint-radius", type=float, default=4.0, help="px: how far from the target's centre the hint may lie"),
+        arg("--out", default="results/probes/repl_localisation.json"),
+        arg("--out-md", default="results/probes/repl_localisation.md"),
     ),
 )

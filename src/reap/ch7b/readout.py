@@ -56,6 +56,25 @@ def current_frame_features(policy, batches: GoalWindowBatches, windows: int, bat
 
 
 @torch.no_grad()
+def slot_attention_arrays(encoder: RePLModule, images: torch.Tensor, target: torch.Tensor):
+    """Per image: the patch marginal ``a`` on the patch under the target (as a multiple of the
+    uniform 1/M), each slot's share of its mass on that patch (B, N), and each slot's mean
+    patch centre (eq. 7.8's coordinates, (B, N, 2)), in the normalised [-1, 1] frame of
+    ``target`` (B, 2)."""
+    att = encoder.attend(images)
+    h, w = att.grid
+    centres = encoder.patch_coordinates(h, w, images.device)  # (M, 2), the pixel's [-1, 1] frame
+    under = ((centres[None] - target[:, None]) ** 2).sum(-1).argmin(1)  # patch under the target
+    rows = torch.arange(len(images))
+    slot_xy = torch.einsum("bmn,mc->bnc", att.weights, centres)
+    return (
+        (att.marginal[rows, under] * att.marginal.shape[1]).numpy(),
+        att.weights[rows, under].numpy(),
+        slot_xy.numpy(),
+    )
+
+
+@torch.no_grad()
 def slot_attention_on_target(policy, batches: GoalWindowBatches, windows: int, batch_size: int = 32) -> dict | None:
     """Medians over ``windows`` evenly spaced windows' current frames of where a RepL encoder's
     slots put their mass relative to the target pixel; None for any other encoder."""
@@ -67,20 +86,16 @@ def slot_attention_on_target(policy, batches: GoalWindowBatches, windows: int, b
     marginal, share, nearest = [], [], []
     for i in range(0, len(rows), batch_size):
         batch = batches.batch(rows[i : i + batch_size])
-        images, target = batch["images"][:, now], batch["pixels"][:, now].float()
-        att = encoder.attend(images)
-        h, w = att.grid
-        centres = encoder.patch_coordinates(h, w, images.device)  # (M, 2), the pixel's [-1, 1] frame
-        under = ((centres[None] - target[:, None]) ** 2).sum(-1).argmin(1)  # patch under the target
-        rows_b = torch.arange(len(images))
-        marginal.append((att.marginal[rows_b, under] * att.marginal.shape[1]).numpy())
-        share.append(att.weights[rows_b, under].numpy())
-        slot_xy = att.slots[..., -2:]  # each slot's mean patch centre (eq. 7.8's coordinates)
-        nearest.append((slot_xy - target[:, None]).norm(dim=-1).min(dim=1).values.numpy())
+        target = batch["pixels"][:, now].float()
+        m, s, slot_xy = slot_attention_arrays(encoder, batch["images"][:, now], target)
+        marginal.append(m)
+        share.append(s)
+        nearest.append(np.linalg.norm(slot_xy - target[:, None].numpy(), axis=-1).min(axis=1))
     marginal, share, nearest = map(np.concatenate, (marginal, share, nearest))
+    patches = encoder.grid[0] * encoder.grid[1]
     return {
-        "patches": int(h * w),
-        "uniform_share": 1.0 / (h * w),
+        "patches": int(patches),
+        "uniform_share": 1.0 / patches,
         "patch_marginal_on_target_vs_uniform": float(np.median(marginal)),
         "slot_mass_share_on_target": [float(v) for v in np.median(share, axis=0)],
         "nearest_slot_to_target": float(np.median(nearest)),  # normalised image units ([-1, 1] across)

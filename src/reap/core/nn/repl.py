@@ -108,8 +108,9 @@ SLOT_FEATURES = ("initial", "deep")
 
 
 class SlotAssignment(NamedTuple):
-    """What RepL computes for a batch: the slot embeddings (B, N, D + 2), the last D + 2 values
-    being each slot's mean patch-centre (x, y); the transport map S (B, M, N); S's columns
+    """What RepL computes for a batch: the slot embeddings (B, N, D + 2), the last 2 values
+    being each slot's mean patch-centre (x, y) (B, N, D without them, ``slot_coordinates=False``);
+    the transport map S (B, M, N); S's columns
     normalised to each slot's weights over patches (B, M, N); the learned patch marginal a
     (B, M); and the patch grid (h, w)."""
 
@@ -146,6 +147,10 @@ class RePLModule(nn.Module):
         in_channels: int = 3,
         resnet_width: int = 64,
         slot_features: str = "initial",
+        sinkhorn_iters: int = 5,
+        uniform_patch_marginal: bool = False,
+        uniform_slot_marginal: bool = False,
+        slot_coordinates: bool = True,
     ):
         super().__init__()
         height, width = (image_size, image_size) if isinstance(image_size, int) else tuple(image_size)
@@ -156,6 +161,14 @@ class RePLModule(nn.Module):
         self.slot_features = slot_features
         self.patch_size, self.dim, self.slots = int(patch_size), int(dim), int(slots)
         self.mesh_steps, self.mesh_lr = int(mesh_steps), float(mesh_lr)
+        self.sinkhorn_iters = int(sinkhorn_iters)
+        # The variations the localisation probe (reap.ch7b.probe) compares; the defaults are
+        # chapter 7.1's module: both marginals learned, each slot's mean coordinates appended.
+        self.uniform_patch_marginal, self.uniform_slot_marginal = (
+            bool(uniform_patch_marginal),
+            bool(uniform_slot_marginal),
+        )
+        self.slot_coordinates = bool(slot_coordinates)
         self.condition = ResNet18Encoder(resnet_norm, in_channels, width=resnet_width)
         self.patches = nn.Sequential(
             nn.Conv2d(int(in_channels), dim, patch_size, stride=patch_size), nn.GELU(), nn.BatchNorm2d(dim)
@@ -168,7 +181,7 @@ class RePLModule(nn.Module):
         self.slot_embeddings = nn.Parameter(torch.randn(slots, dim) * 0.02)
         self.slot_marginal = nn.Linear(dim, 1)
         self.grid = (int(height) // self.patch_size, int(width) // self.patch_size)
-        self.out_features = slots * (dim + 2)
+        self.out_features = slots * (dim + (2 if self.slot_coordinates else 0))
         # Both marginals are softmaxes of a linear map, so the maps' biases shift every logit
         # alike and cancel: no gradient reaches them (SHIFT_INVARIANT).  They are kept because
         # removing them changes the seeded initialisation of every later parameter.
@@ -191,13 +204,27 @@ class RePLModule(nn.Module):
         cost = self.to_cost(z).flatten(2).transpose(1, 2)  # (B, M, N)
         initial = z0.flatten(2).transpose(1, 2)  # (B, M, D)
         a = torch.softmax(self.patch_marginal(initial).squeeze(-1), dim=1)  # (B, M), from z_0 as the thesis says
+        if self.uniform_patch_marginal:
+            a = torch.full_like(a, 1.0 / a.shape[1])
         patches = initial if self.slot_features == "initial" else z.flatten(2).transpose(1, 2)
         b = torch.softmax(self.slot_marginal(self.slot_embeddings).squeeze(-1), dim=0).expand(len(images), -1)
-        plan = mesh(cost, a, b, steps=self.mesh_steps, lr=self.mesh_lr, generator=self.generator)
+        if self.uniform_slot_marginal:
+            b = torch.full_like(b, 1.0 / self.slots)
+        plan = mesh(
+            cost,
+            a,
+            b,
+            steps=self.mesh_steps,
+            lr=self.mesh_lr,
+            sinkhorn_iters=self.sinkhorn_iters,
+            generator=self.generator,
+        )
         h, w = z0.shape[-2:]
-        features = torch.cat([patches, self.patch_coordinates(h, w, images.device).expand(len(images), -1, -1)], -1)
+        coordinates = self.patch_coordinates(h, w, images.device).expand(len(images), -1, -1)
         weights = plan / plan.sum(dim=1, keepdim=True).clamp_min(1e-12)  # each slot's weighted mean, eq. 7.8
-        slots = torch.einsum("bmn,bmd->bnd", weights, features)
+        slots = torch.einsum("bmn,bmd->bnd", weights, torch.cat([patches, coordinates], -1))
+        if not self.slot_coordinates:
+            slots = slots[..., : self.dim]
         return SlotAssignment(slots, plan, weights, a, (int(h), int(w)))
 
     def encode(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, tuple[int, int]]:
