@@ -102,7 +102,8 @@ def _attend(**kw):
     torch.manual_seed(6)
     repl = RePLModule(image_size=28, layers=1, slots=3, **kw).eval()
     repl.generator = torch.Generator().manual_seed(0)
-    return repl, repl.attend(torch.rand(2, 3, 28, 28, generator=torch.Generator().manual_seed(2)))
+    with torch.no_grad():
+        return repl, repl.attend(torch.rand(2, 3, 28, 28, generator=torch.Generator().manual_seed(2)))
 
 
 def test_uniform_marginals_replace_the_learned_ones_when_asked():
