@@ -76,26 +76,19 @@ def probe_figures(seconds: float, threads: int, config_path: Path = DEFAULT_CONF
     """Seconds per training step of the RepL localisation probe (``reap ch7b-probe-repl``):
     chapter 7b's RepL encoder and DP's ResNet18 at the probe's batch, coordinates mode."""
     import torch
-    import torch.nn.functional as F
 
-    from reap.ch7b.probe import ProbeData, ProbeNet, SceneConfig, draw_scenes, load_ch7b_settings, variant_encoder_spec
+    from reap.ch7b import probe
 
-    settings = load_ch7b_settings(config_path)
-    cfg, batch = SceneConfig(), int(settings["optimiser"]["batch_size"])
-    data = ProbeData(draw_scenes(batch, 0, cfg), "coords", cfg, settings["goal"])
-    images, hint, centre, rank = data.batch(torch.arange(batch))
+    settings = probe.load_ch7b_settings(config_path)
+    opt = settings["optimiser"]
+    cfg, batch = probe.SceneConfig(), int(opt["batch_size"])
+    data = probe.ProbeData(probe.draw_scenes(batch, 0, cfg), "coords", cfg, settings["goal"])
+    rows = data.batch(torch.arange(batch))
     figures = {}
     for variant in ("repl", "resnet18-average"):
-        net = ProbeNet(variant_encoder_spec(variant, settings["encoder"]), "coords", cfg)
-        optimiser = torch.optim.AdamW(net.parameters(), lr=1e-3)
-
-        def step(n=net, o=optimiser) -> None:
-            xy, logits = n(images, hint)
-            loss = F.mse_loss(xy, centre) + F.cross_entropy(logits, rank)
-            o.zero_grad(set_to_none=True)
-            loss.backward()
-            o.step()
-
+        net = probe.ProbeNet(probe.variant_encoder_spec(variant, settings["encoder"]), "coords", cfg)
+        optimiser = torch.optim.AdamW(net.parameters(), lr=float(opt["lr"]), weight_decay=float(opt["weight_decay"]))
+        step = lambda n=net, o=optimiser: probe.training_step(n, o, rows, opt["grad_clip"])  # noqa: E731
         figures[f"ch7b_probe_{variant}_ms_per_step_batch{batch}"] = latency_ms(step, seconds, warmup=2)["median"]
     return figures
 

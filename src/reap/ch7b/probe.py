@@ -117,7 +117,7 @@ def _background(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
     return base + 18.0 * coarse[..., None] + 10.0 * grain
 
 
-def _cap_centres(rng: np.random.Generator, n: int, cfg: SceneConfig, radii: np.ndarray) -> np.ndarray:
+def _cap_centres(rng: np.random.Generator, n: int, cfg: SceneConfig) -> np.ndarray:
     """``n`` non-overlapping centres inside the image (rejection sampling)."""
     margin = cfg.radius[1] + 1.0
     spacing = 2 * cfg.radius[1] + 3.0
@@ -132,7 +132,7 @@ def draw_scene(rng: np.random.Generator, cfg: SceneConfig = SceneConfig()):
     """One scene: (rgb (H, W, 3) uint8, hint (2,), target centre (2,), target rank, caps (n, 2))."""
     n = int(rng.integers(cfg.caps[0], cfg.caps[1] + 1))
     radii = rng.uniform(*cfg.radius, n)
-    xy = _cap_centres(rng, n, cfg, radii)
+    xy = _cap_centres(rng, n, cfg)
     image = _background(rng, cfg.height, cfg.width)
     ys, xs = np.mgrid[0 : cfg.height, 0 : cfg.width] + 0.5
     for (cx, cy), r in zip(xy, radii, strict=True):
@@ -218,7 +218,6 @@ class ProbeData:
         self.hint = torch.from_numpy(_normalised(scenes.hint, cfg))
         self.centre = torch.from_numpy(_normalised(scenes.centre, cfg))
         self.rank = torch.from_numpy(scenes.rank.astype(np.int64))
-        self.scenes = scenes
 
     def __len__(self) -> int:
         return len(self.rank)
@@ -275,6 +274,17 @@ def baselines(data: ProbeData, cfg: SceneConfig) -> dict:
     }
 
 
+def training_step(net: ProbeNet, optimiser, batch, grad_clip: float) -> None:
+    """One optimiser step on a batch (images, hint, centre, rank): centre MSE + which-cap CE."""
+    images, hint, centre, rank = batch
+    xy, logits = net(images, hint)
+    loss = F.mse_loss(xy, centre) + F.cross_entropy(logits, rank)
+    optimiser.zero_grad(set_to_none=True)
+    loss.backward()
+    nn.utils.clip_grad_norm_(net.parameters(), float(grad_clip))
+    optimiser.step()
+
+
 def train_run(
     variant: str,
     mode: str,
@@ -306,13 +316,7 @@ def train_run(
             t0 = time.perf_counter()
             while done < checkpoint:
                 picked = torch.randint(len(train), (int(batch_size),), generator=order)
-                images, hint, centre, rank = train.batch(picked)
-                xy, logits = net(images, hint)
-                loss = F.mse_loss(xy, centre) + F.cross_entropy(logits, rank)
-                optimiser.zero_grad(set_to_none=True)
-                loss.backward()
-                nn.utils.clip_grad_norm_(net.parameters(), float(grad_clip))
-                optimiser.step()
+                training_step(net, optimiser, train.batch(picked), grad_clip)
                 done += 1
                 bar.update(1)
             seconds += time.perf_counter() - t0
