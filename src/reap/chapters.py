@@ -74,6 +74,24 @@ def load_config_file(path: str | Path, schema_path: str | Path) -> dict:
     return core_config.load_config_file(path, schema_path, semantic_checks(), VARIANT_MAPS)
 
 
+#: the workflow's schema, relative to a checkout's root
+SCHEMA = Path("workflow") / "schemas" / "config.schema.yaml"
+REPO = Path(__file__).resolve().parents[2]
+
+
+def load_profile(path: str | Path) -> dict:
+    """A profile (config/*.yaml: each holds every key), validated as the workflow validates it,
+    against the schema of the checkout it lies in, else this install's."""
+    path = Path(path)
+    schema = path.resolve().parent.parent / SCHEMA
+    return load_config_file(path, schema if schema.exists() else REPO / SCHEMA)
+
+
+def training_cases(config: Mapping) -> list:
+    """Each chapter's device-check case (``training_case`` of its benchmark module) for ``config``."""
+    return [submodule(name, "benchmark").training_case(config) for name in CHAPTERS]
+
+
 def register_cli(subparsers) -> None:
     """Each chapter's ``reap chN-*`` subcommands, as its cli.py declares them (``COMMANDS``)."""
     for name in CHAPTERS:

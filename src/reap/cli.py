@@ -110,6 +110,40 @@ def _benchmark(args) -> None:
     run_benchmarks(chapters.benchmark_cases(), seconds=args.seconds, out=args.out)
 
 
+def _device_check(args) -> None:
+    """`reap device-check` (reap.core.device_check): each chapter's training on the device,
+    then a bundle trained there and replayed on the CPU; exits 1 if a check fails."""
+    import tempfile
+
+    from reap.bundle.device_check import bundle_replay
+    from reap.core import device_check
+    from reap.core.device import describe, resolve_device
+    from reap.core.io import atomic_write_text
+
+    config = chapters.load_profile(args.profile)
+    device = resolve_device(args.device)
+    training = [
+        device_check.check_training(case, device, args.steps, args.seconds) for case in chapters.training_cases(config)
+    ]
+    bundle = None
+    if not args.no_bundle:
+        with tempfile.TemporaryDirectory(prefix="reap-device-check.") as workdir:
+            bundle = bundle_replay(config, device, args.steps, workdir)
+    result = {
+        "device": describe(device),
+        "profile": str(args.profile),
+        "steps": args.steps,
+        "training": training,
+        "bundle": bundle,
+        "ok": all(r["ok"] for r in training) and (bundle is None or bundle["ok"]),
+    }
+    if args.out:
+        atomic_write_text(args.out, json.dumps(result, indent=2) + "\n")
+    print(device_check.render(result), end="")
+    if not result["ok"]:
+        raise SystemExit(1)
+
+
 def _mlflow_server(args) -> None:
     from reap.core.tracking.server import serve
 
@@ -218,6 +252,17 @@ def _commands() -> tuple:
             arg("--seeds", type=int, default=3),
             arg("--out", default=None, help="also write the tables (Markdown) here"),
             arg("--readme", default=None, help="also put them into this README's stopping-rule block"),
+        ),
+        command(
+            "device-check",
+            "each chapter's training on a device (a GPU: bash .ci/gpu), repeated from its seed, and a bundle replayed on the CPU",
+            _device_check,
+            arg("--device", default="cuda", choices=["cuda", "cpu", "auto"], help="REAP_DEVICE, when set, wins"),
+            arg("--profile", default="config/paper.yaml", help="the profile whose models and batch sizes are checked"),
+            arg("--steps", type=int, default=3, help="optimiser steps per case, and for the bundle's model"),
+            arg("--seconds", type=float, default=5.0, help="time spent measuring each case's throughput"),
+            arg("--no-bundle", action="store_true", default=False, help="skip the bundle's export and replay"),
+            arg("--out", default=None, help="also write the result as JSON here"),
         ),
         command(
             "benchmark",

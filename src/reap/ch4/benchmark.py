@@ -105,4 +105,30 @@ def model_figures(seconds: float, threads: int) -> dict:
     return figures
 
 
+def training_case(config):
+    """The device check's case (reap.core.device_check): the stage-3 BC step of the profile's
+    first variant's VAE-BC, on a batch of the profile's size."""
+    import torch
+
+    from reap.ch4.config import ch4_variant_spec
+    from reap.ch4.models.vae_bc import VAEBC, ModelConfig, bc_loss
+    from reap.ch4.spec import resolve_spec
+    from reap.core.device_check import TrainingCase
+
+    variant = next(iter(config["ch4"]["variants"]))
+    t = resolve_spec(ch4_variant_spec(config, variant))["train"]
+    batch_size = int(t["batch_size"])
+
+    def build():
+        model = VAEBC(ModelConfig(channels=tuple(t["channels"]), latent_dim=t["latent_dim"], hidden=tuple(t["hidden"])))
+        g = torch.Generator().manual_seed(0)
+        batch = (
+            torch.rand(batch_size, 1, IMAGE_HEIGHT, IMAGE_WIDTH, generator=g),
+            torch.randn(batch_size, 8, generator=g),
+        )
+        return model, batch, lambda m, b: bc_loss(m(b[0]), b[1])
+
+    return TrainingCase(f"ch4 {variant}", build, batch_size, optimiser="adam", lr=float(t["lr"]))
+
+
 CASES = (env_figures, model_figures)

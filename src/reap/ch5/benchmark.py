@@ -81,17 +81,24 @@ def training_figures(seconds: float, threads: int, batch_size: int = 64) -> dict
     return figures
 
 
-def _training_step(policy, batch_size: int):
-    """One Adam step of ``policy`` on a fixed batch of random windows; returns the samples it took."""
+def _random_windows(policy, batch_size: int) -> dict:
+    """A seeded batch of random training windows of ``policy``'s shapes, as ch5-train batches them."""
     import torch
 
     g = torch.Generator().manual_seed(0)
     t_obs, t_act = policy.obs_horizon, policy.action_horizon
-    batch = {
+    return {
         "obs": torch.rand((batch_size, t_obs, *policy.image_shape), generator=g),
         "actions": torch.randn((batch_size, t_act, policy.action_dim), generator=g),
         "proprio": torch.rand((batch_size, t_obs, policy.proprio_dim), generator=g),
     }
+
+
+def _training_step(policy, batch_size: int):
+    """One Adam step of ``policy`` on a fixed batch of random windows; returns the samples it took."""
+    import torch
+
+    batch = _random_windows(policy, batch_size)
     optimiser = torch.optim.Adam(policy.trainable_parameters(), lr=1e-3)
 
     def step() -> int:
@@ -101,6 +108,28 @@ def _training_step(policy, batch_size: int):
         return batch_size
 
     return step
+
+
+def training_case(config, variant: str | None = None):
+    """The device check's case (reap.core.device_check): ``variant``, else the profile's
+    Diffusion Policy row (else its first row), as ch5-train builds it, on a batch of the
+    profile's size."""
+    from reap.ch5.config import ch5_variant_spec
+    from reap.ch5.models import build_policy
+    from reap.ch5.spec import resolve_train_spec
+    from reap.core.device_check import TrainingCase, pick
+
+    variant = variant or pick(config["ch5"]["variants"], "ConvDP")
+    resolved = resolve_train_spec(variant, ch5_variant_spec(config, variant), 0)
+    t = resolved["train"]
+    batch_size = int(t["batch_size"])
+
+    def build():
+        fit_actions = np.random.default_rng(0).normal(size=(256, 5)).astype(np.float32)
+        policy = build_policy(resolved["model"], fit_actions=fit_actions)
+        return policy, _random_windows(policy, batch_size), lambda p, b: p.loss(b)[0]
+
+    return TrainingCase(f"ch5 {variant}", build, batch_size, optimiser="adam", lr=float(t["lr"]))
 
 
 CASES = (env_figures, model_figures, training_figures)

@@ -61,8 +61,6 @@ from reap.sims.xarm.mockups import MOCKUPS
 from reap.sims.xarm.pick import XArmPickConfig, XArmPickEnv, world_to_gripper
 from reap.sims.xarm.recording import CONTROL_HZ, RECORD_HZ_CHOICES, subsample
 
-REPO = Path(__file__).resolve().parents[3]
-SCHEMA = Path("workflow") / "schemas" / "config.schema.yaml"
 DEFAULT_CONFIG = "config/config.yaml"
 DEFAULT_OUT = "results/probes/diffusion_lowdim.json"
 
@@ -561,11 +559,9 @@ def train_recipe(
 
 def load_probe_config(path: str | Path) -> dict:
     """The profile, validated as the workflow validates it (schema beside the config, else the repo's)."""
-    from reap.chapters import load_config_file
+    from reap.chapters import load_profile
 
-    path = Path(path)
-    schema = path.resolve().parent.parent / SCHEMA
-    return load_config_file(path, schema if schema.exists() else REPO / SCHEMA)
+    return load_profile(path)
 
 
 def run_probe(

@@ -93,4 +93,36 @@ def probe_figures(seconds: float, threads: int, config_path: Path = DEFAULT_CONF
     return figures
 
 
+def training_case(config):
+    """The device check's case (reap.core.device_check): ModifiedDP with coordinates (else the
+    profile's first pipeline and mode) as ch7b-train builds it, on a batch of the profile's size."""
+    import torch
+
+    from reap.ch7b.config import ch7b_pipeline_spec, ch7b_runs
+    from reap.ch7b.models import ACTION_DIM, Ch7bPolicy
+    from reap.core.device_check import TrainingCase
+
+    runs = ch7b_runs(config)
+    pipeline, mode = ("ModifiedDP", "coords") if ("ModifiedDP", "coords") in runs else runs[0]
+    spec = ch7b_pipeline_spec(config, pipeline, mode)
+    batch_size = int(spec["train"]["batch_size"])
+
+    def build():
+        rng = np.random.default_rng(0)
+        policy = Ch7bPolicy(spec["model"], seed=0)
+        policy.seed_mesh(0)
+        policy.fit_statistics(rng.uniform(-1, 1, (256, ACTION_DIM)), rng.normal(size=(256, policy.proprio_dim)))
+        g = torch.Generator().manual_seed(0)
+        t, (h, w) = policy.obs_horizon, policy.image_shape
+        batch = {
+            "images": torch.rand(batch_size, t, policy.channels, h, w, generator=g),
+            "pixels": torch.rand(batch_size, t, 2, generator=g) * 2 - 1,
+            "proprio": torch.randn(batch_size, t, policy.proprio_dim, generator=g),
+            "actions": torch.rand(batch_size, policy.action_horizon, ACTION_DIM, generator=g) * 2 - 1,
+        }
+        return policy, batch, lambda p, b: p.loss(b)[0]
+
+    return TrainingCase(f"ch7b {pipeline}/{mode}", build, batch_size, optimiser="adamw", lr=float(spec["train"]["lr"]))
+
+
 CASES = (tracker_figures, pipeline_figures, probe_figures)
