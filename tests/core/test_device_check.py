@@ -25,8 +25,8 @@ def _linear_case(seeded: bool = True) -> TrainingCase:
         if not seeded:  # weights that differ between two builds: what a nondeterministic device does
             torch.manual_seed(time.perf_counter_ns())
         model = torch.nn.Linear(4, 2)
-        batch = (torch.rand(8, 4), torch.rand(8, 2))
-        return model, batch, lambda m, b: (m(b[0]) - b[1]).pow(2).mean()
+        batch = {"x": torch.rand(8, 4), "y": torch.rand(8, 2)}
+        return model, batch, lambda m, b: (m(b["x"]) - b["y"]).pow(2).mean()
 
     return TrainingCase("linear", build, batch_size=8, optimiser="adam", lr=1e-2)
 

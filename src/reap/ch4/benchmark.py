@@ -120,13 +120,13 @@ def training_case(config):
     batch_size = int(t["batch_size"])
 
     def build():
-        model = VAEBC(ModelConfig(channels=tuple(t["channels"]), latent_dim=t["latent_dim"], hidden=tuple(t["hidden"])))
+        architecture = ModelConfig.from_train(t)
         g = torch.Generator().manual_seed(0)
-        batch = (
-            torch.rand(batch_size, 1, IMAGE_HEIGHT, IMAGE_WIDTH, generator=g),
-            torch.randn(batch_size, 8, generator=g),
-        )
-        return model, batch, lambda m, b: bc_loss(m(b[0]), b[1])
+        batch = {
+            "images": torch.rand(batch_size, *architecture.image_shape, generator=g),
+            "actions": torch.randn(batch_size, architecture.action_dim, generator=g),
+        }
+        return VAEBC(architecture), batch, lambda m, b: bc_loss(m(b["images"]), b["actions"])
 
     return TrainingCase(f"ch4 {variant}", build, batch_size, optimiser="adam", lr=float(t["lr"]))
 

@@ -131,7 +131,7 @@ def train_variant(
     train_x, val_x = _tensor(tr.images), _tensor(va.images)
     train_a, val_a = _tensor((tr.actions - mean) / std), _tensor((va.actions - mean) / std)
 
-    model = VAEBC(ModelConfig(channels=tuple(t["channels"]), latent_dim=t["latent_dim"], hidden=tuple(t["hidden"])))
+    model = VAEBC(ModelConfig.from_train(t))
     model.to(job.device)
     metrics = {
         "chapter": "ch4",

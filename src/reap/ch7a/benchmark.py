@@ -103,7 +103,7 @@ def training_case(config):
     """The device check's case (reap.core.device_check): ModifiedDP (else the profile's first
     pipeline) as ch7a-train builds it, on a batch of both cameras at the profile's image size."""
     from reap.ch7a.config import ch7a_pipeline_spec
-    from reap.ch7a.models.policy import Ch7aPolicy
+    from reap.ch7a.models.policy import ACTION_DIM, PROPRIO_DIM, Ch7aPolicy
     from reap.core.device_check import TrainingCase, pick
 
     ch7a = config["ch7a"]
@@ -115,7 +115,7 @@ def training_case(config):
         rng = np.random.default_rng(0)
         policy = Ch7aPolicy(spec["model"], size, seed=0)
         policy.seed_mesh(0)
-        policy.fit_statistics(rng.uniform(-1, 1, (256, 7)), rng.normal(size=(256, 9)))
+        policy.fit_statistics(rng.uniform(-1, 1, (256, ACTION_DIM)), rng.normal(size=(256, PROPRIO_DIM)))
         return policy, _synthetic_batch(policy, batch_size, size, rng), lambda p, b: p.loss(b)[0]
 
     return TrainingCase(f"ch7a {pipeline}", build, batch_size, optimiser="adamw", lr=float(spec["train"]["lr"]))

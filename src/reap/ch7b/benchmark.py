@@ -100,10 +100,9 @@ def training_case(config):
 
     from reap.ch7b.config import ch7b_pipeline_spec, ch7b_runs
     from reap.ch7b.models import ACTION_DIM, Ch7bPolicy
-    from reap.core.device_check import TrainingCase
+    from reap.core.device_check import TrainingCase, pick
 
-    runs = ch7b_runs(config)
-    pipeline, mode = ("ModifiedDP", "coords") if ("ModifiedDP", "coords") in runs else runs[0]
+    pipeline, mode = pick(ch7b_runs(config), ("ModifiedDP", "coords"))
     spec = ch7b_pipeline_spec(config, pipeline, mode)
     batch_size = int(spec["train"]["batch_size"])
 

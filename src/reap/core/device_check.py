@@ -24,8 +24,8 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
-#: what a case's ``build`` returns: the model, one batch (a nested dict of CPU tensors, or a
-#: tuple of them), and the loss of the model on that batch (a scalar tensor)
+#: what a case's ``build`` returns: the model, one batch (a nested dict of CPU tensors, or one
+#: tensor), and the loss of the model on that batch (a scalar tensor)
 Built = tuple[object, object, Callable[[object, object], object]]
 
 
@@ -40,14 +40,6 @@ class TrainingCase:
     lr: float = 1e-4
 
 
-def _on_device(batch, device):
-    if isinstance(batch, tuple):
-        return tuple(_on_device(part, device) for part in batch)
-    if isinstance(batch, dict):
-        return {key: _on_device(value, device) for key, value in batch.items()}
-    return batch.to(device, non_blocking=True)
-
-
 def _synchronise(device) -> None:
     import torch
 
@@ -58,6 +50,7 @@ def _synchronise(device) -> None:
 def train_case(case: TrainingCase, device, steps: int, seed: int = 0):
     """The case built from ``seed`` and trained ``steps`` steps on ``device``: (losses, model,
     one_step), where one_step takes a further step and returns its loss."""
+    from reap.core.device import to_device
     from reap.core.seeding import seed_everything
     from reap.core.train.optim import make_optimiser
 
@@ -65,7 +58,7 @@ def train_case(case: TrainingCase, device, steps: int, seed: int = 0):
     model, batch, loss_of = case.build()
     model = model.to(device)
     model.train()
-    batch = _on_device(batch, device)
+    batch = to_device(batch, device)
     optimiser = make_optimiser(model.parameters(), case.optimiser, case.lr)
 
     def one_step():
@@ -155,7 +148,7 @@ def render(result: Mapping) -> str:
     return "\n".join(lines) + "\n"
 
 
-def pick(names, preferred: str) -> str:
+def pick(names, preferred):
     """``preferred`` where the profile has it, else the profile's first: the case a chapter checks."""
     names = list(names)
     return preferred if preferred in names else names[0]

@@ -38,6 +38,11 @@ class ModelConfig:
     hidden: tuple = (256, 256)
     action_dim: int = 8
 
+    @classmethod
+    def from_train(cls, t: dict) -> ModelConfig:
+        """The architecture a resolved spec's ``train`` block names."""
+        return cls(channels=tuple(t["channels"]), latent_dim=t["latent_dim"], hidden=tuple(t["hidden"]))
+
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
